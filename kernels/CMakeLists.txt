@@ -1,0 +1,36 @@
+# SPDX-License-Identifier: Apache-2.0
+# kernels: the domain and the compute, no networking. core/io/frame/render build without CUDA;
+# cuda only with a toolkit.
+
+add_library(cutaway_core STATIC
+  core/camera.cpp core/image.cpp core/quality.cpp core/scene.cpp core/thread_pool.cpp
+  core/transfer_function.cpp core/volume.cpp)
+add_library(cutaway::core ALIAS cutaway_core)
+target_include_directories(cutaway_core PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(cutaway_core PUBLIC Threads::Threads)
+target_compile_options(cutaway_core PRIVATE -Wall -Wextra)
+
+add_library(cutaway_io STATIC
+  io/io_util.cpp io/nifti.cpp io/nrrd.cpp io/metaimage.cpp io/dat.cpp io/phantom.cpp)
+add_library(cutaway::io ALIAS cutaway_io)
+target_link_libraries(cutaway_io PUBLIC cutaway::core PRIVATE ZLIB::ZLIB)
+target_compile_options(cutaway_io PRIVATE -Wall -Wextra)
+
+add_library(cutaway_frame STATIC render/frame_setup.cpp)
+add_library(cutaway::frame ALIAS cutaway_frame)
+target_link_libraries(cutaway_frame PUBLIC cutaway::core)
+target_compile_options(cutaway_frame PRIVATE -Wall -Wextra)
+
+add_library(cutaway_render STATIC render/cpu_renderer.cpp)
+add_library(cutaway::render ALIAS cutaway_render)
+target_link_libraries(cutaway_render PUBLIC cutaway::frame)
+target_compile_options(cutaway_render PRIVATE -Wall -Wextra)
+
+if(CUTAWAY_HAVE_CUDA)
+  add_library(cutaway_cuda STATIC cuda/cuda_renderer.cu)
+  add_library(cutaway::cuda ALIAS cutaway_cuda)
+  target_link_libraries(cutaway_cuda PUBLIC cutaway::frame CUDA::cudart_static)
+  target_compile_options(cutaway_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr -lineinfo>)
+  target_link_libraries(cutaway_render PUBLIC cutaway::cuda)
+  target_compile_definitions(cutaway_render PUBLIC CUTAWAY_HAVE_CUDA=1)
+endif()

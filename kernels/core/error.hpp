@@ -1,0 +1,38 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#pragma once
+
+#include <stdexcept>
+#include <string>
+
+namespace cutaway {
+
+// Base of every error Cutaway throws on purpose; the server's boundary turns these into replies.
+class Error : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// A parameter outside its documented range (a request, a CLI flag, a scene document).
+class InvalidArgument : public Error {
+ public:
+  using Error::Error;
+};
+
+// A volume file that cannot be read: names the file and what is wrong with it.
+class VolumeError : public Error {
+ public:
+  enum class Kind { NotFound, Io, Truncated, BadHeader, Unsupported, TooLarge, BadData };
+  VolumeError(Kind kind, const std::string& path, const std::string& what)
+      : Error(path + ": " + what), kind_(kind), path_(path) {}
+  Kind kind() const { return kind_; }
+  const std::string& path() const { return path_; }
+
+ private:
+  Kind kind_;
+  std::string path_;
+};
+
+const char* to_string(VolumeError::Kind kind);
+
+}  // namespace cutaway

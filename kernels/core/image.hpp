@@ -1,0 +1,38 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+namespace cutaway {
+
+// An 8-bit RGBA image, rows top to bottom.
+struct Image {
+  int width = 0, height = 0;
+  std::vector<std::uint8_t> rgba;
+  Image() = default;
+  Image(int w, int h) : width(w), height(h), rgba(std::size_t(w) * h * 4, 0) {}
+  std::uint8_t* pixel(int x, int y) { return &rgba[(std::size_t(y) * width + x) * 4]; }
+  const std::uint8_t* pixel(int x, int y) const { return &rgba[(std::size_t(y) * width + x) * 4]; }
+};
+
+// A float RGB image in [0, 1] (the reference renderer's output before quantisation).
+struct ImageF {
+  int width = 0, height = 0;
+  std::vector<float> rgb;
+};
+
+// Bilinear resize (pixel centres aligned), used to bring a reduced-resolution frame to size.
+Image resize_bilinear(const Image& src, int width, int height);
+
+// Error of an 8-bit image against a float reference of the same size, over RGB.
+struct ImageError {
+  double psnr_db;      // 20 log10(255 / rmse); capped at 99 for identical images
+  double max_abs_err;  // in 8-bit levels
+  double rmse;         // in 8-bit levels
+};
+ImageError compare(const Image& img, const ImageF& ref);
+ImageError compare(const Image& img, const Image& ref);
+
+}  // namespace cutaway

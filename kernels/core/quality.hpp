@@ -1,0 +1,34 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace cutaway {
+
+enum class Interpolation : std::uint8_t { Hardware, Software };
+
+// The knobs that trade speed for accuracy. A preset is a named set of them; each can be set alone.
+struct Quality {
+  std::string name = "standard";
+  double step_voxels = 0.5;       // sample spacing along a ray, in units of the smallest voxel spacing
+  double resolution_scale = 1.0;  // internal image size over output size, in (0, 1]
+  bool shading = false;           // Blinn–Phong with central-difference gradients
+  bool jitter = false;            // per-pixel random offset of the sample grid
+  Interpolation interpolation = Interpolation::Hardware;  // CUDA's texture filter or software
+  // Stop a ray once its opacity reaches this; 1 disables termination.
+  double termination_opacity = 1.0 - 1.0 / 255.0;
+  bool empty_space_skipping = true;
+  int lut_size = 2048;            // transfer-function table entries, in [2, 65536]
+  bool double_precision = false;  // the reference renderer's arithmetic
+};
+
+// interactive, standard, high, reference. Throws InvalidArgument for an unknown name.
+Quality quality_preset(const std::string& name);
+const std::vector<std::string>& quality_names();
+// Throws InvalidArgument naming the knob and its range.
+void validate(const Quality& q);
+
+}  // namespace cutaway

@@ -1,0 +1,437 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#include "kernels/cuda/cuda_renderer.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cstring>
+#include <vector>
+
+#include "kernels/cuda/cuda_check.hpp"
+#include "kernels/render/derived_cache.hpp"
+#include "kernels/render/frame_setup.hpp"
+#include "kernels/render/raycast.hpp"
+
+namespace cutaway {
+
+namespace {
+
+// The one device copy of a volume: a 3D array and two texture objects over it (hardware linear
+// filtering, and point sampling for software trilinear).
+struct DeviceVolume {
+  UniqueCudaArray array;
+  UniqueTextureObject linear, point;
+  float scale = 1, offset = 0;  // normalised texture value to data value
+  ScalarType type = ScalarType::U8;
+  Vec3f index_max;
+};
+
+std::atomic<std::uint64_t> g_uploads{0};
+
+DerivedCache<DeviceVolume>& device_volumes() {
+  static DerivedCache<DeviceVolume> c;
+  return c;
+}
+
+template <class T>
+cudaChannelFormatDesc channel() {
+  return cudaCreateChannelDesc<T>();
+}
+
+std::shared_ptr<DeviceVolume> upload(const Volume& v) {
+  auto dv = std::make_shared<DeviceVolume>();
+  const auto& d = v.dims();
+  const cudaExtent ext = make_cudaExtent(std::size_t(d[0]), std::size_t(d[1]), std::size_t(d[2]));
+  cudaChannelFormatDesc desc{};
+  switch (v.type()) {
+    case ScalarType::U8: desc = channel<unsigned char>(); dv->scale = 255.f; break;
+    case ScalarType::I16: desc = channel<short>(); dv->scale = 32767.f; break;
+    case ScalarType::U16: desc = channel<unsigned short>(); dv->scale = 65535.f; break;
+    case ScalarType::F32: desc = channel<float>(); dv->scale = 1.f; break;
+  }
+  dv->type = v.type();
+  dv->index_max = Vec3f(float(d[0] - 1), float(d[1] - 1), float(d[2] - 1));
+  cudaArray_t arr = nullptr;
+  CUDA_CHECK(cudaMalloc3DArray(&arr, &desc, ext));
+  dv->array.reset(arr);
+  cudaMemcpy3DParms p{};
+  p.srcPtr = make_cudaPitchedPtr(const_cast<std::byte*>(v.data()), std::size_t(d[0]) * scalar_size(v.type()),
+                                 std::size_t(d[0]), std::size_t(d[1]));
+  p.dstArray = arr;
+  p.extent = ext;
+  p.kind = cudaMemcpyHostToDevice;
+  CUDA_CHECK(cudaMemcpy3D(&p));
+
+  cudaResourceDesc res{};
+  res.resType = cudaResourceTypeArray;
+  res.res.array.array = arr;
+  cudaTextureDesc td{};
+  for (int i = 0; i < 3; ++i) td.addressMode[i] = cudaAddressModeClamp;
+  td.normalizedCoords = 0;
+  td.filterMode = cudaFilterModeLinear;
+  td.readMode = v.type() == ScalarType::F32 ? cudaReadModeElementType : cudaReadModeNormalizedFloat;
+  cudaTextureObject_t tex = 0;
+  CUDA_CHECK(cudaCreateTextureObject(&tex, &res, &td, nullptr));
+  dv->linear = UniqueTextureObject(tex);
+  td.filterMode = cudaFilterModePoint;
+  td.readMode = cudaReadModeElementType;
+  CUDA_CHECK(cudaCreateTextureObject(&tex, &res, &td, nullptr));
+  dv->point = UniqueTextureObject(tex);
+  return dv;
+}
+
+struct HwSampler {
+  cudaTextureObject_t tex;
+  float scale;
+  __device__ float operator()(Vec3f p) const {
+    return tex3D<float>(tex, p.x + 0.5f, p.y + 0.5f, p.z + 0.5f) * scale;
+  }
+};
+
+// Software trilinear from point fetches, in R arithmetic (the reference uses double). The clamp
+// address mode supplies the edge neighbours.
+template <class T, class R>
+struct SwSampler {
+  cudaTextureObject_t tex;
+  Vec3<R> index_max;
+  __device__ R fetch(R x, R y, R z) const {
+    return R(tex3D<T>(tex, float(x) + 0.5f, float(y) + 0.5f, float(z) + 0.5f));
+  }
+  __device__ R operator()(Vec3<R> p) const {
+    const R x = clamp(p.x, R(0), index_max.x), y = clamp(p.y, R(0), index_max.y),
+            z = clamp(p.z, R(0), index_max.z);
+    const R i = floor(x), j = floor(y), k = floor(z);
+    const R fx = x - i, fy = y - j, fz = z - k;
+    const R c000 = fetch(i, j, k), c100 = fetch(i + 1, j, k), c010 = fetch(i, j + 1, k),
+            c110 = fetch(i + 1, j + 1, k), c001 = fetch(i, j, k + 1), c101 = fetch(i + 1, j, k + 1),
+            c011 = fetch(i, j + 1, k + 1), c111 = fetch(i + 1, j + 1, k + 1);
+    const R c00 = c000 + (c100 - c000) * fx, c10 = c010 + (c110 - c010) * fx;
+    const R c01 = c001 + (c101 - c001) * fx, c11 = c011 + (c111 - c011) * fx;
+    const R c0 = c00 + (c10 - c00) * fy, c1 = c01 + (c11 - c01) * fy;
+    return c0 + (c1 - c0) * fz;
+  }
+};
+
+constexpr int kBlockX = 16, kBlockY = 8;
+
+template <class R, class S>
+__global__ void __launch_bounds__(kBlockX * kBlockY) raycast_kernel(FrameParams<R> fp, S sampler, uchar4* out,
+                                                                    float* fout, unsigned long long* samples,
+                                                                    int lut_in_shared) {
+  extern __shared__ __align__(16) unsigned char smem[];
+  if (lut_in_shared) {
+    LutEntry<R>* l = reinterpret_cast<LutEntry<R>*>(smem);
+    for (int i = threadIdx.y * blockDim.x + threadIdx.x; i < fp.lut_size; i += blockDim.x * blockDim.y)
+      l[i] = fp.lut[i];
+    __syncthreads();
+    fp.lut = l;
+  }
+  const int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
+  unsigned int n = 0;
+  if (x < fp.width && y < fp.height) {
+    const RayResult<R> r = cast_ray(fp, sampler, x, y);
+    n = r.samples;
+    const Vec3<R> c = over_background(r, fp.background);
+    const std::size_t i = std::size_t(y) * fp.width + x;
+    out[i] = make_uchar4((unsigned char)(c.x * R(255) + R(0.5)), (unsigned char)(c.y * R(255) + R(0.5)),
+                         (unsigned char)(c.z * R(255) + R(0.5)), 255);
+    if (fout) {
+      fout[i * 3] = float(c.x);
+      fout[i * 3 + 1] = float(c.y);
+      fout[i * 3 + 2] = float(c.z);
+    }
+  }
+  unsigned long long sum = n;
+  for (int o = 16; o > 0; o >>= 1) sum += __shfl_down_sync(0xffffffffu, sum, o);
+  if (((threadIdx.y * blockDim.x + threadIdx.x) & 31) == 0 && sum) atomicAdd(samples, sum);
+}
+
+int current_device_sm_smem_limit() {
+  int dev = 0, v = 0;
+  CUDA_CHECK(cudaGetDevice(&dev));
+  CUDA_CHECK(cudaDeviceGetAttribute(&v, cudaDevAttrMaxSharedMemoryPerBlockOptin, dev));
+  return v;
+}
+
+template <class R, class S>
+void launch(const FrameParams<R>& fp, const S& s, uchar4* out, float* fout, unsigned long long* samples,
+            cudaStream_t stream) {
+  static const int smem_limit = current_device_sm_smem_limit();
+  const std::size_t lut_bytes = std::size_t(fp.lut_size) * sizeof(LutEntry<R>);
+  // The table lives in shared memory when it leaves room for several blocks per SM.
+  const bool shared = lut_bytes <= 64 * 1024 && int(lut_bytes) <= smem_limit;
+  if (shared && lut_bytes > 48 * 1024)
+    CUDA_CHECK(cudaFuncSetAttribute(raycast_kernel<R, S>, cudaFuncAttributeMaxDynamicSharedMemorySize, int(lut_bytes)));
+  const dim3 block(kBlockX, kBlockY);
+  const dim3 grid((fp.width + kBlockX - 1) / kBlockX, (fp.height + kBlockY - 1) / kBlockY);
+  raycast_kernel<R, S><<<grid, block, shared ? lut_bytes : 0, stream>>>(fp, s, out, fout, samples, shared);
+  CUDA_CHECK_LAUNCH();
+}
+
+template <class R>
+void launch_sw(const FrameParams<R>& fp, const DeviceVolume& dv, uchar4* out, float* fout,
+               unsigned long long* samples, cudaStream_t stream) {
+  const Vec3<R> m(dv.index_max);
+  switch (dv.type) {
+    case ScalarType::U8: launch(fp, SwSampler<unsigned char, R>{dv.point.get(), m}, out, fout, samples, stream); break;
+    case ScalarType::I16: launch(fp, SwSampler<short, R>{dv.point.get(), m}, out, fout, samples, stream); break;
+    case ScalarType::U16: launch(fp, SwSampler<unsigned short, R>{dv.point.get(), m}, out, fout, samples, stream); break;
+    case ScalarType::F32: launch(fp, SwSampler<float, R>{dv.point.get(), m}, out, fout, samples, stream); break;
+  }
+}
+
+template <class T>
+struct DeviceBuffer {
+  UniqueDevicePtr<T> ptr;
+  std::size_t capacity = 0;
+  T* ensure(std::size_t n) {
+    if (n > capacity) {
+      ptr.reset();
+      ptr = device_alloc<T>(n);
+      capacity = n;
+    }
+    return ptr.get();
+  }
+};
+
+class CudaRenderer final : public Renderer {
+ public:
+  explicit CudaRenderer(bool reference)
+      : reference_(reference), stream_(make_stream()), start_(make_event()), stop_(make_event()) {
+    samples_.ensure(1);
+  }
+  ~CudaRenderer() override {
+    if (stream_) cudaStreamSynchronize(stream_.get());
+  }
+
+  std::string name() const override { return reference_ ? "cuda-reference" : "cuda"; }
+  RenderCounters counters() const override { return counters_; }
+
+  Image render(const Scene& s, FrameStats* stats) override {
+    Image img;
+    render_impl(s, stats, &img, nullptr);
+    return img;
+  }
+
+  ImageF render_float(const Scene& s) {
+    ImageF f;
+    render_impl(s, nullptr, nullptr, &f);
+    return f;
+  }
+
+ private:
+  void bind_volume(const Volume& v) {
+    if (volume_ && volume_id_ == v.id()) return;
+    const std::uint64_t before = device_volumes().builds();
+    volume_ = device_volumes().get(v.id(), [&] {
+      ++g_uploads;
+      return upload(v);
+    });
+    if (device_volumes().builds() != before) ++counters_.volume_uploads;
+    volume_id_ = v.id();
+  }
+
+  template <class R>
+  void prepare_tf(const Scene& s, std::uint64_t key) {
+    if (tf_valid_ && tf_key_ == key) return;
+    const Lut<R> lut = bake_lut<R>(s.transfer_function, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
+    ++counters_.lut_builds;
+    lut_bytes_ = lut.entries.size() * sizeof(LutEntry<R>);
+    lut_size_ = int(lut.entries.size());
+    lut_lo_ = lut.lo;
+    lut_scale_ = lut.scale;
+    CUDA_CHECK(cudaMemcpyAsync(lut_.ensure(lut_bytes_), lut.entries.data(), lut_bytes_, cudaMemcpyHostToDevice, stream_.get()));
+    occupancy_valid_ = false;
+    if constexpr (sizeof(R) == 4) {
+      grid_ = brick_grid_for(*s.volume);
+      const std::vector<std::uint8_t> occ = classify_bricks(*grid_, lut);
+      ++counters_.occupancy_builds;
+      CUDA_CHECK(cudaMemcpyAsync(occupancy_.ensure(occ.size()), occ.data(), occ.size(), cudaMemcpyHostToDevice, stream_.get()));
+      // The host vector dies here: wait for the copy.
+      CUDA_CHECK(cudaStreamSynchronize(stream_.get()));
+      occupancy_valid_ = true;
+    } else {
+      CUDA_CHECK(cudaStreamSynchronize(stream_.get()));
+    }
+    tf_key_ = key;
+    tf_valid_ = true;
+  }
+
+  template <class R>
+  FrameParams<R> params(const Scene& s, int w, int h) {
+    FrameParams<R> fp = make_frame_params<R>(s, w, h);
+    fp.lut = reinterpret_cast<const LutEntry<R>*>(lut_.ptr.get());
+    fp.lut_size = lut_size_;
+    fp.lut_lo = R(lut_lo_);
+    fp.lut_scale = R(lut_scale_);
+    if (occupancy_valid_ && s.quality.empty_space_skipping) {
+      fp.occupancy = occupancy_.ptr.get();
+      fp.brick_shift = grid_->shift;
+      fp.bricks_x = grid_->nx;
+      fp.bricks_y = grid_->ny;
+      fp.bricks_z = grid_->nz;
+    }
+    return fp;
+  }
+
+  void render_impl(const Scene& in, FrameStats* stats, Image* img, ImageF* fimg) {
+    Scene s = in;
+    if (reference_) {
+      const bool shading = in.quality.shading;
+      s.quality = quality_preset("reference");
+      s.quality.shading = shading;
+    }
+    validate(s);
+    bind_volume(*s.volume);
+    int w, h;
+    internal_size(s, w, h);
+    const std::size_t npix = std::size_t(w) * h;
+    uchar4* d_img = image_.ensure(npix);
+    float* d_f = fimg ? fimage_.ensure(npix * 3) : nullptr;
+    const bool dbl = s.quality.double_precision;
+    std::uint64_t key = s.transfer_function.digest() ^ (s.volume->id() * 0x9E3779B97F4A7C15ull) ^
+                        (std::uint64_t(s.quality.lut_size) << 1) ^ (dbl ? 0x5555ull : 0);
+    CUDA_CHECK(cudaMemsetAsync(samples_.ptr.get(), 0, sizeof(unsigned long long), stream_.get()));
+    if (dbl) {
+      prepare_tf<double>(s, key);
+      const FrameParams<double> fp = params<double>(s, w, h);
+      CUDA_CHECK(cudaEventRecord(start_.get(), stream_.get()));
+      launch_sw(fp, *volume_, d_img, d_f, samples_.ptr.get(), stream_.get());
+    } else {
+      prepare_tf<float>(s, key);
+      const FrameParams<float> fp = params<float>(s, w, h);
+      CUDA_CHECK(cudaEventRecord(start_.get(), stream_.get()));
+      if (s.quality.interpolation == Interpolation::Hardware)
+        launch(fp, HwSampler{volume_->linear.get(), volume_->scale}, d_img, d_f, samples_.ptr.get(), stream_.get());
+      else
+        launch_sw(fp, *volume_, d_img, d_f, samples_.ptr.get(), stream_.get());
+    }
+    CUDA_CHECK(cudaEventRecord(stop_.get(), stream_.get()));
+    if (host_capacity_ < npix) {
+      host_.reset();
+      host_ = pinned_alloc<uchar4>(npix);
+      host_capacity_ = npix;
+    }
+    unsigned long long samples = 0;
+    CUDA_CHECK(cudaMemcpyAsync(host_.get(), d_img, npix * sizeof(uchar4), cudaMemcpyDeviceToHost, stream_.get()));
+    CUDA_CHECK(cudaMemcpyAsync(&samples, samples_.ptr.get(), sizeof samples, cudaMemcpyDeviceToHost, stream_.get()));
+    if (fimg) {
+      fimg->width = w;
+      fimg->height = h;
+      fimg->rgb.resize(npix * 3);
+      CUDA_CHECK(cudaMemcpyAsync(fimg->rgb.data(), d_f, npix * 3 * sizeof(float), cudaMemcpyDeviceToHost, stream_.get()));
+    }
+    CUDA_CHECK(cudaStreamSynchronize(stream_.get()));
+    float ms = 0;
+    CUDA_CHECK(cudaEventElapsedTime(&ms, start_.get(), stop_.get()));
+    ++counters_.frames;
+    if (stats) {
+      stats->render_ms = ms;
+      stats->samples = samples;
+      stats->internal_width = w;
+      stats->internal_height = h;
+    }
+    if (img) {
+      Image small(w, h);
+      std::memcpy(small.rgba.data(), host_.get(), npix * 4);
+      *img = resize_bilinear(small, s.width, s.height);
+    }
+  }
+
+  bool reference_;
+  UniqueStream stream_;
+  UniqueEvent start_, stop_;
+  std::shared_ptr<DeviceVolume> volume_;
+  std::uint64_t volume_id_ = 0;
+  std::shared_ptr<const BrickGrid> grid_;
+  DeviceBuffer<unsigned char> lut_, occupancy_;
+  DeviceBuffer<uchar4> image_;
+  DeviceBuffer<float> fimage_;
+  DeviceBuffer<unsigned long long> samples_;
+  UniqueHostPtr<uchar4> host_;
+  std::size_t host_capacity_ = 0;
+  std::size_t lut_bytes_ = 0;
+  int lut_size_ = 0;
+  double lut_lo_ = 0, lut_scale_ = 1;
+  std::uint64_t tf_key_ = 0;
+  bool tf_valid_ = false, occupancy_valid_ = false;
+  RenderCounters counters_;
+};
+
+__global__ void texture_rate_kernel(cudaTextureObject_t tex, int nx, int ny, int nz, int steps, float* sink) {
+  const int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
+  // Rays along z, slightly tilted, as a ray caster's neighbouring rays are.
+  float px = (x + 0.5f) * nx / 1024.f, py = (y + 0.5f) * ny / 1024.f, pz = 0.25f;
+  const float dx = 0.05f, dy = 0.03f, dz = float(nz) / float(steps);
+  float sum = 0;
+  for (int i = 0; i < steps; ++i) {
+    sum += tex3D<float>(tex, px, py, pz);
+    px += dx;
+    py += dy;
+    pz += dz;
+  }
+  if (sum == -1.f) sink[0] = sum;
+}
+
+}  // namespace
+
+bool cuda_device_present(std::string* why) {
+  int n = 0;
+  const cudaError_t e = cudaGetDeviceCount(&n);
+  if (e != cudaSuccess || n == 0) {
+    if (why) *why = e != cudaSuccess ? std::string("no CUDA device: ") + cudaGetErrorString(e) : "no CUDA device";
+    cudaGetLastError();
+    return false;
+  }
+  cudaDeviceProp p{};
+  if (cudaGetDeviceProperties(&p, 0) != cudaSuccess || p.major < 7) {
+    if (why) *why = "CUDA device 0 is older than compute capability 7.0";
+    return false;
+  }
+  return true;
+}
+
+std::unique_ptr<Renderer> make_cuda_renderer(bool reference) { return std::make_unique<CudaRenderer>(reference); }
+
+ImageF cuda_render_reference(const Scene& scene) {
+  CudaRenderer r(true);
+  return r.render_float(scene);
+}
+
+std::uint64_t cuda_volume_uploads() { return g_uploads; }
+
+TextureRate measure_texture_rate(int nx, int ny, int nz) {
+  VolumeGeometry g;
+  g.dims = {nx, ny, nz};
+  auto data = Volume::allocate(g, ScalarType::U8);
+  for (std::int64_t i = 0; i < g.voxel_count(); ++i) data[std::size_t(i)] = std::byte((i * 2654435761u) >> 24);
+  auto vol = Volume::create(g, ScalarType::U8, std::move(data), "texture-rate");
+  auto dv = upload(*vol);
+  UniqueStream stream = make_stream();
+  UniqueEvent a = make_event(), b = make_event();
+  auto sink = device_alloc<float>(1);
+  const int steps = 2 * nz;
+  const dim3 block(16, 8), grid(1024 / 16, 1024 / 8);
+  std::vector<float> times;
+  for (int rep = 0; rep < 12; ++rep) {
+    CUDA_CHECK(cudaEventRecord(a.get(), stream.get()));
+    texture_rate_kernel<<<grid, block, 0, stream.get()>>>(dv->linear.get(), nx, ny, nz, steps, sink.get());
+    CUDA_CHECK_LAUNCH();
+    CUDA_CHECK(cudaEventRecord(b.get(), stream.get()));
+    CUDA_CHECK(cudaEventSynchronize(b.get()));
+    float ms = 0;
+    CUDA_CHECK(cudaEventElapsedTime(&ms, a.get(), b.get()));
+    if (rep >= 2) times.push_back(ms);
+  }
+  std::sort(times.begin(), times.end());
+  TextureRate r;
+  r.ms = times[times.size() / 2];
+  r.samples = std::uint64_t(1024) * 1024 * steps;
+  r.samples_per_s = double(r.samples) / (r.ms * 1e-3);
+  cudaDeviceProp p{};
+  CUDA_CHECK(cudaGetDeviceProperties(&p, 0));
+  r.device = p.name;
+  return r;
+}
+
+}  // namespace cutaway

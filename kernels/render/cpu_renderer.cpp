@@ -1,0 +1,210 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#include <atomic>
+#include <chrono>
+#include <cmath>
+
+#include "kernels/core/error.hpp"
+#include "kernels/core/thread_pool.hpp"
+#include "kernels/render/cpu_sampler.hpp"
+#include "kernels/render/frame_setup.hpp"
+#include "kernels/render/raycast.hpp"
+#include "kernels/render/renderer.hpp"
+
+#if defined(CUTAWAY_HAVE_CUDA)
+#include "kernels/cuda/cuda_renderer.hpp"
+#endif
+
+namespace cutaway {
+
+namespace {
+
+std::uint64_t tf_key(const Scene& s) {
+  std::uint64_t h = s.transfer_function.digest();
+  h = (h ^ s.volume->id()) * 1099511628211ull;
+  h = (h ^ std::uint64_t(s.quality.lut_size)) * 1099511628211ull;
+  return h;
+}
+
+// The table (and, for float, the skip structure) for the scene's transfer function, rebuilt only
+// when the transfer function, the volume or the table size changes.
+template <class R>
+struct PreparedTf {
+  std::uint64_t key = 0;
+  bool valid = false;
+  Lut<R> lut;
+  std::vector<std::uint8_t> occupancy;
+  std::shared_ptr<const BrickGrid> grid;
+};
+
+template <class R>
+void prepare(const Scene& s, PreparedTf<R>& prep, RenderCounters& ctr) {
+  const std::uint64_t key = tf_key(s);
+  if (prep.valid && prep.key == key) return;
+  prep.lut = bake_lut<R>(s.transfer_function, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
+  ++ctr.lut_builds;
+  prep.occupancy.clear();
+  if constexpr (sizeof(R) == 4) {
+    prep.grid = brick_grid_for(*s.volume);
+    prep.occupancy = classify_bricks(*prep.grid, prep.lut);
+    ++ctr.occupancy_builds;
+  }
+  prep.key = key;
+  prep.valid = true;
+}
+
+constexpr int kTile = 16;
+
+// Renders the internal image into `out` (and the unquantised colour into `fout` if given).
+template <class R>
+void cast_all(const Scene& s, const FrameParams<R>& fp, ThreadPool& pool, Image& out, ImageF* fout,
+              std::uint64_t& samples) {
+  const int tx = (fp.width + kTile - 1) / kTile, ty = (fp.height + kTile - 1) / kTile;
+  std::atomic<std::uint64_t> total{0};
+  const auto& d = s.volume->dims();
+  visit_voxels(*s.volume, [&](const auto* voxels) {
+    using T = std::remove_cv_t<std::remove_pointer_t<decltype(voxels)>>;
+    const CpuSampler<T, R> sampler{voxels, d[0], d[0] * d[1], R(d[0] - 1), R(d[1] - 1), R(d[2] - 1)};
+    pool.parallel_for(std::int64_t(tx) * ty, [&](std::int64_t t) {
+      const int x0 = int(t % tx) * kTile, y0 = int(t / tx) * kTile;
+      std::uint64_t n = 0;
+      for (int y = y0; y < std::min(fp.height, y0 + kTile); ++y)
+        for (int x = x0; x < std::min(fp.width, x0 + kTile); ++x) {
+          const RayResult<R> r = cast_ray(fp, sampler, x, y);
+          n += r.samples;
+          const Vec3<R> c = over_background(r, fp.background);
+          std::uint8_t* p = out.pixel(x, y);
+          p[0] = std::uint8_t(c.x * R(255) + R(0.5));
+          p[1] = std::uint8_t(c.y * R(255) + R(0.5));
+          p[2] = std::uint8_t(c.z * R(255) + R(0.5));
+          p[3] = 255;
+          if (fout) {
+            float* f = &fout->rgb[(std::size_t(y) * fp.width + x) * 3];
+            f[0] = float(c.x), f[1] = float(c.y), f[2] = float(c.z);
+          }
+        }
+      total += n;
+    });
+  });
+  samples = total;
+}
+
+template <class R>
+Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, RenderCounters& ctr,
+                    FrameStats* stats, ImageF* fout) {
+  validate(s);
+  prepare(s, prep, ctr);
+  int w, h;
+  internal_size(s, w, h);
+  FrameParams<R> fp = make_frame_params<R>(s, w, h);
+  fp.lut = prep.lut.entries.data();
+  fp.lut_size = int(prep.lut.entries.size());
+  fp.lut_lo = R(prep.lut.lo);
+  fp.lut_scale = R(prep.lut.scale);
+  if (s.quality.empty_space_skipping && !prep.occupancy.empty()) {
+    fp.occupancy = prep.occupancy.data();
+    fp.brick_shift = prep.grid->shift;
+    fp.bricks_x = prep.grid->nx;
+    fp.bricks_y = prep.grid->ny;
+    fp.bricks_z = prep.grid->nz;
+  }
+  Image img(w, h);
+  if (fout) {
+    fout->width = w;
+    fout->height = h;
+    fout->rgb.assign(std::size_t(w) * h * 3, 0.f);
+  }
+  std::uint64_t samples = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  cast_all(s, fp, pool, img, fout, samples);
+  const auto t1 = std::chrono::steady_clock::now();
+  ++ctr.frames;
+  if (stats) {
+    stats->render_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
+    stats->samples = samples;
+    stats->internal_width = w;
+    stats->internal_height = h;
+  }
+  return resize_bilinear(img, s.width, s.height);
+}
+
+class CpuRenderer final : public Renderer {
+ public:
+  std::string name() const override { return "cpu"; }
+  Image render(const Scene& s, FrameStats* stats) override {
+    Scene scene = s;
+    scene.quality.double_precision = false;
+    return render_on_cpu<float>(scene, pool_, prep_, counters_, stats, nullptr);
+  }
+  RenderCounters counters() const override { return counters_; }
+
+ private:
+  ThreadPool pool_;
+  PreparedTf<float> prep_;
+  RenderCounters counters_;
+};
+
+Scene reference_scene(const Scene& s) {
+  Scene r = s;
+  const bool shading = s.quality.shading;
+  r.quality = quality_preset("reference");
+  r.quality.shading = shading;
+  return r;
+}
+
+class ReferenceRenderer final : public Renderer {
+ public:
+  std::string name() const override { return "reference"; }
+  Image render(const Scene& s, FrameStats* stats) override {
+    return render_on_cpu<double>(reference_scene(s), ThreadPool::shared(), prep_, counters_, stats, nullptr);
+  }
+  ImageF render_float(const Scene& s) {
+    ImageF f;
+    render_on_cpu<double>(reference_scene(s), ThreadPool::shared(), prep_, counters_, nullptr, &f);
+    return f;
+  }
+  RenderCounters counters() const override { return counters_; }
+
+ private:
+  PreparedTf<double> prep_;
+  RenderCounters counters_;
+};
+
+}  // namespace
+
+bool cuda_available(std::string* why) {
+#if defined(CUTAWAY_HAVE_CUDA)
+  return cuda_device_present(why);
+#else
+  if (why) *why = "this build has no CUDA backend (configured without a CUDA toolkit)";
+  return false;
+#endif
+}
+
+std::unique_ptr<Renderer> make_renderer(const std::string& backend) {
+  if (backend == "cpu") return std::make_unique<CpuRenderer>();
+  if (backend == "reference") return std::make_unique<ReferenceRenderer>();
+  if (backend == "cuda" || backend == "cuda-reference" || backend == "auto") {
+    std::string why;
+    if (cuda_available(&why)) {
+#if defined(CUTAWAY_HAVE_CUDA)
+      return make_cuda_renderer(backend == "cuda-reference");
+#endif
+    }
+    if (backend == "auto") return std::make_unique<CpuRenderer>();
+    throw Error("backend '" + backend + "' unavailable: " + why);
+  }
+  throw InvalidArgument("unknown backend '" + backend + "' (known: cpu, cuda, reference, cuda-reference, auto)");
+}
+
+ImageF render_reference(const Scene& scene, bool use_gpu) {
+#if defined(CUTAWAY_HAVE_CUDA)
+  if (use_gpu && cuda_available()) return cuda_render_reference(reference_scene(scene));
+#else
+  (void)use_gpu;
+#endif
+  ReferenceRenderer r;
+  return r.render_float(scene);
+}
+
+}  // namespace cutaway

@@ -1,0 +1,50 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "kernels/core/image.hpp"
+#include "kernels/core/scene.hpp"
+
+namespace cutaway {
+
+struct FrameStats {
+  double render_ms = 0;       // ray casting only (device time on the GPU), excluding upscaling
+  std::uint64_t samples = 0;  // volume samples taken (skipped space not counted)
+  int internal_width = 0, internal_height = 0;
+};
+
+// How often each cached stage ran; tests use these to prove that a stage runs only when its
+// inputs changed.
+struct RenderCounters {
+  std::uint64_t frames = 0;
+  std::uint64_t lut_builds = 0;        // transfer-function tables baked
+  std::uint64_t occupancy_builds = 0;  // skip structures classified against a transfer function
+  std::uint64_t volume_uploads = 0;    // device copies made by this renderer (CUDA only)
+};
+
+class Renderer {
+ public:
+  virtual ~Renderer() = default;
+  virtual std::string name() const = 0;
+  // Renders the scene at scene.width x scene.height. Validates the scene (InvalidArgument).
+  virtual Image render(const Scene& scene, FrameStats* stats = nullptr) = 0;
+  virtual RenderCounters counters() const = 0;
+};
+
+// "cpu", "cuda", "reference" (double precision on the CPU), "cuda-reference" (the same on the
+// GPU) or "auto" (cuda when a device is present, else cpu). Throws InvalidArgument for an unknown
+// name and Error when cuda is asked for but unavailable (with the reason).
+std::unique_ptr<Renderer> make_renderer(const std::string& backend);
+
+// True when this build has the CUDA backend and a usable device is present; `why` says why not.
+bool cuda_available(std::string* why = nullptr);
+
+// The reference image as floats, rendered with the reference quality (the scene's shading kept,
+// jitter off). Uses the GPU when `use_gpu` and one is available, else every CPU core.
+ImageF render_reference(const Scene& scene, bool use_gpu = false);
+
+}  // namespace cutaway

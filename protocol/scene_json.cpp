@@ -1,0 +1,271 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#include "protocol/scene_json.hpp"
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <set>
+
+namespace cutaway {
+
+using nlohmann::json;
+
+namespace {
+
+[[noreturn]] void bad(const std::string& field, const std::string& what) { throw ProtocolError(field, what); }
+
+void only_keys(const json& j, const std::string& field, std::initializer_list<const char*> keys) {
+  if (!j.is_object()) bad(field, "must be an object");
+  std::set<std::string> allowed(keys.begin(), keys.end());
+  for (auto it = j.begin(); it != j.end(); ++it)
+    if (!allowed.count(it.key())) {
+      std::string list;
+      for (const auto& k : allowed) list += (list.empty() ? "" : ", ") + k;
+      bad(field + "." + it.key(), "unknown field (allowed: " + list + ")");
+    }
+}
+
+double number(const json& j, const std::string& field, double lo, double hi) {
+  if (!j.is_number()) bad(field, "must be a number");
+  const double v = j.get<double>();
+  if (!std::isfinite(v) || v < lo || v > hi) bad(field, "must be in [" + json(lo).dump() + ", " + json(hi).dump() + "]");
+  return v;
+}
+
+bool boolean(const json& j, const std::string& field) {
+  if (!j.is_boolean()) bad(field, "must be true or false");
+  return j.get<bool>();
+}
+
+std::string string(const json& j, const std::string& field) {
+  if (!j.is_string()) bad(field, "must be a string");
+  return j.get<std::string>();
+}
+
+Vec3d vec3(const json& j, const std::string& field, double lo = -1e9, double hi = 1e9) {
+  if (!j.is_array() || j.size() != 3) bad(field, "must be an array of 3 numbers");
+  return {number(j[0], field + "[0]", lo, hi), number(j[1], field + "[1]", lo, hi), number(j[2], field + "[2]", lo, hi)};
+}
+
+json vec3_json(const Vec3d& v) { return json::array({v.x, v.y, v.z}); }
+
+template <class F>
+auto rethrow_as(const std::string& field, F&& f) {
+  try {
+    return f();
+  } catch (const ProtocolError&) {
+    throw;
+  } catch (const InvalidArgument& e) {
+    bad(field, e.what());
+  }
+}
+
+}  // namespace
+
+TransferFunction transfer_function_from_json(const json& j, double vmin, double vmax, const std::string& field) {
+  only_keys(j, field, {"preset", "name", "mode", "unit_distance", "opacity", "color", "material", "window"});
+  TransferFunction tf;
+  if (j.contains("preset")) {
+    const std::string name = string(j["preset"], field + ".preset");
+    tf = rethrow_as(field + ".preset", [&] { return make_preset(name, vmin, vmax); });
+  } else if (!j.contains("opacity") || !j.contains("color")) {
+    bad(field, "needs \"preset\" or both \"opacity\" and \"color\"");
+  }
+  if (j.contains("name")) tf.name = string(j["name"], field + ".name");
+  if (j.contains("mode")) {
+    const std::string m = string(j["mode"], field + ".mode");
+    if (m == "composite") tf.mode = RenderMode::Composite;
+    else if (m == "mip") tf.mode = RenderMode::Mip;
+    else if (m == "minip") tf.mode = RenderMode::Minip;
+    else bad(field + ".mode", "must be composite, mip or minip");
+  }
+  if (j.contains("unit_distance")) tf.unit_distance_mm = number(j["unit_distance"], field + ".unit_distance", 1e-6, 1e6);
+  if (j.contains("opacity")) {
+    const json& o = j["opacity"];
+    const std::string f = field + ".opacity";
+    if (!o.is_array() || o.empty() || o.size() > 4096) bad(f, "must be an array of 1 to 4096 [value, alpha] pairs");
+    tf.opacity.clear();
+    for (std::size_t i = 0; i < o.size(); ++i) {
+      const std::string fi = f + "[" + std::to_string(i) + "]";
+      if (!o[i].is_array() || o[i].size() != 2) bad(fi, "must be [value, alpha]");
+      tf.opacity.push_back({number(o[i][0], fi + "[0]", -1e12, 1e12), number(o[i][1], fi + "[1]", 0, 1)});
+      if (i && tf.opacity[i].value < tf.opacity[i - 1].value) bad(fi, "values must ascend");
+    }
+  }
+  if (j.contains("color")) {
+    const json& c = j["color"];
+    const std::string f = field + ".color";
+    if (!c.is_array() || c.empty() || c.size() > 4096) bad(f, "must be an array of 1 to 4096 [value, r, g, b] entries");
+    tf.color.clear();
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      const std::string fi = f + "[" + std::to_string(i) + "]";
+      if (!c[i].is_array() || c[i].size() != 4) bad(fi, "must be [value, r, g, b]");
+      tf.color.push_back({number(c[i][0], fi + "[0]", -1e12, 1e12),
+                          {number(c[i][1], fi + "[1]", 0, 1), number(c[i][2], fi + "[2]", 0, 1), number(c[i][3], fi + "[3]", 0, 1)}});
+      if (i && tf.color[i].value < tf.color[i - 1].value) bad(fi, "values must ascend");
+    }
+  }
+  if (j.contains("material")) {
+    const json& m = j["material"];
+    const std::string f = field + ".material";
+    only_keys(m, f, {"ambient", "diffuse", "specular", "shininess"});
+    if (m.contains("ambient")) tf.material.ambient = number(m["ambient"], f + ".ambient", 0, 10);
+    if (m.contains("diffuse")) tf.material.diffuse = number(m["diffuse"], f + ".diffuse", 0, 10);
+    if (m.contains("specular")) tf.material.specular = number(m["specular"], f + ".specular", 0, 10);
+    if (m.contains("shininess")) tf.material.shininess = number(m["shininess"], f + ".shininess", 0, 1024);
+  }
+  if (j.contains("window")) {
+    const json& w = j["window"];
+    if (w.is_null()) {
+      tf.window.reset();
+    } else {
+      const std::string f = field + ".window";
+      only_keys(w, f, {"width", "level"});
+      if (!w.contains("width") || !w.contains("level")) bad(f, "needs width and level");
+      tf.window = WindowLevel{number(w["width"], f + ".width", 1e-9, 1e12), number(w["level"], f + ".level", -1e12, 1e12)};
+    }
+  }
+  rethrow_as(field, [&] {
+    validate(tf);
+    return 0;
+  });
+  return tf;
+}
+
+json to_json(const TransferFunction& tf) {
+  json j;
+  j["name"] = tf.name;
+  j["mode"] = to_string(tf.mode);
+  j["unit_distance"] = tf.unit_distance_mm;
+  j["opacity"] = json::array();
+  for (const auto& p : tf.opacity) j["opacity"].push_back({p.value, p.alpha});
+  j["color"] = json::array();
+  for (const auto& p : tf.color) j["color"].push_back({p.value, p.rgb.x, p.rgb.y, p.rgb.z});
+  j["material"] = {{"ambient", tf.material.ambient}, {"diffuse", tf.material.diffuse},
+                   {"specular", tf.material.specular}, {"shininess", tf.material.shininess}};
+  j["window"] = tf.window ? json{{"width", tf.window->width}, {"level", tf.window->level}} : json(nullptr);
+  return j;
+}
+
+Camera camera_from_json(const json& j, const VolumeGeometry& g, double aspect, const std::string& field) {
+  only_keys(j, field, {"orbit", "projection", "position", "focal_point", "view_up", "fov_y", "parallel_scale", "near_clip"});
+  Projection proj = Projection::Perspective;
+  if (j.contains("projection")) {
+    const std::string p = string(j["projection"], field + ".projection");
+    if (p == "perspective") proj = Projection::Perspective;
+    else if (p == "orthographic") proj = Projection::Orthographic;
+    else bad(field + ".projection", "must be perspective or orthographic");
+  }
+  const double fov = j.contains("fov_y") ? number(j["fov_y"], field + ".fov_y", 1e-3, 170) : 30.0;
+  Camera c;
+  if (j.contains("orbit")) {
+    if (j.contains("position") || j.contains("focal_point")) bad(field, "give either orbit or position/focal_point, not both");
+    const json& o = j["orbit"];
+    only_keys(o, field + ".orbit", {"azimuth", "elevation"});
+    const double az = o.contains("azimuth") ? number(o["azimuth"], field + ".orbit.azimuth", -1e6, 1e6) : 0.0;
+    const double el = o.contains("elevation") ? number(o["elevation"], field + ".orbit.elevation", -90, 90) : 0.0;
+    c = orbit_camera(g, az, el, aspect, proj, fov);
+  } else {
+    c.projection = proj;
+    c.fov_y_deg = fov;
+    if (!j.contains("position") || !j.contains("focal_point")) bad(field, "needs orbit, or position and focal_point");
+    c.position = vec3(j["position"], field + ".position");
+    c.focal_point = vec3(j["focal_point"], field + ".focal_point");
+    c.view_up = j.contains("view_up") ? vec3(j["view_up"], field + ".view_up") : Vec3d{0, 0, 1};
+  }
+  if (j.contains("parallel_scale")) c.parallel_scale = number(j["parallel_scale"], field + ".parallel_scale", 1e-9, 1e9);
+  if (j.contains("near_clip")) c.near_clip = number(j["near_clip"], field + ".near_clip", 0, 1e9);
+  rethrow_as(field, [&] {
+    validate(c);
+    return 0;
+  });
+  return c;
+}
+
+json to_json(const Camera& c) {
+  return {{"projection", c.projection == Projection::Perspective ? "perspective" : "orthographic"},
+          {"position", vec3_json(c.position)},
+          {"focal_point", vec3_json(c.focal_point)},
+          {"view_up", vec3_json(c.view_up)},
+          {"fov_y", c.fov_y_deg},
+          {"parallel_scale", c.parallel_scale},
+          {"near_clip", c.near_clip}};
+}
+
+Quality quality_from_json(const json& j, const std::string& field) {
+  only_keys(j, field, {"preset", "step", "resolution_scale", "shading", "jitter", "interpolation", "termination",
+                       "empty_space_skipping", "lut_size"});
+  Quality q = quality_preset("standard");
+  if (j.contains("preset")) {
+    const std::string name = string(j["preset"], field + ".preset");
+    q = rethrow_as(field + ".preset", [&] { return quality_preset(name); });
+  }
+  if (j.contains("step")) q.step_voxels = number(j["step"], field + ".step", 1e-3, 16);
+  if (j.contains("resolution_scale")) q.resolution_scale = number(j["resolution_scale"], field + ".resolution_scale", 1.0 / 64, 1);
+  if (j.contains("shading")) q.shading = boolean(j["shading"], field + ".shading");
+  if (j.contains("jitter")) q.jitter = boolean(j["jitter"], field + ".jitter");
+  if (j.contains("interpolation")) {
+    const std::string s = string(j["interpolation"], field + ".interpolation");
+    if (s == "hardware") q.interpolation = Interpolation::Hardware;
+    else if (s == "software") q.interpolation = Interpolation::Software;
+    else bad(field + ".interpolation", "must be hardware or software");
+  }
+  if (j.contains("termination")) q.termination_opacity = number(j["termination"], field + ".termination", 0.5, 1);
+  if (j.contains("empty_space_skipping")) q.empty_space_skipping = boolean(j["empty_space_skipping"], field + ".empty_space_skipping");
+  if (j.contains("lut_size")) q.lut_size = int(number(j["lut_size"], field + ".lut_size", 2, 65536));
+  return q;
+}
+
+json to_json(const Quality& q) {
+  return {{"preset", q.name},
+          {"step", q.step_voxels},
+          {"resolution_scale", q.resolution_scale},
+          {"shading", q.shading},
+          {"jitter", q.jitter},
+          {"interpolation", q.interpolation == Interpolation::Hardware ? "hardware" : "software"},
+          {"termination", q.termination_opacity},
+          {"empty_space_skipping", q.empty_space_skipping},
+          {"lut_size", q.lut_size}};
+}
+
+SceneDocument scene_document_from_json(const json& j) {
+  only_keys(j, "scene", {"volume", "size", "background", "transfer_function", "camera", "quality"});
+  SceneDocument d;
+  if (j.contains("volume")) d.volume = string(j["volume"], "scene.volume");
+  if (j.contains("size")) {
+    const json& s = j["size"];
+    if (!s.is_array() || s.size() != 2) bad("scene.size", "must be [width, height]");
+    d.width = int(number(s[0], "scene.size[0]", 1, 16384));
+    d.height = int(number(s[1], "scene.size[1]", 1, 16384));
+  }
+  if (j.contains("background")) d.background = vec3(j["background"], "scene.background", 0, 1);
+  d.transfer_function = j.contains("transfer_function") ? j["transfer_function"] : json{{"preset", "CT-Bone"}};
+  d.camera = j.contains("camera") ? j["camera"] : json{{"orbit", {{"azimuth", 0}, {"elevation", 0}}}};
+  if (j.contains("quality")) d.quality = quality_from_json(j["quality"], "scene.quality");
+  else d.quality = quality_preset("standard");
+  return d;
+}
+
+Scene make_scene(const SceneDocument& doc, VolumePtr volume) {
+  Scene s;
+  s.volume = std::move(volume);
+  s.width = doc.width;
+  s.height = doc.height;
+  s.background = doc.background;
+  s.quality = doc.quality;
+  s.transfer_function = transfer_function_from_json(doc.transfer_function, s.volume->min_value(), s.volume->max_value(),
+                                                    "scene.transfer_function");
+  s.camera = camera_from_json(doc.camera, s.volume->geometry(), double(doc.width) / doc.height, "scene.camera");
+  return s;
+}
+
+json to_json(const Scene& s, const std::string& volume_name) {
+  return {{"volume", volume_name},
+          {"size", {s.width, s.height}},
+          {"background", vec3_json(s.background)},
+          {"transfer_function", to_json(s.transfer_function)},
+          {"camera", to_json(s.camera)},
+          {"quality", to_json(s.quality)}};
+}
+
+}  // namespace cutaway

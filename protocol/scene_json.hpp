@@ -1,0 +1,61 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#pragma once
+
+// The JSON forms of transfer functions, cameras, quality and whole scene documents
+// (protocol/TRANSFER_FUNCTION.md and protocol/SCENE.md). Every parser validates and throws
+// ProtocolError naming the field ("transfer_function.opacity[2]") and the allowed range.
+
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+
+#include "kernels/core/error.hpp"
+#include "kernels/core/scene.hpp"
+
+namespace cutaway {
+
+class ProtocolError : public InvalidArgument {
+ public:
+  ProtocolError(const std::string& field, const std::string& what)
+      : InvalidArgument(field + ": " + what), field_(field) {}
+  const std::string& field() const { return field_; }
+
+ private:
+  std::string field_;
+};
+
+// {"preset": NAME, ...overrides} or a full {"opacity": [[v, a], ...], "color": [[v, r, g, b], ...]}.
+// vmin/vmax: the volume's value range (MIP and MinIP presets span it).
+TransferFunction transfer_function_from_json(const nlohmann::json& j, double vmin, double vmax,
+                                             const std::string& field = "transfer_function");
+nlohmann::json to_json(const TransferFunction& tf);
+
+// Either explicit {"position", "focal_point", "view_up", ...} or {"orbit": {"azimuth", "elevation"}}
+// (framed on the volume's geometry for the given aspect).
+Camera camera_from_json(const nlohmann::json& j, const VolumeGeometry& g, double aspect,
+                        const std::string& field = "camera");
+nlohmann::json to_json(const Camera& c);
+
+// {"preset": "standard", "step": 0.5, "resolution_scale": 1, "shading": false, "jitter": false,
+//  "interpolation": "hardware"|"software", "termination": 0.996, "empty_space_skipping": true,
+//  "lut_size": 2048}; every key optional.
+Quality quality_from_json(const nlohmann::json& j, const std::string& field = "quality");
+nlohmann::json to_json(const Quality& q);
+
+// A whole scene document as saved and restored. The volume is named, not embedded: a file path or
+// "phantom:N" (N^3, 8 <= N <= 1024).
+struct SceneDocument {
+  std::string volume = "phantom:256";
+  nlohmann::json transfer_function;  // parsed once the volume's range is known
+  nlohmann::json camera;
+  Quality quality;
+  int width = 512, height = 512;
+  Vec3d background{0, 0, 0};
+};
+SceneDocument scene_document_from_json(const nlohmann::json& j);
+// Parses the document's transfer function and camera against a loaded volume.
+Scene make_scene(const SceneDocument& doc, VolumePtr volume);
+nlohmann::json to_json(const Scene& s, const std::string& volume_name);
+
+}  // namespace cutaway

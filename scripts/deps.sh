@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# SPDX-License-Identifier: Apache-2.0
+# Installs the Debian packages Cutaway needs that are missing. Usage: scripts/deps.sh [build|test]
+set -euo pipefail
+mode=${1:-build}
+pkgs=(cmake g++ make pkg-config libboost-dev nlohmann-json3-dev libspdlog-dev libjpeg62-turbo-dev zlib1g-dev
+      libgtest-dev googletest)
+# Real data for the demo and the tests (never downloaded from elsewhere).
+pkgs+=(mricron-data)
+if [ "$mode" = test ]; then
+  pkgs+=(insighttoolkit5-examples python3-nibabel python3-pydicom python3-numpy)
+fi
+missing=()
+for p in "${pkgs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  exit 0
+fi
+if ! command -v apt-get >/dev/null; then
+  echo "deps: not a Debian system; install these yourself: ${missing[*]}" >&2
+  exit 1
+fi
+sudo=""
+[ "$(id -u)" -eq 0 ] || sudo="sudo"
+echo "deps: installing ${missing[*]}"
+$sudo apt-get update -qq
+DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null

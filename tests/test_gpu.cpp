@@ -1,0 +1,124 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+// CUDA backend against the CPU backend and the reference. Skips, saying why, where no GPU is.
+
+#include <gtest/gtest.h>
+
+#include <map>
+#include <tuple>
+
+#include "kernels/core/error.hpp"
+#include "kernels/io/volume_io.hpp"
+#include "kernels/render/renderer.hpp"
+#include "tests/test_util.hpp"
+
+#if defined(CUTAWAY_HAVE_CUDA)
+#include "kernels/cuda/cuda_renderer.hpp"
+#endif
+
+namespace cutaway {
+namespace {
+
+#define REQUIRE_GPU()                                                  \
+  do {                                                                 \
+    std::string why;                                                   \
+    if (!cuda_available(&why)) GTEST_SKIP() << "GPU test skipped: " << why; \
+  } while (0)
+
+VolumePtr volume_for(const std::string& name) {
+  static std::map<std::string, VolumePtr> cache;
+  auto& v = cache[name];
+  if (!v) v = open_volume(name);
+  return v;
+}
+
+using Params = std::tuple<std::string, std::string, std::string, double>;  // volume, preset, quality, azimuth
+
+class CudaAgreesWithCpu : public ::testing::TestWithParam<Params> {};
+
+TEST_P(CudaAgreesWithCpu, WithinTolerance) {
+  REQUIRE_GPU();
+  const auto& [vol, preset, quality, az] = GetParam();
+  if (vol[0] == '/') CUTAWAY_REQUIRE_FILE(vol, "mricron-data");
+  Scene s;
+  s.volume = volume_for(vol);
+  s.transfer_function = make_preset(preset, s.volume->min_value(), s.volume->max_value());
+  s.quality = quality_preset(quality);
+  s.width = s.height = 192;
+  s.camera = orbit_camera(s.volume->geometry(), az, 15, 1.0);
+  auto cpu = make_renderer("cpu");
+  auto gpu = make_renderer("cuda");
+  FrameStats cs, gs;
+  const Image a = cpu->render(s, &cs);
+  const Image b = gpu->render(s, &gs);
+  const ImageError e = compare(b, a);
+  // Hardware trilinear filtering uses 8-bit fixed-point weights; software filtering matches the
+  // CPU to float rounding. Tolerances: 35 dB / 40 dB PSNR.
+  const double want = s.quality.interpolation == Interpolation::Software ? 40 : 35;
+  EXPECT_GT(e.psnr_db, want) << "max abs " << e.max_abs_err;
+  EXPECT_NEAR(double(gs.samples), double(cs.samples), 0.05 * double(cs.samples) + 1000);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Grid, CudaAgreesWithCpu,
+    ::testing::Combine(::testing::Values(std::string("phantom:96"), std::string("/usr/share/mricron/templates/ch2.nii.gz")),
+                       ::testing::Values(std::string("CT-AAA"), std::string("MR-Default"), std::string("MIP")),
+                       ::testing::Values(std::string("interactive"), std::string("standard"), std::string("high")),
+                       ::testing::Values(0.0, 135.0, 260.0)));
+
+TEST(Cuda, ReferenceOnTheGpuMatchesTheCpuReference) {
+  REQUIRE_GPU();
+  Scene s;
+  s.volume = volume_for("phantom:64");
+  s.transfer_function = make_preset("CT-Muscle", s.volume->min_value(), s.volume->max_value());
+  s.width = s.height = 64;
+  s.camera = orbit_camera(s.volume->geometry(), 40, 20, 1.0);
+  for (bool shading : {false, true}) {
+    s.quality.shading = shading;
+    const ImageF cpu = render_reference(s, false);
+    auto gpu = make_renderer("cuda-reference");
+    EXPECT_GT(compare(gpu->render(s), cpu).psnr_db, 50) << "shading " << shading;
+  }
+}
+
+#if defined(CUTAWAY_HAVE_CUDA)
+TEST(Cuda, OneDeviceCopyPerVolumeHoweverManyRenderers) {
+  REQUIRE_GPU();
+  const VolumePtr v = make_phantom(40, 40, 40);
+  Scene s;
+  s.volume = v;
+  s.transfer_function = make_preset("CT-Bone", v->min_value(), v->max_value());
+  s.width = s.height = 32;
+  s.camera = orbit_camera(v->geometry(), 0, 0, 1.0);
+  const std::uint64_t before = cuda_volume_uploads();
+  auto a = make_renderer("cuda");
+  auto b = make_renderer("cuda");
+  auto c = make_renderer("cuda-reference");
+  a->render(s);
+  b->render(s);
+  c->render(s);
+  s.transfer_function = make_preset("CT-AAA", v->min_value(), v->max_value());
+  a->render(s);
+  EXPECT_EQ(cuda_volume_uploads() - before, 1u);
+  EXPECT_EQ(a->counters().lut_builds, 2u);
+  for (double az : {10.0, 20.0}) {
+    s.camera = orbit_camera(v->geometry(), az, 0, 1.0);
+    a->render(s);
+  }
+  EXPECT_EQ(a->counters().lut_builds, 2u);
+  EXPECT_EQ(a->counters().occupancy_builds, 2u);
+}
+#endif
+
+TEST(Cuda, InvalidScenesAreRejectedBeforeTheDevice) {
+  REQUIRE_GPU();
+  auto r = make_renderer("cuda");
+  Scene s;
+  s.volume = volume_for("phantom:64");
+  s.transfer_function = make_preset("CT-Bone", 0, 1);
+  s.quality.step_voxels = -1;
+  EXPECT_THROW(r->render(s), InvalidArgument);
+}
+
+}  // namespace
+}  // namespace cutaway

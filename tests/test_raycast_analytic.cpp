@@ -1,0 +1,274 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+// The ray caster against closed-form results: uniform media, grazing rays, degenerate volumes,
+// anisotropic spacing, extreme steps and opacities, in float (the CPU and GPU arithmetic) and
+// double (the reference).
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <tuple>
+
+#include "kernels/io/volume_io.hpp"
+#include "kernels/render/cpu_sampler.hpp"
+#include "kernels/render/frame_setup.hpp"
+#include "kernels/render/raycast.hpp"
+#include "kernels/render/renderer.hpp"
+#include "tests/test_util.hpp"
+
+namespace cutaway {
+namespace {
+
+// Traces one pixel of a scene's internal image with the shared per-ray code.
+template <class R>
+RayResult<R> trace(const Scene& s, int px, int py) {
+  int w, h;
+  internal_size(s, w, h);
+  FrameParams<R> fp = make_frame_params<R>(s, w, h);
+  const Lut<R> lut = bake_lut<R>(s.transfer_function, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
+  fp.lut = lut.entries.data();
+  fp.lut_size = int(lut.entries.size());
+  fp.lut_lo = R(lut.lo);
+  fp.lut_scale = R(lut.scale);
+  std::vector<std::uint8_t> occ;
+  std::shared_ptr<const BrickGrid> grid;
+  if (s.quality.empty_space_skipping) {
+    grid = brick_grid_for(*s.volume);
+    occ = classify_bricks(*grid, bake_lut<float>(s.transfer_function, s.volume->min_value(), s.volume->max_value(),
+                                                 s.quality.lut_size));
+    fp.occupancy = occ.data();
+    fp.brick_shift = grid->shift;
+    fp.bricks_x = grid->nx;
+    fp.bricks_y = grid->ny;
+    fp.bricks_z = grid->nz;
+  }
+  const auto& d = s.volume->dims();
+  return visit_voxels(*s.volume, [&](const auto* p) {
+    using T = std::remove_cv_t<std::remove_pointer_t<decltype(p)>>;
+    const CpuSampler<T, R> sampler{p, d[0], d[0] * d[1], R(d[0] - 1), R(d[1] - 1), R(d[2] - 1)};
+    return cast_ray(fp, sampler, px, py);
+  });
+}
+
+// One pixel, orthographic, looking along `dir` through `through` (patient space).
+Scene single_ray(VolumePtr v, TransferFunction tf, Vec3d through, Vec3d dir, double step) {
+  Scene s;
+  s.volume = std::move(v);
+  s.transfer_function = std::move(tf);
+  s.width = s.height = 1;
+  s.quality = quality_preset("standard");
+  s.quality.step_voxels = step;
+  s.quality.termination_opacity = 1;
+  s.camera.projection = Projection::Orthographic;
+  s.camera.position = through - dir * 1000.0;
+  s.camera.focal_point = through;
+  s.camera.view_up = std::fabs(dir.z) > 0.9 ? Vec3d{0, 1, 0} : Vec3d{0, 0, 1};
+  s.camera.parallel_scale = 1e-3;
+  return s;
+}
+
+double expected_alpha(double a, double length_mm, double unit = 1.0) { return 1 - std::pow(1 - a, length_mm / unit); }
+
+class UniformBox : public ::testing::TestWithParam<std::tuple<double, double>> {};
+
+TEST_P(UniformBox, HeadOnOpacityMatchesTheClosedForm) {
+  const auto [step, a] = GetParam();
+  // 4 x 4 x 8 voxels of 1 mm: the ray crosses 8 mm along z.
+  const VolumePtr v = test::uniform_volume<std::uint8_t>({4, 4, 8}, 100);
+  const Scene s = single_ray(v, test::constant_tf(a), {1.5, 1.5, 3.5}, {0, 0, 1}, step);
+  const double want = expected_alpha(a, 8.0);
+  const RayResult<float> f = trace<float>(s, 0, 0);
+  const RayResult<double> d = trace<double>(s, 0, 0);
+  ASSERT_TRUE(std::isfinite(f.alpha) && std::isfinite(d.alpha));
+  EXPECT_NEAR(f.alpha, want, 1.0 / 255);
+  EXPECT_NEAR(d.alpha, want, 1e-9);
+  if (want > 0 && want < 1e-3) EXPECT_NEAR(f.alpha / want, 1.0, 1e-3) << "small opacities keep relative precision";
+  EXPECT_NEAR(f.color.x, f.alpha, 2e-3) << "white emission: colour equals opacity";
+  EXPECT_LE(f.alpha, 1.0f);
+  EXPECT_GE(f.alpha, 0.0f);
+}
+
+INSTANTIATE_TEST_SUITE_P(StepsAndOpacities, UniformBox,
+                         ::testing::Combine(::testing::Values(1e-3, 0.01, 0.1, 0.37, 0.5, 1.0, 2.0, 4.0),
+                                            ::testing::Values(0.0, 1e-7, 0.5, 1 - 1e-7, 1.0)));
+
+TEST(Analytic, UnitDistanceScalesOpacity) {
+  const VolumePtr v = test::uniform_volume<std::uint8_t>({4, 4, 8}, 100);
+  const Scene s = single_ray(v, test::constant_tf(0.2, 4.0), {1.5, 1.5, 3.5}, {0, 0, 1}, 0.5);
+  EXPECT_NEAR(trace<double>(s, 0, 0).alpha, expected_alpha(0.2, 8.0, 4.0), 1e-9);
+}
+
+TEST(Analytic, RaysInAFacePlaneAlongAnEdgeAndThroughACorner) {
+  const VolumePtr v = test::uniform_volume<std::uint8_t>({4, 4, 8}, 100);
+  const double a = 0.3, want = expected_alpha(a, 8.0);
+  // In the face plane x = -0.5 (faces count as inside).
+  EXPECT_NEAR(trace<float>(single_ray(v, test::constant_tf(a), {-0.5, 1.5, 3.5}, {0, 0, 1}, 0.5), 0, 0).alpha, want, 1.0 / 255);
+  // Along the edge x = y = -0.5.
+  EXPECT_NEAR(trace<float>(single_ray(v, test::constant_tf(a), {-0.5, -0.5, 3.5}, {0, 0, 1}, 0.5), 0, 0).alpha, want, 1.0 / 255);
+  // Just outside the face: a miss.
+  EXPECT_EQ(trace<float>(single_ray(v, test::constant_tf(a), {-0.5001, 1.5, 3.5}, {0, 0, 1}, 0.5), 0, 0).alpha, 0.0f);
+  // Through a corner only: zero length, zero opacity, no NaN.
+  const Vec3d diag = normalize(Vec3d{1, -1, 0});
+  const RayResult<float> c = trace<float>(single_ray(v, test::constant_tf(a), {-0.5, -0.5, -0.5}, diag, 0.5), 0, 0);
+  EXPECT_TRUE(std::isfinite(c.alpha));
+  EXPECT_NEAR(c.alpha, 0.0f, 1e-6);
+  // A grazing ray at 1e-6 rad to the face is still finite and crosses the full length.
+  const Vec3d graze = normalize(Vec3d{1e-6, 0, 1});
+  const RayResult<float> g = trace<float>(single_ray(v, test::constant_tf(a), {-0.4999, 1.5, 3.5}, graze, 0.5), 0, 0);
+  EXPECT_TRUE(std::isfinite(g.alpha));
+  EXPECT_NEAR(g.alpha, want, 2.0 / 255);
+}
+
+TEST(Analytic, CameraInsideTheVolumeAndNearClip) {
+  const VolumePtr v = test::uniform_volume<std::uint8_t>({4, 4, 8}, 100);
+  Scene s;
+  s.volume = v;
+  s.transfer_function = test::constant_tf(0.25);
+  s.width = s.height = 1;
+  s.quality.termination_opacity = 1;
+  s.camera.position = {1.5, 1.5, 3.5};  // the box centre; 4 mm to the far face
+  s.camera.focal_point = {1.5, 1.5, 10};
+  s.camera.view_up = {0, 1, 0};
+  EXPECT_NEAR(trace<float>(s, 0, 0).alpha, expected_alpha(0.25, 4.0), 1.0 / 255);
+  EXPECT_NEAR(trace<double>(s, 0, 0).alpha, expected_alpha(0.25, 4.0), 1e-9);
+  s.camera.near_clip = 1.0;
+  EXPECT_NEAR(trace<double>(s, 0, 0).alpha, expected_alpha(0.25, 3.0), 1e-9);
+  s.camera.near_clip = 100;  // beyond the volume
+  EXPECT_EQ(trace<double>(s, 0, 0).alpha, 0.0);
+}
+
+TEST(Analytic, OneVoxelAndOneByNByOneVolumes) {
+  const VolumePtr one = test::uniform_volume<std::uint8_t>({1, 1, 1}, 7, {2, 2, 2});
+  EXPECT_NEAR(trace<float>(single_ray(one, test::constant_tf(0.5), {0, 0, 0}, {0, 0, 1}, 0.5), 0, 0).alpha,
+              expected_alpha(0.5, 2.0), 1.0 / 255);
+  const VolumePtr line = test::uniform_volume<std::uint8_t>({1, 7, 1}, 7, {1, 1, 2});
+  EXPECT_NEAR(trace<float>(single_ray(line, test::constant_tf(0.1), {0, 3, 0}, {0, 1, 0}, 0.5), 0, 0).alpha,
+              expected_alpha(0.1, 7.0), 1.0 / 255);
+  EXPECT_NEAR(trace<float>(single_ray(line, test::constant_tf(0.1), {0, 3, 0}, {0, 0, 1}, 0.5), 0, 0).alpha,
+              expected_alpha(0.1, 2.0), 1.0 / 255);
+}
+
+TEST(Analytic, NegativeHounsfieldUnitsInSignedData) {
+  const VolumePtr v = test::uniform_volume<std::int16_t>({4, 4, 8}, -700, {1, 1, 1}, ScalarType::I16);
+  TransferFunction tf;
+  tf.opacity = {{-1000, 0}, {-700, 0.5}, {0, 0}};
+  tf.color = {{-1000, {1, 1, 1}}};
+  const Scene s = single_ray(v, tf, {1.5, 1.5, 3.5}, {0, 0, 1}, 0.5);
+  EXPECT_NEAR(trace<float>(s, 0, 0).alpha, expected_alpha(0.5, 8.0), 1.0 / 255);
+}
+
+TEST(Analytic, MipAndMinipFindTheExtremeAlongTheRay) {
+  VolumeGeometry g;
+  g.dims = {11, 3, 3};
+  auto data = Volume::allocate(g, ScalarType::U8);
+  for (std::int64_t i = 0; i < g.voxel_count(); ++i) data[std::size_t(i)] = std::byte(10 * (i % 11) + 50);  // 50..150 along x
+  const VolumePtr v = Volume::create(g, ScalarType::U8, std::move(data), "ramp");
+  const TransferFunction mip = make_preset("MIP", v->min_value(), v->max_value());
+  Scene s = single_ray(v, mip, {5, 1, 1}, {1, 0, 0}, 0.5);
+  RayResult<double> r = trace<double>(s, 0, 0);
+  EXPECT_NEAR(r.color.x, 1.0, 1e-9);  // the maximum maps to white
+  s = single_ray(v, mip, {3, 1, 1}, {0, 1, 0}, 0.5);  // across: constant 80
+  EXPECT_NEAR(trace<double>(s, 0, 0).color.x, 30.0 / 100.0, 1e-6);
+  s.transfer_function = make_preset("MinIP", v->min_value(), v->max_value());
+  s.camera = single_ray(v, mip, {5, 1, 1}, {1, 0, 0}, 0.5).camera;
+  EXPECT_NEAR(trace<double>(s, 0, 0).color.x, 0.0, 1e-9);
+}
+
+TEST(Analytic, AnisotropicSpacingGivesAPhysicallyProportionedImage) {
+  // ITK's KmeansTest volumes have 2 x 2 x 3 mm voxels: a 10^3 block is 20 x 20 x 30 mm.
+  const VolumePtr v = test::uniform_volume<std::uint8_t>({10, 10, 10}, 200, {2, 2, 3});
+  Scene s;
+  s.volume = v;
+  s.transfer_function = test::constant_tf(1.0);
+  s.width = s.height = 300;
+  s.camera = orbit_camera(v->geometry(), 0, 0, 1.0, Projection::Orthographic);
+  auto r = make_renderer("cpu");
+  const Image img = r->render(s);
+  int row = 0, col = 0;
+  for (int x = 0; x < 300; ++x) row += img.pixel(x, 150)[0] > 128;
+  for (int y = 0; y < 300; ++y) col += img.pixel(150, y)[0] > 128;
+  EXPECT_NEAR(col, 300, 1);  // 30 mm fills the height
+  EXPECT_NEAR(row, 200, 2);  // 20 mm is two thirds of it
+}
+
+TEST(Analytic, ExtremeImageSizes) {
+  const VolumePtr v = test::uniform_volume<std::uint8_t>({1, 1, 1}, 9);
+  Scene s;
+  s.volume = v;
+  s.transfer_function = test::constant_tf(1.0);
+  s.camera = orbit_camera(v->geometry(), 0, 0, 1.0, Projection::Orthographic);
+  auto r = make_renderer("cpu");
+  s.width = s.height = 1;
+  EXPECT_EQ(r->render(s).pixel(0, 0)[0], 255);
+  s.width = s.height = 4096;
+  const Image big = r->render(s);
+  ASSERT_EQ(big.width, 4096);
+  EXPECT_EQ(big.pixel(2048, 2048)[0], 255);
+  EXPECT_EQ(big.pixel(0, 0)[0], 255);  // the orthographic frame is the box itself
+  EXPECT_EQ(big.pixel(4095, 4095)[0], 255);
+}
+
+TEST(Analytic, ImagesDoNotDependOnTheStep) {
+  // Opacity correction: a finer step must converge to the same image, not a darker one.
+  const VolumePtr v = make_phantom(64, 64, 64);
+  Scene s;
+  s.volume = v;
+  s.transfer_function = make_preset("CT-Muscle", v->min_value(), v->max_value());
+  s.width = s.height = 96;
+  s.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
+  s.quality = quality_preset("reference");
+  s.quality.step_voxels = 0.125;
+  const ImageF fine = render_reference(s);
+  s.quality = quality_preset("standard");
+  s.quality.step_voxels = 0.25;
+  auto cpu = make_renderer("cpu");
+  EXPECT_GT(compare(cpu->render(s), fine).psnr_db, 35);
+  s.quality.step_voxels = 0.0625;
+  EXPECT_GT(compare(cpu->render(s), fine).psnr_db, 40);
+}
+
+TEST(Analytic, SkippingAndTerminationChangeAtMostOneLevel) {
+  const VolumePtr v = make_phantom(64, 64, 64);
+  Scene s;
+  s.volume = v;
+  s.transfer_function = make_preset("CT-AAA", v->min_value(), v->max_value());
+  s.width = s.height = 128;
+  s.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
+  s.quality = quality_preset("standard");
+  s.quality.termination_opacity = 1;
+  s.quality.empty_space_skipping = false;
+  auto r = make_renderer("cpu");
+  FrameStats full, skip, term;
+  const Image a = r->render(s, &full);
+  s.quality.empty_space_skipping = true;
+  const Image b = r->render(s, &skip);
+  s.quality.termination_opacity = 1 - 1.0 / 255;
+  const Image c = r->render(s, &term);
+  EXPECT_LE(compare(b, a).max_abs_err, 1);
+  EXPECT_LE(compare(c, a).max_abs_err, 1);
+  EXPECT_LT(skip.samples, full.samples / 2) << "skipping removes most air samples";
+  EXPECT_LT(term.samples, skip.samples);
+}
+
+TEST(Analytic, JitterIsDeterministicPerFrameAndUnbiased) {
+  const VolumePtr v = make_phantom(48, 48, 48);
+  Scene s;
+  s.volume = v;
+  s.transfer_function = make_preset("CT-Muscle", v->min_value(), v->max_value());
+  s.width = s.height = 64;
+  s.camera = orbit_camera(v->geometry(), 0, 0, 1.0);
+  s.quality.step_voxels = 1.0;
+  auto r = make_renderer("cpu");
+  const Image plain = r->render(s);
+  s.quality.jitter = true;
+  const Image j1 = r->render(s);
+  const Image j1b = r->render(s);
+  s.frame_index = 1;
+  const Image j2 = r->render(s);
+  EXPECT_EQ(compare(j1, j1b).max_abs_err, 0);
+  EXPECT_GT(compare(j1, j2).max_abs_err, 0);
+  EXPECT_GT(compare(j1, plain).psnr_db, 30);
+}
+
+}  // namespace
+}  // namespace cutaway

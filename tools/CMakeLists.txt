@@ -1,0 +1,13 @@
+# SPDX-License-Identifier: Apache-2.0
+add_library(cutaway_tool_common STATIC cli.cpp)
+target_link_libraries(cutaway_tool_common PUBLIC cutaway::core)
+
+add_executable(cutaway-render render_main.cpp)
+target_link_libraries(cutaway-render PRIVATE cutaway_tool_common cutaway::io cutaway::render cutaway::protocol cutaway::encode)
+
+add_executable(cutaway-bench bench_main.cpp bench_plot.cpp)
+target_link_libraries(cutaway-bench PRIVATE cutaway_tool_common cutaway::io cutaway::render cutaway::protocol cutaway::encode)
+if(CUTAWAY_HAVE_CUDA)
+  target_link_libraries(cutaway-bench PRIVATE cutaway::cuda)
+  target_compile_definitions(cutaway-bench PRIVATE CUTAWAY_HAVE_CUDA=1)
+endif()

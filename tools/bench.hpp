@@ -1,0 +1,21 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace cutaway::bench {
+
+struct Record {
+  std::string backend, volume, preset, quality, device;
+  int width = 0, height = 0, views = 0, frames = 0;
+  double ms_median = 0, ms_p95 = 0, samples_per_s = 0;
+  double psnr_db = 0, max_abs_err = 0;
+  double texture_fraction = 0;  // samples_per_s over the card's measured texture rate (GPU only)
+};
+
+// The speed-accuracy trade as an SVG scatter plot: time per frame (log) against PSNR.
+void write_tradeoff_svg(const std::vector<Record>& records, const std::string& path);
+
+}  // namespace cutaway::bench

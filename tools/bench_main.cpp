@@ -1,0 +1,234 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+// cutaway-bench: fixed views of real volumes and the phantom at every quality preset on every
+// available backend; time per frame, sample rate, and error against the reference renderer.
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sys/stat.h>
+
+#include "kernels/core/error.hpp"
+#include "kernels/io/volume_io.hpp"
+#include "kernels/render/renderer.hpp"
+#include "tools/bench.hpp"
+#include "tools/cli.hpp"
+
+#if defined(CUTAWAY_HAVE_CUDA)
+#include "kernels/cuda/cuda_renderer.hpp"
+#endif
+
+using namespace cutaway;
+using bench::Record;
+
+namespace {
+
+const char* kUsage = R"(cutaway-bench: speed and accuracy of every quality preset on every backend
+
+  --quick              ch2better.nii.gz and phantom:256 at 512x512, one view (a 2-core CPU: minutes)
+  --backends LIST      comma-separated: cpu,cuda (default: every available one)
+  --volumes LIST       comma-separated volume specs (default: ch2better.nii.gz from mricron-data and phantom:256)
+  --qualities LIST     default interactive,standard,high,reference
+  --size WxH           default 512x512 (--quick) or 1024x1024
+  --views N            orbit views per volume (default 1 with --quick, else 16)
+  --repeat N           timed frames per view (default 3 on the CPU, 20 on the GPU)
+  --json FILE          write the records
+  --plot FILE          write the speed-accuracy plot (SVG)
+)";
+
+const char* kCh2 = "/usr/share/mricron/templates/ch2better.nii.gz";
+
+bool exists(const std::string& p) {
+  struct stat st {};
+  return ::stat(p.c_str(), &st) == 0;
+}
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const double pos = q * double(v.size() - 1);
+  const std::size_t i = std::size_t(pos);
+  const double f = pos - double(i);
+  return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
+}
+
+std::string short_name(const std::string& spec) {
+  const auto p = spec.find_last_of('/');
+  return p == std::string::npos ? spec : spec.substr(p + 1);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    const cli::Args a(argc, argv, {"help", "quick"},
+                      {"backends", "volumes", "qualities", "size", "views", "repeat", "json", "plot"});
+    if (a.has("help")) {
+      std::cout << kUsage;
+      return 0;
+    }
+    const bool quick = a.has("quick");
+    int width = quick ? 512 : 1024, height = width;
+    a.size("size", width, height);
+    const int views = int(a.number("views", quick ? 1 : 16, 1, 360));
+
+    std::vector<std::string> backends;
+    if (a.has("backends")) {
+      backends = cli::split(a.get("backends"), ',');
+    } else {
+      backends.push_back("cpu");
+      if (cuda_available()) backends.push_back("cuda");
+    }
+    std::string why;
+    const bool gpu = cuda_available(&why);
+    if (!gpu) std::printf("# CUDA backend not run: %s\n", why.c_str());
+
+    std::vector<std::string> volumes;
+    if (a.has("volumes")) {
+      volumes = cli::split(a.get("volumes"), ',');
+    } else {
+      if (exists(kCh2)) volumes.push_back(kCh2);
+      else std::printf("# %s missing (apt-get install mricron-data); benchmarking the phantom only\n", kCh2);
+      volumes.push_back("phantom:256");
+    }
+    const std::vector<std::string> qualities =
+        cli::split(a.get("qualities", "interactive,standard,high,reference"), ',');
+
+    double tex_rate = 0;
+    std::string device = "cpu";
+#if defined(CUTAWAY_HAVE_CUDA)
+    if (gpu) {
+      const TextureRate tr = measure_texture_rate(301, 370, 316);
+      tex_rate = tr.samples_per_s;
+      device = tr.device;
+      std::printf("# %s: trilinear u8 3D-texture rate %.1f G samples/s (%.3f ms for %.0f M samples)\n", tr.device.c_str(),
+                  tex_rate * 1e-9, tr.ms, double(tr.samples) * 1e-6);
+    }
+#endif
+
+    std::vector<Record> records;
+    std::map<std::string, std::unique_ptr<Renderer>> renderers;
+    for (const auto& b : backends) renderers[b] = make_renderer(b);
+
+    std::printf("%-8s %-18s %-12s %-11s %9s %9s %10s %8s %7s %6s\n", "backend", "volume", "preset", "quality", "ms_med",
+                "ms_p95", "Gsample/s", "psnr_dB", "maxerr", "tex%");
+    for (const auto& spec : volumes) {
+      const VolumePtr vol = open_volume(spec);
+      Scene base;
+      base.volume = vol;
+      base.width = width;
+      base.height = height;
+      base.transfer_function = make_preset(vol->units() == "HU" ? "CT-AAA" : "MR-Default", vol->min_value(), vol->max_value());
+      std::vector<Camera> cams;
+      for (int v = 0; v < views; ++v)
+        cams.push_back(orbit_camera(vol->geometry(), views == 1 ? 30.0 : 360.0 * v / views, views == 1 ? 10.0 : 0.0,
+                                    double(width) / height));
+      // References per view and shading mode, computed once (on the GPU when there is one).
+      std::map<std::pair<int, bool>, ImageF> refs;
+      std::map<bool, std::vector<double>> ref_ms;
+      auto reference = [&](int v, bool shading) -> const ImageF& {
+        auto key = std::make_pair(v, shading);
+        auto it = refs.find(key);
+        if (it != refs.end()) return it->second;
+        Scene s = base;
+        s.camera = cams[std::size_t(v)];
+        s.quality.shading = shading;
+        const auto t0 = std::chrono::steady_clock::now();
+        ImageF img = render_reference(s, gpu);
+        ref_ms[shading].push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+        return refs.emplace(key, std::move(img)).first->second;
+      };
+
+      for (const auto& q : qualities) {
+        for (const auto& b : backends) {
+          Renderer& r = *renderers[b];
+          const bool on_gpu = b == "cuda";
+          Scene s = base;
+          s.quality = quality_preset(q);
+          // The CPU renders the reference quality only as the reference itself.
+          if (q == "reference" && !on_gpu) continue;
+          const int repeat = int(a.number("repeat", on_gpu ? 20 : (q == "high" ? 2 : 3), 1, 10000));
+          std::vector<double> times;
+          double samples = 0, sample_ms = 0, se = 0, maxerr = 0, n = 0;
+          for (int v = 0; v < views; ++v) {
+            s.camera = cams[std::size_t(v)];
+            FrameStats st;
+            Image img = r.render(s, &st);  // warm-up
+            for (int i = 0; i < repeat; ++i) {
+              img = r.render(s, &st);
+              times.push_back(st.render_ms);
+              samples += double(st.samples);
+              sample_ms += st.render_ms;
+            }
+            const ImageError e = compare(img, reference(v, s.quality.shading));
+            se += e.rmse * e.rmse;
+            maxerr = std::max(maxerr, e.max_abs_err);
+            n += 1;
+          }
+          Record rec;
+          rec.backend = b;
+          rec.volume = short_name(spec);
+          rec.preset = base.transfer_function.name;
+          rec.quality = q;
+          rec.device = on_gpu ? device : "cpu";
+          rec.width = width;
+          rec.height = height;
+          rec.views = views;
+          rec.frames = int(times.size());
+          rec.ms_median = percentile(times, 0.5);
+          rec.ms_p95 = percentile(times, 0.95);
+          rec.samples_per_s = sample_ms > 0 ? samples / (sample_ms * 1e-3) : 0;
+          const double rmse = std::sqrt(se / n);
+          rec.psnr_db = rmse > 0 ? std::min(99.0, 20 * std::log10(255.0 / rmse)) : 99.0;
+          rec.max_abs_err = maxerr;
+          rec.texture_fraction = on_gpu && tex_rate > 0 ? rec.samples_per_s / tex_rate : 0;
+          records.push_back(rec);
+          std::printf("%-8s %-18s %-12s %-11s %9.3f %9.3f %10.2f %8.2f %7.0f %6.1f\n", rec.backend.c_str(), rec.volume.c_str(),
+                      rec.preset.c_str(), rec.quality.c_str(), rec.ms_median, rec.ms_p95, rec.samples_per_s * 1e-9, rec.psnr_db,
+                      rec.max_abs_err, rec.texture_fraction * 100);
+          std::fflush(stdout);
+        }
+      }
+      // The reference renderer's own cost, as the last point of the trade.
+      for (const auto& [shading, ms] : ref_ms) {
+        Record rec;
+        rec.backend = gpu ? "cuda-reference" : "reference";
+        rec.volume = short_name(spec);
+        rec.preset = base.transfer_function.name;
+        rec.quality = shading ? "reference+shading" : "reference";
+        rec.device = gpu ? device : "cpu";
+        rec.width = width;
+        rec.height = height;
+        rec.views = views;
+        rec.frames = int(ms.size());
+        rec.ms_median = percentile(ms, 0.5);
+        rec.ms_p95 = percentile(ms, 0.95);
+        rec.psnr_db = 99;
+        records.push_back(rec);
+        std::printf("%-8s %-18s %-12s %-11s %9.1f %9.1f %10s %8s %7s %6s\n", rec.backend.substr(0, 8).c_str(), rec.volume.c_str(),
+                    rec.preset.c_str(), rec.quality.substr(0, 11).c_str(), rec.ms_median, rec.ms_p95, "-", "(ref)", "0", "-");
+      }
+    }
+    if (a.has("json")) {
+      nlohmann::json j = nlohmann::json::array();
+      for (const auto& r : records)
+        j.push_back({{"backend", r.backend}, {"device", r.device}, {"volume", r.volume}, {"preset", r.preset},
+                     {"quality", r.quality}, {"width", r.width}, {"height", r.height}, {"views", r.views},
+                     {"frames", r.frames}, {"ms_median", r.ms_median}, {"ms_p95", r.ms_p95},
+                     {"samples_per_s", r.samples_per_s}, {"psnr_db", r.psnr_db}, {"max_abs_err", r.max_abs_err},
+                     {"texture_rate_samples_per_s", tex_rate}, {"texture_fraction", r.texture_fraction}});
+      std::ofstream f(a.get("json"));
+      f << j.dump(2) << "\n";
+      if (!f) throw Error(a.get("json") + ": cannot write");
+    }
+    if (a.has("plot")) bench::write_tradeoff_svg(records, a.get("plot"));
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "cutaway-bench: %s\n", e.what());
+    return 2;
+  }
+}

@@ -1,0 +1,107 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+// cutaway-render: one frame of a volume to PNG or JPEG.
+
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "kernels/io/volume_io.hpp"
+#include "kernels/render/renderer.hpp"
+#include "protocol/scene_json.hpp"
+#include "server/encode/encode.hpp"
+#include "tools/cli.hpp"
+
+using namespace cutaway;
+
+namespace {
+
+const char* kUsage = R"(cutaway-render: render one frame of a volume to PNG or JPEG
+
+  --volume FILE          .nii .nii.gz .hdr .nrrd .nhdr .mha .mhd .dat, or phantom:N
+  --phantom N            the procedural CT phantom, N^3 voxels (default 256 if no volume)
+  --scene FILE           a scene document (protocol/SCENE.md); flags below override it
+  --preset NAME          transfer function preset (CT-AAA, CT-Bone, CT-Cardiac, CT-Lung, CT-Muscle,
+                         CT-Soft-Tissue, MR-Angio, MR-Default, MR-T2-Brain, MIP, MinIP)
+  --window W,L           window width and level applied to the preset
+  --quality NAME         interactive | standard | high | reference (default standard)
+  --step VOXELS          override the quality's step
+  --shading on|off       override the quality's shading
+  --size WxH             output size (default 512x512)
+  --backend NAME         cpu | cuda | auto | reference (default auto)
+  --azimuth DEG          orbit about the volume centre; 0,0 looks at the patient's front
+  --elevation DEG        positive looks from above (toward the head)
+  --projection P         perspective | orthographic (default perspective)
+  --out FILE             .png or .jpg (default cutaway.png)
+  --jpeg-quality Q       1..100 (default 90)
+  --print-scene          print the scene document that was rendered
+)";
+
+std::string read_text(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw Error(path + ": cannot open");
+  return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    const cli::Args a(argc, argv, {"help", "print-scene"},
+                      {"volume", "phantom", "scene", "preset", "window", "quality", "step", "shading", "size",
+                       "backend", "azimuth", "elevation", "projection", "out", "jpeg-quality"});
+    if (a.has("help")) {
+      std::cout << kUsage;
+      return 0;
+    }
+    SceneDocument doc;
+    if (a.has("scene")) {
+      nlohmann::json j;
+      try {
+        j = nlohmann::json::parse(read_text(a.get("scene")));
+      } catch (const nlohmann::json::parse_error& e) {
+        throw Error(a.get("scene") + ": not valid JSON: " + e.what());
+      }
+      doc = scene_document_from_json(j);
+    }
+    if (a.has("volume")) doc.volume = a.get("volume");
+    if (a.has("phantom")) doc.volume = "phantom:" + a.get("phantom");
+    a.size("size", doc.width, doc.height);
+    if (a.has("quality")) doc.quality = quality_from_json(nlohmann::json{{"preset", a.get("quality")}});
+    if (a.has("step")) doc.quality.step_voxels = a.number("step", 0.5, 1e-3, 16);
+    if (a.has("shading")) doc.quality.shading = a.get("shading") == "on";
+
+    const VolumePtr volume = open_volume(doc.volume);
+    if (a.has("preset") || !a.has("scene")) {
+      const std::string preset = a.get("preset", volume->units() == "HU" ? "CT-AAA" : "MR-Default");
+      doc.transfer_function = nlohmann::json{{"preset", preset}};
+    }
+    if (a.has("window")) {
+      const auto parts = cli::split(a.get("window"), ',');
+      if (parts.size() != 2) throw InvalidArgument("--window must be W,L");
+      doc.transfer_function["window"] = {{"width", std::stod(parts[0])}, {"level", std::stod(parts[1])}};
+    }
+    if (a.has("azimuth") || a.has("elevation") || a.has("projection") || !a.has("scene")) {
+      nlohmann::json cam = {{"orbit", {{"azimuth", a.number("azimuth", 0, -1e6, 1e6)}, {"elevation", a.number("elevation", 0, -90, 90)}}}};
+      if (a.has("projection")) cam["projection"] = a.get("projection");
+      doc.camera = cam;
+    }
+    const Scene scene = make_scene(doc, volume);
+    auto renderer = make_renderer(a.get("backend", "auto"));
+    FrameStats st;
+    const Image img = renderer->render(scene, &st);
+    const std::string out = a.get("out", "cutaway.png");
+    write_image(out, img, int(a.number("jpeg-quality", 90, 1, 100)));
+    const auto& d = volume->dims();
+    std::printf("%s: %s %lldx%lldx%lld %s, %s, quality %s, %dx%d on %s in %.2f ms (%.1f M samples)\n", out.c_str(),
+                volume->name().c_str(), (long long)d[0], (long long)d[1], (long long)d[2], to_string(volume->type()),
+                scene.transfer_function.name.c_str(), scene.quality.name.c_str(), scene.width, scene.height,
+                renderer->name().c_str(), st.render_ms, double(st.samples) * 1e-6);
+    if (a.has("print-scene")) std::cout << to_json(scene, doc.volume).dump(2) << "\n";
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "cutaway-render: %s\n", e.what());
+    return 2;
+  }
+}
