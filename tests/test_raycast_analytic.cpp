@@ -30,17 +30,13 @@ RayResult<R> trace(const Scene& s, int px, int py) {
   fp.lut_size = int(lut.entries.size());
   fp.lut_lo = R(lut.lo);
   fp.lut_scale = R(lut.scale);
-  std::vector<std::uint8_t> occ;
+  Occupancy occ;
   std::shared_ptr<const BrickGrid> grid;
   if (s.quality.empty_space_skipping) {
     grid = brick_grid_for(*s.volume);
     occ = classify_bricks(*grid, bake_lut<float>(s.transfer_function, s.volume->min_value(), s.volume->max_value(),
-                                                 s.quality.lut_size));
-    fp.occupancy = occ.data();
-    fp.brick_shift = grid->shift;
-    fp.bricks_x = grid->nx;
-    fp.bricks_y = grid->ny;
-    fp.bricks_z = grid->nz;
+                                                 s.quality.lut_size), s.volume->dims());
+    set_skipping(fp, grid.get(), &occ, occ.bricks.data());
   }
   const auto& d = s.volume->dims();
   return visit_voxels(*s.volume, [&](const auto* p) {

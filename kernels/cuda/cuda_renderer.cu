@@ -112,20 +112,17 @@ struct SwSampler {
   }
 };
 
-constexpr int kBlockX = 16, kBlockY = 8;
+#ifndef CUTAWAY_BLOCK_X
+#define CUTAWAY_BLOCK_X 16
+#define CUTAWAY_BLOCK_Y 8
+#endif
+constexpr int kBlockX = CUTAWAY_BLOCK_X, kBlockY = CUTAWAY_BLOCK_Y;
 
+// The transfer-function table is read through the read-only data cache (load_lut): copying it
+// into shared memory per block cost more (the copy, and occupancy) than it saved.
 template <class R, class S>
 __global__ void __launch_bounds__(kBlockX * kBlockY) raycast_kernel(FrameParams<R> fp, S sampler, uchar4* out,
-                                                                    float* fout, unsigned long long* samples,
-                                                                    int lut_in_shared) {
-  extern __shared__ __align__(16) unsigned char smem[];
-  if (lut_in_shared) {
-    LutEntry<R>* l = reinterpret_cast<LutEntry<R>*>(smem);
-    for (int i = threadIdx.y * blockDim.x + threadIdx.x; i < fp.lut_size; i += blockDim.x * blockDim.y)
-      l[i] = fp.lut[i];
-    __syncthreads();
-    fp.lut = l;
-  }
+                                                                    float* fout, unsigned long long* samples) {
   const int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
   unsigned int n = 0;
   if (x < fp.width && y < fp.height) {
@@ -146,25 +143,12 @@ __global__ void __launch_bounds__(kBlockX * kBlockY) raycast_kernel(FrameParams<
   if (((threadIdx.y * blockDim.x + threadIdx.x) & 31) == 0 && sum) atomicAdd(samples, sum);
 }
 
-int current_device_sm_smem_limit() {
-  int dev = 0, v = 0;
-  CUDA_CHECK(cudaGetDevice(&dev));
-  CUDA_CHECK(cudaDeviceGetAttribute(&v, cudaDevAttrMaxSharedMemoryPerBlockOptin, dev));
-  return v;
-}
-
 template <class R, class S>
 void launch(const FrameParams<R>& fp, const S& s, uchar4* out, float* fout, unsigned long long* samples,
             cudaStream_t stream) {
-  static const int smem_limit = current_device_sm_smem_limit();
-  const std::size_t lut_bytes = std::size_t(fp.lut_size) * sizeof(LutEntry<R>);
-  // The table lives in shared memory when it leaves room for several blocks per SM.
-  const bool shared = lut_bytes <= 64 * 1024 && int(lut_bytes) <= smem_limit;
-  if (shared && lut_bytes > 48 * 1024)
-    CUDA_CHECK(cudaFuncSetAttribute(raycast_kernel<R, S>, cudaFuncAttributeMaxDynamicSharedMemorySize, int(lut_bytes)));
   const dim3 block(kBlockX, kBlockY);
   const dim3 grid((fp.width + kBlockX - 1) / kBlockX, (fp.height + kBlockY - 1) / kBlockY);
-  raycast_kernel<R, S><<<grid, block, shared ? lut_bytes : 0, stream>>>(fp, s, out, fout, samples, shared);
+  raycast_kernel<R, S><<<grid, block, 0, stream>>>(fp, s, out, fout, samples);
   CUDA_CHECK_LAUNCH();
 }
 
@@ -244,10 +228,11 @@ class CudaRenderer final : public Renderer {
     occupancy_valid_ = false;
     if constexpr (sizeof(R) == 4) {
       grid_ = brick_grid_for(*s.volume);
-      const std::vector<std::uint8_t> occ = classify_bricks(*grid_, lut);
+      occupancy_host_ = classify_bricks(*grid_, lut, s.volume->dims());
+      const std::vector<std::uint8_t>& occ = occupancy_host_.bricks;
       ++counters_.occupancy_builds;
       CUDA_CHECK(cudaMemcpyAsync(occupancy_.ensure(occ.size()), occ.data(), occ.size(), cudaMemcpyHostToDevice, stream_.get()));
-      // The host vector dies here: wait for the copy.
+      // The host table dies here: wait for the copies.
       CUDA_CHECK(cudaStreamSynchronize(stream_.get()));
       occupancy_valid_ = true;
     } else {
@@ -264,13 +249,8 @@ class CudaRenderer final : public Renderer {
     fp.lut_size = lut_size_;
     fp.lut_lo = R(lut_lo_);
     fp.lut_scale = R(lut_scale_);
-    if (occupancy_valid_ && s.quality.empty_space_skipping) {
-      fp.occupancy = occupancy_.ptr.get();
-      fp.brick_shift = grid_->shift;
-      fp.bricks_x = grid_->nx;
-      fp.bricks_y = grid_->ny;
-      fp.bricks_z = grid_->nz;
-    }
+    if (occupancy_valid_ && s.quality.empty_space_skipping)
+      set_skipping(fp, grid_.get(), &occupancy_host_, occupancy_.ptr.get());
     return fp;
   }
 
@@ -344,6 +324,7 @@ class CudaRenderer final : public Renderer {
   std::shared_ptr<DeviceVolume> volume_;
   std::uint64_t volume_id_ = 0;
   std::shared_ptr<const BrickGrid> grid_;
+  Occupancy occupancy_host_;
   DeviceBuffer<unsigned char> lut_, occupancy_;
   DeviceBuffer<uchar4> image_;
   DeviceBuffer<float> fimage_;

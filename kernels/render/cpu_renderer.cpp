@@ -33,7 +33,7 @@ struct PreparedTf {
   std::uint64_t key = 0;
   bool valid = false;
   Lut<R> lut;
-  std::vector<std::uint8_t> occupancy;
+  Occupancy occupancy;
   std::shared_ptr<const BrickGrid> grid;
 };
 
@@ -43,10 +43,10 @@ void prepare(const Scene& s, PreparedTf<R>& prep, RenderCounters& ctr) {
   if (prep.valid && prep.key == key) return;
   prep.lut = bake_lut<R>(s.transfer_function, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
   ++ctr.lut_builds;
-  prep.occupancy.clear();
+  prep.occupancy = {};
   if constexpr (sizeof(R) == 4) {
     prep.grid = brick_grid_for(*s.volume);
-    prep.occupancy = classify_bricks(*prep.grid, prep.lut);
+    prep.occupancy = classify_bricks(*prep.grid, prep.lut, s.volume->dims());
     ++ctr.occupancy_builds;
   }
   prep.key = key;
@@ -101,13 +101,8 @@ Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, Rende
   fp.lut_size = int(prep.lut.entries.size());
   fp.lut_lo = R(prep.lut.lo);
   fp.lut_scale = R(prep.lut.scale);
-  if (s.quality.empty_space_skipping && !prep.occupancy.empty()) {
-    fp.occupancy = prep.occupancy.data();
-    fp.brick_shift = prep.grid->shift;
-    fp.bricks_x = prep.grid->nx;
-    fp.bricks_y = prep.grid->ny;
-    fp.bricks_z = prep.grid->nz;
-  }
+  if (s.quality.empty_space_skipping && !prep.occupancy.bricks.empty())
+    set_skipping(fp, prep.grid.get(), &prep.occupancy, prep.occupancy.bricks.data());
   Image img(w, h);
   if (fout) {
     fout->width = w;

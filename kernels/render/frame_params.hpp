@@ -50,6 +50,9 @@ struct FrameParams {
   const std::uint8_t* occupancy;
   int brick_shift;  // bricks are (1 << brick_shift) voxels on a side
   int bricks_x, bricks_y, bricks_z;
+  // The index-space box around every occupied brick (bricks on the volume's faces reach to the
+  // face): rays visit only the grid segments that overlap it.
+  Vec3<R> occupied_lo, occupied_hi;
   Vec3<R> background;
 };
 

@@ -80,22 +80,62 @@ Lut<R> bake_lut(const TransferFunction& tf, double lo, double hi, int size) {
 template Lut<float> bake_lut<float>(const TransferFunction&, double, double, int);
 template Lut<double> bake_lut<double>(const TransferFunction&, double, double, int);
 
-std::vector<std::uint8_t> classify_bricks(const BrickGrid& g, const Lut<float>& lut) {
+Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut, const std::array<std::int64_t, 3>& dims) {
   const int n = int(lut.entries.size());
   // prefix[i] = number of entries < i with non-zero extinction.
   std::vector<int> prefix(std::size_t(n) + 1, 0);
   for (int i = 0; i < n; ++i) prefix[std::size_t(i) + 1] = prefix[std::size_t(i)] + (lut.entries[std::size_t(i)].sigma > 0);
-  std::vector<std::uint8_t> occ(g.lo.size());
-  for (std::size_t b = 0; b < occ.size(); ++b) {
-    // Entries a sample in [lo, hi] interpolates between, widened by one for rounding in the
-    // hardware filter.
-    const double ua = (g.lo[b] - lut.lo) * lut.scale, ub = (g.hi[b] - lut.lo) * lut.scale;
-    const int ia = std::clamp(int(std::floor(ua)) - 1, 0, n - 1);
-    const int ib = std::clamp(int(std::floor(ub)) + 2, 0, n - 1);
-    occ[b] = prefix[std::size_t(ib) + 1] - prefix[std::size_t(ia)] > 0;
+  Occupancy occ;
+  occ.bricks.resize(g.lo.size());
+  int lo[3] = {g.nx, g.ny, g.nz}, hi[3] = {-1, -1, -1};
+  for (int bz = 0; bz < g.nz; ++bz)
+    for (int by = 0; by < g.ny; ++by)
+      for (int bx = 0; bx < g.nx; ++bx) {
+        const std::size_t b = std::size_t(bx) + std::size_t(g.nx) * (std::size_t(by) + std::size_t(g.ny) * std::size_t(bz));
+        // Entries a sample in [lo, hi] interpolates between, widened by one for rounding in the
+        // hardware filter.
+        const double ua = (g.lo[b] - lut.lo) * lut.scale, ub = (g.hi[b] - lut.lo) * lut.scale;
+        const int ia = std::clamp(int(std::floor(ua)) - 1, 0, n - 1);
+        const int ib = std::clamp(int(std::floor(ub)) + 2, 0, n - 1);
+        const bool o = prefix[std::size_t(ib) + 1] - prefix[std::size_t(ia)] > 0;
+        occ.bricks[b] = o;
+        if (o) {
+          const int c[3] = {bx, by, bz};
+          for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], c[a]), hi[a] = std::max(hi[a], c[a]);
+        }
+      }
+  if (hi[0] >= 0) {
+    const int count[3] = {g.nx, g.ny, g.nz};
+    const int B = 1 << g.shift;
+    for (int a = 0; a < 3; ++a) {
+      // A brick covers clamped index coordinates [b B, (b + 1) B); the first and last reach the
+      // volume's faces, where samples beyond the grid clamp into them.
+      occ.lo[a] = lo[a] == 0 ? -0.5 : double(lo[a]) * B;
+      occ.hi[a] = hi[a] == count[a] - 1 ? double(dims[std::size_t(a)]) - 0.5 : double(hi[a] + 1) * B;
+    }
   }
   return occ;
 }
+
+template <class R>
+void set_skipping(FrameParams<R>& fp, const BrickGrid* g, const Occupancy* occ, const std::uint8_t* bricks) {
+  if (!g || !occ || !bricks) {
+    fp.occupancy = nullptr;
+    fp.occupied_lo = Vec3<R>(R(-0.5), R(-0.5), R(-0.5));
+    fp.occupied_hi = fp.box_hi;
+    return;
+  }
+  fp.occupancy = bricks;
+  fp.brick_shift = g->shift;
+  fp.bricks_x = g->nx;
+  fp.bricks_y = g->ny;
+  fp.bricks_z = g->nz;
+  fp.occupied_lo = Vec3<R>(occ->lo);
+  fp.occupied_hi = Vec3<R>(occ->hi);
+}
+
+template void set_skipping<float>(FrameParams<float>&, const BrickGrid*, const Occupancy*, const std::uint8_t*);
+template void set_skipping<double>(FrameParams<double>&, const BrickGrid*, const Occupancy*, const std::uint8_t*);
 
 void internal_size(const Scene& s, int& w, int& h) {
   w = std::max(1, int(std::lround(s.width * s.quality.resolution_scale)));
@@ -144,6 +184,7 @@ FrameParams<R> make_frame_params(const Scene& s, int w, int h) {
   fp.specular = R(m.specular);
   fp.shininess = R(m.shininess);
   fp.background = Vec3<R>(s.background);
+  set_skipping<R>(fp, nullptr, nullptr, nullptr);
   return fp;
 }
 

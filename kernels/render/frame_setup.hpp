@@ -35,8 +35,17 @@ struct Lut {
 template <class R>
 Lut<R> bake_lut(const TransferFunction& tf, double lo, double hi, int size);
 
-// 1 where a brick holds any sample the table gives a non-zero extinction, else 0.
-std::vector<std::uint8_t> classify_bricks(const BrickGrid& g, const Lut<float>& lut);
+// 1 where a brick holds any sample the table gives a non-zero extinction, else 0; and the
+// index-space box around the occupied bricks (empty when lo > hi).
+struct Occupancy {
+  std::vector<std::uint8_t> bricks;
+  Vec3d lo{0, 0, 0}, hi{-1, -1, -1};
+};
+Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut, const std::array<std::int64_t, 3>& dims);
+
+// Sets the skip fields of `fp` (occupancy may be null: no skipping, the whole box is visited).
+template <class R>
+void set_skipping(FrameParams<R>& fp, const BrickGrid* g, const Occupancy* occ, const std::uint8_t* bricks);
 
 // Internal image size for a scene (its size times the quality's resolution scale, at least 1).
 void internal_size(const Scene& s, int& w, int& h);

@@ -54,14 +54,14 @@ CUTAWAY_HD Ray<R> make_ray(const RayCamera<R>& c, int px, int py, int width, int
   return r;
 }
 
-// Slab test of o + t d against the index-space box [-0.5, hi]. Faces count as inside, so a ray
+// Slab test of o + t d against the index-space box [lo, hi]. Faces count as inside, so a ray
 // lying in a face plane hits. Returns false on a miss.
 template <class R>
-CUTAWAY_HD bool intersect_box(Vec3<R> o, Vec3<R> d, Vec3<R> hi, R& t0, R& t1) {
+CUTAWAY_HD bool intersect_box(Vec3<R> o, Vec3<R> d, Vec3<R> lo, Vec3<R> hi, R& t0, R& t1) {
   t0 = -big<R>();
   t1 = big<R>();
   for (int a = 0; a < 3; ++a) {
-    const R lo_a = R(-0.5), hi_a = hi[a];
+    const R lo_a = lo[a], hi_a = hi[a];
     if (d[a] == R(0)) {
       if (o[a] < lo_a || o[a] > hi_a) return false;
       continue;
@@ -104,6 +104,17 @@ CUTAWAY_HD std::uint32_t hash32(std::uint32_t x) {
   return x;
 }
 
+template <class R>
+CUTAWAY_HD LutEntry<R> load_lut(const LutEntry<R>* p) {
+#if defined(__CUDA_ARCH__)
+  if constexpr (sizeof(R) == 4) {
+    const float4 v = __ldg(reinterpret_cast<const float4*>(p));
+    return {v.x, v.y, v.z, v.w};
+  }
+#endif
+  return *p;
+}
+
 // Table lookup with linear interpolation; values outside the table clamp to its ends.
 template <class R>
 CUTAWAY_HD LutEntry<R> classify(const FrameParams<R>& fp, R v) {
@@ -113,7 +124,7 @@ CUTAWAY_HD LutEntry<R> classify(const FrameParams<R>& fp, R v) {
   int i = int(u);
   i = i < fp.lut_size - 2 ? i : fp.lut_size - 2;
   const R f = u - R(i);
-  const LutEntry<R> a = fp.lut[i], b = fp.lut[i + 1];
+  const LutEntry<R> a = load_lut(fp.lut + i), b = load_lut(fp.lut + i + 1);
   return {a.r + (b.r - a.r) * f, a.g + (b.g - a.g) * f, a.b + (b.b - a.b) * f,
           a.sigma + (b.sigma - a.sigma) * f};
 }
@@ -154,6 +165,27 @@ CUTAWAY_HD Vec3<R> shade(const FrameParams<R>& fp, const Sampler& s, Vec3<R> p, 
   return Vec3<R>{c.x * lit + spec, c.y * lit + spec, c.z * lit + spec};
 }
 
+#ifndef CUTAWAY_BATCH
+#define CUTAWAY_BATCH 4
+#endif
+inline constexpr int kBatch = CUTAWAY_BATCH;
+
+// Adds one segment of length `len` classified as `e` to the ray; true once the ray is opaque
+// enough to stop.
+template <class R, class Sampler>
+CUTAWAY_HD bool composite(const FrameParams<R>& fp, const Sampler& sampler, const LutEntry<R>& e, R len, Vec3<R> p,
+                          Vec3<R> dir, R& T, R& tau, Vec3<R>& acc) {
+  if (!(e.sigma > R(0))) return false;
+  const R x = e.sigma * len;
+  const R a = absorb(x);
+  tau += x;
+  Vec3<R> c{e.r, e.g, e.b};
+  if (fp.shading) c = shade(fp, sampler, p, c, dir);
+  acc = acc + c * (T * a);
+  T = T * (R(1) - a);
+  return T <= fp.stop_transmittance;
+}
+
 // Front-to-back emission-absorption along one ray. The sample grid is global: segment k spans
 // [phase + k dt, phase + (k+1) dt] in distance from the ray origin, clipped to where the ray is
 // inside the volume box, and is sampled at the midpoint of its clipped part with its clipped
@@ -165,7 +197,7 @@ CUTAWAY_HD RayResult<R> cast_ray(const FrameParams<R>& fp, const Sampler& sample
   const Vec3<R> o = fp.patient_to_index.apply(ray.origin);
   const Vec3<R> d = fp.patient_to_index.apply_vector(ray.dir);
   R t0, t1;
-  if (!intersect_box(o, d, fp.box_hi, t0, t1)) return out;
+  if (!intersect_box(o, d, Vec3<R>(R(-0.5), R(-0.5), R(-0.5)), fp.box_hi, t0, t1)) return out;
   t0 = t0 > ray.t_min ? t0 : ray.t_min;
   if (!(t0 < t1)) return out;
 
@@ -205,6 +237,18 @@ CUTAWAY_HD RayResult<R> cast_ray(const FrameParams<R>& fp, const Sampler& sample
     return out;
   }
 
+  // Visit only the segments that overlap the occupied box; they keep their clipping to [t0, t1],
+  // so the result is the same as marching the whole box.
+  R u0, u1;
+  if (!intersect_box(o, d, fp.occupied_lo, fp.occupied_hi, u0, u1)) return out;
+  u0 = u0 > t0 ? u0 : t0;
+  u1 = u1 < t1 ? u1 : t1;
+  if (!(u0 < u1)) return out;
+  // Segment j spans [base + j dt, base + (j + 1) dt]; a 32-bit j counts from the first segment
+  // visited, so the loop needs no 64-bit arithmetic.
+  const R base = phase + R((long long)floor((u0 - phase) / dt)) * dt;
+  const R inv_dt = R(1) / dt;
+  sa = base > t0 ? base : t0;
   const Vec3<R> inv_d{d.x != R(0) ? R(1) / d.x : R(0), d.y != R(0) ? R(1) / d.y : R(0),
                       d.z != R(0) ? R(1) / d.z : R(0)};
   R brick_end = -big<R>();
@@ -213,8 +257,8 @@ CUTAWAY_HD RayResult<R> cast_ray(const FrameParams<R>& fp, const Sampler& sample
   // precision for nearly transparent rays where 1 - T cancels.
   R tau = R(0);
   Vec3<R> acc{R(0), R(0), R(0)};
-  for (;; ++k) {
-    R sb = phase + R(k + 1) * dt;
+  for (int j = 0;; ++j) {
+    R sb = base + R(j + 1) * dt;
     sb = sb < t1 ? sb : t1;
     if (sb > sa) {
       const R tm = R(0.5) * (sa + sb);
@@ -231,34 +275,50 @@ CUTAWAY_HD RayResult<R> cast_ray(const FrameParams<R>& fp, const Sampler& sample
         brick_end = ex;
         if (!fp.occupancy[bx + fp.bricks_x * (by + fp.bricks_y * bz)]) {
           // Every segment whose midpoint lies before the exit samples this empty brick: skip
-          // them all. The first segment at or past the exit has k >= (exit - phase)/dt - 1/2.
-          if (brick_end >= t1) break;
-          long long kn = (long long)ceil((brick_end - phase) / dt - R(0.5));
-          if (kn <= k) kn = k + 1;
-          k = kn - 1;  // the loop's ++k lands on kn
-          const R next = phase + R(kn) * dt;
+          // them all. The first segment at or past the exit has j >= (exit - base)/dt - 1/2.
+          if (brick_end >= u1) break;
+          int jn = int(ceil((brick_end - base) * inv_dt - R(0.5)));
+          if (jn <= j) jn = j + 1;
+          j = jn - 1;  // the loop's ++j lands on jn
+          const R next = base + R(jn) * dt;
           sa = next > t0 ? next : t0;
-          if (sa >= t1) break;
+          if (sa >= u1) break;
           continue;
         }
       }
+      // Where the next kBatch whole segments all lie in this occupied brick, fetch their samples
+      // before compositing any: independent fetches in flight hide the memory latency that one
+      // dependent fetch per iteration would expose.
+      const R bj = base + R(j) * dt;
+      if (bj >= t0 && base + (R(j + kBatch) - R(0.5)) * dt < brick_end && base + R(j + kBatch) * dt <= u1) {
+        R v[kBatch];
+#if defined(__CUDA_ARCH__)
+#pragma unroll
+#endif
+        for (int i = 0; i < kBatch; ++i) v[i] = sampler(o + d * (base + (R(j + i) + R(0.5)) * dt));
+        bool done = false;
+#if defined(__CUDA_ARCH__)
+#pragma unroll
+#endif
+        for (int i = 0; i < kBatch; ++i) {
+          if (!done) {
+            ++out.samples;
+            done = composite(fp, sampler, classify(fp, v[i]), dt, o + d * (base + (R(j + i) + R(0.5)) * dt), ray.dir,
+                             T, tau, acc);
+          }
+        }
+        if (done) break;
+        j += kBatch - 1;  // the loop's ++j moves past the batch
+        sa = base + R(j + 1) * dt;
+        if (sa >= u1) break;
+        continue;
+      }
       const R v = sampler(p);
       ++out.samples;
-      const LutEntry<R> e = classify(fp, v);
-      if (e.sigma > R(0)) {
-        const R x = e.sigma * (sb - sa);
-        const R a = absorb(x);
-        tau += x;
-        Vec3<R> c{e.r, e.g, e.b};
-        if (fp.shading) c = shade(fp, sampler, p, c, ray.dir);
-        const R w = T * a;
-        acc = acc + c * w;
-        T = T * (R(1) - a);
-        if (T <= fp.stop_transmittance) break;
-      }
+      if (composite(fp, sampler, classify(fp, v), sb - sa, p, ray.dir, T, tau, acc)) break;
       sa = sb;
     }
-    if (sb >= t1) break;
+    if (sb >= u1) break;
   }
   out.color = acc;
   out.alpha = absorb(tau);
