@@ -11,8 +11,11 @@
 
 namespace cutaway::bench {
 
-void write_tradeoff_svg(const std::vector<Record>& records, const std::string& path) {
-  const double W = 760, H = 480, L = 70, R = 200, T = 40, B = 60;
+void write_tradeoff_svg(const std::vector<Record>& all, const std::string& path) {
+  // The reference renders score 99 dB by definition: they are listed, not plotted.
+  std::vector<Record> records, refs;
+  for (const auto& r : all) (r.quality.rfind("reference", 0) == 0 && r.psnr_db >= 99 ? refs : records).push_back(r);
+  const double W = 820, H = 480 + 14 * double(refs.size()), L = 70, R = 260, T = 40, B = 60 + 14 * double(refs.size());
   double tmin = 1e30, tmax = 0, pmin = 1e30, pmax = 0;
   for (const auto& r : records) {
     tmin = std::min(tmin, r.ms_median);
@@ -63,6 +66,10 @@ void write_tradeoff_svg(const std::vector<Record>& records, const std::string& p
     s << "<rect x='" << W - R + 10 << "' y='" << ly << "' width='10' height='10' fill='" << color << "'/>";
     s << "<text x='" << W - R + 26 << "' y='" << ly + 9 << "' font-size='10'>" << kv.first << "</text>\n";
   }
+  for (std::size_t k = 0; k < refs.size(); ++k)
+    s << "<text x='" << L << "' y='" << H - B + 50 + 14 * double(k) << "' font-size='11'>" << refs[k].backend << " "
+      << refs[k].quality << ", " << refs[k].volume << " " << refs[k].width << "x" << refs[k].height << ": "
+      << refs[k].ms_median << " ms per frame (the 0-error point)</text>\n";
   s << "</svg>\n";
   std::ofstream f(path);
   if (!f) throw Error(path + ": cannot write");
