@@ -53,14 +53,7 @@ VolumePtr read_dat(const std::string& path, const ReadOptions& opts) {
     if (it == f.end()) fail(Kind::BadHeader, path, "required field '" + k + "' missing");
     return it->second;
   };
-  const std::vector<double> res = io::parse_numbers(path, "Resolution", need("Resolution"));
-  if (res.size() != 3) fail(Kind::BadHeader, path, "Resolution needs three numbers");
-  std::array<std::int64_t, 3> dims{};
-  for (int i = 0; i < 3; ++i) {
-    if (!(res[i] >= 1 && res[i] <= double(kMaxDim) && res[i] == std::floor(res[i])))
-      fail(Kind::BadHeader, path, "Resolution " + std::to_string(res[i]) + " outside [1, " + std::to_string(kMaxDim) + "]");
-    dims[std::size_t(i)] = std::int64_t(res[i]);
-  }
+  const std::array<std::int64_t, 3> dims = io::parse_dims(path, "Resolution", need("Resolution"), 3);
   const std::string fmt = io::lower(need("Format"));
   io::RawType type;
   if (fmt == "uchar") type = io::RawType::U8;

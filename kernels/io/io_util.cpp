@@ -95,6 +95,20 @@ std::vector<std::byte> inflate_exact(const std::string& path, const std::byte* s
   return out;
 }
 
+std::array<std::int64_t, 3> parse_dims(const std::string& path, const std::string& field, const std::string& text, int nd) {
+  const std::vector<double> v = parse_numbers(path, field, text);
+  if (int(v.size()) != nd)
+    fail(VolumeError::Kind::BadHeader, path, "'" + field + "' has " + std::to_string(v.size()) + " entries, needs " + std::to_string(nd));
+  std::array<std::int64_t, 3> dims{1, 1, 1};
+  for (int i = 0; i < nd; ++i) {
+    if (!(v[std::size_t(i)] >= 1 && v[std::size_t(i)] <= double(kMaxDim) && v[std::size_t(i)] == std::floor(v[std::size_t(i)])))
+      fail(VolumeError::Kind::BadHeader, path,
+           "'" + field + "' entry " + std::to_string(v[std::size_t(i)]) + " outside [1, " + std::to_string(kMaxDim) + "]");
+    dims[std::size_t(i)] = std::int64_t(v[std::size_t(i)]);
+  }
+  return dims;
+}
+
 std::uint64_t checked_bytes(const std::string& path, const std::array<std::int64_t, 3>& dims,
                             std::size_t elem, const ReadOptions& opts) {
   std::uint64_t total = elem;

@@ -26,6 +26,10 @@ std::vector<std::byte> read_range(const std::string& path, std::uint64_t offset,
 std::vector<std::byte> inflate_exact(const std::string& path, const std::byte* src, std::size_t n,
                                      std::uint64_t expected);
 
+// Dimensions from a header field holding `nd` (1 to 3) whole numbers in [1, kMaxDim]; missing
+// trailing axes are 1. BadHeader naming the field otherwise.
+std::array<std::int64_t, 3> parse_dims(const std::string& path, const std::string& field, const std::string& text, int nd);
+
 // dims product times element size, checked against overflow and opts.max_bytes.
 std::uint64_t checked_bytes(const std::string& path, const std::array<std::int64_t, 3>& dims,
                             std::size_t elem, const ReadOptions& opts);

@@ -67,14 +67,7 @@ VolumePtr read_metaimage(const std::string& path, const ReadOptions& opts) {
   if (f.count("ElementNumberOfChannels") && io::trim(f["ElementNumberOfChannels"]) != "1")
     fail(Kind::Unsupported, path, "multi-channel MetaImages are not supported");
   const io::RawType type = meta_type(path, need("ElementType"));
-  const std::vector<double> ds = io::parse_numbers(path, "DimSize", need("DimSize"));
-  if (int(ds.size()) != nd) fail(Kind::BadHeader, path, "DimSize has " + std::to_string(ds.size()) + " entries for NDims " + std::to_string(nd));
-  std::array<std::int64_t, 3> dims{1, 1, 1};
-  for (int i = 0; i < nd; ++i) {
-    if (!(ds[i] >= 1 && ds[i] <= double(kMaxDim) && ds[i] == std::floor(ds[i])))
-      fail(Kind::BadHeader, path, "DimSize " + std::to_string(ds[i]) + " outside [1, " + std::to_string(kMaxDim) + "]");
-    dims[std::size_t(i)] = std::int64_t(ds[i]);
-  }
+  const std::array<std::int64_t, 3> dims = io::parse_dims(path, "DimSize", need("DimSize"), nd);
   const std::uint64_t bytes = io::checked_bytes(path, dims, io::raw_size(type), opts);
 
   VolumeGeometry g;

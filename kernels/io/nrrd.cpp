@@ -84,14 +84,7 @@ VolumePtr read_nrrd(const std::string& path, const ReadOptions& opts) {
   if (dimv.size() != 1 || (dimv[0] != 2 && dimv[0] != 3))
     fail(Kind::Unsupported, path, "only 2D and 3D NRRD images are supported");
   const int nd = int(dimv[0]);
-  const std::vector<double> sizes = io::parse_numbers(path, "sizes", need("sizes"));
-  if (int(sizes.size()) != nd) fail(Kind::BadHeader, path, "'sizes' has " + std::to_string(sizes.size()) + " entries for dimension " + std::to_string(nd));
-  std::array<std::int64_t, 3> dims{1, 1, 1};
-  for (int i = 0; i < nd; ++i) {
-    if (!(sizes[i] >= 1 && sizes[i] <= double(kMaxDim) && sizes[i] == std::floor(sizes[i])))
-      fail(Kind::BadHeader, path, "size " + std::to_string(sizes[i]) + " outside [1, " + std::to_string(kMaxDim) + "]");
-    dims[std::size_t(i)] = std::int64_t(sizes[i]);
-  }
+  const std::array<std::int64_t, 3> dims = io::parse_dims(path, "sizes", need("sizes"), nd);
   const std::uint64_t bytes = io::checked_bytes(path, dims, io::raw_size(type), opts);
 
   VolumeGeometry g;

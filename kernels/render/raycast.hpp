@@ -83,11 +83,13 @@ CUTAWAY_HD bool intersect_box(Vec3<R> o, Vec3<R> d, Vec3<R> lo, Vec3<R> hi, R& t
 template <class R>
 CUTAWAY_HD R absorb(R x) {
   if (sizeof(R) == 4) {
-    if (x < R(0.03)) return x * (R(1) - x * (R(0.5) - x * (R(1) / R(6) - x * (R(1) / R(24)))));
+    const R series = x * (R(1) - x * (R(0.5) - x * (R(1) / R(6) - x * (R(1) / R(24)))));
 #if defined(__CUDA_ARCH__)
-    return 1.0f - __expf(-float(x));
+    // Both branches, then a select: no divergence between neighbouring rays.
+    const R e = 1.0f - __expf(-float(x));
+    return x < R(0.03) ? series : e;
 #else
-    return R(1) - std::exp(-x);
+    return x < R(0.03) ? series : R(1) - std::exp(-x);
 #endif
   }
   using std::expm1;
