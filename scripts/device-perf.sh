@@ -17,3 +17,10 @@ if [ -n "${PROFILE:-}" ] && command -v ncu >/dev/null; then
     --volumes /usr/share/mricron/templates/ch2better.nii.gz --qualities standard --repeat 40 >"$OUT/ncu.txt" 2>&1
   grep -E "Stall|Warp Cycles|Achieved Occupancy|Theoretical Occupancy|Registers|Duration|Throughput|Issued Ipc|Eligible" "$OUT/ncu.txt" | head -40
 fi
+if [ -n "${VARIANT_FLAGS:-}" ]; then
+  cmake -S . -B build-var -DCMAKE_BUILD_TYPE=Release -DCMAKE_CUDA_ARCHITECTURES=90 -DCUTAWAY_BUILD_TESTS=OFF \
+    -DCMAKE_CUDA_FLAGS="$VARIANT_FLAGS" >/dev/null 2>&1 && cmake --build build-var -j16 --target cutaway-bench >/dev/null 2>&1
+  echo "== variant $VARIANT_FLAGS"
+  ./build-var/tools/cutaway-bench --backends cuda --size 1024x1024 --views 16 \
+    --volumes /usr/share/mricron/templates/ch2better.nii.gz --qualities standard --repeat 10 2>&1 | grep -E "cuda "
+fi
