@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cstdlib>
 #include <cstring>
 #include <vector>
 
@@ -117,50 +118,146 @@ struct SwSampler {
 #define CUTAWAY_BLOCK_Y 8
 #endif
 constexpr int kBlockX = CUTAWAY_BLOCK_X, kBlockY = CUTAWAY_BLOCK_Y;
+// Blocks of 128 threads per SM the float kernels are built for: 8 caps them at 64 registers
+// (32 warps per SM) to keep enough fetches in flight.
+#ifndef CUTAWAY_MIN_BLOCKS
+#define CUTAWAY_MIN_BLOCKS 8
+#endif
+constexpr int kMinBlocks = CUTAWAY_MIN_BLOCKS;
 
-// The transfer-function table is read through the read-only data cache (load_lut): copying it
-// into shared memory per block cost more (the copy, and occupancy) than it saved.
+// The software samplers need more registers than the hardware path's cap leaves and would spill:
+// 4 blocks (at most 128 registers) keeps them resident without spilling.
+template <class S>
+constexpr int kMinBlocksFor = 4;
+template <>
+constexpr int kMinBlocksFor<HwSampler> = kMinBlocks;
+
+template <class R>
+__device__ void store_pixel(const FrameParams<R>& fp, uchar4* out, float* fout, int x, int y, const RayResult<R>& r) {
+  const Vec3<R> c = over_background(r, fp.background);
+  const std::size_t i = std::size_t(y) * fp.width + x;
+  out[i] = make_uchar4((unsigned char)(c.x * R(255) + R(0.5)), (unsigned char)(c.y * R(255) + R(0.5)),
+                       (unsigned char)(c.z * R(255) + R(0.5)), 255);
+  if (fout) {
+    fout[i * 3] = float(c.x);
+    fout[i * 3 + 1] = float(c.y);
+    fout[i * 3 + 2] = float(c.z);
+  }
+}
+
+__device__ void add_samples(unsigned long long* samples, unsigned long long n) {
+  for (int o = 16; o > 0; o >>= 1) n += __shfl_down_sync(0xffffffffu, n, o);
+  if ((threadIdx.x & 31) == 0 && n) atomicAdd(samples, n);
+}
+
+// One thread per pixel. The transfer-function table is read through the read-only data cache
+// (load_lut): copying it into shared memory per block cost more than it saved.
 template <class R, class S>
-__global__ void __launch_bounds__(kBlockX * kBlockY) raycast_kernel(FrameParams<R> fp, S sampler, uchar4* out,
+__global__ void __launch_bounds__(kBlockX * kBlockY, sizeof(R) == 4 ? kMinBlocksFor<S> : 1) raycast_kernel(FrameParams<R> fp, S sampler, uchar4* out,
                                                                     float* fout, unsigned long long* samples) {
-  const int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
-  unsigned int n = 0;
+  const int x = blockIdx.x * kBlockX + int(threadIdx.x) % kBlockX, y = blockIdx.y * kBlockY + int(threadIdx.x) / kBlockX;
+  unsigned long long n = 0;
   if (x < fp.width && y < fp.height) {
     const RayResult<R> r = cast_ray(fp, sampler, x, y);
     n = r.samples;
-    const Vec3<R> c = over_background(r, fp.background);
-    const std::size_t i = std::size_t(y) * fp.width + x;
-    out[i] = make_uchar4((unsigned char)(c.x * R(255) + R(0.5)), (unsigned char)(c.y * R(255) + R(0.5)),
-                         (unsigned char)(c.z * R(255) + R(0.5)), 255);
-    if (fout) {
-      fout[i * 3] = float(c.x);
-      fout[i * 3 + 1] = float(c.y);
-      fout[i * 3 + 2] = float(c.z);
+    store_pixel(fp, out, fout, x, y, r);
+  }
+  add_samples(samples, n);
+}
+
+// Persistent threads for composite rays: each lane advances its ray a slice at a time and, once
+// the ray is done, takes the next pixel from a global counter, so lanes whose rays end early
+// (air, early termination) do not idle while their warp's longest ray finishes. Pixels are
+// handed out in 8 x 4 tiles, a warp's worth, to keep neighbouring rays together.
+constexpr int kSlice = 8;
+
+template <class S>
+__global__ void __launch_bounds__(128, kMinBlocksFor<S> > 4 ? kMinBlocksFor<S> - 2 : kMinBlocksFor<S>) raycast_persistent_kernel(FrameParams<float> fp, S sampler, uchar4* out,
+                                                                 unsigned long long* samples, unsigned int* next_pixel,
+                                                                 int tiles_x, unsigned int total) {
+  const unsigned lane = threadIdx.x & 31;
+  RayState<float> st;
+  bool live = false, exhausted = false;
+  int px = 0, py = 0;
+  unsigned long long n = 0;
+  for (;;) {
+    const bool need = !live && !exhausted;
+    const unsigned want = __ballot_sync(0xffffffffu, need);
+    if (want) {
+      const int leader = __ffs(want) - 1;
+      unsigned first = 0;
+      if (int(lane) == leader) first = atomicAdd(next_pixel, unsigned(__popc(want)));
+      first = __shfl_sync(0xffffffffu, first, leader);
+      if (need) {
+        const unsigned idx = first + unsigned(__popc(want & ((1u << lane) - 1u)));
+        if (idx >= total) {
+          exhausted = true;
+        } else {
+          const unsigned tile = idx >> 5, w = idx & 31u;
+          px = int(tile % unsigned(tiles_x)) * 8 + int(w & 7u);
+          py = int(tile / unsigned(tiles_x)) * 4 + int(w >> 3);
+          if (px < fp.width && py < fp.height) {
+            if (init_ray(fp, px, py, st)) live = true;
+            else store_pixel(fp, out, static_cast<float*>(nullptr), px, py, finish_ray(st));
+          }
+        }
+      }
+    }
+    if (__all_sync(0xffffffffu, exhausted && !live)) break;
+    if (live && advance_ray(fp, sampler, st, kSlice)) {
+      n += st.samples;
+      store_pixel(fp, out, static_cast<float*>(nullptr), px, py, finish_ray(st));
+      live = false;
     }
   }
-  unsigned long long sum = n;
-  for (int o = 16; o > 0; o >>= 1) sum += __shfl_down_sync(0xffffffffu, sum, o);
-  if (((threadIdx.y * blockDim.x + threadIdx.x) & 31) == 0 && sum) atomicAdd(samples, sum);
+  add_samples(samples, n);
+}
+
+enum class KernelKind { PerPixel, Persistent };
+
+KernelKind kernel_kind() {
+  static const KernelKind k = [] {
+    const char* e = std::getenv("CUTAWAY_KERNEL");
+    return e && std::string(e) == "persistent" ? KernelKind::Persistent : KernelKind::PerPixel;
+  }();
+  return k;
 }
 
 template <class R, class S>
 void launch(const FrameParams<R>& fp, const S& s, uchar4* out, float* fout, unsigned long long* samples,
-            cudaStream_t stream) {
-  const dim3 block(kBlockX, kBlockY);
+            unsigned int* counter, cudaStream_t stream) {
+  if constexpr (sizeof(R) == 4) {
+    if (kernel_kind() == KernelKind::Persistent && fp.mode == kModeComposite && !fout) {
+      // Enough blocks to fill every SM once; they stay resident until the image is done.
+      static const int blocks = [] {
+        int dev = 0, sms = 0, per_sm = 0;
+        CUDA_CHECK(cudaGetDevice(&dev));
+        CUDA_CHECK(cudaDeviceGetAttribute(&sms, cudaDevAttrMultiProcessorCount, dev));
+        CUDA_CHECK(cudaOccupancyMaxActiveBlocksPerMultiprocessor(&per_sm, raycast_persistent_kernel<S>, 128, 0));
+        return sms * std::max(1, per_sm);
+      }();
+      const int tiles_x = (fp.width + 7) / 8, tiles_y = (fp.height + 3) / 4;
+      CUDA_CHECK(cudaMemsetAsync(counter, 0, sizeof(unsigned int), stream));
+      raycast_persistent_kernel<S><<<blocks, 128, 0, stream>>>(fp, s, out, samples, counter, tiles_x,
+                                                               unsigned(tiles_x) * unsigned(tiles_y) * 32u);
+      CUDA_CHECK_LAUNCH();
+      return;
+    }
+  }
   const dim3 grid((fp.width + kBlockX - 1) / kBlockX, (fp.height + kBlockY - 1) / kBlockY);
-  raycast_kernel<R, S><<<grid, block, 0, stream>>>(fp, s, out, fout, samples);
+  raycast_kernel<R, S><<<grid, kBlockX * kBlockY, 0, stream>>>(fp, s, out, fout, samples);
   CUDA_CHECK_LAUNCH();
 }
 
 template <class R>
 void launch_sw(const FrameParams<R>& fp, const DeviceVolume& dv, uchar4* out, float* fout,
-               unsigned long long* samples, cudaStream_t stream) {
+               unsigned long long* samples, unsigned int* counter, cudaStream_t stream) {
   const Vec3<R> m(dv.index_max);
   switch (dv.type) {
-    case ScalarType::U8: launch(fp, SwSampler<unsigned char, R>{dv.point.get(), m}, out, fout, samples, stream); break;
-    case ScalarType::I16: launch(fp, SwSampler<short, R>{dv.point.get(), m}, out, fout, samples, stream); break;
-    case ScalarType::U16: launch(fp, SwSampler<unsigned short, R>{dv.point.get(), m}, out, fout, samples, stream); break;
-    case ScalarType::F32: launch(fp, SwSampler<float, R>{dv.point.get(), m}, out, fout, samples, stream); break;
+    case ScalarType::U8: launch(fp, SwSampler<unsigned char, R>{dv.point.get(), m}, out, fout, samples, counter, stream); break;
+    case ScalarType::I16: launch(fp, SwSampler<short, R>{dv.point.get(), m}, out, fout, samples, counter, stream); break;
+    case ScalarType::U16: launch(fp, SwSampler<unsigned short, R>{dv.point.get(), m}, out, fout, samples, counter, stream); break;
+    case ScalarType::F32: launch(fp, SwSampler<float, R>{dv.point.get(), m}, out, fout, samples, counter, stream); break;
   }
 }
 
@@ -183,6 +280,7 @@ class CudaRenderer final : public Renderer {
   explicit CudaRenderer(bool reference)
       : reference_(reference), stream_(make_stream()), start_(make_event()), stop_(make_event()) {
     samples_.ensure(1);
+    counter_.ensure(1);
   }
   ~CudaRenderer() override {
     if (stream_) cudaStreamSynchronize(stream_.get());
@@ -276,15 +374,16 @@ class CudaRenderer final : public Renderer {
       prepare_tf<double>(s, key);
       const FrameParams<double> fp = params<double>(s, w, h);
       CUDA_CHECK(cudaEventRecord(start_.get(), stream_.get()));
-      launch_sw(fp, *volume_, d_img, d_f, samples_.ptr.get(), stream_.get());
+      launch_sw(fp, *volume_, d_img, d_f, samples_.ptr.get(), counter_.ptr.get(), stream_.get());
     } else {
       prepare_tf<float>(s, key);
       const FrameParams<float> fp = params<float>(s, w, h);
       CUDA_CHECK(cudaEventRecord(start_.get(), stream_.get()));
       if (s.quality.interpolation == Interpolation::Hardware)
-        launch(fp, HwSampler{volume_->linear.get(), volume_->scale}, d_img, d_f, samples_.ptr.get(), stream_.get());
+        launch(fp, HwSampler{volume_->linear.get(), volume_->scale}, d_img, d_f, samples_.ptr.get(), counter_.ptr.get(),
+               stream_.get());
       else
-        launch_sw(fp, *volume_, d_img, d_f, samples_.ptr.get(), stream_.get());
+        launch_sw(fp, *volume_, d_img, d_f, samples_.ptr.get(), counter_.ptr.get(), stream_.get());
     }
     CUDA_CHECK(cudaEventRecord(stop_.get(), stream_.get()));
     if (host_capacity_ < npix) {
@@ -329,6 +428,7 @@ class CudaRenderer final : public Renderer {
   DeviceBuffer<uchar4> image_;
   DeviceBuffer<float> fimage_;
   DeviceBuffer<unsigned long long> samples_;
+  DeviceBuffer<unsigned int> counter_;  // the persistent kernel's next pixel
   UniqueHostPtr<uchar4> host_;
   std::size_t host_capacity_ = 0;
   std::size_t lut_bytes_ = 0;

@@ -188,12 +188,151 @@ CUTAWAY_HD bool composite(const FrameParams<R>& fp, const Sampler& sampler, cons
   return T <= fp.stop_transmittance;
 }
 
+// The state of one composite ray between calls to advance_ray.
+template <class R>
+struct RayState {
+  Vec3<R> o, d, inv_d;  // index-space origin and direction (t in mm), reciprocal direction
+  Vec3<R> dir;          // patient-space unit direction (shading)
+  R t0, t1;             // the ray inside the volume box
+  R u1;                 // end of the occupied box along the ray
+  R base, inv_dt;       // segment j spans [base + j dt, base + (j + 1) dt]
+  R sa;                 // start of the current segment's unvisited part
+  R brick_end;          // where the ray leaves the brick last looked up
+  R T, tau;             // transmittance and optical depth so far
+  Vec3<R> acc;          // premultiplied colour so far
+  int j;
+  std::uint32_t samples;
+};
+
 // Front-to-back emission-absorption along one ray. The sample grid is global: segment k spans
 // [phase + k dt, phase + (k+1) dt] in distance from the ray origin, clipped to where the ray is
 // inside the volume box, and is sampled at the midpoint of its clipped part with its clipped
 // length, so the integral over any partition of the ray is exact for piecewise-constant media.
+//
+// Composite rays run as init_ray, advance_ray until it returns true, finish_ray: the CPU calls
+// advance_ray once with no budget; a GPU kernel can advance in slices and give a finished lane a
+// new ray. init_ray returns false when the ray has nothing to composite (the result is then
+// finish_ray of the initial state: transparent).
+template <class R>
+CUTAWAY_HD bool init_ray(const FrameParams<R>& fp, int px, int py, RayState<R>& s) {
+  using std::floor;
+  const Ray<R> ray = make_ray(fp.camera, px, py, fp.width, fp.height);
+  s.o = fp.patient_to_index.apply(ray.origin);
+  s.d = fp.patient_to_index.apply_vector(ray.dir);
+  s.dir = ray.dir;
+  s.T = R(1);
+  s.tau = R(0);
+  s.acc = Vec3<R>{R(0), R(0), R(0)};
+  s.samples = 0;
+  if (!intersect_box(s.o, s.d, Vec3<R>(R(-0.5), R(-0.5), R(-0.5)), fp.box_hi, s.t0, s.t1)) return false;
+  s.t0 = s.t0 > ray.t_min ? s.t0 : ray.t_min;
+  if (!(s.t0 < s.t1)) return false;
+  const R dt = fp.step_mm;
+  R phase = R(0);
+  if (fp.jitter) {
+    const std::uint32_t h = hash32<R>(std::uint32_t(px) * 0x9E3779B1U ^ hash32<R>(std::uint32_t(py) ^ (fp.seed * 0x85EBCA77U)));
+    phase = dt * R(h >> 8) * R(1.0 / 16777216.0);
+  }
+  // Visit only the segments that overlap the occupied box; they keep their clipping to [t0, t1],
+  // so the result is the same as marching the whole box.
+  R u0;
+  if (!intersect_box(s.o, s.d, fp.occupied_lo, fp.occupied_hi, u0, s.u1)) return false;
+  u0 = u0 > s.t0 ? u0 : s.t0;
+  s.u1 = s.u1 < s.t1 ? s.u1 : s.t1;
+  if (!(u0 < s.u1)) return false;
+  // A 32-bit j counts from the first segment visited, so the loop needs no 64-bit arithmetic.
+  s.base = phase + R((long long)floor((u0 - phase) / dt)) * dt;
+  s.inv_dt = R(1) / dt;
+  s.sa = s.base > s.t0 ? s.base : s.t0;
+  s.inv_d = Vec3<R>{s.d.x != R(0) ? R(1) / s.d.x : R(0), s.d.y != R(0) ? R(1) / s.d.y : R(0),
+                    s.d.z != R(0) ? R(1) / s.d.z : R(0)};
+  s.brick_end = -big<R>();
+  s.j = 0;
+  return true;
+}
+
+// Runs at most `budget` loop iterations (a batch, a single sample or a skipped brick each);
+// true when the ray is finished.
 template <class R, class Sampler>
-CUTAWAY_HD RayResult<R> cast_ray(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
+CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, RayState<R>& s, int budget) {
+  using std::ceil;
+  const R dt = fp.step_mm;
+  for (int it = 0; it < budget; ++it, ++s.j) {
+    R sb = s.base + R(s.j + 1) * dt;
+    sb = sb < s.t1 ? sb : s.t1;
+    if (sb > s.sa) {
+      const R tm = R(0.5) * (s.sa + sb);
+      const Vec3<R> p = s.o + s.d * tm;
+      if (fp.occupancy && tm >= s.brick_end) {
+        const int bx = brick_of(p.x, fp.index_max.x, fp.brick_shift, fp.bricks_x);
+        const int by = brick_of(p.y, fp.index_max.y, fp.brick_shift, fp.bricks_y);
+        const int bz = brick_of(p.z, fp.index_max.z, fp.brick_shift, fp.bricks_z);
+        R ex = brick_exit(s.o.x, s.inv_d.x, s.d.x, bx, fp.brick_shift, fp.bricks_x);
+        const R ey = brick_exit(s.o.y, s.inv_d.y, s.d.y, by, fp.brick_shift, fp.bricks_y);
+        const R ez = brick_exit(s.o.z, s.inv_d.z, s.d.z, bz, fp.brick_shift, fp.bricks_z);
+        ex = ey < ex ? ey : ex;
+        ex = ez < ex ? ez : ex;
+        s.brick_end = ex;
+        if (!fp.occupancy[bx + fp.bricks_x * (by + fp.bricks_y * bz)]) {
+          // Every segment whose midpoint lies before the exit samples this empty brick: skip
+          // them all. The first segment at or past the exit has j >= (exit - base)/dt - 1/2.
+          if (s.brick_end >= s.u1) return true;
+          int jn = int(ceil((s.brick_end - s.base) * s.inv_dt - R(0.5)));
+          if (jn <= s.j) jn = s.j + 1;
+          s.j = jn - 1;  // the loop's ++j lands on jn
+          const R next = s.base + R(jn) * dt;
+          s.sa = next > s.t0 ? next : s.t0;
+          if (s.sa >= s.u1) return true;
+          continue;
+        }
+      }
+      // Where the next kBatch whole segments all lie in this occupied brick, fetch their samples
+      // before compositing any: independent fetches in flight hide the memory latency that one
+      // dependent fetch per iteration would expose.
+      const R bj = s.base + R(s.j) * dt;
+      if (bj >= s.t0 && s.base + (R(s.j + kBatch) - R(0.5)) * dt < s.brick_end && s.base + R(s.j + kBatch) * dt <= s.u1) {
+        R v[kBatch];
+#if defined(__CUDA_ARCH__)
+#pragma unroll
+#endif
+        for (int i = 0; i < kBatch; ++i) v[i] = sampler(s.o + s.d * (s.base + (R(s.j + i) + R(0.5)) * dt));
+        bool done = false;
+#if defined(__CUDA_ARCH__)
+#pragma unroll
+#endif
+        for (int i = 0; i < kBatch; ++i) {
+          if (!done) {
+            ++s.samples;
+            done = composite(fp, sampler, classify(fp, v[i]), dt, s.o + s.d * (s.base + (R(s.j + i) + R(0.5)) * dt),
+                             s.dir, s.T, s.tau, s.acc);
+          }
+        }
+        if (done) return true;
+        s.j += kBatch - 1;  // the loop's ++j moves past the batch
+        s.sa = s.base + R(s.j + 1) * dt;
+        if (s.sa >= s.u1) return true;
+        continue;
+      }
+      const R v = sampler(p);
+      ++s.samples;
+      if (composite(fp, sampler, classify(fp, v), sb - s.sa, p, s.dir, s.T, s.tau, s.acc)) return true;
+      s.sa = sb;
+    }
+    if (sb >= s.u1) return true;
+  }
+  return false;
+}
+
+template <class R>
+CUTAWAY_HD RayResult<R> finish_ray(const RayState<R>& s) {
+  return {s.acc, absorb(s.tau), s.samples};
+}
+
+// MIP and MinIP: the extreme interpolated value inside the box, classified once; no skipping or
+// termination.
+template <class R, class Sampler>
+CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
+  using std::floor;
   RayResult<R> out{{R(0), R(0), R(0)}, R(0), 0u};
   const Ray<R> ray = make_ray(fp.camera, px, py, fp.width, fp.height);
   const Vec3<R> o = fp.patient_to_index.apply(ray.origin);
@@ -202,129 +341,43 @@ CUTAWAY_HD RayResult<R> cast_ray(const FrameParams<R>& fp, const Sampler& sample
   if (!intersect_box(o, d, Vec3<R>(R(-0.5), R(-0.5), R(-0.5)), fp.box_hi, t0, t1)) return out;
   t0 = t0 > ray.t_min ? t0 : ray.t_min;
   if (!(t0 < t1)) return out;
-
-  using std::ceil;
-  using std::floor;
   const R dt = fp.step_mm;
   R phase = R(0);
   if (fp.jitter) {
     const std::uint32_t h = hash32<R>(std::uint32_t(px) * 0x9E3779B1U ^ hash32<R>(std::uint32_t(py) ^ (fp.seed * 0x85EBCA77U)));
     phase = dt * R(h >> 8) * R(1.0 / 16777216.0);
   }
-  long long k = (long long)floor((t0 - phase) / dt);
-  R sa = t0;
-
-  if (fp.mode != kModeComposite) {
-    const bool is_max = fp.mode == kModeMip;
-    R extreme = R(0);
-    bool any = false;
-    for (;; ++k) {
-      R sb = phase + R(k + 1) * dt;
-      sb = sb < t1 ? sb : t1;
-      if (sb > sa) {
-        const R v = sampler(o + d * (R(0.5) * (sa + sb)));
-        ++out.samples;
-        if (!any || (is_max ? v > extreme : v < extreme)) extreme = v;
-        any = true;
-        sa = sb;
-      }
-      if (sb >= t1) break;
-    }
-    if (any) {
-      const LutEntry<R> e = classify(fp, extreme);
-      const R a = absorb(e.sigma * fp.unit_mm);
-      out.color = Vec3<R>{e.r, e.g, e.b} * a;
-      out.alpha = a;
-    }
-    return out;
-  }
-
-  // Visit only the segments that overlap the occupied box; they keep their clipping to [t0, t1],
-  // so the result is the same as marching the whole box.
-  R u0, u1;
-  if (!intersect_box(o, d, fp.occupied_lo, fp.occupied_hi, u0, u1)) return out;
-  u0 = u0 > t0 ? u0 : t0;
-  u1 = u1 < t1 ? u1 : t1;
-  if (!(u0 < u1)) return out;
-  // Segment j spans [base + j dt, base + (j + 1) dt]; a 32-bit j counts from the first segment
-  // visited, so the loop needs no 64-bit arithmetic.
-  const R base = phase + R((long long)floor((u0 - phase) / dt)) * dt;
-  const R inv_dt = R(1) / dt;
-  sa = base > t0 ? base : t0;
-  const Vec3<R> inv_d{d.x != R(0) ? R(1) / d.x : R(0), d.y != R(0) ? R(1) / d.y : R(0),
-                      d.z != R(0) ? R(1) / d.z : R(0)};
-  R brick_end = -big<R>();
-  R T = R(1);
-  // Optical depth alongside T: the final opacity is 1 - exp(-tau), which keeps full relative
-  // precision for nearly transparent rays where 1 - T cancels.
-  R tau = R(0);
-  Vec3<R> acc{R(0), R(0), R(0)};
+  const R base = phase + R((long long)floor((t0 - phase) / dt)) * dt;
+  const bool is_max = fp.mode == kModeMip;
+  R extreme = R(0), sa = t0;
+  bool any = false;
   for (int j = 0;; ++j) {
     R sb = base + R(j + 1) * dt;
     sb = sb < t1 ? sb : t1;
     if (sb > sa) {
-      const R tm = R(0.5) * (sa + sb);
-      const Vec3<R> p = o + d * tm;
-      if (fp.occupancy && tm >= brick_end) {
-        const int bx = brick_of(p.x, fp.index_max.x, fp.brick_shift, fp.bricks_x);
-        const int by = brick_of(p.y, fp.index_max.y, fp.brick_shift, fp.bricks_y);
-        const int bz = brick_of(p.z, fp.index_max.z, fp.brick_shift, fp.bricks_z);
-        R ex = brick_exit(o.x, inv_d.x, d.x, bx, fp.brick_shift, fp.bricks_x);
-        const R ey = brick_exit(o.y, inv_d.y, d.y, by, fp.brick_shift, fp.bricks_y);
-        const R ez = brick_exit(o.z, inv_d.z, d.z, bz, fp.brick_shift, fp.bricks_z);
-        ex = ey < ex ? ey : ex;
-        ex = ez < ex ? ez : ex;
-        brick_end = ex;
-        if (!fp.occupancy[bx + fp.bricks_x * (by + fp.bricks_y * bz)]) {
-          // Every segment whose midpoint lies before the exit samples this empty brick: skip
-          // them all. The first segment at or past the exit has j >= (exit - base)/dt - 1/2.
-          if (brick_end >= u1) break;
-          int jn = int(ceil((brick_end - base) * inv_dt - R(0.5)));
-          if (jn <= j) jn = j + 1;
-          j = jn - 1;  // the loop's ++j lands on jn
-          const R next = base + R(jn) * dt;
-          sa = next > t0 ? next : t0;
-          if (sa >= u1) break;
-          continue;
-        }
-      }
-      // Where the next kBatch whole segments all lie in this occupied brick, fetch their samples
-      // before compositing any: independent fetches in flight hide the memory latency that one
-      // dependent fetch per iteration would expose.
-      const R bj = base + R(j) * dt;
-      if (bj >= t0 && base + (R(j + kBatch) - R(0.5)) * dt < brick_end && base + R(j + kBatch) * dt <= u1) {
-        R v[kBatch];
-#if defined(__CUDA_ARCH__)
-#pragma unroll
-#endif
-        for (int i = 0; i < kBatch; ++i) v[i] = sampler(o + d * (base + (R(j + i) + R(0.5)) * dt));
-        bool done = false;
-#if defined(__CUDA_ARCH__)
-#pragma unroll
-#endif
-        for (int i = 0; i < kBatch; ++i) {
-          if (!done) {
-            ++out.samples;
-            done = composite(fp, sampler, classify(fp, v[i]), dt, o + d * (base + (R(j + i) + R(0.5)) * dt), ray.dir,
-                             T, tau, acc);
-          }
-        }
-        if (done) break;
-        j += kBatch - 1;  // the loop's ++j moves past the batch
-        sa = base + R(j + 1) * dt;
-        if (sa >= u1) break;
-        continue;
-      }
-      const R v = sampler(p);
+      const R v = sampler(o + d * (R(0.5) * (sa + sb)));
       ++out.samples;
-      if (composite(fp, sampler, classify(fp, v), sb - sa, p, ray.dir, T, tau, acc)) break;
+      if (!any || (is_max ? v > extreme : v < extreme)) extreme = v;
+      any = true;
       sa = sb;
     }
-    if (sb >= u1) break;
+    if (sb >= t1) break;
   }
-  out.color = acc;
-  out.alpha = absorb(tau);
+  if (any) {
+    const LutEntry<R> e = classify(fp, extreme);
+    const R a = absorb(e.sigma * fp.unit_mm);
+    out.color = Vec3<R>{e.r, e.g, e.b} * a;
+    out.alpha = a;
+  }
   return out;
+}
+
+template <class R, class Sampler>
+CUTAWAY_HD RayResult<R> cast_ray(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
+  if (fp.mode != kModeComposite) return cast_projection_ray(fp, sampler, px, py);
+  RayState<R> s;
+  if (init_ray(fp, px, py, s)) advance_ray(fp, sampler, s, 0x7fffffff);
+  return finish_ray(s);
 }
 
 // Final pixel: the ray's colour over the background, clamped to [0, 1].
