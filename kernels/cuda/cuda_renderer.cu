@@ -147,7 +147,8 @@ __device__ void store_pixel(const FrameParams<R>& fp, uchar4* out, float* fout, 
 
 __device__ void add_samples(unsigned long long* samples, unsigned long long n) {
   for (int o = 16; o > 0; o >>= 1) n += __shfl_down_sync(0xffffffffu, n, o);
-  if ((threadIdx.x & 31) == 0 && n) atomicAdd(samples, n);
+  // The first lane of each warp (warps are formed from the linear thread index).
+  if (((threadIdx.y * blockDim.x + threadIdx.x) & 31) == 0 && n) atomicAdd(samples, n);
 }
 
 // One thread per pixel. The transfer-function table is read through the read-only data cache
@@ -155,7 +156,7 @@ __device__ void add_samples(unsigned long long* samples, unsigned long long n) {
 template <class R, class S>
 __global__ void __launch_bounds__(kBlockX * kBlockY, sizeof(R) == 4 ? kMinBlocksFor<S> : 1) raycast_kernel(FrameParams<R> fp, S sampler, uchar4* out,
                                                                     float* fout, unsigned long long* samples) {
-  const int x = blockIdx.x * kBlockX + int(threadIdx.x) % kBlockX, y = blockIdx.y * kBlockY + int(threadIdx.x) / kBlockX;
+  const int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
   unsigned long long n = 0;
   if (x < fp.width && y < fp.height) {
     const RayResult<R> r = cast_ray(fp, sampler, x, y);
@@ -245,7 +246,7 @@ void launch(const FrameParams<R>& fp, const S& s, uchar4* out, float* fout, unsi
     }
   }
   const dim3 grid((fp.width + kBlockX - 1) / kBlockX, (fp.height + kBlockY - 1) / kBlockY);
-  raycast_kernel<R, S><<<grid, kBlockX * kBlockY, 0, stream>>>(fp, s, out, fout, samples);
+  raycast_kernel<R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
   CUDA_CHECK_LAUNCH();
 }
 
