@@ -347,3 +347,66 @@ TEST(OpenVolume, PhantomSpecs) {
 
 }  // namespace
 }  // namespace cutaway
+
+namespace cutaway {
+namespace {
+
+// Random damage to real files' headers and data: every outcome is a volume or a VolumeError,
+// never a crash, a hang or another exception (run under ASan in the sanitizer build).
+TEST(BadFiles, RandomCorruptionNeverCrashes) {
+  struct Source {
+    std::string path;
+    std::size_t header;  // bytes at the front that get most of the damage
+  };
+  const std::vector<Source> sources = {
+      {std::string(test::kNibabel) + "anatomical.nii", 352},
+      {std::string(test::kItk) + "BrainProtonDensitySliceBorder20DirectionPlus30.nhdr", 400},
+      {std::string(test::kItk) + "CorpusCallosumMeanShape.mha", 300},
+      {std::string(test::kNibabel) + "example_nifti2.nii.gz", 200},
+  };
+  TempDir t;
+  std::uint32_t rng = 12345;
+  auto next = [&] {
+    rng = rng * 1664525u + 1013904223u;
+    return rng >> 8;
+  };
+  int read = 0, refused = 0;
+  for (const auto& s : sources) {
+    CUTAWAY_REQUIRE_FILE(s.path, "python3-nibabel insighttoolkit5-examples");
+    const std::vector<char> original = slurp(s.path);
+    // Detached data files must sit beside the copy.
+    for (const char* side : {"BrainProtonDensitySliceBorder20DirectionPlus30.raw"})
+      if (s.path.find(".nhdr") != std::string::npos) fs::copy_file(std::string(test::kItk) + side, t.file(side), fs::copy_options::overwrite_existing);
+    const std::string ext = s.path.substr(s.path.find('.', s.path.find_last_of('/')));
+    for (int trial = 0; trial < 60; ++trial) {
+      std::vector<char> b = original;
+      const int edits = 1 + int(next() % 4);
+      for (int e = 0; e < edits; ++e) {
+        const std::size_t limit = next() % 4 == 0 ? b.size() : std::min(b.size(), s.header);
+        const std::size_t at = next() % limit;
+        switch (next() % 3) {
+          case 0: b[at] = char(next()); break;                      // a random byte
+          case 1: b[at] = char(b[at] ^ (1 << (next() % 8))); break;  // a flipped bit
+          case 2: b.resize(at); break;                               // truncation
+        }
+        if (b.empty()) break;
+      }
+      const std::string copy = t.file("damaged" + ext);
+      spit(copy, b.data(), b.size());
+      ReadOptions opts;
+      opts.max_bytes = std::uint64_t(1) << 28;  // keep hostile headers from allocating much
+      try {
+        const VolumePtr v = read_volume(copy, opts);
+        ASSERT_TRUE(v);
+        ++read;
+      } catch (const VolumeError&) {
+        ++refused;
+      }
+    }
+  }
+  EXPECT_EQ(read + refused, 240);
+  EXPECT_GT(refused, 40);
+}
+
+}  // namespace
+}  // namespace cutaway
