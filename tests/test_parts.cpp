@@ -122,3 +122,52 @@ TEST(Cuts, BadDefinitionsAreRejected) {
 
 }  // namespace
 }  // namespace cutaway
+
+#include "kernels/io/volume_io.hpp"
+#include "kernels/parts/labels.hpp"
+#include "tests/test_util.hpp"
+
+namespace cutaway {
+namespace {
+
+TEST(Labels, AalOverColin27) {
+  const std::string aal = std::string(test::kMricron) + "aal.nii.gz", ch2 = std::string(test::kMricron) + "ch2.nii.gz";
+  CUTAWAY_REQUIRE_FILE(aal, "mricron-data");
+  const VolumePtr labels = read_volume(aal), data = read_volume(ch2);
+  EXPECT_NO_THROW(check_aligned(data->geometry(), labels->geometry()));
+  const auto part = label_partition(*labels);
+  // Expected values counted with nibabel and numpy.
+  ASSERT_EQ(part->labels.size(), 116u);
+  std::int64_t total = 0;
+  for (const auto& l : part->labels) total += l.voxels;
+  EXPECT_EQ(total, 1479969);
+  const LabelInfo* one = part->find(1);
+  ASSERT_NE(one, nullptr);
+  EXPECT_EQ(one->voxels, 28174);
+  EXPECT_EQ(one->index_lo, (std::array<std::int64_t, 3>{26, 94, 86}));
+  EXPECT_EQ(one->index_hi, (std::array<std::int64_t, 3>{76, 141, 153}));
+  const Vec3d c = labels->geometry().index_to_patient().apply({50.35042947, 119.31667495, 121.94420388});
+  EXPECT_NEAR(length(one->centroid - c), 0, 1e-6);
+  EXPECT_EQ(part->find(116)->voxels, 874);
+  EXPECT_EQ(part->find(117), nullptr);
+  // Built once per label map: a second request shares the first.
+  EXPECT_EQ(label_partition(*labels).get(), part.get());
+}
+
+TEST(Labels, MisalignedOrNonIntegerMapsAreRefused) {
+  VolumeGeometry a, b;
+  a.dims = b.dims = {4, 4, 4};
+  b.origin = {0.5, 0, 0};
+  EXPECT_THROW(check_aligned(a, b), InvalidArgument);
+  b = a;
+  b.dims = {4, 4, 5};
+  EXPECT_THROW(check_aligned(a, b), InvalidArgument);
+  auto data = Volume::allocate(a, ScalarType::F32);
+  auto* p = reinterpret_cast<float*>(data.get());
+  for (int i = 0; i < 64; ++i) p[i] = i == 5 ? 2.5f : float(i % 3);
+  const VolumePtr v = Volume::create(a, ScalarType::F32, std::move(data), "fractional");
+  EXPECT_THROW(label_partition(*v), InvalidArgument);
+}
+
+}  // namespace
+}  // namespace cutaway

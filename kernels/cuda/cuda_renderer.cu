@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "kernels/cuda/cuda_check.hpp"
-#include "kernels/render/derived_cache.hpp"
+#include "kernels/core/derived_cache.hpp"
 #include "kernels/render/frame_setup.hpp"
 #include "kernels/render/raycast.hpp"
 

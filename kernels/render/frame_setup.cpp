@@ -6,7 +6,7 @@
 #include <cmath>
 
 #include "kernels/core/thread_pool.hpp"
-#include "kernels/render/derived_cache.hpp"
+#include "kernels/core/derived_cache.hpp"
 
 namespace cutaway {
 
