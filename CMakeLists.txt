@@ -32,7 +32,7 @@ endif()
 message(STATUS "Cutaway: CUDA backend ${CUTAWAY_HAVE_CUDA}")
 
 if(CUTAWAY_SANITIZE)
-  add_compile_options(-fsanitize=${CUTAWAY_SANITIZE} -fno-omit-frame-pointer)
+  add_compile_options(-fsanitize=${CUTAWAY_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer)
   add_link_options(-fsanitize=${CUTAWAY_SANITIZE})
 endif()
 

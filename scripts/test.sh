@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: Apache-2.0
-# Installs what is missing, builds (with CUDA where a toolkit is found, and once without), and runs
-# every test. GPU tests skip, saying so, where no GPU is present.
+# Installs what is missing, builds (with CUDA where a toolkit is found, once without, once with
+# ASan and UBSan), and runs every test in each. GPU tests skip, saying so, where no GPU is present.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/deps.sh test
@@ -14,3 +14,11 @@ echo "== tests without CUDA"
 (cd build-nocuda && ctest --output-on-failure -j2 --timeout 600)
 echo "== tests (default configuration)"
 (cd build && ctest --output-on-failure -j2 --timeout 600)
+# Address and undefined-behaviour sanitizers over the CPU suite (no CUDA: the sanitizers do not
+# see into device code; compute-sanitizer covers that on a GPU machine).
+echo "== build with ASan and UBSan"
+CUTAWAY_BUILD_DIR=build-asan scripts/build.sh -DCUTAWAY_WITH_CUDA=OFF -DCUTAWAY_SANITIZE=address,undefined \
+  -DCMAKE_BUILD_TYPE=RelWithDebInfo
+echo "== tests under ASan and UBSan"
+(cd build-asan && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
+  ctest --output-on-failure -j2 --timeout 900)

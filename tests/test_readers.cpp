@@ -410,3 +410,32 @@ TEST(BadFiles, RandomCorruptionNeverCrashes) {
 
 }  // namespace
 }  // namespace cutaway
+
+namespace cutaway {
+namespace {
+
+TEST(NiftiReader, HeaderAndImagePairs) {
+  for (const char* name : {"nifti1.hdr", "nifti2.hdr"}) {
+    const std::string hdr = std::string(test::kNibabel) + name;
+    CUTAWAY_REQUIRE_FILE(hdr, "python3-nibabel");
+    TempDir t;
+    // nibabel ships the headers alone: the voxel file is missing.
+    fs::copy_file(hdr, t.file(name));
+    EXPECT_EQ(kind_of(t.file(name)), VolumeError::Kind::NotFound);
+    // With an .img of 91 x 109 x 91 int16 beside it, the pair reads with nibabel's geometry.
+    std::vector<std::int16_t> img(91 * 109 * 91);
+    for (std::size_t i = 0; i < img.size(); ++i) img[i] = std::int16_t(int(i % 4000) - 1000);
+    const std::string stem = t.file(name).substr(0, t.file(name).size() - 4);
+    spit(stem + ".img", img.data(), img.size() * 2);
+    const VolumePtr v = read_volume(t.file(name));
+    EXPECT_EQ(v->dims(), (std::array<std::int64_t, 3>{91, 109, 91}));
+    EXPECT_EQ(v->value(5, 0, 0), -995);
+    expect_vec(v->geometry().spacing, {2, 2, 2});
+    expect_vec(v->geometry().origin, {-90, 126, -72});  // RAS (90, -126, -72) in LPS
+    expect_vec(v->geometry().direction.column(0), {1, 0, 0});  // RAS -x is LPS +x
+    expect_vec(v->geometry().direction.column(1), {0, -1, 0});
+  }
+}
+
+}  // namespace
+}  // namespace cutaway

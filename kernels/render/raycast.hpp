@@ -188,6 +188,26 @@ CUTAWAY_HD bool composite(const FrameParams<R>& fp, const Sampler& sampler, cons
   return T <= fp.stop_transmittance;
 }
 
+// The ray through pixel (px, py) in index space, the part of it inside the volume box [t0, t1]
+// (after the near clip), and the sample grid's phase. False when the ray misses the box.
+template <class R>
+CUTAWAY_HD bool ray_in_box(const FrameParams<R>& fp, int px, int py, Vec3<R>& o, Vec3<R>& d, Vec3<R>& dir, R& t0,
+                           R& t1, R& phase) {
+  const Ray<R> ray = make_ray(fp.camera, px, py, fp.width, fp.height);
+  o = fp.patient_to_index.apply(ray.origin);
+  d = fp.patient_to_index.apply_vector(ray.dir);
+  dir = ray.dir;
+  phase = R(0);
+  if (!intersect_box(o, d, Vec3<R>(R(-0.5), R(-0.5), R(-0.5)), fp.box_hi, t0, t1)) return false;
+  t0 = t0 > ray.t_min ? t0 : ray.t_min;
+  if (!(t0 < t1)) return false;
+  if (fp.jitter) {
+    const std::uint32_t h = hash32<R>(std::uint32_t(px) * 0x9E3779B1U ^ hash32<R>(std::uint32_t(py) ^ (fp.seed * 0x85EBCA77U)));
+    phase = fp.step_mm * R(h >> 8) * R(1.0 / 16777216.0);
+  }
+  return true;
+}
+
 // The state of one composite ray between calls to advance_ray.
 template <class R>
 struct RayState {
@@ -216,23 +236,13 @@ struct RayState {
 template <class R>
 CUTAWAY_HD bool init_ray(const FrameParams<R>& fp, int px, int py, RayState<R>& s) {
   using std::floor;
-  const Ray<R> ray = make_ray(fp.camera, px, py, fp.width, fp.height);
-  s.o = fp.patient_to_index.apply(ray.origin);
-  s.d = fp.patient_to_index.apply_vector(ray.dir);
-  s.dir = ray.dir;
   s.T = R(1);
   s.tau = R(0);
   s.acc = Vec3<R>{R(0), R(0), R(0)};
   s.samples = 0;
-  if (!intersect_box(s.o, s.d, Vec3<R>(R(-0.5), R(-0.5), R(-0.5)), fp.box_hi, s.t0, s.t1)) return false;
-  s.t0 = s.t0 > ray.t_min ? s.t0 : ray.t_min;
-  if (!(s.t0 < s.t1)) return false;
+  R phase;
+  if (!ray_in_box(fp, px, py, s.o, s.d, s.dir, s.t0, s.t1, phase)) return false;
   const R dt = fp.step_mm;
-  R phase = R(0);
-  if (fp.jitter) {
-    const std::uint32_t h = hash32<R>(std::uint32_t(px) * 0x9E3779B1U ^ hash32<R>(std::uint32_t(py) ^ (fp.seed * 0x85EBCA77U)));
-    phase = dt * R(h >> 8) * R(1.0 / 16777216.0);
-  }
   // Visit only the segments that overlap the occupied box; they keep their clipping to [t0, t1],
   // so the result is the same as marching the whole box.
   R u0;
@@ -334,19 +344,10 @@ template <class R, class Sampler>
 CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
   using std::floor;
   RayResult<R> out{{R(0), R(0), R(0)}, R(0), 0u};
-  const Ray<R> ray = make_ray(fp.camera, px, py, fp.width, fp.height);
-  const Vec3<R> o = fp.patient_to_index.apply(ray.origin);
-  const Vec3<R> d = fp.patient_to_index.apply_vector(ray.dir);
-  R t0, t1;
-  if (!intersect_box(o, d, Vec3<R>(R(-0.5), R(-0.5), R(-0.5)), fp.box_hi, t0, t1)) return out;
-  t0 = t0 > ray.t_min ? t0 : ray.t_min;
-  if (!(t0 < t1)) return out;
+  Vec3<R> o, d, dir;
+  R t0, t1, phase;
+  if (!ray_in_box(fp, px, py, o, d, dir, t0, t1, phase)) return out;
   const R dt = fp.step_mm;
-  R phase = R(0);
-  if (fp.jitter) {
-    const std::uint32_t h = hash32<R>(std::uint32_t(px) * 0x9E3779B1U ^ hash32<R>(std::uint32_t(py) ^ (fp.seed * 0x85EBCA77U)));
-    phase = dt * R(h >> 8) * R(1.0 / 16777216.0);
-  }
   const R base = phase + R((long long)floor((t0 - phase) / dt)) * dt;
   const bool is_max = fp.mode == kModeMip;
   R extreme = R(0), sa = t0;
