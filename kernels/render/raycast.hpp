@@ -256,7 +256,8 @@ CUTAWAY_HD bool init_ray(const FrameParams<R>& fp, int px, int py, RayState<R>& 
   s.sa = s.base > s.t0 ? s.base : s.t0;
   s.inv_d = Vec3<R>{s.d.x != R(0) ? R(1) / s.d.x : R(0), s.d.y != R(0) ? R(1) / s.d.y : R(0),
                     s.d.z != R(0) ? R(1) / s.d.z : R(0)};
-  s.brick_end = -big<R>();
+  // Without a skip structure the whole box counts as one occupied brick (so batching still applies).
+  s.brick_end = fp.occupancy ? -big<R>() : big<R>();
   s.j = 0;
   return true;
 }
