@@ -38,6 +38,7 @@ const char* kUsage = R"(cutaway-bench: speed and accuracy of every quality prese
   --repeat N           timed frames per view (default 3 on the CPU, 20 on the GPU)
   --json FILE          write the records
   --plot FILE          write the speed-accuracy plot (SVG)
+  --replot FILE        with --plot: draw the plot from records written earlier by --json, render nothing
 )";
 
 const char* kCh2 = "/usr/share/mricron/templates/ch2better.nii.gz";
@@ -66,9 +67,28 @@ std::string short_name(const std::string& spec) {
 int main(int argc, char** argv) {
   try {
     const cli::Args a(argc, argv, {"help", "quick"},
-                      {"backends", "volumes", "qualities", "size", "views", "repeat", "json", "plot"});
+                      {"backends", "volumes", "qualities", "size", "views", "repeat", "json", "plot", "replot"});
     if (a.has("help")) {
       std::cout << kUsage;
+      return 0;
+    }
+    if (a.has("replot")) {
+      if (!a.has("plot")) throw InvalidArgument("--replot needs --plot FILE");
+      std::ifstream in(a.get("replot"));
+      if (!in) throw Error(a.get("replot") + ": cannot open");
+      std::vector<Record> records;
+      for (const auto& j : nlohmann::json::parse(in)) {
+        Record r;
+        r.backend = j.at("backend");
+        r.volume = j.at("volume");
+        r.quality = j.at("quality");
+        r.width = j.at("width");
+        r.height = j.at("height");
+        r.ms_median = j.at("ms_median");
+        r.psnr_db = j.at("psnr_db");
+        records.push_back(r);
+      }
+      bench::write_tradeoff_svg(records, a.get("plot"));
       return 0;
     }
     const bool quick = a.has("quick");

@@ -15,7 +15,7 @@ void write_tradeoff_svg(const std::vector<Record>& all, const std::string& path)
   // The reference renders score 99 dB by definition: they are listed, not plotted.
   std::vector<Record> records, refs;
   for (const auto& r : all) (r.quality.rfind("reference", 0) == 0 && r.psnr_db >= 99 ? refs : records).push_back(r);
-  const double W = 820, H = 480 + 14 * double(refs.size()), L = 70, R = 260, T = 40, B = 60 + 14 * double(refs.size());
+  const double W = 820, H = 490 + 14 * double(refs.size()), L = 70, R = 260, T = 40, B = 70 + 14 * double(refs.size());
   double tmin = 1e30, tmax = 0, pmin = 1e30, pmax = 0;
   for (const auto& r : records) {
     tmin = std::min(tmin, r.ms_median);
@@ -42,7 +42,7 @@ void write_tradeoff_svg(const std::vector<Record>& all, const std::string& path)
     s << "<line x1='" << L << "' y1='" << y << "' x2='" << W - R << "' y2='" << y << "' stroke='#ddd'/>";
     s << "<text x='" << L - 6 << "' y='" << y + 4 << "' text-anchor='end'>" << p << "</text>\n";
   }
-  s << "<text x='" << (L + W - R) / 2 << "' y='" << H - 20 << "' text-anchor='middle'>time per frame, ms (log)</text>\n";
+  s << "<text x='" << (L + W - R) / 2 << "' y='" << H - B + 36 << "' text-anchor='middle'>time per frame, ms (log)</text>\n";
   s << "<text x='18' y='" << (T + H - B) / 2 << "' transform='rotate(-90 18 " << (T + H - B) / 2 << ")' text-anchor='middle'>PSNR, dB</text>\n";
   const char* palette[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"};
   std::map<std::string, int> series;
@@ -67,7 +67,7 @@ void write_tradeoff_svg(const std::vector<Record>& all, const std::string& path)
     s << "<text x='" << W - R + 26 << "' y='" << ly + 9 << "' font-size='10'>" << kv.first << "</text>\n";
   }
   for (std::size_t k = 0; k < refs.size(); ++k)
-    s << "<text x='" << L << "' y='" << H - B + 50 + 14 * double(k) << "' font-size='11'>" << refs[k].backend << " "
+    s << "<text x='" << L << "' y='" << H - B + 58 + 14 * double(k) << "' font-size='11'>" << refs[k].backend << " "
       << refs[k].quality << ", " << refs[k].volume << " " << refs[k].width << "x" << refs[k].height << ": "
       << refs[k].ms_median << " ms per frame (the 0-error point)</text>\n";
   s << "</svg>\n";
