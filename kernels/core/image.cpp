@@ -9,8 +9,8 @@
 
 namespace cutaway {
 
-Image resize_bilinear(const Image& src, int width, int height) {
-  if (src.width == width && src.height == height) return src;
+Image resize_bilinear(Image src, int width, int height) {
+  if (src.width == width && src.height == height) return src;  // moved, not copied
   Image dst(width, height);
   const double sx = double(src.width) / width, sy = double(src.height) / height;
   for (int y = 0; y < height; ++y) {

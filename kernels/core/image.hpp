@@ -24,7 +24,8 @@ struct ImageF {
 };
 
 // Bilinear resize (pixel centres aligned), used to bring a reduced-resolution frame to size.
-Image resize_bilinear(const Image& src, int width, int height);
+// Takes the source by value: at the same size it is handed back without a copy.
+Image resize_bilinear(Image src, int width, int height);
 
 // Error of an 8-bit image against a float reference of the same size, over RGB.
 struct ImageError {

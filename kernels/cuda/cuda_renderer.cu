@@ -414,7 +414,7 @@ class CudaRenderer final : public Renderer {
     if (img) {
       Image small(w, h);
       std::memcpy(small.rgba.data(), host_.get(), npix * 4);
-      *img = resize_bilinear(small, s.width, s.height);
+      *img = resize_bilinear(std::move(small), s.width, s.height);
     }
   }
 

@@ -120,7 +120,7 @@ Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, Rende
     stats->internal_width = w;
     stats->internal_height = h;
   }
-  return resize_bilinear(img, s.width, s.height);
+  return resize_bilinear(std::move(img), s.width, s.height);
 }
 
 class CpuRenderer final : public Renderer {
