@@ -35,7 +35,7 @@ RayResult<R> trace(const Scene& s, int px, int py) {
   if (s.quality.empty_space_skipping) {
     grid = brick_grid_for(*s.volume);
     occ = classify_bricks(*grid, bake_lut<float>(s.transfer_function, s.volume->min_value(), s.volume->max_value(),
-                                                 s.quality.lut_size), s.volume->dims());
+                                                 s.quality.lut_size));
     set_skipping(fp, grid.get(), &occ, occ.bricks.data());
   }
   const auto& d = s.volume->dims();

@@ -319,15 +319,15 @@ class CudaRenderer final : public Renderer {
     if (tf_valid_ && tf_key_ == key) return;
     const Lut<R> lut = bake_lut<R>(s.transfer_function, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
     ++counters_.lut_builds;
-    lut_bytes_ = lut.entries.size() * sizeof(LutEntry<R>);
+    const std::size_t lut_bytes = lut.entries.size() * sizeof(LutEntry<R>);
     lut_size_ = int(lut.entries.size());
     lut_lo_ = lut.lo;
     lut_scale_ = lut.scale;
-    CUDA_CHECK(cudaMemcpyAsync(lut_.ensure(lut_bytes_), lut.entries.data(), lut_bytes_, cudaMemcpyHostToDevice, stream_.get()));
+    CUDA_CHECK(cudaMemcpyAsync(lut_.ensure(lut_bytes), lut.entries.data(), lut_bytes, cudaMemcpyHostToDevice, stream_.get()));
     occupancy_valid_ = false;
     if constexpr (sizeof(R) == 4) {
       grid_ = brick_grid_for(*s.volume);
-      occupancy_host_ = classify_bricks(*grid_, lut, s.volume->dims());
+      occupancy_host_ = classify_bricks(*grid_, lut);
       const std::vector<std::uint8_t>& occ = occupancy_host_.bricks;
       ++counters_.occupancy_builds;
       CUDA_CHECK(cudaMemcpyAsync(occupancy_.ensure(occ.size()), occ.data(), occ.size(), cudaMemcpyHostToDevice, stream_.get()));
@@ -354,12 +354,10 @@ class CudaRenderer final : public Renderer {
   }
 
   void render_impl(const Scene& in, FrameStats* stats, Image* img, ImageF* fimg) {
-    Scene s = in;
-    if (reference_) {
-      const bool shading = in.quality.shading;
-      s.quality = quality_preset("reference");
-      s.quality.shading = shading;
-    }
+    // Only the reference renderer changes the scene; the others render it as given, uncopied.
+    Scene ref;
+    if (reference_) ref = reference_scene(in);
+    const Scene& s = reference_ ? ref : in;
     validate(s);
     bind_volume(*s.volume);
     int w, h;
@@ -368,8 +366,7 @@ class CudaRenderer final : public Renderer {
     uchar4* d_img = image_.ensure(npix);
     float* d_f = fimg ? fimage_.ensure(npix * 3) : nullptr;
     const bool dbl = s.quality.double_precision;
-    std::uint64_t key = s.transfer_function.digest() ^ (s.volume->id() * 0x9E3779B97F4A7C15ull) ^
-                        (std::uint64_t(s.quality.lut_size) << 1) ^ (dbl ? 0x5555ull : 0);
+    const std::uint64_t key = table_key(s);
     CUDA_CHECK(cudaMemsetAsync(samples_.ptr.get(), 0, sizeof(unsigned long long), stream_.get()));
     if (dbl) {
       prepare_tf<double>(s, key);
@@ -432,7 +429,6 @@ class CudaRenderer final : public Renderer {
   DeviceBuffer<unsigned int> counter_;  // the persistent kernel's next pixel
   UniqueHostPtr<uchar4> host_;
   std::size_t host_capacity_ = 0;
-  std::size_t lut_bytes_ = 0;
   int lut_size_ = 0;
   double lut_lo_ = 0, lut_scale_ = 1;
   std::uint64_t tf_key_ = 0;

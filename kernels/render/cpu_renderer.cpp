@@ -19,13 +19,6 @@ namespace cutaway {
 
 namespace {
 
-std::uint64_t tf_key(const Scene& s) {
-  std::uint64_t h = s.transfer_function.digest();
-  h = (h ^ s.volume->id()) * 1099511628211ull;
-  h = (h ^ std::uint64_t(s.quality.lut_size)) * 1099511628211ull;
-  return h;
-}
-
 // The table (and, for float, the skip structure) for the scene's transfer function, rebuilt only
 // when the transfer function, the volume or the table size changes.
 template <class R>
@@ -39,14 +32,14 @@ struct PreparedTf {
 
 template <class R>
 void prepare(const Scene& s, PreparedTf<R>& prep, RenderCounters& ctr) {
-  const std::uint64_t key = tf_key(s);
+  const std::uint64_t key = table_key(s);
   if (prep.valid && prep.key == key) return;
   prep.lut = bake_lut<R>(s.transfer_function, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
   ++ctr.lut_builds;
   prep.occupancy = {};
   if constexpr (sizeof(R) == 4) {
     prep.grid = brick_grid_for(*s.volume);
-    prep.occupancy = classify_bricks(*prep.grid, prep.lut, s.volume->dims());
+    prep.occupancy = classify_bricks(*prep.grid, prep.lut);
     ++ctr.occupancy_builds;
   }
   prep.key = key;
@@ -126,10 +119,9 @@ Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, Rende
 class CpuRenderer final : public Renderer {
  public:
   std::string name() const override { return "cpu"; }
+  // Always float arithmetic: double precision is the reference renderer's.
   Image render(const Scene& s, FrameStats* stats) override {
-    Scene scene = s;
-    scene.quality.double_precision = false;
-    return render_on_cpu<float>(scene, pool_, prep_, counters_, stats, nullptr);
+    return render_on_cpu<float>(s, pool_, prep_, counters_, stats, nullptr);
   }
   RenderCounters counters() const override { return counters_; }
 
@@ -138,14 +130,6 @@ class CpuRenderer final : public Renderer {
   PreparedTf<float> prep_;
   RenderCounters counters_;
 };
-
-Scene reference_scene(const Scene& s) {
-  Scene r = s;
-  const bool shading = s.quality.shading;
-  r.quality = quality_preset("reference");
-  r.quality.shading = shading;
-  return r;
-}
 
 class ReferenceRenderer final : public Renderer {
  public:

@@ -20,6 +20,7 @@ std::shared_ptr<BrickGrid> build_brick_grid(const Volume& v, const T* p) {
   g->nx = int((d[0] + B - 1) / B);
   g->ny = int((d[1] + B - 1) / B);
   g->nz = int((d[2] + B - 1) / B);
+  g->dims = d;
   const std::size_t n = std::size_t(g->nx) * g->ny * g->nz;
   g->lo.assign(n, 0.f);
   g->hi.assign(n, 0.f);
@@ -80,7 +81,8 @@ Lut<R> bake_lut(const TransferFunction& tf, double lo, double hi, int size) {
 template Lut<float> bake_lut<float>(const TransferFunction&, double, double, int);
 template Lut<double> bake_lut<double>(const TransferFunction&, double, double, int);
 
-Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut, const std::array<std::int64_t, 3>& dims) {
+Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut) {
+  const auto& dims = g.dims;
   const int n = int(lut.entries.size());
   // prefix[i] = number of entries < i with non-zero extinction.
   std::vector<int> prefix(std::size_t(n) + 1, 0);
@@ -136,6 +138,21 @@ void set_skipping(FrameParams<R>& fp, const BrickGrid* g, const Occupancy* occ, 
 
 template void set_skipping<float>(FrameParams<float>&, const BrickGrid*, const Occupancy*, const std::uint8_t*);
 template void set_skipping<double>(FrameParams<double>&, const BrickGrid*, const Occupancy*, const std::uint8_t*);
+
+std::uint64_t table_key(const Scene& s) {
+  std::uint64_t h = s.transfer_function.digest();
+  h = (h ^ s.volume->id()) * 1099511628211ull;
+  h = (h ^ std::uint64_t(s.quality.lut_size)) * 1099511628211ull;
+  h = (h ^ std::uint64_t(s.quality.double_precision)) * 1099511628211ull;
+  return h;
+}
+
+Scene reference_scene(const Scene& s) {
+  Scene r = s;
+  r.quality = quality_preset("reference");
+  r.quality.shading = s.quality.shading;
+  return r;
+}
 
 void internal_size(const Scene& s, int& w, int& h) {
   w = std::max(1, int(std::lround(s.width * s.quality.resolution_scale)));

@@ -18,6 +18,7 @@ namespace cutaway {
 struct BrickGrid {
   int shift = 3;  // 8^3 voxels
   int nx = 0, ny = 0, nz = 0;
+  std::array<std::int64_t, 3> dims{};  // of the volume
   std::vector<float> lo, hi;
 };
 
@@ -41,11 +42,19 @@ struct Occupancy {
   std::vector<std::uint8_t> bricks;
   Vec3d lo{0, 0, 0}, hi{-1, -1, -1};
 };
-Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut, const std::array<std::int64_t, 3>& dims);
+Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut);
 
 // Sets the skip fields of `fp` (occupancy may be null: no skipping, the whole box is visited).
 template <class R>
 void set_skipping(FrameParams<R>& fp, const BrickGrid* g, const Occupancy* occ, const std::uint8_t* bricks);
+
+// What keys a backend's cached table and skip structure: the transfer function, the volume, the
+// table size and the arithmetic. Equal keys mean nothing needs rebuilding.
+std::uint64_t table_key(const Scene& s);
+
+// The scene as the reference renders it: the reference quality, keeping the scene's shading
+// (a look, not an approximation).
+Scene reference_scene(const Scene& s);
 
 // Internal image size for a scene (its size times the quality's resolution scale, at least 1).
 void internal_size(const Scene& s, int& w, int& h);
