@@ -18,7 +18,7 @@ target_compile_options(cutaway_io PRIVATE -Wall -Wextra)
 
 add_library(cutaway_frame STATIC render/frame_setup.cpp)
 add_library(cutaway::frame ALIAS cutaway_frame)
-target_link_libraries(cutaway_frame PUBLIC cutaway::core)
+target_link_libraries(cutaway_frame PUBLIC cutaway::core cutaway::parts)
 target_compile_options(cutaway_frame PRIVATE -Wall -Wextra)
 
 add_library(cutaway_render STATIC render/cpu_renderer.cpp)

@@ -25,24 +25,28 @@ RayResult<R> trace(const Scene& s, int px, int py) {
   int w, h;
   internal_size(s, w, h);
   FrameParams<R> fp = make_frame_params<R>(s, w, h);
-  const Lut<R> lut = bake_lut<R>(s.transfer_function, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
+  const auto tables = scene_tables(s);
+  const Lut<R> lut = bake_tables<R>(tables, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
+  const CompiledParts<R> parts = compile_parts<R>(s);
+  set_parts(fp, parts, parts.groups.data(), parts.planes.data(), parts.parts.data(),
+            parts.label_voxels ? parts.label_voxels->data() : nullptr, parts.label_slot.data(), parts.slot_part.data());
   fp.lut = lut.entries.data();
-  fp.lut_size = int(lut.entries.size());
+  fp.lut_size = int(lut.entries.size() / tables.size());
   fp.lut_lo = R(lut.lo);
   fp.lut_scale = R(lut.scale);
   Occupancy occ;
   std::shared_ptr<const BrickGrid> grid;
   if (s.quality.empty_space_skipping) {
     grid = brick_grid_for(*s.volume);
-    occ = classify_bricks(*grid, bake_lut<float>(s.transfer_function, s.volume->min_value(), s.volume->max_value(),
-                                                 s.quality.lut_size));
+    occ = classify_bricks(*grid, bake_tables<float>(tables, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size),
+                          int(tables.size()));
     set_skipping(fp, grid.get(), &occ, occ.bricks.data());
   }
   const auto& d = s.volume->dims();
   return visit_voxels(*s.volume, [&](const auto* p) {
     using T = std::remove_cv_t<std::remove_pointer_t<decltype(p)>>;
     const CpuSampler<T, R> sampler{p, d[0], d[0] * d[1], R(d[0] - 1), R(d[1] - 1), R(d[2] - 1)};
-    return cast_ray(fp, sampler, px, py);
+    return cast_ray<kMaxGroups>(fp, sampler, px, py);
   });
 }
 

@@ -29,6 +29,16 @@ struct DeviceVolume {
 
 std::atomic<std::uint64_t> g_uploads{0};
 
+// The one device copy of a label map (16-bit labels, the volume's grid).
+struct DeviceLabels {
+  UniqueDevicePtr<std::uint16_t> voxels;
+};
+
+DerivedCache<DeviceLabels>& device_labels() {
+  static DerivedCache<DeviceLabels> c;
+  return c;
+}
+
 DerivedCache<DeviceVolume>& device_volumes() {
   static DerivedCache<DeviceVolume> c;
   return c;
@@ -153,13 +163,13 @@ __device__ void add_samples(unsigned long long* samples, unsigned long long n) {
 
 // One thread per pixel. The transfer-function table is read through the read-only data cache
 // (load_lut): copying it into shared memory per block cost more than it saved.
-template <class R, class S>
+template <int kCap, class R, class S>
 __global__ void __launch_bounds__(kBlockX * kBlockY, sizeof(R) == 4 ? kMinBlocksFor<S> : 1) raycast_kernel(FrameParams<R> fp, S sampler, uchar4* out,
                                                                     float* fout, unsigned long long* samples) {
   const int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
   unsigned long long n = 0;
   if (x < fp.width && y < fp.height) {
-    const RayResult<R> r = cast_ray(fp, sampler, x, y);
+    const RayResult<R> r = cast_ray<kCap>(fp, sampler, x, y);
     n = r.samples;
     store_pixel(fp, out, fout, x, y, r);
   }
@@ -228,7 +238,7 @@ template <class R, class S>
 void launch(const FrameParams<R>& fp, const S& s, uchar4* out, float* fout, unsigned long long* samples,
             unsigned int* counter, cudaStream_t stream) {
   if constexpr (sizeof(R) == 4) {
-    if (kernel_kind() == KernelKind::Persistent && fp.mode == kModeComposite && !fout) {
+    if (kernel_kind() == KernelKind::Persistent && fp.mode == kModeComposite && !fout && fp.group_count == 1) {
       // Enough blocks to fill every SM once; they stay resident until the image is done.
       static const int blocks = [] {
         int dev = 0, sms = 0, per_sm = 0;
@@ -246,7 +256,9 @@ void launch(const FrameParams<R>& fp, const S& s, uchar4* out, float* fout, unsi
     }
   }
   const dim3 grid((fp.width + kBlockX - 1) / kBlockX, (fp.height + kBlockY - 1) / kBlockY);
-  raycast_kernel<R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
+  with_group_capacity(fp.group_count, [&](auto cap) {
+    raycast_kernel<decltype(cap)::value, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
+  });
   CUDA_CHECK_LAUNCH();
 }
 
@@ -317,17 +329,18 @@ class CudaRenderer final : public Renderer {
   template <class R>
   void prepare_tf(const Scene& s, std::uint64_t key) {
     if (tf_valid_ && tf_key_ == key) return;
-    const Lut<R> lut = bake_lut<R>(s.transfer_function, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
+    const std::vector<const TransferFunction*> tables = scene_tables(s);
+    const Lut<R> lut = bake_tables<R>(tables, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
     ++counters_.lut_builds;
     const std::size_t lut_bytes = lut.entries.size() * sizeof(LutEntry<R>);
-    lut_size_ = int(lut.entries.size());
+    lut_size_ = int(lut.entries.size() / tables.size());
     lut_lo_ = lut.lo;
     lut_scale_ = lut.scale;
     CUDA_CHECK(cudaMemcpyAsync(lut_.ensure(lut_bytes), lut.entries.data(), lut_bytes, cudaMemcpyHostToDevice, stream_.get()));
     occupancy_valid_ = false;
     if constexpr (sizeof(R) == 4) {
       grid_ = brick_grid_for(*s.volume);
-      occupancy_host_ = classify_bricks(*grid_, lut);
+      occupancy_host_ = classify_bricks(*grid_, lut, int(tables.size()));
       const std::vector<std::uint8_t>& occ = occupancy_host_.bricks;
       ++counters_.occupancy_builds;
       CUDA_CHECK(cudaMemcpyAsync(occupancy_.ensure(occ.size()), occ.data(), occ.size(), cudaMemcpyHostToDevice, stream_.get()));
@@ -341,9 +354,50 @@ class CudaRenderer final : public Renderer {
     tf_valid_ = true;
   }
 
+  // The scene's parts on the device: one buffer holding every array, uploaded when it changes;
+  // the label map's device copy is shared by every renderer (one per label volume).
+  template <class R>
+  void prepare_parts(const Scene& s, FrameParams<R>& fp) {
+    const CompiledParts<R> c = compile_parts<R>(s);
+    if (c.labels_id && (!labels_ || labels_id_ != c.labels_id)) {
+      labels_ = device_labels().get(c.labels_id, [&] {
+        auto d = std::make_shared<DeviceLabels>();
+        d->voxels = device_alloc<std::uint16_t>(c.label_voxels->size());
+        CUDA_CHECK(cudaMemcpy(d->voxels.get(), c.label_voxels->data(), c.label_voxels->size() * 2, cudaMemcpyHostToDevice));
+        return d;
+      });
+      labels_id_ = c.labels_id;
+    }
+    auto align = [](std::size_t n) { return (n + 15) & ~std::size_t(15); };
+    const std::size_t og = 0, op = og + align(c.groups.size() * sizeof(RenderGroup<R>)),
+                      orp = op + align(c.planes.size() * sizeof(RenderPlane<R>)),
+                      ols = orp + align(c.parts.size() * sizeof(RenderPart<R>)),
+                      osp = ols + align(c.label_slot.size() * 2), total = osp + align(c.slot_part.size() * sizeof(int));
+    unsigned char* d = parts_.ensure(std::max<std::size_t>(total, 16));
+    if (!parts_valid_ || parts_key_ != c.key) {
+      std::vector<unsigned char> host(total, 0);
+      auto put = [&](std::size_t off, const auto& v) {
+        if (!v.empty()) std::memcpy(host.data() + off, v.data(), v.size() * sizeof(v[0]));
+      };
+      put(og, c.groups);
+      put(op, c.planes);
+      put(orp, c.parts);
+      put(ols, c.label_slot);
+      put(osp, c.slot_part);
+      CUDA_CHECK(cudaMemcpy(d, host.data(), total, cudaMemcpyHostToDevice));
+      ++counters_.parts_uploads;
+      parts_key_ = c.key;
+      parts_valid_ = true;
+    }
+    set_parts(fp, c, reinterpret_cast<const RenderGroup<R>*>(d + og), reinterpret_cast<const RenderPlane<R>*>(d + op),
+              reinterpret_cast<const RenderPart<R>*>(d + orp), c.labels_id ? labels_->voxels.get() : nullptr,
+              reinterpret_cast<const std::uint16_t*>(d + ols), reinterpret_cast<const int*>(d + osp));
+  }
+
   template <class R>
   FrameParams<R> params(const Scene& s, int w, int h) {
     FrameParams<R> fp = make_frame_params<R>(s, w, h);
+    prepare_parts(s, fp);
     fp.lut = reinterpret_cast<const LutEntry<R>*>(lut_.ptr.get());
     fp.lut_size = lut_size_;
     fp.lut_lo = R(lut_lo_);
@@ -422,7 +476,11 @@ class CudaRenderer final : public Renderer {
   std::uint64_t volume_id_ = 0;
   std::shared_ptr<const BrickGrid> grid_;
   Occupancy occupancy_host_;
-  DeviceBuffer<unsigned char> lut_, occupancy_;
+  DeviceBuffer<unsigned char> lut_, occupancy_, parts_;
+  std::uint64_t parts_key_ = 0;
+  bool parts_valid_ = false;
+  std::shared_ptr<DeviceLabels> labels_;
+  std::uint64_t labels_id_ = 0;
   DeviceBuffer<uchar4> image_;
   DeviceBuffer<float> fimage_;
   DeviceBuffer<unsigned long long> samples_;

@@ -95,6 +95,22 @@ std::shared_ptr<const LabelPartition> label_partition(const Volume& labels) {
   return cache().get(labels.id(), [&] { return visit_voxels(labels, [&](const auto* p) { return build(labels, p); }); });
 }
 
+std::shared_ptr<const std::vector<std::uint16_t>> label_voxels(const Volume& labels) {
+  static DerivedCache<std::vector<std::uint16_t>> voxels;
+  label_partition(labels);  // validates: integers in [0, 65535]
+  return voxels.get(labels.id(), [&] {
+    return visit_voxels(labels, [&](const auto* p) {
+      auto out = std::make_shared<std::vector<std::uint16_t>>(std::size_t(labels.geometry().voxel_count()));
+      std::uint16_t* o = out->data();
+      ThreadPool::shared().parallel_for(labels.dims()[2], [&](std::int64_t k) {
+        const std::int64_t n = labels.dims()[0] * labels.dims()[1];
+        for (std::int64_t i = k * n; i < (k + 1) * n; ++i) o[i] = std::uint16_t(double(p[i]));
+      });
+      return out;
+    });
+  });
+}
+
 void check_aligned(const VolumeGeometry& data, const VolumeGeometry& labels, double tolerance_mm) {
   if (data.dims != labels.dims)
     throw InvalidArgument("label map is " + std::to_string(labels.dims[0]) + "x" + std::to_string(labels.dims[1]) + "x" +

@@ -32,6 +32,10 @@ struct LabelPartition {
 // with non-integer values or labels outside [0, 65535].
 std::shared_ptr<const LabelPartition> label_partition(const Volume& labels);
 
+// The label map as one 16-bit label per voxel (the renderer's lookup grid), built once per label
+// volume and shared. Validates as label_partition does.
+std::shared_ptr<const std::vector<std::uint16_t>> label_voxels(const Volume& labels);
+
 // A label map can cut a data volume when both have the same dimensions and their geometries agree
 // within `tolerance_mm` at every corner. Throws InvalidArgument saying how they differ.
 void check_aligned(const VolumeGeometry& data, const VolumeGeometry& labels, double tolerance_mm = 1e-3);

@@ -8,23 +8,11 @@
 
 #include <vector>
 
+#include "kernels/core/halfspace.hpp"
 #include "kernels/core/math.hpp"
 #include "kernels/core/volume.hpp"
 
 namespace cutaway {
-
-// The points x with dot(normal, x) <= offset (or < offset when strict). A half-space and its
-// flipped() partition space exactly: a point on the plane belongs to one side only.
-struct HalfSpace {
-  Vec3d normal;
-  double offset;
-  bool strict = false;
-  bool contains(const Vec3d& x) const {
-    const double v = dot(normal, x);
-    return strict ? v < offset : v <= offset;
-  }
-  HalfSpace flipped() const { return {-normal, -offset, !strict}; }
-};
 
 // The half-space on the side of `normal` opposite to it through `point`: dot(n, x - p) <= 0.
 HalfSpace half_space_below(const Vec3d& point, const Vec3d& normal);

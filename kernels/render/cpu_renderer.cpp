@@ -26,6 +26,7 @@ struct PreparedTf {
   std::uint64_t key = 0;
   bool valid = false;
   Lut<R> lut;
+  int lut_size = 0;
   Occupancy occupancy;
   std::shared_ptr<const BrickGrid> grid;
 };
@@ -34,12 +35,14 @@ template <class R>
 void prepare(const Scene& s, PreparedTf<R>& prep, RenderCounters& ctr) {
   const std::uint64_t key = table_key(s);
   if (prep.valid && prep.key == key) return;
-  prep.lut = bake_lut<R>(s.transfer_function, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
+  const std::vector<const TransferFunction*> tables = scene_tables(s);
+  prep.lut = bake_tables<R>(tables, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
+  prep.lut_size = s.quality.lut_size < 2 ? 2 : s.quality.lut_size;
   ++ctr.lut_builds;
   prep.occupancy = {};
   if constexpr (sizeof(R) == 4) {
     prep.grid = brick_grid_for(*s.volume);
-    prep.occupancy = classify_bricks(*prep.grid, prep.lut);
+    prep.occupancy = classify_bricks(*prep.grid, prep.lut, int(tables.size()));
     ++ctr.occupancy_builds;
   }
   prep.key = key;
@@ -49,7 +52,7 @@ void prepare(const Scene& s, PreparedTf<R>& prep, RenderCounters& ctr) {
 constexpr int kTile = 16;
 
 // Renders the internal image into `out` (and the unquantised colour into `fout` if given).
-template <class R>
+template <int kCap, class R>
 void cast_all(const Scene& s, const FrameParams<R>& fp, ThreadPool& pool, Image& out, ImageF* fout,
               std::uint64_t& samples) {
   const int tx = (fp.width + kTile - 1) / kTile, ty = (fp.height + kTile - 1) / kTile;
@@ -63,7 +66,7 @@ void cast_all(const Scene& s, const FrameParams<R>& fp, ThreadPool& pool, Image&
       std::uint64_t n = 0;
       for (int y = y0; y < std::min(fp.height, y0 + kTile); ++y)
         for (int x = x0; x < std::min(fp.width, x0 + kTile); ++x) {
-          const RayResult<R> r = cast_ray(fp, sampler, x, y);
+          const RayResult<R> r = cast_ray<kCap>(fp, sampler, x, y);
           n += r.samples;
           const Vec3<R> c = over_background(r, fp.background);
           std::uint8_t* p = out.pixel(x, y);
@@ -90,8 +93,11 @@ Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, Rende
   int w, h;
   internal_size(s, w, h);
   FrameParams<R> fp = make_frame_params<R>(s, w, h);
+  const CompiledParts<R> parts = compile_parts<R>(s);
+  set_parts(fp, parts, parts.groups.data(), parts.planes.data(), parts.parts.data(),
+            parts.label_voxels ? parts.label_voxels->data() : nullptr, parts.label_slot.data(), parts.slot_part.data());
   fp.lut = prep.lut.entries.data();
-  fp.lut_size = int(prep.lut.entries.size());
+  fp.lut_size = prep.lut_size;
   fp.lut_lo = R(prep.lut.lo);
   fp.lut_scale = R(prep.lut.scale);
   if (s.quality.empty_space_skipping && !prep.occupancy.bricks.empty())
@@ -104,7 +110,7 @@ Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, Rende
   }
   std::uint64_t samples = 0;
   const auto t0 = std::chrono::steady_clock::now();
-  cast_all(s, fp, pool, img, fout, samples);
+  with_group_capacity(fp.group_count, [&](auto cap) { cast_all<decltype(cap)::value>(s, fp, pool, img, fout, samples); });
   const auto t1 = std::chrono::steady_clock::now();
   ++ctr.frames;
   if (stats) {

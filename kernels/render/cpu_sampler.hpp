@@ -16,7 +16,7 @@ struct CpuSampler {
   std::int64_t nx, nxy;
   R mx, my, mz;  // N - 1 per axis
 
-  R operator()(Vec3<R> p) const {
+  CUTAWAY_HD_HOT R operator()(Vec3<R> p) const {
     const R x = clamp(p.x, R(0), mx), y = clamp(p.y, R(0), my), z = clamp(p.z, R(0), mz);
     const std::int64_t i = std::int64_t(x), j = std::int64_t(y), k = std::int64_t(z);
     const R fx = x - R(i), fy = y - R(j), fz = z - R(k);

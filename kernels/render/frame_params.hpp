@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <type_traits>
 
 #include "kernels/core/math.hpp"
 
@@ -13,6 +14,37 @@ template <class R>
 struct alignas(sizeof(R) * 4) LutEntry {
   R r, g, b, sigma;
 };
+
+// A part as the renderer sees it: which table colours it and how much its opacity is scaled.
+template <class R>
+struct RenderPart {
+  int lut;     // index of its table (tables are lut_size entries each, back to back)
+  R opacity;   // multiplies the table's extinction
+  int group;   // the group it is drawn in
+  int slot;    // its label set in label_slot, or -1: no label test
+};
+
+// A cut plane in a group's index space: the group keeps dot(n, p) <= c (< c when strict).
+template <class R>
+struct RenderPlane {
+  Vec3<R> n;
+  R c;
+  int strict;
+};
+
+// Parts that move together and are convex (or one labelled set at rest): a ray crosses a group
+// in one interval. Ray points map to the group's rest-frame index space through `to_index`.
+template <class R>
+struct RenderGroup {
+  Affine<R> to_index;  // patient space (where the part is drawn) -> the volume's index space at rest
+  Vec3<R> lo, hi;      // index-space box every sample of the group lies in
+  int plane_begin, plane_count;
+  int part;            // the group's one part, or -1: each sample's label picks the part
+  int labeled;         // samples need a label lookup
+  unsigned tf_mask;    // occupancy bits of the tables its parts use
+};
+
+inline constexpr int kNoSlot = 0xFFFF;
 
 // The camera reduced to what ray generation needs.
 template <class R>
@@ -31,7 +63,6 @@ struct FrameParams {
   int width, height;  // the internal image
   RayCamera<R> camera;
   Affine<R> patient_to_index;   // index space: voxel centres at integers
-  Mat3<R> gradient_to_patient;  // transpose of patient_to_index.linear
   Vec3<R> box_hi;               // N - 0.5 per axis; the low corner is -0.5
   Vec3<R> index_max;            // N - 1 per axis
   R step_mm;
@@ -46,7 +77,19 @@ struct FrameParams {
   const LutEntry<R>* lut;
   int lut_size;
   R lut_lo, lut_scale;
-  // Brick occupancy for empty-space skipping; null disables it.
+  // Parts: at least one group. Every pointer is an array the backend owns for the frame.
+  const RenderGroup<R>* groups;
+  int group_count;
+  const RenderPlane<R>* planes;
+  const RenderPart<R>* parts;
+  // Label map (same grid as the volume; nearest lookup): label -> slot, slot -> part (-1 when
+  // the slot's parts are told apart by planes).
+  const std::uint16_t* labels;
+  const std::uint16_t* label_slot;
+  int label_count;
+  const int* slot_part;
+  // Brick occupancy for empty-space skipping (bit t: table t has a non-zero extinction in the
+  // brick); null disables it.
   const std::uint8_t* occupancy;
   int brick_shift;  // bricks are (1 << brick_shift) voxels on a side
   int bricks_x, bricks_y, bricks_z;
@@ -55,5 +98,16 @@ struct FrameParams {
   Vec3<R> occupied_lo, occupied_hi;
   Vec3<R> background;
 };
+
+// Calls f(std::integral_constant<int, Cap>) with the smallest instantiated ray capacity (the
+// groups one ray can cross) that holds `groups`: 1, 8, 32 or kMaxGroups.
+inline constexpr int kMaxGroups = 257;  // kMaxParts and the context
+template <class F>
+decltype(auto) with_group_capacity(int groups, F&& f) {
+  if (groups <= 1) return f(std::integral_constant<int, 1>{});
+  if (groups <= 8) return f(std::integral_constant<int, 8>{});
+  if (groups <= 32) return f(std::integral_constant<int, 32>{});
+  return f(std::integral_constant<int, kMaxGroups>{});
+}
 
 }  // namespace cutaway

@@ -4,9 +4,14 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <string>
 
 #include "kernels/core/thread_pool.hpp"
 #include "kernels/core/derived_cache.hpp"
+#include "kernels/core/error.hpp"
+#include "kernels/parts/labels.hpp"
+#include "kernels/parts/polyhedron.hpp"
 
 namespace cutaway {
 
@@ -81,12 +86,31 @@ Lut<R> bake_lut(const TransferFunction& tf, double lo, double hi, int size) {
 template Lut<float> bake_lut<float>(const TransferFunction&, double, double, int);
 template Lut<double> bake_lut<double>(const TransferFunction&, double, double, int);
 
-Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut) {
+template <class R>
+Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size) {
+  Lut<R> out;
+  for (const TransferFunction* tf : tables) {
+    Lut<R> one = bake_lut<R>(*tf, lo, hi, size);
+    out.lo = one.lo;
+    out.scale = one.scale;
+    out.entries.insert(out.entries.end(), one.entries.begin(), one.entries.end());
+  }
+  return out;
+}
+
+template Lut<float> bake_tables<float>(const std::vector<const TransferFunction*>&, double, double, int);
+template Lut<double> bake_tables<double>(const std::vector<const TransferFunction*>&, double, double, int);
+
+Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut, int tables) {
   const auto& dims = g.dims;
-  const int n = int(lut.entries.size());
-  // prefix[i] = number of entries < i with non-zero extinction.
-  std::vector<int> prefix(std::size_t(n) + 1, 0);
-  for (int i = 0; i < n; ++i) prefix[std::size_t(i) + 1] = prefix[std::size_t(i)] + (lut.entries[std::size_t(i)].sigma > 0);
+  tables = std::max(1, tables);
+  const int n = int(lut.entries.size()) / tables;
+  // prefix[t][i] = number of entries < i of table t with non-zero extinction.
+  std::vector<std::vector<int>> prefix(std::size_t(tables), std::vector<int>(std::size_t(n) + 1, 0));
+  for (int t = 0; t < tables; ++t)
+    for (int i = 0; i < n; ++i)
+      prefix[std::size_t(t)][std::size_t(i) + 1] =
+          prefix[std::size_t(t)][std::size_t(i)] + (lut.entries[std::size_t(t * n + i)].sigma > 0);
   Occupancy occ;
   occ.bricks.resize(g.lo.size());
   int lo[3] = {g.nx, g.ny, g.nz}, hi[3] = {-1, -1, -1};
@@ -99,9 +123,12 @@ Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut) {
         const double ua = (g.lo[b] - lut.lo) * lut.scale, ub = (g.hi[b] - lut.lo) * lut.scale;
         const int ia = std::clamp(int(std::floor(ua)) - 1, 0, n - 1);
         const int ib = std::clamp(int(std::floor(ub)) + 2, 0, n - 1);
-        const bool o = prefix[std::size_t(ib) + 1] - prefix[std::size_t(ia)] > 0;
-        occ.bricks[b] = o;
-        if (o) {
+        std::uint8_t bits = 0;
+        for (int t = 0; t < tables; ++t)
+          if (prefix[std::size_t(t)][std::size_t(ib) + 1] - prefix[std::size_t(t)][std::size_t(ia)] > 0)
+            bits = std::uint8_t(bits | (1u << t));
+        occ.bricks[b] = bits;
+        if (bits) {
           const int c[3] = {bx, by, bz};
           for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], c[a]), hi[a] = std::max(hi[a], c[a]);
         }
@@ -140,7 +167,8 @@ template void set_skipping<float>(FrameParams<float>&, const BrickGrid*, const O
 template void set_skipping<double>(FrameParams<double>&, const BrickGrid*, const Occupancy*, const std::uint8_t*);
 
 std::uint64_t table_key(const Scene& s) {
-  std::uint64_t h = s.transfer_function.digest();
+  std::uint64_t h = 1469598103934665603ull;
+  for (const TransferFunction* tf : scene_tables(s)) h = (h ^ tf->digest()) * 1099511628211ull;
   h = (h ^ s.volume->id()) * 1099511628211ull;
   h = (h ^ std::uint64_t(s.quality.lut_size)) * 1099511628211ull;
   h = (h ^ std::uint64_t(s.quality.double_precision)) * 1099511628211ull;
@@ -184,7 +212,6 @@ FrameParams<R> make_frame_params(const Scene& s, int w, int h) {
   const VolumeGeometry& g = s.volume->geometry();
   const Affine<double> p2i = g.patient_to_index();
   fp.patient_to_index = p2i.cast<R>();
-  fp.gradient_to_patient = transpose(p2i.linear).template cast<R>();
   fp.box_hi = Vec3<R>(R(g.dims[0] - 0.5), R(g.dims[1] - 0.5), R(g.dims[2] - 0.5));
   fp.index_max = Vec3<R>(R(g.dims[0] - 1), R(g.dims[1] - 1), R(g.dims[2] - 1));
   const double min_spacing = std::min({g.spacing.x, g.spacing.y, g.spacing.z});
@@ -207,5 +234,300 @@ FrameParams<R> make_frame_params(const Scene& s, int w, int h) {
 
 template FrameParams<float> make_frame_params<float>(const Scene&, int, int);
 template FrameParams<double> make_frame_params<double>(const Scene&, int, int);
+
+
+namespace {
+
+// Who draws a scene part: the part itself (visible), its ghost at rest (hidden, with a visible
+// context), or nobody.
+struct Drawn {
+  const ScenePart* part;
+  bool ghost;
+};
+
+std::vector<Drawn> drawn_parts(const Scene& s) {
+  std::vector<Drawn> out;
+  for (const ScenePart& p : s.parts) {
+    if (p.visible && p.opacity > 0) out.push_back({&p, false});
+    else if (!p.visible && s.context_opacity > 0) out.push_back({&p, true});
+  }
+  return out;
+}
+
+bool any_labels(const Scene& s) {
+  for (const ScenePart& p : s.parts)
+    if (!p.labels.empty()) return true;
+  return false;
+}
+
+// The context drawn beside label parts: every label no part lists.
+bool draws_label_context(const Scene& s) { return s.labels && s.context_opacity > 0 && any_labels(s); }
+
+const TransferFunction* table_of(const Scene& s, const Drawn& d) {
+  if (d.ghost) return s.context_transfer_function ? &*s.context_transfer_function : &s.transfer_function;
+  return d.part->transfer_function ? &*d.part->transfer_function : &s.transfer_function;
+}
+
+const TransferFunction* context_table(const Scene& s) {
+  return s.context_transfer_function ? &*s.context_transfer_function : &s.transfer_function;
+}
+
+int table_index(const std::vector<const TransferFunction*>& tables, const TransferFunction* tf) {
+  const std::uint64_t d = tf->digest();
+  for (std::size_t i = 0; i < tables.size(); ++i)
+    if (tables[i]->digest() == d) return int(i);
+  return 0;
+}
+
+struct Hasher {
+  std::uint64_t h = 1469598103934665603ull;
+  void bytes(const void* p, std::size_t n) {
+    const auto* b = static_cast<const unsigned char*>(p);
+    for (std::size_t i = 0; i < n; ++i) h = (h ^ b[i]) * 1099511628211ull;
+  }
+  template <class T>
+  void vec(const std::vector<T>& v) {
+    const std::uint64_t n = v.size();
+    bytes(&n, sizeof n);
+    if (!v.empty()) bytes(v.data(), v.size() * sizeof(T));
+  }
+};
+
+// x -> rotation (x - pivot) + pivot + offset.
+Affine<double> rigid_of(const ScenePart& p) {
+  return {p.rotation, p.pivot + p.offset - p.rotation * p.pivot};
+}
+
+Affine<double> compose(const Affine<double>& a, const Affine<double>& b) {  // a after b
+  return {a.linear * b.linear, a.linear * b.offset + a.offset};
+}
+
+void grow(Vec3d& lo, Vec3d& hi, const Vec3d& p) {
+  for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p[a]), hi[a] = std::max(hi[a], p[a]);
+}
+
+// The eight corners of an index-space box in patient space, moved by `m`.
+void grow_box(Vec3d& lo, Vec3d& hi, const Vec3d& blo, const Vec3d& bhi, const Affine<double>& m) {
+  for (int c = 0; c < 8; ++c)
+    grow(lo, hi, m.apply({c & 1 ? bhi.x : blo.x, c & 2 ? bhi.y : blo.y, c & 4 ? bhi.z : blo.z}));
+}
+
+}  // namespace
+
+std::vector<const TransferFunction*> scene_tables(const Scene& s) {
+  std::vector<const TransferFunction*> out{&s.transfer_function};
+  auto add = [&](const TransferFunction* tf) {
+    const std::uint64_t d = tf->digest();
+    for (const TransferFunction* t : out)
+      if (t->digest() == d) return;
+    out.push_back(tf);
+  };
+  for (const Drawn& d : drawn_parts(s)) add(table_of(s, d));
+  if (draws_label_context(s)) add(context_table(s));
+  if (out.size() > std::size_t(kMaxTables))
+    throw InvalidArgument("scene.parts: at most " + std::to_string(kMaxTables) +
+                          " different transfer functions in one scene (this one draws " + std::to_string(out.size()) + ")");
+  return out;
+}
+
+template <class R>
+CompiledParts<R> compile_parts(const Scene& s) {
+  CompiledParts<R> c;
+  const VolumeGeometry& g = s.volume->geometry();
+  const Affine<double> p2i = g.patient_to_index(), i2p = g.index_to_patient();
+  const Vec3d box_lo(-0.5, -0.5, -0.5), box_hi(double(g.dims[0]) - 0.5, double(g.dims[1]) - 0.5, double(g.dims[2]) - 0.5);
+  const std::vector<const TransferFunction*> tables = scene_tables(s);
+  Hasher hash;
+
+  auto add_group = [&](const Affine<double>& rigid, const Vec3d& lo, const Vec3d& hi, int part, int labeled) {
+    RenderGroup<R> G;
+    std::memset(static_cast<void*>(&G), 0, sizeof G);  // zero padding too: the key hashes bytes
+    const Affine<double> inv{transpose(rigid.linear), -(transpose(rigid.linear) * rigid.offset)};
+    G.to_index = compose(p2i, inv).cast<R>();
+    G.lo = Vec3<R>(lo);
+    G.hi = Vec3<R>(hi);
+    G.plane_begin = int(c.planes.size());
+    G.part = part;
+    G.labeled = labeled;
+    c.groups.push_back(G);
+    return int(c.groups.size()) - 1;
+  };
+  auto add_part = [&](int table, double opacity, int group, int slot) {
+    RenderPart<R> P;
+    std::memset(static_cast<void*>(&P), 0, sizeof P);
+    P.lut = table;
+    P.opacity = R(opacity);
+    P.group = group;
+    P.slot = slot;
+    c.parts.push_back(P);
+    c.groups[std::size_t(group)].tf_mask |= 1u << table;
+    return int(c.parts.size()) - 1;
+  };
+
+  if (s.parts.empty()) {
+    add_part(0, 1.0, add_group(Affine<double>{}, box_lo, box_hi, 0, 0), -1);
+    grow_box(c.lo, c.hi, box_lo, box_hi, i2p);
+  } else {
+    std::shared_ptr<const LabelPartition> partition;
+    if (any_labels(s)) {
+      check_aligned(g, s.labels->geometry(), 1e-3 * std::min({g.spacing.x, g.spacing.y, g.spacing.z}) + 1e-3);
+      partition = label_partition(*s.labels);
+      c.label_voxels = label_voxels(*s.labels);
+      c.labels_id = s.labels->id();
+      c.label_slot.assign(std::size_t(s.labels->max_value()) + 1, std::uint16_t(kNoSlot));
+    }
+    // Slots: one per distinct label set. Sets must be equal or disjoint; equal sets need planes.
+    std::vector<std::vector<int>> slot_sets;
+    std::vector<int> slot_owner;  // the scene part index that made the slot
+    auto slot_for = [&](const ScenePart& p, int index) {
+      std::vector<int> set = p.labels;
+      std::sort(set.begin(), set.end());
+      set.erase(std::unique(set.begin(), set.end()), set.end());
+      for (std::size_t k = 0; k < slot_sets.size(); ++k)
+        if (slot_sets[k] == set) {
+          if (p.region.empty() || s.parts[std::size_t(slot_owner[k])].region.empty())
+            throw InvalidArgument("scene.parts[" + std::to_string(index) + "].labels: the same labels as part " +
+                                  std::to_string(slot_owner[k]) + "; cut them with planes to tell them apart");
+          return int(k);
+        }
+      for (int l : set) {
+        if (std::size_t(l) >= c.label_slot.size()) continue;  // absent from the map: never sampled
+        if (c.label_slot[std::size_t(l)] != kNoSlot)
+          throw InvalidArgument("scene.parts[" + std::to_string(index) + "].labels: label " + std::to_string(l) +
+                                " is already in part " + std::to_string(slot_owner[c.label_slot[std::size_t(l)]]));
+        c.label_slot[std::size_t(l)] = std::uint16_t(slot_sets.size());
+      }
+      slot_sets.push_back(set);
+      slot_owner.push_back(index);
+      c.slot_part.push_back(-1);
+      return int(slot_sets.size()) - 1;
+    };
+    // Every scene part's slot first (so the context gets the labels nobody lists).
+    std::vector<int> slot_of(s.parts.size(), -1);
+    for (std::size_t i = 0; i < s.parts.size(); ++i)
+      if (!s.parts[i].labels.empty()) slot_of[i] = slot_for(s.parts[i], int(i));
+
+    // The index-space box a label set's voxels lie in (empty: lo > hi).
+    auto label_box = [&](const std::vector<int>& set, Vec3d& lo, Vec3d& hi) {
+      lo = Vec3d(1e300, 1e300, 1e300);
+      hi = Vec3d(-1e300, -1e300, -1e300);
+      for (int l : set)
+        if (const LabelInfo* info = partition->find(l))
+          for (int a = 0; a < 3; ++a) {
+            lo[a] = std::min(lo[a], double(info->index_lo[std::size_t(a)]) - 0.5);
+            hi[a] = std::max(hi[a], double(info->index_hi[std::size_t(a)]) + 0.5);
+          }
+    };
+    // Labelled parts without planes that move together share a group.
+    std::vector<std::pair<Affine<double>, int>> shared;
+    auto same = [](const Affine<double>& a, const Affine<double>& b) {
+      for (int i = 0; i < 3; ++i) {
+        if (a.offset[i] != b.offset[i]) return false;
+        for (int j = 0; j < 3; ++j)
+          if (a.linear.m[i][j] != b.linear.m[i][j]) return false;
+      }
+      return true;
+    };
+    auto draw = [&](const std::vector<HalfSpace>& region, int slot, const Vec3d& llo, const Vec3d& lhi,
+                    const Affine<double>& rigid, int table, double opacity) {
+      Vec3d lo = box_lo, hi = box_hi;
+      if (slot >= 0)
+        for (int a = 0; a < 3; ++a) lo[a] = std::max(lo[a], llo[a]), hi[a] = std::min(hi[a], lhi[a]);
+      if (!(lo.x < hi.x && lo.y < hi.y && lo.z < hi.z)) return;  // no voxels
+      if (slot >= 0 && region.empty()) {
+        int gi = -1;
+        for (auto& [m, gid] : shared)
+          if (same(m, rigid)) gi = gid;
+        if (gi < 0) {
+          gi = add_group(rigid, lo, hi, -1, 1);
+          shared.push_back({rigid, gi});
+        } else {
+          RenderGroup<R>& G = c.groups[std::size_t(gi)];
+          for (int a = 0; a < 3; ++a) G.lo[a] = std::min(G.lo[a], R(lo[a])), G.hi[a] = std::max(G.hi[a], R(hi[a]));
+        }
+        c.slot_part[std::size_t(slot)] = add_part(table, opacity, gi, slot);
+        grow_box(c.lo, c.hi, lo, hi, compose(rigid, i2p));
+        return;
+      }
+      const int gi = add_group(rigid, lo, hi, int(c.parts.size()), slot >= 0);
+      add_part(table, opacity, gi, slot);
+      ConvexPolyhedron shape = ConvexPolyhedron::volume_box(g);
+      for (const HalfSpace& h : region) {
+        shape.clip(h);
+        // In index space: dot(n, i2p(p)) <= offset  <=>  dot(L^T n, p) <= offset - dot(n, i2p.offset).
+        Vec3d n = transpose(i2p.linear) * h.normal;
+        double off = h.offset - dot(h.normal, i2p.offset);
+        const double len = length(n);
+        n = n / len;
+        off /= len;
+        c.planes.push_back({Vec3<R>(n), R(off), h.strict ? 1 : 0});
+      }
+      c.groups[std::size_t(gi)].plane_count = int(region.size());
+      if (!shape.empty()) {
+        Vec3d slo, shi;
+        shape.bounds(slo, shi);
+        for (int k = 0; k < 8; ++k)
+          grow(c.lo, c.hi, rigid.apply({k & 1 ? shi.x : slo.x, k & 2 ? shi.y : slo.y, k & 4 ? shi.z : slo.z}));
+      }
+    };
+
+    for (std::size_t i = 0; i < s.parts.size(); ++i) {
+      const ScenePart& p = s.parts[i];
+      const bool visible = p.visible && p.opacity > 0, ghost = !p.visible && s.context_opacity > 0;
+      if (!visible && !ghost) continue;
+      Vec3d llo, lhi;
+      if (slot_of[i] >= 0) label_box(slot_sets[std::size_t(slot_of[i])], llo, lhi);
+      const Drawn d{&p, ghost};
+      draw(p.region, slot_of[i], llo, lhi, ghost ? Affine<double>{} : rigid_of(p), table_index(tables, table_of(s, d)),
+           ghost ? s.context_opacity : p.opacity);
+    }
+    if (draws_label_context(s)) {
+      // Label 0 and every label no part lists: one more slot, drawn at rest.
+      const int slot = int(slot_sets.size());
+      for (auto& v : c.label_slot)
+        if (v == kNoSlot) v = std::uint16_t(slot);
+      slot_sets.push_back({});
+      slot_owner.push_back(-1);
+      c.slot_part.push_back(-1);
+      draw({}, slot, box_lo, box_hi, Affine<double>{}, table_index(tables, context_table(s)), s.context_opacity);
+    }
+    if (c.groups.empty()) {
+      // Nothing drawn: one empty group keeps the arrays valid (its box is empty, no ray hits it).
+      add_part(0, 0.0, add_group(Affine<double>{}, box_lo, box_lo, 0, 0), -1);
+    }
+  }
+  hash.vec(c.groups);
+  hash.vec(c.planes);
+  hash.vec(c.parts);
+  hash.vec(c.label_slot);
+  hash.vec(c.slot_part);
+  hash.bytes(&c.labels_id, sizeof c.labels_id);
+  c.key = hash.h;
+  return c;
+}
+
+template CompiledParts<float> compile_parts<float>(const Scene&);
+template CompiledParts<double> compile_parts<double>(const Scene&);
+
+template <class R>
+void set_parts(FrameParams<R>& fp, const CompiledParts<R>& c, const RenderGroup<R>* groups, const RenderPlane<R>* planes,
+               const RenderPart<R>* parts, const std::uint16_t* labels, const std::uint16_t* label_slot,
+               const int* slot_part) {
+  fp.groups = groups;
+  fp.group_count = int(c.groups.size());
+  fp.planes = planes;
+  fp.parts = parts;
+  fp.labels = labels;
+  fp.label_slot = label_slot;
+  fp.label_count = int(c.label_slot.size());
+  fp.slot_part = slot_part;
+}
+
+template void set_parts<float>(FrameParams<float>&, const CompiledParts<float>&, const RenderGroup<float>*,
+                               const RenderPlane<float>*, const RenderPart<float>*, const std::uint16_t*,
+                               const std::uint16_t*, const int*);
+template void set_parts<double>(FrameParams<double>&, const CompiledParts<double>&, const RenderGroup<double>*,
+                                const RenderPlane<double>*, const RenderPart<double>*, const std::uint16_t*,
+                                const std::uint16_t*, const int*);
 
 }  // namespace cutaway

@@ -36,20 +36,55 @@ struct Lut {
 template <class R>
 Lut<R> bake_lut(const TransferFunction& tf, double lo, double hi, int size);
 
-// 1 where a brick holds any sample the table gives a non-zero extinction, else 0; and the
-// index-space box around the occupied bricks (empty when lo > hi).
+// Several tables of one size back to back (the scene's first, then part overrides).
+template <class R>
+Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size);
+
+// Per brick, bit t set where table t gives a non-zero extinction to some sample the brick can
+// hold; and the index-space box around every occupied brick (empty when lo > hi). `tables` is
+// the number of tables back to back in `lut`.
 struct Occupancy {
   std::vector<std::uint8_t> bricks;
   Vec3d lo{0, 0, 0}, hi{-1, -1, -1};
 };
-Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut);
+Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut, int tables = 1);
+
+// The distinct transfer functions a scene draws with, by digest, in a fixed order: the scene's,
+// then the overrides of the parts and the context that are drawn. At most kMaxTables.
+std::vector<const TransferFunction*> scene_tables(const Scene& s);
+
+// A scene's parts as the renderer's arrays (see FrameParams): built per frame in microseconds.
+template <class R>
+struct CompiledParts {
+  std::vector<RenderGroup<R>> groups;
+  std::vector<RenderPlane<R>> planes;
+  std::vector<RenderPart<R>> parts;
+  std::vector<std::uint16_t> label_slot;  // empty without a label map
+  std::vector<int> slot_part;
+  std::shared_ptr<const std::vector<std::uint16_t>> label_voxels;  // null without a label map
+  std::uint64_t key = 0;  // digest of the arrays above (not of the label voxels: see labels_id)
+  std::uint64_t labels_id = 0;
+  // The drawn parts' extent in patient space (empty when lo > hi).
+  Vec3d lo{0, 0, 0}, hi{-1, -1, -1};
+};
+
+// Throws InvalidArgument for label sets that overlap without planes to tell them apart, for
+// more than kMaxTables transfer functions, or for a label map that is not aligned with the data.
+template <class R>
+CompiledParts<R> compile_parts(const Scene& s);
+
+// Points fp at the compiled arrays (host or device copies with the same layout).
+template <class R>
+void set_parts(FrameParams<R>& fp, const CompiledParts<R>& c, const RenderGroup<R>* groups, const RenderPlane<R>* planes,
+               const RenderPart<R>* parts, const std::uint16_t* labels, const std::uint16_t* label_slot,
+               const int* slot_part);
 
 // Sets the skip fields of `fp` (occupancy may be null: no skipping, the whole box is visited).
 template <class R>
 void set_skipping(FrameParams<R>& fp, const BrickGrid* g, const Occupancy* occ, const std::uint8_t* bricks);
 
-// What keys a backend's cached table and skip structure: the transfer function, the volume, the
-// table size and the arithmetic. Equal keys mean nothing needs rebuilding.
+// What keys a backend's cached tables and skip structure: the transfer functions, the volume,
+// the table size and the arithmetic. Equal keys mean nothing needs rebuilding.
 std::uint64_t table_key(const Scene& s);
 
 // The scene as the reference renders it: the reference quality, keeping the scene's shading

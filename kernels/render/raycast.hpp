@@ -81,7 +81,7 @@ CUTAWAY_HD bool intersect_box(Vec3<R> o, Vec3<R> d, Vec3<R> lo, Vec3<R> hi, R& t
 
 // 1 - exp(-x) for x >= 0, accurate for tiny x (no cancellation) and exactly 1 for huge x.
 template <class R>
-CUTAWAY_HD R absorb(R x) {
+CUTAWAY_HD_HOT R absorb(R x) {
   if (sizeof(R) == 4) {
     const R series = x * (R(1) - x * (R(0.5) - x * (R(1) / R(6) - x * (R(1) / R(24)))));
 #if defined(__CUDA_ARCH__)
@@ -107,7 +107,7 @@ CUTAWAY_HD std::uint32_t hash32(std::uint32_t x) {
 }
 
 template <class R>
-CUTAWAY_HD LutEntry<R> load_lut(const LutEntry<R>* p) {
+CUTAWAY_HD_HOT LutEntry<R> load_lut(const LutEntry<R>* p) {
 #if defined(__CUDA_ARCH__)
   if constexpr (sizeof(R) == 4) {
     const float4 v = __ldg(reinterpret_cast<const float4*>(p));
@@ -117,22 +117,59 @@ CUTAWAY_HD LutEntry<R> load_lut(const LutEntry<R>* p) {
   return *p;
 }
 
-// Table lookup with linear interpolation; values outside the table clamp to its ends.
+// Table lookup with linear interpolation; values outside the table clamp to its ends. `lut` is
+// the first entry of one of the frame's tables.
 template <class R>
-CUTAWAY_HD LutEntry<R> classify(const FrameParams<R>& fp, R v) {
+CUTAWAY_HD_HOT LutEntry<R> classify(const FrameParams<R>& fp, const LutEntry<R>* lut, R v) {
   R u = (v - fp.lut_lo) * fp.lut_scale;
   const R last = R(fp.lut_size - 1);
   u = u < R(0) ? R(0) : (u > last ? last : u);
   int i = int(u);
   i = i < fp.lut_size - 2 ? i : fp.lut_size - 2;
   const R f = u - R(i);
-  const LutEntry<R> a = load_lut(fp.lut + i), b = load_lut(fp.lut + i + 1);
+  const LutEntry<R> a = load_lut(lut + i), b = load_lut(lut + i + 1);
   return {a.r + (b.r - a.r) * f, a.g + (b.g - a.g) * f, a.b + (b.b - a.b) * f,
           a.sigma + (b.sigma - a.sigma) * f};
 }
 
 template <class R>
-CUTAWAY_HD int brick_of(R p, R pmax, int shift, int count) {
+CUTAWAY_HD_HOT LutEntry<R> classify(const FrameParams<R>& fp, R v) {
+  return classify(fp, fp.lut, v);
+}
+
+template <class T>
+CUTAWAY_HD_HOT T load_ro(const T* p) {
+#if defined(__CUDA_ARCH__)
+  return __ldg(p);
+#else
+  return *p;
+#endif
+}
+
+// The label at index-space point p (nearest voxel, clamped to the grid).
+template <class R>
+CUTAWAY_HD_HOT int label_at(const FrameParams<R>& fp, Vec3<R> p) {
+  const int x = int(clamp(p.x, R(0), fp.index_max.x) + R(0.5));
+  const int y = int(clamp(p.y, R(0), fp.index_max.y) + R(0.5));
+  const int z = int(clamp(p.z, R(0), fp.index_max.z) + R(0.5));
+  const long long nx = (long long)fp.index_max.x + 1, ny = (long long)fp.index_max.y + 1;
+  return load_ro(fp.labels + (x + nx * (y + ny * (long long)z)));
+}
+
+// The part a sample of group `gi` at index-space point p belongs to, or -1 (the sample lies in
+// the group's box but in none of its parts).
+template <class R>
+CUTAWAY_HD_HOT int part_at(const FrameParams<R>& fp, int gi, int fixed_part, Vec3<R> p) {
+  const int l = label_at(fp, p);
+  const int slot = l < fp.label_count ? int(load_ro(fp.label_slot + l)) : kNoSlot;
+  if (slot == kNoSlot) return -1;
+  if (fixed_part >= 0) return fp.parts[fixed_part].slot == slot ? fixed_part : -1;
+  const int part = load_ro(fp.slot_part + slot);
+  return part >= 0 && fp.parts[part].group == gi ? part : -1;
+}
+
+template <class R>
+CUTAWAY_HD_HOT int brick_of(R p, R pmax, int shift, int count) {
   const int i = int(p < R(0) ? R(0) : (p > pmax ? pmax : p));
   const int b = i >> shift;
   return b < count ? b : count - 1;
@@ -141,18 +178,21 @@ CUTAWAY_HD int brick_of(R p, R pmax, int shift, int count) {
 // Distance along the ray at which it leaves brick b of an axis (bricks at the ends extend to
 // infinity, since samples beyond the grid clamp into them).
 template <class R>
-CUTAWAY_HD R brick_exit(R o, R inv_d, R d, int b, int shift, int count) {
+CUTAWAY_HD_HOT R brick_exit(R o, R inv_d, R d, int b, int shift, int count) {
   if (d > R(0)) return b == count - 1 ? big<R>() : (R((b + 1) << shift) - o) * inv_d;
   if (d < R(0)) return b == 0 ? big<R>() : (R(b << shift) - o) * inv_d;
   return big<R>();
 }
 
 template <class R, class Sampler>
-CUTAWAY_HD Vec3<R> shade(const FrameParams<R>& fp, const Sampler& s, Vec3<R> p, Vec3<R> c, Vec3<R> dir) {
+CUTAWAY_HD Vec3<R> shade(const FrameParams<R>& fp, const Sampler& s, const Mat3<R>& to_index, Vec3<R> p, Vec3<R> c,
+                         Vec3<R> dir) {
   const Vec3<R> g{s(Vec3<R>{p.x + R(1), p.y, p.z}) - s(Vec3<R>{p.x - R(1), p.y, p.z}),
                   s(Vec3<R>{p.x, p.y + R(1), p.z}) - s(Vec3<R>{p.x, p.y - R(1), p.z}),
                   s(Vec3<R>{p.x, p.y, p.z + R(1)}) - s(Vec3<R>{p.x, p.y, p.z - R(1)})};
-  const Vec3<R> n = fp.gradient_to_patient * g;
+  // The index-space gradient maps to patient space through the transpose of the group's
+  // patient-to-index linear part (a rotated part turns its normals with it).
+  const Vec3<R> n = transpose(to_index) * g;
   const R len = length(n);
   // A flat neighbourhood has no normal: light it as if it faced the viewer.
   R ndl = R(1);
@@ -172,88 +212,148 @@ CUTAWAY_HD Vec3<R> shade(const FrameParams<R>& fp, const Sampler& s, Vec3<R> p, 
 #endif
 inline constexpr int kBatch = CUTAWAY_BATCH;
 
-// Adds one segment of length `len` classified as `e` to the ray; true once the ray is opaque
-// enough to stop.
-template <class R, class Sampler>
-CUTAWAY_HD bool composite(const FrameParams<R>& fp, const Sampler& sampler, const LutEntry<R>& e, R len, Vec3<R> p,
-                          Vec3<R> dir, R& T, R& tau, Vec3<R>& acc) {
-  if (!(e.sigma > R(0))) return false;
-  const R x = e.sigma * len;
-  const R a = absorb(x);
-  tau += x;
-  Vec3<R> c{e.r, e.g, e.b};
-  if (fp.shading) c = shade(fp, sampler, p, c, dir);
-  acc = acc + c * (T * a);
-  T = T * (R(1) - a);
-  return T <= fp.stop_transmittance;
-}
 
-// The ray through pixel (px, py) in index space, the part of it inside the volume box [t0, t1]
-// (after the near clip), and the sample grid's phase. False when the ray misses the box.
-template <class R>
-CUTAWAY_HD bool ray_in_box(const FrameParams<R>& fp, int px, int py, Vec3<R>& o, Vec3<R>& d, Vec3<R>& dir, R& t0,
-                           R& t1, R& phase) {
-  const Ray<R> ray = make_ray(fp.camera, px, py, fp.width, fp.height);
-  o = fp.patient_to_index.apply(ray.origin);
-  d = fp.patient_to_index.apply_vector(ray.dir);
-  dir = ray.dir;
-  phase = R(0);
-  if (!intersect_box(o, d, Vec3<R>(R(-0.5), R(-0.5), R(-0.5)), fp.box_hi, t0, t1)) return false;
-  t0 = t0 > ray.t_min ? t0 : ray.t_min;
-  if (!(t0 < t1)) return false;
-  if (fp.jitter) {
-    const std::uint32_t h = hash32<R>(std::uint32_t(px) * 0x9E3779B1U ^ hash32<R>(std::uint32_t(py) ^ (fp.seed * 0x85EBCA77U)));
-    phase = fp.step_mm * R(h >> 8) * R(1.0 / 16777216.0);
-  }
-  return true;
-}
-
-// The state of one composite ray between calls to advance_ray.
+// The state of one composite ray: the span being marched (one group's interval, or part of it)
+// and what the ray has gathered so far.
 template <class R>
 struct RayState {
-  Vec3<R> o, d, inv_d;  // index-space origin and direction (t in mm), reciprocal direction
-  Vec3<R> dir;          // patient-space unit direction (shading)
-  R t0, t1;             // the ray inside the volume box
-  R u1;                 // end of the occupied box along the ray
-  R base, inv_dt;       // segment j spans [base + j dt, base + (j + 1) dt]
-  R sa;                 // start of the current segment's unvisited part
-  R brick_end;          // where the ray leaves the brick last looked up
-  R T, tau;             // transmittance and optical depth so far
-  Vec3<R> acc;          // premultiplied colour so far
+  Vec3<R> origin, dir;  // patient-space ray (dir a unit vector)
+  R t_min;              // near clip
+  R phase;              // the global sample grid's phase
+  // The span: the group's index-space ray, its reciprocal direction and the distances.
+  Vec3<R> o, d, inv_d;
+  R t0, t1;        // the span
+  R u1;            // end of the part of the span inside the occupied box
+  R base, inv_dt;  // segment j spans [base + j dt, base + (j + 1) dt]
+  R sa;            // start of the current segment's unvisited part
+  R brick_end;     // where the ray leaves the brick last looked up
   int j;
+  int group;       // the span's group
+  int part;        // its fixed part, or -1: look up per sample
+  int labeled;     // samples need a label lookup
+  unsigned mask;   // occupancy bits of the group
+  const LutEntry<R>* lut;  // the fixed part's table and opacity
+  R opacity;
+  // Accumulated.
+  R T, tau;
+  Vec3<R> acc;
   std::uint32_t samples;
 };
 
-// Front-to-back emission-absorption along one ray. The sample grid is global: segment k spans
-// [phase + k dt, phase + (k+1) dt] in distance from the ray origin, clipped to where the ray is
-// inside the volume box, and is sampled at the midpoint of its clipped part with its clipped
-// length, so the integral over any partition of the ray is exact for piecewise-constant media.
-//
-// Composite rays run as init_ray, advance_ray until it returns true, finish_ray: the CPU calls
-// advance_ray once with no budget; a GPU kernel can advance in slices and give a finished lane a
-// new ray. init_ray returns false when the ray has nothing to composite (the result is then
-// finish_ray of the initial state: transparent).
+// Adds one segment of length `len` classified as `e` (extinction already scaled) to the ray;
+// true once the ray is opaque enough to stop.
+template <class R, class Sampler>
+CUTAWAY_HD_HOT bool composite(const FrameParams<R>& fp, const Sampler& sampler, const LutEntry<R>& e, R len, Vec3<R> p,
+                          RayState<R>& s) {
+  if (!(e.sigma > R(0))) return false;
+  const R x = e.sigma * len;
+  const R a = absorb(x);
+  s.tau += x;
+  Vec3<R> c{e.r, e.g, e.b};
+  if (fp.shading) c = shade(fp, sampler, fp.groups[s.group].to_index.linear, p, c, s.dir);
+  s.acc = s.acc + c * (s.T * a);
+  s.T = s.T * (R(1) - a);
+  return s.T <= fp.stop_transmittance;
+}
+
+// Classifies value v sampled at p in the span's group: the fixed part's table, or the part the
+// label there picks (false: the sample belongs to no part of this group).
 template <class R>
-CUTAWAY_HD bool init_ray(const FrameParams<R>& fp, int px, int py, RayState<R>& s) {
-  using std::floor;
+CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, const RayState<R>& s, Vec3<R> p, R v, LutEntry<R>& e) {
+  const LutEntry<R>* lut = s.lut;
+  R opacity = s.opacity;
+  if (s.labeled) {
+    const int part = part_at(fp, s.group, s.part, p);
+    if (part < 0) return false;
+    const RenderPart<R>& rp = fp.parts[part];
+    lut = fp.lut + rp.lut * fp.lut_size;
+    opacity = rp.opacity;
+  }
+  e = classify(fp, lut, v);
+  e.sigma = e.sigma * opacity;
+  return true;
+}
+
+// The ray through pixel (px, py) in patient space, its near clip and the sample grid's phase.
+template <class R>
+CUTAWAY_HD void start_ray(const FrameParams<R>& fp, int px, int py, RayState<R>& s) {
+  const Ray<R> ray = make_ray(fp.camera, px, py, fp.width, fp.height);
+  s.origin = ray.origin;
+  s.dir = ray.dir;
+  s.t_min = ray.t_min;
+  s.phase = R(0);
+  if (fp.jitter) {
+    const std::uint32_t h = hash32<R>(std::uint32_t(px) * 0x9E3779B1U ^ hash32<R>(std::uint32_t(py) ^ (fp.seed * 0x85EBCA77U)));
+    s.phase = fp.step_mm * R(h >> 8) * R(1.0 / 16777216.0);
+  }
   s.T = R(1);
   s.tau = R(0);
   s.acc = Vec3<R>{R(0), R(0), R(0)};
   s.samples = 0;
-  R phase;
-  if (!ray_in_box(fp, px, py, s.o, s.d, s.dir, s.t0, s.t1, phase)) return false;
+}
+
+// Where the ray crosses group g (after the near clip): its box, then each of its planes. False
+// on a miss. A ray lying in a strict plane belongs to the other side only.
+template <class R>
+CUTAWAY_HD bool group_interval(const FrameParams<R>& fp, const RayState<R>& s, int g, R& ta, R& tb) {
+  const RenderGroup<R>& G = fp.groups[g];
+  const Vec3<R> o = G.to_index.apply(s.origin), d = G.to_index.apply_vector(s.dir);
+  if (!intersect_box(o, d, G.lo, G.hi, ta, tb)) return false;
+  ta = ta > s.t_min ? ta : s.t_min;
+  for (int i = 0; i < G.plane_count; ++i) {
+    const RenderPlane<R>& P = fp.planes[G.plane_begin + i];
+    const R nd = dot(P.n, d), no = dot(P.n, o);
+    if (nd == R(0)) {
+      if (P.strict ? !(no < P.c) : !(no <= P.c)) return false;
+      continue;
+    }
+    const R t = (P.c - no) / nd;
+    if (nd > R(0)) tb = t < tb ? t : tb;
+    else ta = t > ta ? t : ta;
+  }
+  return ta < tb;
+}
+
+// Points the span at group g: its index-space ray and its part's table.
+template <class R>
+CUTAWAY_HD void set_group(const FrameParams<R>& fp, RayState<R>& s, int g) {
+  const RenderGroup<R>& G = fp.groups[g];
+  s.o = G.to_index.apply(s.origin);
+  s.d = G.to_index.apply_vector(s.dir);
+  s.group = g;
+  s.part = G.part;
+  s.labeled = G.labeled;
+  s.mask = G.tf_mask;
+  if (G.part >= 0) {
+    const RenderPart<R>& rp = fp.parts[G.part];
+    s.lut = fp.lut + rp.lut * fp.lut_size;
+    s.opacity = rp.opacity;
+  } else {
+    s.lut = fp.lut;
+    s.opacity = R(1);
+  }
+}
+
+// Prepares the march of group g over the distances [a, b] of the ray; false when no segment
+// there can contribute (outside the occupied box).
+template <class R>
+CUTAWAY_HD bool begin_span(const FrameParams<R>& fp, RayState<R>& s, int g, R a, R b) {
+  using std::floor;
+  set_group(fp, s, g);
+  s.t0 = a;
+  s.t1 = b;
   const R dt = fp.step_mm;
-  // Visit only the segments that overlap the occupied box; they keep their clipping to [t0, t1],
-  // so the result is the same as marching the whole box.
+  // Visit only the segments that overlap the occupied box; they keep their clipping to [a, b],
+  // so the result is the same as marching the whole span.
   R u0;
   if (!intersect_box(s.o, s.d, fp.occupied_lo, fp.occupied_hi, u0, s.u1)) return false;
-  u0 = u0 > s.t0 ? u0 : s.t0;
-  s.u1 = s.u1 < s.t1 ? s.u1 : s.t1;
+  u0 = u0 > a ? u0 : a;
+  s.u1 = s.u1 < b ? s.u1 : b;
   if (!(u0 < s.u1)) return false;
   // A 32-bit j counts from the first segment visited, so the loop needs no 64-bit arithmetic.
-  s.base = phase + R((long long)floor((u0 - phase) / dt)) * dt;
+  s.base = s.phase + R((long long)floor((u0 - s.phase) / dt)) * dt;
   s.inv_dt = R(1) / dt;
-  s.sa = s.base > s.t0 ? s.base : s.t0;
+  s.sa = s.base > a ? s.base : a;
   s.inv_d = Vec3<R>{s.d.x != R(0) ? R(1) / s.d.x : R(0), s.d.y != R(0) ? R(1) / s.d.y : R(0),
                     s.d.z != R(0) ? R(1) / s.d.z : R(0)};
   // Without a skip structure the whole box counts as one occupied brick (so batching still applies).
@@ -262,8 +362,14 @@ CUTAWAY_HD bool init_ray(const FrameParams<R>& fp, int px, int py, RayState<R>& 
   return true;
 }
 
-// Runs at most `budget` loop iterations (a batch, a single sample or a skipped brick each);
-// true when the ray is finished.
+// Front-to-back emission-absorption along the span. The sample grid is global: segment k spans
+// [phase + k dt, phase + (k+1) dt] in distance from the ray origin, clipped to the span, and is
+// sampled at the midpoint of its clipped part with its clipped length, so the integral over any
+// partition of the ray (the volume box, parts that touch at a cut) is exact for piecewise-constant
+// media: a cut face is neither sampled twice nor skipped.
+//
+// Runs at most `budget` loop iterations (a batch, a single sample or a skipped brick each); true
+// when the span is finished (s.T <= stop_transmittance: the whole ray is).
 template <class R, class Sampler>
 CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, RayState<R>& s, int budget) {
   using std::ceil;
@@ -284,7 +390,7 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
         ex = ey < ex ? ey : ex;
         ex = ez < ex ? ez : ex;
         s.brick_end = ex;
-        if (!fp.occupancy[bx + fp.bricks_x * (by + fp.bricks_y * bz)]) {
+        if (!(load_ro(fp.occupancy + (bx + fp.bricks_x * (by + fp.bricks_y * bz))) & s.mask)) {
           // Every segment whose midpoint lies before the exit samples this empty brick: skip
           // them all. The first segment at or past the exit has j >= (exit - base)/dt - 1/2.
           if (s.brick_end >= s.u1) return true;
@@ -314,8 +420,9 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
         for (int i = 0; i < kBatch; ++i) {
           if (!done) {
             ++s.samples;
-            done = composite(fp, sampler, classify(fp, v[i]), dt, s.o + s.d * (s.base + (R(s.j + i) + R(0.5)) * dt),
-                             s.dir, s.T, s.tau, s.acc);
+            const Vec3<R> q = s.o + s.d * (s.base + (R(s.j + i) + R(0.5)) * dt);
+            LutEntry<R> e;
+            if (medium(fp, s, q, v[i], e)) done = composite(fp, sampler, e, dt, q, s);
           }
         }
         if (done) return true;
@@ -326,7 +433,8 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
       }
       const R v = sampler(p);
       ++s.samples;
-      if (composite(fp, sampler, classify(fp, v), sb - s.sa, p, s.dir, s.T, s.tau, s.acc)) return true;
+      LutEntry<R> e;
+      if (medium(fp, s, p, v, e) && composite(fp, sampler, e, sb - s.sa, p, s)) return true;
       s.sa = sb;
     }
     if (sb >= s.u1) return true;
@@ -334,52 +442,167 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
   return false;
 }
 
+// Ray set-up for a frame of one group (the persistent GPU kernel's case): the ray's interval
+// through group 0 as the first span. False when the ray has nothing to composite (the result is
+// then finish_ray of the initial state: transparent).
+template <class R>
+CUTAWAY_HD bool init_ray(const FrameParams<R>& fp, int px, int py, RayState<R>& s) {
+  start_ray(fp, px, py, s);
+  R ta, tb;
+  return group_interval(fp, s, 0, ta, tb) && begin_span(fp, s, 0, ta, tb);
+}
+
 template <class R>
 CUTAWAY_HD RayResult<R> finish_ray(const RayState<R>& s) {
   return {s.acc, absorb(s.tau), s.samples};
 }
 
-// MIP and MinIP: the extreme interpolated value inside the box, classified once; no skipping or
-// termination.
+// Where several groups overlap in space (parts pushed into each other): the media add. Each
+// segment of [a, b] samples every active group at its own point; extinctions add and colours
+// mix in proportion to extinction. No skipping here: overlaps are rare and short.
 template <class R, class Sampler>
+CUTAWAY_HD bool march_overlap(const FrameParams<R>& fp, const Sampler& sampler, RayState<R>& s,
+                              const short* active, const short* gid, int n_active, R a, R b) {
+  using std::floor;
+  const R dt = fp.step_mm;
+  R sa = a;
+  for (R k = floor((a - s.phase) / dt);; k += R(1)) {
+    R sb = s.phase + (k + R(1)) * dt;
+    sb = sb < b ? sb : b;
+    if (sb > sa) {
+      const R tm = R(0.5) * (sa + sb);
+      R sigma = R(0);
+      Vec3<R> c{R(0), R(0), R(0)};
+      for (int i = 0; i < n_active; ++i) {
+        set_group(fp, s, gid[active[i]]);
+        const Vec3<R> p = s.o + s.d * tm;
+        const R v = sampler(p);
+        ++s.samples;
+        LutEntry<R> e;
+        if (!medium(fp, s, p, v, e) || !(e.sigma > R(0))) continue;
+        Vec3<R> ci{e.r, e.g, e.b};
+        if (fp.shading) ci = shade(fp, sampler, fp.groups[s.group].to_index.linear, p, ci, s.dir);
+        sigma += e.sigma;
+        c = c + ci * e.sigma;
+      }
+      if (sigma > R(0)) {
+        // The colours are already shaded per group.
+        const R x = sigma * (sb - sa);
+        const R al = absorb(x);
+        s.tau += x;
+        s.acc = s.acc + c * (s.T * al / sigma);
+        s.T = s.T * (R(1) - al);
+        if (s.T <= fp.stop_transmittance) return true;
+      }
+      sa = sb;
+    }
+    if (sb >= b) return false;
+  }
+}
+
+// One ray through every group it crosses, front to back. kCap bounds the groups a frame may
+// have (the backend picks the instantiation). The intervals are sorted by entry; between
+// consecutive entry and exit events the set of groups the ray is inside is fixed: a lone group
+// is marched with skipping and termination, several overlapping ones by march_overlap.
+template <int kCap, class R, class Sampler>
+CUTAWAY_HD RayResult<R> cast_composite(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
+  RayState<R> s;
+  start_ray(fp, px, py, s);
+  R ta[kCap], tb[kCap];
+  short gid[kCap];
+  int n = 0;
+  for (int g = 0; g < fp.group_count && g < kCap; ++g) {
+    R a, b;
+    if (!group_interval(fp, s, g, a, b)) continue;
+    // Insertion by entry (ties by group index: deterministic).
+    int i = n++;
+    while (i > 0 && ta[i - 1] > a) {
+      ta[i] = ta[i - 1];
+      tb[i] = tb[i - 1];
+      gid[i] = gid[i - 1];
+      --i;
+    }
+    ta[i] = a;
+    tb[i] = b;
+    gid[i] = short(g);
+  }
+  short active[kCap];
+  int n_active = 0, next = 0;
+  R cursor = n > 0 ? ta[0] : R(0);
+  while (next < n || n_active > 0) {
+    if (n_active == 0 && ta[next] > cursor) cursor = ta[next];
+    while (next < n && ta[next] <= cursor) {
+      if (tb[next] > cursor) active[n_active++] = short(next);
+      ++next;
+    }
+    if (n_active == 0) continue;
+    R end = next < n ? ta[next] : big<R>();
+    for (int i = 0; i < n_active; ++i) end = tb[active[i]] < end ? tb[active[i]] : end;
+    bool stop;
+    if (n_active == 1) {
+      stop = begin_span(fp, s, gid[active[0]], cursor, end) && advance_ray(fp, sampler, s, 0x7fffffff) &&
+             s.T <= fp.stop_transmittance;
+    } else {
+      stop = march_overlap(fp, sampler, s, active, gid, n_active, cursor, end);
+    }
+    if (stop) break;
+    cursor = end;
+    int kept = 0;
+    for (int i = 0; i < n_active; ++i)
+      if (tb[active[i]] > cursor) active[kept++] = active[i];
+    n_active = kept;
+  }
+  return finish_ray(s);
+}
+
+// MIP and MinIP: the extreme interpolated value over every part the ray crosses, classified once
+// with the table of the part it came from; no skipping or termination.
+template <int kCap, class R, class Sampler>
 CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
   using std::floor;
   RayResult<R> out{{R(0), R(0), R(0)}, R(0), 0u};
-  Vec3<R> o, d, dir;
-  R t0, t1, phase;
-  if (!ray_in_box(fp, px, py, o, d, dir, t0, t1, phase)) return out;
+  RayState<R> s;
+  start_ray(fp, px, py, s);
   const R dt = fp.step_mm;
-  const R base = phase + R((long long)floor((t0 - phase) / dt)) * dt;
   const bool is_max = fp.mode == kModeMip;
-  R extreme = R(0), sa = t0;
+  R extreme = R(0);
+  LutEntry<R> best{};
   bool any = false;
-  for (int j = 0;; ++j) {
-    R sb = base + R(j + 1) * dt;
-    sb = sb < t1 ? sb : t1;
-    if (sb > sa) {
-      const R v = sampler(o + d * (R(0.5) * (sa + sb)));
-      ++out.samples;
-      if (!any || (is_max ? v > extreme : v < extreme)) extreme = v;
-      any = true;
-      sa = sb;
+  for (int g = 0; g < fp.group_count && g < kCap; ++g) {
+    R a, b;
+    if (!group_interval(fp, s, g, a, b)) continue;
+    set_group(fp, s, g);
+    R sa = a;
+    for (R k = floor((a - s.phase) / dt);; k += R(1)) {
+      R sb = s.phase + (k + R(1)) * dt;
+      sb = sb < b ? sb : b;
+      if (sb > sa) {
+        const Vec3<R> p = s.o + s.d * (R(0.5) * (sa + sb));
+        const R v = sampler(p);
+        ++out.samples;
+        LutEntry<R> e;
+        if ((!any || (is_max ? v > extreme : v < extreme)) && medium(fp, s, p, v, e)) {
+          extreme = v;
+          best = e;
+          any = true;
+        }
+        sa = sb;
+      }
+      if (sb >= b) break;
     }
-    if (sb >= t1) break;
   }
   if (any) {
-    const LutEntry<R> e = classify(fp, extreme);
-    const R a = absorb(e.sigma * fp.unit_mm);
-    out.color = Vec3<R>{e.r, e.g, e.b} * a;
+    const R a = absorb(best.sigma * fp.unit_mm);
+    out.color = Vec3<R>{best.r, best.g, best.b} * a;
     out.alpha = a;
   }
   return out;
 }
 
-template <class R, class Sampler>
+template <int kCap, class R, class Sampler>
 CUTAWAY_HD RayResult<R> cast_ray(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
-  if (fp.mode != kModeComposite) return cast_projection_ray(fp, sampler, px, py);
-  RayState<R> s;
-  if (init_ray(fp, px, py, s)) advance_ray(fp, sampler, s, 0x7fffffff);
-  return finish_ray(s);
+  if (fp.mode != kModeComposite) return cast_projection_ray<kCap>(fp, sampler, px, py);
+  return cast_composite<kCap>(fp, sampler, px, py);
 }
 
 // Final pixel: the ray's colour over the background, clamped to [0, 1].

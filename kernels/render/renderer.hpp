@@ -15,6 +15,8 @@ struct FrameStats {
   double render_ms = 0;       // ray casting only (device time on the GPU), excluding upscaling
   std::uint64_t samples = 0;  // volume samples taken (skipped space not counted)
   int internal_width = 0, internal_height = 0;
+  double setup_ms = 0;        // host preparation of the frame: parts compiled (and uploaded)
+  int groups = 0;             // part groups the rays were tested against
 };
 
 // How often each cached stage ran; tests use these to prove that a stage runs only when its
@@ -24,6 +26,7 @@ struct RenderCounters {
   std::uint64_t lut_builds = 0;        // transfer-function tables baked
   std::uint64_t occupancy_builds = 0;  // skip structures classified against a transfer function
   std::uint64_t volume_uploads = 0;    // device copies made by this renderer (CUDA only)
+  std::uint64_t parts_uploads = 0;     // part tables sent to the device (CUDA only)
 };
 
 class Renderer {
