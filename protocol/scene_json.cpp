@@ -228,8 +228,105 @@ json to_json(const Quality& q) {
           {"lut_size", q.lut_size}};
 }
 
+namespace {
+
+int axis_of(const json& j, const std::string& field) {
+  const std::string a = string(j, field);
+  if (a == "x") return 0;
+  if (a == "y") return 1;
+  if (a == "z") return 2;
+  bad(field, "must be x, y or z (patient axes: x toward the left, y posterior, z superior)");
+}
+
+std::vector<int> label_list(const json& j, const std::string& field) {
+  if (!j.is_array() || j.empty()) bad(field, "must be a non-empty array of labels");
+  std::vector<int> out;
+  for (std::size_t i = 0; i < j.size(); ++i) out.push_back(int(number(j[i], field + "[" + std::to_string(i) + "]", 1, 65535)));
+  return out;
+}
+
+CutSpec cut_from_json(const json& j) {
+  only_keys(j, "scene.cut", {"planes", "slabs", "labels"});
+  CutSpec c;
+  if (j.contains("planes")) {
+    const json& p = j["planes"];
+    if (!p.is_array() || p.empty() || p.size() > 12) bad("scene.cut.planes", "must be an array of 1 to 12 planes");
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      const std::string f = "scene.cut.planes[" + std::to_string(i) + "]";
+      only_keys(p[i], f, {"point", "normal"});
+      if (!p[i].contains("point") || !p[i].contains("normal")) bad(f, "needs point and normal");
+      const Vec3d n = vec3(p[i]["normal"], f + ".normal");
+      if (!(length(n) > 1e-12)) bad(f + ".normal", "must not be zero");
+      c.planes.push_back({vec3(p[i]["point"], f + ".point"), n});
+    }
+  }
+  if (j.contains("slabs")) {
+    const json& s = j["slabs"];
+    only_keys(s, "scene.cut.slabs", {"axis", "count"});
+    if (!s.contains("axis") || !s.contains("count")) bad("scene.cut.slabs", "needs axis and count");
+    c.slab_axis = axis_of(s["axis"], "scene.cut.slabs.axis");
+    c.slabs = int(number(s["count"], "scene.cut.slabs.count", 1, 256));
+  }
+  if (j.contains("labels")) {
+    const json& l = j["labels"];
+    if (l.is_boolean()) {
+      c.by_label = l.get<bool>();
+    } else {
+      if (!l.is_array() || l.empty()) bad("scene.cut.labels", "must be true or an array of label groups");
+      c.by_label = true;
+      for (std::size_t i = 0; i < l.size(); ++i) c.label_groups.push_back(label_list(l[i], "scene.cut.labels[" + std::to_string(i) + "]"));
+    }
+  }
+  return c;
+}
+
+HalfSpace half_space_from_json(const json& j, const std::string& f) {
+  only_keys(j, f, {"normal", "offset", "strict"});
+  if (!j.contains("normal") || !j.contains("offset")) bad(f, "needs normal and offset (the points x with normal . x <= offset)");
+  HalfSpace h{vec3(j["normal"], f + ".normal"), number(j["offset"], f + ".offset", -1e9, 1e9)};
+  if (!(length(h.normal) > 1e-12)) bad(f + ".normal", "must not be zero");
+  if (j.contains("strict")) h.strict = boolean(j["strict"], f + ".strict");
+  return h;
+}
+
+// The look of a part: visibility, opacity, transfer function.
+void part_look_from_json(const json& j, const std::string& f, ScenePart& p, const Volume& v) {
+  if (j.contains("visible")) p.visible = boolean(j["visible"], f + ".visible");
+  if (j.contains("opacity")) p.opacity = number(j["opacity"], f + ".opacity", 0, 10);
+  if (j.contains("transfer_function") && !j["transfer_function"].is_null())
+    p.transfer_function = transfer_function_from_json(j["transfer_function"], v.min_value(), v.max_value(), f + ".transfer_function");
+}
+
+ScenePart part_from_json(const json& j, const std::string& f, const Volume& v) {
+  only_keys(j, f, {"name", "region", "labels", "offset", "rotation", "pivot", "visible", "opacity", "transfer_function"});
+  ScenePart p;
+  if (j.contains("name")) p.name = string(j["name"], f + ".name");
+  if (j.contains("region")) {
+    const json& r = j["region"];
+    if (!r.is_array() || r.size() > std::size_t(kMaxPartPlanes))
+      bad(f + ".region", "must be an array of at most " + std::to_string(kMaxPartPlanes) + " half-spaces");
+    for (std::size_t i = 0; i < r.size(); ++i) p.region.push_back(half_space_from_json(r[i], f + ".region[" + std::to_string(i) + "]"));
+  }
+  if (j.contains("labels")) p.labels = label_list(j["labels"], f + ".labels");
+  if (j.contains("offset")) p.offset = vec3(j["offset"], f + ".offset", -1e6, 1e6);
+  if (j.contains("rotation")) {
+    const json& m = j["rotation"];
+    if (!m.is_array() || m.size() != 3) bad(f + ".rotation", "must be 3 rows of 3 numbers");
+    for (int r = 0; r < 3; ++r) {
+      const Vec3d row = vec3(m[std::size_t(r)], f + ".rotation[" + std::to_string(r) + "]", -1, 1);
+      for (int c = 0; c < 3; ++c) p.rotation.m[r][c] = row[c];
+    }
+  }
+  if (j.contains("pivot")) p.pivot = vec3(j["pivot"], f + ".pivot");
+  part_look_from_json(j, f, p, v);
+  return p;
+}
+
+}  // namespace
+
 SceneDocument scene_document_from_json(const json& j) {
-  only_keys(j, "scene", {"volume", "size", "background", "transfer_function", "camera", "quality"});
+  only_keys(j, "scene", {"volume", "size", "background", "transfer_function", "camera", "quality", "labels", "cut", "layout",
+                         "parts", "context"});
   SceneDocument d;
   if (j.contains("volume")) d.volume = string(j["volume"], "scene.volume");
   if (j.contains("size")) {
@@ -243,29 +340,143 @@ SceneDocument scene_document_from_json(const json& j) {
   d.camera = j.contains("camera") ? j["camera"] : json{{"orbit", {{"azimuth", 0}, {"elevation", 0}}}};
   if (j.contains("quality")) d.quality = quality_from_json(j["quality"], "scene.quality");
   else d.quality = quality_preset("standard");
+  if (j.contains("labels")) d.labels = string(j["labels"], "scene.labels");
+  if (j.contains("cut")) d.cut = cut_from_json(j["cut"]);
+  if (j.contains("layout")) {
+    const json& l = j["layout"];
+    only_keys(l, "scene.layout", {"explode", "view", "spacing", "return", "factor", "select"});
+    LayoutCoefficients& k = d.layout.k;
+    if (l.contains("explode")) k.explode = number(l["explode"], "scene.layout.explode", 0, 2);
+    if (l.contains("view")) k.view = number(l["view"], "scene.layout.view", 0, 10);
+    if (l.contains("spacing")) k.spacing = number(l["spacing"], "scene.layout.spacing", 0, 10);
+    if (l.contains("return")) k.ret = number(l["return"], "scene.layout.return", 0.25, 10);
+    if (l.contains("factor")) k.factor = number(l["factor"], "scene.layout.factor", 0, 1);
+    if (l.contains("select") && !l["select"].is_null()) {
+      const json& sel = l["select"];
+      only_keys(sel, "scene.layout.select", {"part", "label"});
+      if (sel.contains("part")) d.layout.selected = int(number(sel["part"], "scene.layout.select.part", 0, kMaxParts - 1));
+      else if (sel.contains("label")) d.select_label = int(number(sel["label"], "scene.layout.select.label", 1, 65535));
+      else bad("scene.layout.select", "needs part or label");
+    }
+    if (!d.cut) bad("scene.layout", "needs a cut (the layout moves the parts a cut makes)");
+  }
+  if (j.contains("parts")) {
+    if (!j["parts"].is_array() || j["parts"].size() > std::size_t(kMaxParts))
+      bad("scene.parts", "must be an array of at most " + std::to_string(kMaxParts) + " parts");
+    d.parts = j["parts"];
+  }
+  if (j.contains("context")) {
+    const json& c = j["context"];
+    only_keys(c, "scene.context", {"opacity", "transfer_function"});
+    if (c.contains("opacity")) d.context_opacity = number(c["opacity"], "scene.context.opacity", 0, 10);
+    if (c.contains("transfer_function")) d.context_transfer_function = c["transfer_function"];
+  }
   return d;
 }
 
-Scene make_scene(const SceneDocument& doc, VolumePtr volume) {
+Scene make_scene(const SceneDocument& doc, VolumePtr volume, VolumePtr labels) {
   Scene s;
   s.volume = std::move(volume);
+  s.labels = std::move(labels);
+  if (!doc.labels.empty() && !s.labels) bad("scene.labels", "the label map '" + doc.labels + "' was not loaded");
   s.width = doc.width;
   s.height = doc.height;
   s.background = doc.background;
   s.quality = doc.quality;
   s.transfer_function = transfer_function_from_json(doc.transfer_function, s.volume->min_value(), s.volume->max_value(),
                                                     "scene.transfer_function");
-  s.camera = camera_from_json(doc.camera, s.volume->geometry(), double(doc.width) / doc.height, "scene.camera");
+  const double aspect = double(doc.width) / doc.height;
+  s.camera = camera_from_json(doc.camera, s.volume->geometry(), aspect, "scene.camera");
+  const Volume& v = *s.volume;
+  if (doc.cut) {
+    ExplodeSpec ex = doc.layout;
+    rethrow_as("scene.cut", [&] {
+      s.parts = cut_parts(v, s.labels.get(), *doc.cut);
+      return 0;
+    });
+    if (doc.select_label > 0) {
+      ex.selected = part_with_label(s.parts, doc.select_label);
+      if (ex.selected < 0) bad("scene.layout.select.label", "no part holds label " + std::to_string(doc.select_label));
+    }
+    if (ex.selected >= int(s.parts.size()))
+      bad("scene.layout.select.part", "there are only " + std::to_string(s.parts.size()) + " parts");
+    rethrow_as("scene.layout", [&] {
+      layout_parts(v, s.parts, layout_bodies(v, s.labels.get(), s.parts), ex, s.camera.position);
+      return 0;
+    });
+    if (doc.parts.is_array())
+      for (std::size_t i = 0; i < doc.parts.size(); ++i) {
+        const json& o = doc.parts[i];
+        const std::string f = "scene.parts[" + std::to_string(i) + "]";
+        only_keys(o, f, {"part", "label", "visible", "opacity", "transfer_function"});
+        int at = -1;
+        if (o.contains("part")) at = int(number(o["part"], f + ".part", 0, double(s.parts.size()) - 1));
+        else if (o.contains("label")) at = part_with_label(s.parts, int(number(o["label"], f + ".label", 1, 65535)));
+        else bad(f, "with a cut, a part entry names its part (index) or label");
+        if (at < 0) bad(f + ".label", "no part holds that label");
+        part_look_from_json(o, f, s.parts[std::size_t(at)], v);
+      }
+  } else if (doc.parts.is_array()) {
+    for (std::size_t i = 0; i < doc.parts.size(); ++i)
+      s.parts.push_back(part_from_json(doc.parts[i], "scene.parts[" + std::to_string(i) + "]", v));
+  }
+  s.context_opacity = doc.context_opacity;
+  if (!doc.context_transfer_function.is_null())
+    s.context_transfer_function =
+        transfer_function_from_json(doc.context_transfer_function, v.min_value(), v.max_value(), "scene.context.transfer_function");
+  // An orbit frames the parts where they are drawn.
+  if (!s.parts.empty() && doc.camera.is_object() && doc.camera.contains("orbit")) {
+    const auto corners = parts_extent(v, s.labels.get(), s.parts);
+    Vec3d c{0, 0, 0};
+    for (const Vec3d& q : corners) c = c + q * 0.125;
+    const json& o = doc.camera["orbit"];
+    s.camera = orbit_camera(corners, c, o.value("azimuth", 0.0), o.value("elevation", 0.0), aspect, s.camera.projection,
+                            s.camera.fov_y_deg);
+    if (doc.camera.contains("near_clip")) s.camera.near_clip = doc.camera["near_clip"].get<double>();
+  }
+  rethrow_as("scene", [&] {
+    validate(s);
+    return 0;
+  });
   return s;
 }
 
-json to_json(const Scene& s, const std::string& volume_name) {
-  return {{"volume", volume_name},
-          {"size", {s.width, s.height}},
-          {"background", vec3_json(s.background)},
-          {"transfer_function", to_json(s.transfer_function)},
-          {"camera", to_json(s.camera)},
-          {"quality", to_json(s.quality)}};
+json to_json(const Scene& s, const std::string& volume_name, const std::string& labels_name) {
+  json j = {{"volume", volume_name},
+            {"size", {s.width, s.height}},
+            {"background", vec3_json(s.background)},
+            {"transfer_function", to_json(s.transfer_function)},
+            {"camera", to_json(s.camera)},
+            {"quality", to_json(s.quality)}};
+  if (!labels_name.empty()) j["labels"] = labels_name;
+  if (!s.parts.empty()) {
+    json parts = json::array();
+    for (const ScenePart& p : s.parts) {
+      json q = {{"name", p.name}, {"offset", vec3_json(p.offset)}, {"visible", p.visible}, {"opacity", p.opacity}};
+      if (!p.region.empty()) {
+        json r = json::array();
+        for (const HalfSpace& h : p.region) r.push_back({{"normal", vec3_json(h.normal)}, {"offset", h.offset}, {"strict", h.strict}});
+        q["region"] = r;
+      }
+      if (!p.labels.empty()) q["labels"] = p.labels;
+      bool rotated = false;
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) rotated |= p.rotation.m[r][c] != (r == c ? 1.0 : 0.0);
+      if (rotated) {
+        q["rotation"] = json::array();
+        for (int r = 0; r < 3; ++r) q["rotation"].push_back({p.rotation.m[r][0], p.rotation.m[r][1], p.rotation.m[r][2]});
+        q["pivot"] = vec3_json(p.pivot);
+      }
+      if (p.transfer_function) q["transfer_function"] = to_json(*p.transfer_function);
+      parts.push_back(q);
+    }
+    j["parts"] = parts;
+  }
+  if (s.context_opacity > 0 || s.context_transfer_function) {
+    j["context"] = {{"opacity", s.context_opacity}};
+    if (s.context_transfer_function) j["context"]["transfer_function"] = to_json(*s.context_transfer_function);
+  }
+  return j;
 }
 
 }  // namespace cutaway

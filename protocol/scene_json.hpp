@@ -12,6 +12,7 @@
 
 #include "kernels/core/error.hpp"
 #include "kernels/core/scene.hpp"
+#include "kernels/parts/exploded.hpp"
 
 namespace cutaway {
 
@@ -52,10 +53,23 @@ struct SceneDocument {
   Quality quality;
   int width = 512, height = 512;
   Vec3d background{0, 0, 0};
+  // Parts (protocol/SCENE.md): a label map, then either a cut with a layout (parts made here,
+  // "parts" then overrides their look by index or label) or an explicit list of parts.
+  std::string labels;  // a label map file on the volume's grid, or empty
+  std::optional<CutSpec> cut;
+  ExplodeSpec layout;
+  int select_label = -1;  // layout.select.label: resolved to a part once cut
+  nlohmann::json parts;   // null, or an array
+  double context_opacity = 0;
+  nlohmann::json context_transfer_function;  // null: the scene's
 };
 SceneDocument scene_document_from_json(const nlohmann::json& j);
-// Parses the document's transfer function and camera against a loaded volume.
-Scene make_scene(const SceneDocument& doc, VolumePtr volume);
-nlohmann::json to_json(const Scene& s, const std::string& volume_name);
+// Parses the document's transfer function and camera against a loaded volume (and label map,
+// which the document's "labels" names), cuts and lays out its parts. An orbit camera frames the
+// parts where the layout put them.
+Scene make_scene(const SceneDocument& doc, VolumePtr volume, VolumePtr labels = nullptr);
+// The scene as a document with explicit parts (offsets included): restoring it gives the same
+// image without re-running the layout.
+nlohmann::json to_json(const Scene& s, const std::string& volume_name, const std::string& labels_name = "");
 
 }  // namespace cutaway

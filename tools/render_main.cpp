@@ -2,6 +2,7 @@
 // Copyright 2026 The Cutaway Authors
 // cutaway-render: one frame of a volume to PNG or JPEG.
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -33,6 +34,15 @@ const char* kUsage = R"(cutaway-render: render one frame of a volume to PNG or J
   --azimuth DEG          orbit about the volume centre; 0,0 looks at the patient's front
   --elevation DEG        positive looks from above (toward the head)
   --projection P         perspective | orthographic (default perspective)
+  --labels FILE          a label map on the volume's grid (e.g. aal.nii.gz over ch2.nii.gz): one
+                         part per label
+  --slabs AXIS:K         cut into K slabs along patient axis x, y or z
+  --plane X,Y,Z,NX,NY,NZ cut by the plane through (X,Y,Z) mm with normal N (repeatable)
+  --explode F            explode factor in [0, 1] (default 0: parts at rest)
+  --select N             the part to explode from: a label with --labels, else a part index from 0
+  --hide LIST            comma-separated parts (labels with --labels, else indices) to hide
+  --context O            opacity of the context (hidden parts, unlisted labels) in [0, 10]
+                         (default 0: not drawn; 0.1 ghosts it)
   --out FILE             .png or .jpg (default cutaway.png)
   --jpeg-quality Q       1..100 (default 90)
   --print-scene          print the scene document that was rendered
@@ -50,7 +60,8 @@ int main(int argc, char** argv) {
   try {
     const cli::Args a(argc, argv, {"help", "print-scene"},
                       {"volume", "phantom", "scene", "preset", "window", "quality", "step", "shading", "size",
-                       "backend", "azimuth", "elevation", "projection", "out", "jpeg-quality"});
+                       "backend", "azimuth", "elevation", "projection", "out", "jpeg-quality", "labels", "slabs", "plane",
+                       "explode", "select", "hide", "context"});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;
@@ -73,6 +84,37 @@ int main(int argc, char** argv) {
     if (a.has("shading")) doc.quality.shading = a.get("shading") == "on";
 
     const VolumePtr volume = open_volume(doc.volume);
+    if (a.has("labels")) doc.labels = a.get("labels");
+    const VolumePtr labels = doc.labels.empty() ? nullptr : open_volume(doc.labels);
+    if (a.has("labels") || a.has("slabs") || a.has("plane")) {
+      CutSpec cut;
+      cut.by_label = a.has("labels");
+      if (a.has("slabs")) {
+        const auto v = cli::split(a.get("slabs"), ':');
+        if (v.size() != 2 || v[0].size() != 1 || std::string("xyz").find(v[0][0]) == std::string::npos)
+          throw InvalidArgument("--slabs must be AXIS:K with AXIS x, y or z");
+        cut.slab_axis = int(std::string("xyz").find(v[0][0]));
+        cut.slabs = std::stoi(v[1]);
+      }
+      for (const std::string& pl : a.all("plane")) {
+        const auto v = cli::split(pl, ',');
+        if (v.size() != 6) throw InvalidArgument("--plane must be X,Y,Z,NX,NY,NZ");
+        cut.planes.push_back({{std::stod(v[0]), std::stod(v[1]), std::stod(v[2])}, {std::stod(v[3]), std::stod(v[4]), std::stod(v[5])}});
+      }
+      doc.cut = cut;
+    }
+    if (a.has("explode")) doc.layout.k.factor = a.number("explode", 0, 0, 1);
+    if (a.has("select")) {
+      if (doc.cut && doc.cut->by_label) doc.select_label = int(a.number("select", 1, 1, 65535));
+      else doc.layout.selected = int(a.number("select", 0, 0, kMaxParts - 1));
+    }
+    if (a.has("context")) doc.context_opacity = a.number("context", 0, 0, 10);
+    if (a.has("hide")) {
+      if (!doc.cut) throw InvalidArgument("--hide needs a cut (--labels, --slabs or --plane)");
+      if (!doc.parts.is_array()) doc.parts = nlohmann::json::array();
+      for (const std::string& h : cli::split(a.get("hide"), ','))
+        doc.parts.push_back({{doc.cut->by_label ? "label" : "part", std::stoi(h)}, {"visible", false}});
+    }
     if (a.has("preset") || !a.has("scene")) {
       const std::string preset = a.get("preset", volume->units() == "HU" ? "CT-AAA" : "MR-Default");
       doc.transfer_function = nlohmann::json{{"preset", preset}};
@@ -87,18 +129,19 @@ int main(int argc, char** argv) {
       if (a.has("projection")) cam["projection"] = a.get("projection");
       doc.camera = cam;
     }
-    const Scene scene = make_scene(doc, volume);
+    const Scene scene = make_scene(doc, volume, labels);
     auto renderer = make_renderer(a.get("backend", "auto"));
     FrameStats st;
     const Image img = renderer->render(scene, &st);
     const std::string out = a.get("out", "cutaway.png");
     write_image(out, img, int(a.number("jpeg-quality", 90, 1, 100)));
     const auto& d = volume->dims();
-    std::printf("%s: %s %lldx%lldx%lld %s, %s, quality %s, %dx%d on %s in %.2f ms (%.1f M samples)\n", out.c_str(),
-                volume->name().c_str(), (long long)d[0], (long long)d[1], (long long)d[2], to_string(volume->type()),
-                scene.transfer_function.name.c_str(), scene.quality.name.c_str(), scene.width, scene.height,
-                renderer->name().c_str(), st.render_ms, double(st.samples) * 1e-6);
-    if (a.has("print-scene")) std::cout << to_json(scene, doc.volume).dump(2) << "\n";
+    std::printf("%s: %s %lldx%lldx%lld %s, %s, quality %s, %dx%d, %zu parts, on %s in %.2f ms (%.1f M samples)\n",
+                out.c_str(), volume->name().c_str(), (long long)d[0], (long long)d[1], (long long)d[2],
+                to_string(volume->type()), scene.transfer_function.name.c_str(), scene.quality.name.c_str(), scene.width,
+                scene.height, std::max<std::size_t>(1, scene.parts.size()), renderer->name().c_str(), st.render_ms,
+                double(st.samples) * 1e-6);
+    if (a.has("print-scene")) std::cout << to_json(scene, doc.volume, doc.labels).dump(2) << "\n";
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "cutaway-render: %s\n", e.what());

@@ -35,6 +35,11 @@ void validate(const Camera& c) {
 
 Camera orbit_camera(const VolumeGeometry& g, double azimuth_deg, double elevation_deg, double aspect,
                     Projection projection, double fov_y_deg) {
+  return orbit_camera(g.corners(), g.center(), azimuth_deg, elevation_deg, aspect, projection, fov_y_deg);
+}
+
+Camera orbit_camera(const std::array<Vec3d, 8>& corners, const Vec3d& center, double azimuth_deg, double elevation_deg,
+                    double aspect, Projection projection, double fov_y_deg) {
   if (!(aspect > 0) || !std::isfinite(aspect)) aspect = 1;
   const double az = azimuth_deg * kPi / 180, el = elevation_deg * kPi / 180;
   // LPS: anterior is -y, the patient's left is +x, superior is +z.
@@ -46,14 +51,14 @@ Camera orbit_camera(const VolumeGeometry& g, double azimuth_deg, double elevatio
   const Vec3d right = normalize(cross(forward, up));
   up = cross(right, forward);
 
-  const Vec3d c = g.center();
+  const Vec3d c = center;
   Camera cam;
   cam.projection = projection;
   cam.view_up = up;
   cam.fov_y_deg = fov_y_deg;
   const double ty = std::tan(0.5 * fov_y_deg * kPi / 180), tx = ty * aspect;
   double dist = 0, scale = 0;
-  for (const Vec3d& corner : g.corners()) {
+  for (const Vec3d& corner : corners) {
     const Vec3d q = corner - c;
     const double u = std::fabs(dot(q, right)), v = std::fabs(dot(q, up)), w = dot(q, forward);
     // Perspective: the corner projects inside when u / (d + w) <= tx and v / (d + w) <= ty.
@@ -63,7 +68,7 @@ Camera orbit_camera(const VolumeGeometry& g, double azimuth_deg, double elevatio
   if (projection == Projection::Orthographic) {
     // Far enough that no corner is behind the camera.
     double extent = 0;
-    for (const Vec3d& corner : g.corners()) extent = std::max(extent, length(corner - c));
+    for (const Vec3d& corner : corners) extent = std::max(extent, length(corner - c));
     dist = 2 * extent + 1;
   }
   cam.parallel_scale = std::max(scale, 1e-6);

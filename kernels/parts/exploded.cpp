@@ -1,0 +1,185 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#include "kernels/parts/exploded.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "kernels/core/error.hpp"
+#include "kernels/parts/cuts.hpp"
+#include "kernels/parts/polyhedron.hpp"
+
+namespace cutaway {
+
+namespace {
+
+ConvexPolyhedron shape_of(const VolumeGeometry& g, const std::vector<HalfSpace>& region) {
+  ConvexPolyhedron p = ConvexPolyhedron::volume_box(g);
+  for (const HalfSpace& h : region) p.clip(h);
+  return p;
+}
+
+std::vector<ScenePart> split(const VolumeGeometry& g, const std::vector<ScenePart>& in, const std::vector<Cell>& cells,
+                             const std::string& what) {
+  std::vector<ScenePart> out;
+  for (const ScenePart& p : in)
+    for (std::size_t i = 0; i < cells.size(); ++i) {
+      ScenePart q = p;
+      q.region.insert(q.region.end(), cells[i].begin(), cells[i].end());
+      if (shape_of(g, q.region).empty()) continue;
+      q.name = (p.name.empty() ? "" : p.name + " / ") + what + " " + std::to_string(i + 1);
+      out.push_back(std::move(q));
+      if (out.size() > std::size_t(kMaxParts))
+        throw InvalidArgument("cut: more than " + std::to_string(kMaxParts) + " parts");
+    }
+  return out;
+}
+
+}  // namespace
+
+std::vector<ScenePart> cut_parts(const Volume& volume, const Volume* labels, const CutSpec& cut) {
+  const VolumeGeometry& g = volume.geometry();
+  std::vector<ScenePart> parts(1);
+  if (cut.by_label) {
+    if (!labels) throw InvalidArgument("cut.labels: no label map given");
+    check_aligned(g, labels->geometry(), 1e-3 * std::min({g.spacing.x, g.spacing.y, g.spacing.z}) + 1e-3);
+    const auto partition = label_partition(*labels);
+    std::vector<std::vector<int>> sets = cut.label_groups;
+    if (sets.empty())
+      for (const LabelInfo& l : partition->labels) sets.push_back({l.label});
+    if (sets.size() > std::size_t(kMaxParts))
+      throw InvalidArgument("cut.labels: " + std::to_string(sets.size()) + " label parts, at most " + std::to_string(kMaxParts));
+    parts.clear();
+    for (const auto& set : sets) {
+      if (set.empty()) throw InvalidArgument("cut.labels: an empty label group");
+      ScenePart p;
+      p.labels = set;
+      p.name = "label " + std::to_string(set[0]);
+      for (std::size_t i = 1; i < set.size(); ++i) p.name += "," + std::to_string(set[i]);
+      parts.push_back(std::move(p));
+    }
+  }
+  if (cut.slab_axis >= 0 || cut.slabs > 0) {
+    double lo = 1e300, hi = -1e300;
+    for (const Vec3d& c : g.corners()) lo = std::min(lo, c[cut.slab_axis < 0 ? 0 : cut.slab_axis]), hi = std::max(hi, c[cut.slab_axis < 0 ? 0 : cut.slab_axis]);
+    parts = split(g, parts, cut_slabs(cut.slab_axis, cut.slabs, lo, hi), "slab");
+  }
+  if (!cut.planes.empty()) parts = split(g, parts, cut_by_planes(cut.planes), "cell");
+  if (parts.size() == 1 && parts[0].name.empty()) parts[0].name = "volume";
+  return parts;
+}
+
+std::vector<LayoutBody> layout_bodies(const Volume& volume, const Volume* labels, const std::vector<ScenePart>& parts) {
+  const VolumeGeometry& g = volume.geometry();
+  std::shared_ptr<const LabelPartition> partition;
+  const Affine<double> i2p = g.index_to_patient();
+  std::vector<LayoutBody> bodies;
+  for (const ScenePart& p : parts) {
+    LayoutBody b;
+    const ConvexPolyhedron shape = shape_of(g, p.region);
+    Vec3d lo, hi;
+    shape.bounds(lo, hi);
+    b.rest_center = shape.centroid();
+    b.radius = 0.5 * length(hi - lo);
+    if (!p.labels.empty()) {
+      if (!labels) throw InvalidArgument("layout: a part has labels but there is no label map");
+      if (!partition) partition = label_partition(*labels);
+      // The voxel-weighted centroid of the part's labels and the sphere around their boxes.
+      Vec3d c{0, 0, 0};
+      double n = 0;
+      Vec3d llo{1e300, 1e300, 1e300}, lhi{-1e300, -1e300, -1e300};
+      for (int l : p.labels)
+        if (const LabelInfo* info = partition->find(l)) {
+          c = c + info->centroid * double(info->voxels);
+          n += double(info->voxels);
+          for (int k = 0; k < 8; ++k) {
+            const Vec3d q = i2p.apply({double(k & 1 ? info->index_hi[0] : info->index_lo[0]),
+                                       double(k & 2 ? info->index_hi[1] : info->index_lo[1]),
+                                       double(k & 4 ? info->index_hi[2] : info->index_lo[2])});
+            for (int a = 0; a < 3; ++a) llo[a] = std::min(llo[a], q[a]), lhi[a] = std::max(lhi[a], q[a]);
+          }
+        }
+      if (n > 0) {
+        b.rest_center = c / n;
+        b.radius = 0.5 * length(lhi - llo);
+      }
+    }
+    bodies.push_back(b);
+  }
+  return bodies;
+}
+
+LayoutResult layout_parts(const Volume& volume, std::vector<ScenePart>& parts, const std::vector<LayoutBody>& bodies,
+                          const ExplodeSpec& ex, const Vec3d& eye, const std::vector<Vec3d>* start) {
+  if (bodies.size() != parts.size()) throw InvalidArgument("layout: one body per part");
+  if (ex.selected < -1 || ex.selected >= int(parts.size()))
+    throw InvalidArgument("layout.select: no part " + std::to_string(ex.selected) + " (there are " +
+                          std::to_string(parts.size()) + ")");
+  const VolumeGeometry& g = volume.geometry();
+  LayoutProblem prob;
+  prob.bodies = bodies;
+  prob.selected = ex.selected;
+  prob.volume_center = g.center();
+  double lo = 1e300, hi = -1e300;
+  for (const Vec3d& c : g.corners()) {
+    const double r = length(c - prob.volume_center);
+    lo = std::min(lo, r), hi = std::max(hi, r);
+  }
+  prob.scale = std::max(1e-3, hi);  // the box's circumradius, mm
+  prob.eye = eye;
+  prob.k = ex.k;
+  LayoutResult r = solve_layout(prob, start);
+  for (std::size_t i = 0; i < parts.size(); ++i) parts[i].offset = r.offsets[i];
+  return r;
+}
+
+ExplodedParts explode_parts(const Volume& volume, const Volume* labels, const CutSpec& cut, const ExplodeSpec& ex,
+                            const Vec3d& eye) {
+  ExplodedParts out;
+  out.parts = cut_parts(volume, labels, cut);
+  out.bodies = layout_bodies(volume, labels, out.parts);
+  out.layout = layout_parts(volume, out.parts, out.bodies, ex, eye);
+  return out;
+}
+
+std::array<Vec3d, 8> parts_extent(const Volume& volume, const Volume* labels, const std::vector<ScenePart>& parts) {
+  const VolumeGeometry& g = volume.geometry();
+  Vec3d lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+  std::shared_ptr<const LabelPartition> partition;
+  const Affine<double> i2p = g.index_to_patient();
+  for (const ScenePart& p : parts) {
+    if (!p.visible) continue;
+    const Affine<double> rigid{p.rotation, p.pivot + p.offset - p.rotation * p.pivot};
+    std::vector<Vec3d> pts;
+    const ConvexPolyhedron shape = shape_of(g, p.region);
+    for (const auto& f : shape.faces()) pts.insert(pts.end(), f.begin(), f.end());
+    if (!p.labels.empty() && labels) {
+      // The label boxes instead (tighter), when they exist.
+      if (!partition) partition = label_partition(*labels);
+      std::vector<Vec3d> lp;
+      for (int l : p.labels)
+        if (const LabelInfo* info = partition->find(l))
+          for (int k = 0; k < 8; ++k)
+            lp.push_back(i2p.apply({double(k & 1 ? info->index_hi[0] : info->index_lo[0]) + (k & 1 ? 0.5 : -0.5),
+                                    double(k & 2 ? info->index_hi[1] : info->index_lo[1]) + (k & 2 ? 0.5 : -0.5),
+                                    double(k & 4 ? info->index_hi[2] : info->index_lo[2]) + (k & 4 ? 0.5 : -0.5)}));
+      if (!lp.empty()) pts = lp;
+    }
+    for (const Vec3d& q : pts) {
+      const Vec3d m = rigid.apply(q);
+      for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], m[a]), hi[a] = std::max(hi[a], m[a]);
+    }
+  }
+  if (!(lo.x <= hi.x)) return g.corners();
+  std::array<Vec3d, 8> c;
+  for (int k = 0; k < 8; ++k) c[std::size_t(k)] = {k & 1 ? hi.x : lo.x, k & 2 ? hi.y : lo.y, k & 4 ? hi.z : lo.z};
+  return c;
+}
+
+int part_with_label(const std::vector<ScenePart>& parts, int label) {
+  for (std::size_t i = 0; i < parts.size(); ++i)
+    if (std::find(parts[i].labels.begin(), parts[i].labels.end(), label) != parts[i].labels.end()) return int(i);
+  return -1;
+}
+
+}  // namespace cutaway

@@ -1,0 +1,61 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#pragma once
+
+// From cuts to a scene: cut a volume (planes, slabs, a label map), lay the parts out with the
+// force layout, and hand the renderer its parts. What a command-line flag, a scene document or a
+// session's cut command asks for, in one place.
+
+#include <string>
+#include <vector>
+
+#include "kernels/core/scene.hpp"
+#include "kernels/parts/labels.hpp"
+#include "kernels/parts/layout.hpp"
+
+namespace cutaway {
+
+struct CutSpec {
+  std::vector<std::pair<Vec3d, Vec3d>> planes;  // point, normal (patient space); each cuts every part
+  int slab_axis = -1;                           // 0, 1, 2 = patient x, y, z; -1: no slabs
+  int slabs = 0;                                // k >= 1 slabs over the volume's extent
+  bool by_label = false;                        // one part per label (or per group) of Scene::labels
+  std::vector<std::vector<int>> label_groups;   // with by_label: these sets (default: each label alone)
+};
+
+struct ExplodeSpec {
+  LayoutCoefficients k;
+  int selected = -1;  // index into the parts, or -1: explode from the volume's centre
+};
+
+struct ExplodedParts {
+  std::vector<ScenePart> parts;
+  std::vector<LayoutBody> bodies;  // rest centre and bounding radius of each part
+  LayoutResult layout;
+};
+
+// The parts of `cut` over `volume` (and `labels`, needed with by_label), first split by label,
+// then by slabs, then by planes; empty parts are dropped. Throws InvalidArgument for bad cuts.
+std::vector<ScenePart> cut_parts(const Volume& volume, const Volume* labels, const CutSpec& cut);
+
+// Layout bodies for parts: rest centre (the label centroid, or the centroid of the clipped box) and
+// bounding-sphere radius.
+std::vector<LayoutBody> layout_bodies(const Volume& volume, const Volume* labels, const std::vector<ScenePart>& parts);
+
+// Cuts, lays out with the camera at `eye`, and sets each part's offset.
+ExplodedParts explode_parts(const Volume& volume, const Volume* labels, const CutSpec& cut, const ExplodeSpec& ex,
+                            const Vec3d& eye);
+
+// Sets offsets on parts already cut (a re-layout: a new factor, selection or camera). `start`
+// warm-starts from the previous layout.
+LayoutResult layout_parts(const Volume& volume, std::vector<ScenePart>& parts, const std::vector<LayoutBody>& bodies,
+                          const ExplodeSpec& ex, const Vec3d& eye, const std::vector<Vec3d>* start = nullptr);
+
+// The box (patient space, mm) around the drawn parts where they are now (offsets applied),
+// as eight corners: what an orbit camera frames.
+std::array<Vec3d, 8> parts_extent(const Volume& volume, const Volume* labels, const std::vector<ScenePart>& parts);
+
+// The index of the part that holds `label` (by_label parts), or -1.
+int part_with_label(const std::vector<ScenePart>& parts, int label);
+
+}  // namespace cutaway
