@@ -11,7 +11,7 @@ head -2 "$OUT/gpu.txt" | tail -1
 tests() {  # kernel
   echo "== tests, $1 kernel"
   (cd build-gpu && CUTAWAY_KERNEL=$1 CUTAWAY_REQUIRE_DATA=1 timeout 120 ./tests/cutaway_tests --gtest_brief=1 \
-    --gtest_filter='*Cuda*:*UniformBox*' 2>&1 | tail -3) | tee -a "$OUT/summary.txt"
+    --gtest_filter='*Cuda*:*UniformBox*:*PartsRender*' 2>&1 | tail -3) | tee -a "$OUT/summary.txt"
 }
 bench() {  # kernel qualities
   echo "== bench, $1 kernel"
@@ -21,6 +21,9 @@ bench() {  # kernel qualities
 }
 tests per-pixel
 bench per-pixel interactive,standard,high
+echo "== bench --parts, per-pixel kernel"
+timeout 200 ./build-gpu/tools/cutaway-bench --parts --backends cuda --size 1024x1024 --views 16 --json "$OUT/bench-parts.json" 2>&1 \
+  | tee -a "$OUT/summary.txt" | tail -16
 bench persistent interactive,standard
 tests persistent
 if [ -n "${PROFILE:-}" ] && command -v ncu >/dev/null; then

@@ -10,6 +10,8 @@
 #include "kernels/core/error.hpp"
 #include "kernels/io/volume_io.hpp"
 #include "kernels/render/renderer.hpp"
+#include "server/encode/encode.hpp"
+#include "tests/parts_scenes.hpp"
 #include "tests/test_util.hpp"
 
 #if defined(CUTAWAY_HAVE_CUDA)
@@ -109,6 +111,67 @@ TEST(Cuda, OneDeviceCopyPerVolumeHoweverManyRenderers) {
   EXPECT_EQ(a->counters().occupancy_builds, 2u);
 }
 #endif
+
+// Parts on the GPU: the same scenes as the CPU tests and golden images.
+TEST(CudaParts, AgreeWithTheCpu) {
+  REQUIRE_GPU();
+  std::vector<std::pair<std::string, Scene>> scenes;
+  scenes.push_back({"plane-cut phantom", test::plane_cut_phantom_scene(160)});
+  Scene slabs = test::phantom_parts_scene(96, 160, "CT-Muscle");
+  CutSpec cut;
+  cut.slab_axis = 2, cut.slabs = 32;
+  ExplodeSpec ex;
+  ex.k.factor = 0.7;
+  slabs.parts = explode_parts(*slabs.volume, nullptr, cut, ex, slabs.camera.position).parts;
+  scenes.push_back({"32 slabs", slabs});
+  if (test::file_exists(std::string(test::kMricron) + "aal.nii.gz")) {
+    scenes.push_back({"AAL exploded", test::aal_scene(160, 1.0, 0.1)});
+    scenes.push_back({"AAL at rest", test::aal_scene(160, 0.0, 1.0)});
+    scenes.push_back({"AAL half", test::aal_scene(160, 0.3, 0.0)});
+  } else if (std::getenv("CUTAWAY_REQUIRE_DATA")) {
+    FAIL() << "mricron-data missing";
+  }
+  auto cpu = make_renderer("cpu");
+  auto gpu = make_renderer("cuda");
+  for (auto& [name, s] : scenes) {
+    FrameStats cs, gs;
+    const Image a = cpu->render(s, &cs);
+    const Image b = gpu->render(s, &gs);
+    const ImageError e = compare(b, a);
+    EXPECT_GT(e.psnr_db, 35) << name << ": max abs " << e.max_abs_err;
+    EXPECT_NEAR(double(gs.samples), double(cs.samples), 0.05 * double(cs.samples) + 1000) << name;
+  }
+}
+
+TEST(CudaParts, GoldenImages) {
+  REQUIRE_GPU();
+  auto gpu = make_renderer("cuda");
+  auto check = [&](const Scene& s, const std::string& name) {
+    const Image want = read_png_file(std::string(CUTAWAY_SOURCE_DIR) + "/tests/golden/" + name);
+    const ImageError e = compare(gpu->render(s), want);
+    EXPECT_GT(e.psnr_db, 35) << name;
+  };
+  check(test::plane_cut_phantom_scene(128), "phantom96_planes_exploded_128.png");
+  if (test::file_exists(std::string(test::kMricron) + "aal.nii.gz"))
+    check(test::aal_scene(160, 1.0, 0.1), "aal_ch2_exploded_160.png");
+}
+
+TEST(CudaParts, MovingPartsUploadsOnlyThePartTables) {
+  REQUIRE_GPU();
+  Scene s = test::phantom_parts_scene(48, 64, "CT-AAA");
+  CutSpec cut;
+  cut.slab_axis = 0, cut.slabs = 6;
+  ExplodeSpec ex;
+  auto r = make_renderer("cuda");
+  for (double f : {0.0, 0.5, 1.0}) {
+    ex.k.factor = f;
+    s.parts = explode_parts(*s.volume, nullptr, cut, ex, s.camera.position).parts;
+    r->render(s);
+    r->render(s);  // unchanged: nothing uploaded
+  }
+  EXPECT_EQ(r->counters().lut_builds, 1u);
+  EXPECT_EQ(r->counters().parts_uploads, 3u);
+}
 
 TEST(Cuda, InvalidScenesAreRejectedBeforeTheDevice) {
   REQUIRE_GPU();

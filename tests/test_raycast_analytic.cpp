@@ -29,7 +29,7 @@ RayResult<R> trace(const Scene& s, int px, int py) {
   const Lut<R> lut = bake_tables<R>(tables, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
   const CompiledParts<R> parts = compile_parts<R>(s);
   set_parts(fp, parts, parts.groups.data(), parts.planes.data(), parts.parts.data(),
-            parts.label_voxels ? parts.label_voxels->data() : nullptr, parts.label_slot.data(), parts.slot_part.data());
+            parts.label_voxels ? parts.label_voxels->data() : nullptr, parts.label_slot.data(), parts.label_part.data());
   fp.lut = lut.entries.data();
   fp.lut_size = int(lut.entries.size() / tables.size());
   fp.lut_lo = R(lut.lo);

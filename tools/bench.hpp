@@ -2,6 +2,7 @@
 // Copyright 2026 The Cutaway Authors
 #pragma once
 
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -17,5 +18,16 @@ struct Record {
 
 // The speed-accuracy trade as an SVG scatter plot: time per frame (log) against PSNR.
 void write_tradeoff_svg(const std::vector<Record>& records, const std::string& path);
+
+struct PartsBenchOptions {
+  std::vector<std::string> backends;
+  std::string data_dir = "/usr/share/mricron/templates/";  // ch2.nii.gz and aal.nii.gz
+  std::string quality = "standard";
+  std::string device;
+  int width = 1024, height = 1024, views = 16, repeat = 0;  // repeat 0: 3 on the CPU, 20 on the GPU
+};
+
+// Prints the part-count table and returns its records.
+nlohmann::json run_parts_bench(const PartsBenchOptions& o);
 
 }  // namespace cutaway::bench

@@ -39,6 +39,8 @@ const char* kUsage = R"(cutaway-bench: speed and accuracy of every quality prese
   --json FILE          write the records
   --plot FILE          write the speed-accuracy plot (SVG)
   --replot FILE        with --plot: draw the plot from records written earlier by --json, render nothing
+  --parts              instead: frame time for 1, 2, 4, 8, 16, 32 z slabs of ch2.nii.gz and AAL's 116
+                       labels, at rest and exploded, with re-cut and layout times (records have "parts")
 )";
 
 const char* kCh2 = "/usr/share/mricron/templates/ch2better.nii.gz";
@@ -66,7 +68,7 @@ std::string short_name(const std::string& spec) {
 
 int main(int argc, char** argv) {
   try {
-    const cli::Args a(argc, argv, {"help", "quick"},
+    const cli::Args a(argc, argv, {"help", "quick", "parts"},
                       {"backends", "volumes", "qualities", "size", "views", "repeat", "json", "plot", "replot"});
     if (a.has("help")) {
       std::cout << kUsage;
@@ -129,6 +131,24 @@ int main(int argc, char** argv) {
                   tex_rate * 1e-9, tr.ms, double(tr.samples) * 1e-6);
     }
 #endif
+
+    if (a.has("parts")) {
+      bench::PartsBenchOptions o;
+      o.backends = backends;
+      o.width = width;
+      o.height = height;
+      o.views = views;
+      o.repeat = int(a.number("repeat", 0, 0, 10000));
+      o.quality = a.get("qualities", "standard");
+      o.device = device;
+      const nlohmann::json j = bench::run_parts_bench(o);
+      if (a.has("json")) {
+        std::ofstream f(a.get("json"));
+        f << j.dump(2) << "\n";
+        if (!f) throw Error(a.get("json") + ": cannot write");
+      }
+      return 0;
+    }
 
     std::vector<Record> records;
     std::map<std::string, std::unique_ptr<Renderer>> renderers;

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cstdlib>
 #include <cstring>
 #include <vector>
@@ -372,7 +373,7 @@ class CudaRenderer final : public Renderer {
     const std::size_t og = 0, op = og + align(c.groups.size() * sizeof(RenderGroup<R>)),
                       orp = op + align(c.planes.size() * sizeof(RenderPlane<R>)),
                       ols = orp + align(c.parts.size() * sizeof(RenderPart<R>)),
-                      osp = ols + align(c.label_slot.size() * 2), total = osp + align(c.slot_part.size() * sizeof(int));
+                      osp = ols + align(c.label_slot.size() * 2), total = osp + align(c.label_part.size() * sizeof(int));
     unsigned char* d = parts_.ensure(std::max<std::size_t>(total, 16));
     if (!parts_valid_ || parts_key_ != c.key) {
       std::vector<unsigned char> host(total, 0);
@@ -383,7 +384,7 @@ class CudaRenderer final : public Renderer {
       put(op, c.planes);
       put(orp, c.parts);
       put(ols, c.label_slot);
-      put(osp, c.slot_part);
+      put(osp, c.label_part);
       CUDA_CHECK(cudaMemcpy(d, host.data(), total, cudaMemcpyHostToDevice));
       ++counters_.parts_uploads;
       parts_key_ = c.key;
@@ -422,14 +423,22 @@ class CudaRenderer final : public Renderer {
     const bool dbl = s.quality.double_precision;
     const std::uint64_t key = table_key(s);
     CUDA_CHECK(cudaMemsetAsync(samples_.ptr.get(), 0, sizeof(unsigned long long), stream_.get()));
+    double setup_ms = 0;
+    int groups = 0;
     if (dbl) {
       prepare_tf<double>(s, key);
+      const auto c0 = std::chrono::steady_clock::now();
       const FrameParams<double> fp = params<double>(s, w, h);
+      setup_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count();
+      groups = fp.group_count;
       CUDA_CHECK(cudaEventRecord(start_.get(), stream_.get()));
       launch_sw(fp, *volume_, d_img, d_f, samples_.ptr.get(), counter_.ptr.get(), stream_.get());
     } else {
       prepare_tf<float>(s, key);
+      const auto c0 = std::chrono::steady_clock::now();
       const FrameParams<float> fp = params<float>(s, w, h);
+      setup_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count();
+      groups = fp.group_count;
       CUDA_CHECK(cudaEventRecord(start_.get(), stream_.get()));
       if (s.quality.interpolation == Interpolation::Hardware)
         launch(fp, HwSampler{volume_->linear.get(), volume_->scale}, d_img, d_f, samples_.ptr.get(), counter_.ptr.get(),
@@ -458,6 +467,8 @@ class CudaRenderer final : public Renderer {
     ++counters_.frames;
     if (stats) {
       stats->render_ms = ms;
+      stats->setup_ms = setup_ms;
+      stats->groups = groups;
       stats->samples = samples;
       stats->internal_width = w;
       stats->internal_height = h;

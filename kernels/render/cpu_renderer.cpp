@@ -93,9 +93,11 @@ Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, Rende
   int w, h;
   internal_size(s, w, h);
   FrameParams<R> fp = make_frame_params<R>(s, w, h);
+  const auto c0 = std::chrono::steady_clock::now();
   const CompiledParts<R> parts = compile_parts<R>(s);
+  const double setup_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count();
   set_parts(fp, parts, parts.groups.data(), parts.planes.data(), parts.parts.data(),
-            parts.label_voxels ? parts.label_voxels->data() : nullptr, parts.label_slot.data(), parts.slot_part.data());
+            parts.label_voxels ? parts.label_voxels->data() : nullptr, parts.label_slot.data(), parts.label_part.data());
   fp.lut = prep.lut.entries.data();
   fp.lut_size = prep.lut_size;
   fp.lut_lo = R(prep.lut.lo);
@@ -115,6 +117,8 @@ Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, Rende
   ++ctr.frames;
   if (stats) {
     stats->render_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
+    stats->setup_ms = setup_ms;
+    stats->groups = fp.group_count;
     stats->samples = samples;
     stats->internal_width = w;
     stats->internal_height = h;

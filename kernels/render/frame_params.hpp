@@ -42,6 +42,8 @@ struct RenderGroup {
   int part;            // the group's one part, or -1: each sample's label picks the part
   int labeled;         // samples need a label lookup
   unsigned tf_mask;    // occupancy bits of the tables its parts use
+  int medium;          // groups with one part, no labels, the same transform, table and opacity
+                       // share this (>= 0): where their intervals touch, one march runs on
 };
 
 inline constexpr int kNoSlot = 0xFFFF;
@@ -82,12 +84,12 @@ struct FrameParams {
   int group_count;
   const RenderPlane<R>* planes;
   const RenderPart<R>* parts;
-  // Label map (same grid as the volume; nearest lookup): label -> slot, slot -> part (-1 when
-  // the slot's parts are told apart by planes).
+  // Label map (same grid as the volume; nearest lookup): label -> slot (its label set), and
+  // label -> part (-1 where planes tell the parts of its set apart, or none draws it).
   const std::uint16_t* labels;
   const std::uint16_t* label_slot;
   int label_count;
-  const int* slot_part;
+  const int* label_part;
   // Brick occupancy for empty-space skipping (bit t: table t has a non-zero extinction in the
   // brick); null disables it.
   const std::uint8_t* occupancy;

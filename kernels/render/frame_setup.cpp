@@ -496,11 +496,31 @@ CompiledParts<R> compile_parts(const Scene& s) {
       add_part(0, 0.0, add_group(Affine<double>{}, box_lo, box_lo, 0, 0), -1);
     }
   }
+  // Media: single-part unlabelled groups with equal transforms, tables and opacities.
+  for (std::size_t i = 0; i < c.groups.size(); ++i) {
+    RenderGroup<R>& G = c.groups[i];
+    G.medium = -1;
+    if (G.labeled || G.part < 0) continue;
+    const RenderPart<R>& P = c.parts[std::size_t(G.part)];
+    for (std::size_t k = 0; k < i && G.medium < 0; ++k) {
+      const RenderGroup<R>& H = c.groups[k];
+      if (H.medium < 0) continue;
+      const RenderPart<R>& Q = c.parts[std::size_t(H.part)];
+      if (std::memcmp(&G.to_index, &H.to_index, sizeof G.to_index) == 0 && P.lut == Q.lut && P.opacity == Q.opacity &&
+          G.tf_mask == H.tf_mask)
+        G.medium = H.medium;
+    }
+    if (G.medium < 0) G.medium = int(i);
+  }
   hash.vec(c.groups);
   hash.vec(c.planes);
   hash.vec(c.parts);
   hash.vec(c.label_slot);
-  hash.vec(c.slot_part);
+  // label -> part, one lookup fewer per sample than label -> slot -> part.
+  c.label_part.assign(c.label_slot.size(), -1);
+  for (std::size_t l = 0; l < c.label_slot.size(); ++l)
+    if (c.label_slot[l] != kNoSlot) c.label_part[l] = c.slot_part[c.label_slot[l]];
+  hash.vec(c.label_part);
   hash.bytes(&c.labels_id, sizeof c.labels_id);
   c.key = hash.h;
   return c;
@@ -512,7 +532,7 @@ template CompiledParts<double> compile_parts<double>(const Scene&);
 template <class R>
 void set_parts(FrameParams<R>& fp, const CompiledParts<R>& c, const RenderGroup<R>* groups, const RenderPlane<R>* planes,
                const RenderPart<R>* parts, const std::uint16_t* labels, const std::uint16_t* label_slot,
-               const int* slot_part) {
+               const int* label_part) {
   fp.groups = groups;
   fp.group_count = int(c.groups.size());
   fp.planes = planes;
@@ -520,7 +540,7 @@ void set_parts(FrameParams<R>& fp, const CompiledParts<R>& c, const RenderGroup<
   fp.labels = labels;
   fp.label_slot = label_slot;
   fp.label_count = int(c.label_slot.size());
-  fp.slot_part = slot_part;
+  fp.label_part = label_part;
 }
 
 template void set_parts<float>(FrameParams<float>&, const CompiledParts<float>&, const RenderGroup<float>*,

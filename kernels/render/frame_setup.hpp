@@ -60,7 +60,8 @@ struct CompiledParts {
   std::vector<RenderPlane<R>> planes;
   std::vector<RenderPart<R>> parts;
   std::vector<std::uint16_t> label_slot;  // empty without a label map
-  std::vector<int> slot_part;
+  std::vector<int> slot_part;   // slot -> part (-1: planes tell its parts apart)
+  std::vector<int> label_part;  // label -> part, from the two above
   std::shared_ptr<const std::vector<std::uint16_t>> label_voxels;  // null without a label map
   std::uint64_t key = 0;  // digest of the arrays above (not of the label voxels: see labels_id)
   std::uint64_t labels_id = 0;
@@ -77,7 +78,7 @@ CompiledParts<R> compile_parts(const Scene& s);
 template <class R>
 void set_parts(FrameParams<R>& fp, const CompiledParts<R>& c, const RenderGroup<R>* groups, const RenderPlane<R>* planes,
                const RenderPart<R>* parts, const std::uint16_t* labels, const std::uint16_t* label_slot,
-               const int* slot_part);
+               const int* label_part);
 
 // Sets the skip fields of `fp` (occupancy may be null: no skipping, the whole box is visited).
 template <class R>

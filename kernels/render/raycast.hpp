@@ -161,10 +161,9 @@ CUTAWAY_HD_HOT int label_at(const FrameParams<R>& fp, Vec3<R> p) {
 template <class R>
 CUTAWAY_HD_HOT int part_at(const FrameParams<R>& fp, int gi, int fixed_part, Vec3<R> p) {
   const int l = label_at(fp, p);
-  const int slot = l < fp.label_count ? int(load_ro(fp.label_slot + l)) : kNoSlot;
-  if (slot == kNoSlot) return -1;
-  if (fixed_part >= 0) return fp.parts[fixed_part].slot == slot ? fixed_part : -1;
-  const int part = load_ro(fp.slot_part + slot);
+  if (l >= fp.label_count) return -1;
+  if (fixed_part >= 0) return fp.parts[fixed_part].slot == int(load_ro(fp.label_slot + l)) ? fixed_part : -1;
+  const int part = load_ro(fp.label_part + l);
   return part >= 0 && fp.parts[part].group == gi ? part : -1;
 }
 
@@ -540,6 +539,16 @@ CUTAWAY_HD RayResult<R> cast_composite(const FrameParams<R>& fp, const Sampler& 
     for (int i = 0; i < n_active; ++i) end = tb[active[i]] < end ? tb[active[i]] : end;
     bool stop;
     if (n_active == 1) {
+      // Groups of the same medium that touch (parts at rest on either side of a cut) march as one
+      // span: the same samples as the uncut volume, and no restart at the cut.
+      int cur = active[0];
+      const int m = fp.groups[gid[cur]].medium;
+      while (m >= 0 && next < n && tb[cur] == end && ta[next] == end && fp.groups[gid[next]].medium == m &&
+             (next + 1 >= n || ta[next + 1] >= tb[next])) {
+        cur = next++;
+        end = tb[cur];
+      }
+      active[0] = short(cur);
       stop = begin_span(fp, s, gid[active[0]], cursor, end) && advance_ray(fp, sampler, s, 0x7fffffff) &&
              s.T <= fp.stop_transmittance;
     } else {
