@@ -164,13 +164,13 @@ __device__ void add_samples(unsigned long long* samples, unsigned long long n) {
 
 // One thread per pixel. The transfer-function table is read through the read-only data cache
 // (load_lut): copying it into shared memory per block cost more than it saved.
-template <int kCap, class R, class S>
+template <int kCap, bool kLabels, class R, class S>
 __global__ void __launch_bounds__(kBlockX * kBlockY, sizeof(R) == 4 ? kMinBlocksFor<S> : 1) raycast_kernel(FrameParams<R> fp, S sampler, uchar4* out,
                                                                     float* fout, unsigned long long* samples) {
   const int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
   unsigned long long n = 0;
   if (x < fp.width && y < fp.height) {
-    const RayResult<R> r = cast_ray<kCap>(fp, sampler, x, y);
+    const RayResult<R> r = cast_ray<kCap, kLabels>(fp, sampler, x, y);
     n = r.samples;
     store_pixel(fp, out, fout, x, y, r);
   }
@@ -216,7 +216,7 @@ __global__ void __launch_bounds__(128, kMinBlocksFor<S> > 4 ? kMinBlocksFor<S> -
       }
     }
     if (__all_sync(0xffffffffu, exhausted && !live)) break;
-    if (live && advance_ray(fp, sampler, st, kSlice)) {
+    if (live && advance_ray<false>(fp, sampler, st, kSlice)) {
       n += st.samples;
       store_pixel(fp, out, static_cast<float*>(nullptr), px, py, finish_ray(st));
       live = false;
@@ -239,7 +239,8 @@ template <class R, class S>
 void launch(const FrameParams<R>& fp, const S& s, uchar4* out, float* fout, unsigned long long* samples,
             unsigned int* counter, cudaStream_t stream) {
   if constexpr (sizeof(R) == 4) {
-    if (kernel_kind() == KernelKind::Persistent && fp.mode == kModeComposite && !fout && fp.group_count == 1) {
+    if (kernel_kind() == KernelKind::Persistent && fp.mode == kModeComposite && !fout && fp.group_count == 1 &&
+        fp.label_count == 0) {
       // Enough blocks to fill every SM once; they stay resident until the image is done.
       static const int blocks = [] {
         int dev = 0, sms = 0, per_sm = 0;
@@ -258,7 +259,11 @@ void launch(const FrameParams<R>& fp, const S& s, uchar4* out, float* fout, unsi
   }
   const dim3 grid((fp.width + kBlockX - 1) / kBlockX, (fp.height + kBlockY - 1) / kBlockY);
   with_group_capacity(fp.group_count, [&](auto cap) {
-    raycast_kernel<decltype(cap)::value, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
+    constexpr int kCap = decltype(cap)::value;
+    if (fp.label_count > 0)
+      raycast_kernel<kCap, true, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
+    else
+      raycast_kernel<kCap, false, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
   });
   CUDA_CHECK_LAUNCH();
 }

@@ -52,7 +52,7 @@ void prepare(const Scene& s, PreparedTf<R>& prep, RenderCounters& ctr) {
 constexpr int kTile = 16;
 
 // Renders the internal image into `out` (and the unquantised colour into `fout` if given).
-template <int kCap, class R>
+template <int kCap, bool kLabels, class R>
 void cast_all(const Scene& s, const FrameParams<R>& fp, ThreadPool& pool, Image& out, ImageF* fout,
               std::uint64_t& samples) {
   const int tx = (fp.width + kTile - 1) / kTile, ty = (fp.height + kTile - 1) / kTile;
@@ -66,7 +66,7 @@ void cast_all(const Scene& s, const FrameParams<R>& fp, ThreadPool& pool, Image&
       std::uint64_t n = 0;
       for (int y = y0; y < std::min(fp.height, y0 + kTile); ++y)
         for (int x = x0; x < std::min(fp.width, x0 + kTile); ++x) {
-          const RayResult<R> r = cast_ray<kCap>(fp, sampler, x, y);
+          const RayResult<R> r = cast_ray<kCap, kLabels>(fp, sampler, x, y);
           n += r.samples;
           const Vec3<R> c = over_background(r, fp.background);
           std::uint8_t* p = out.pixel(x, y);
@@ -112,7 +112,10 @@ Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, Rende
   }
   std::uint64_t samples = 0;
   const auto t0 = std::chrono::steady_clock::now();
-  with_group_capacity(fp.group_count, [&](auto cap) { cast_all<decltype(cap)::value>(s, fp, pool, img, fout, samples); });
+  with_group_capacity(fp.group_count, [&](auto cap) {
+    if (fp.label_count > 0) cast_all<decltype(cap)::value, true>(s, fp, pool, img, fout, samples);
+    else cast_all<decltype(cap)::value, false>(s, fp, pool, img, fout, samples);
+  });
   const auto t1 = std::chrono::steady_clock::now();
   ++ctr.frames;
   if (stats) {

@@ -257,11 +257,11 @@ CUTAWAY_HD_HOT bool composite(const FrameParams<R>& fp, const Sampler& sampler, 
 
 // Classifies value v sampled at p in the span's group: the fixed part's table, or the part the
 // label there picks (false: the sample belongs to no part of this group).
-template <class R>
+template <bool kLabels, class R>
 CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, const RayState<R>& s, Vec3<R> p, R v, LutEntry<R>& e) {
   const LutEntry<R>* lut = s.lut;
   R opacity = s.opacity;
-  if (s.labeled) {
+  if (kLabels && s.labeled) {
     const int part = part_at(fp, s.group, s.part, p);
     if (part < 0) return false;
     const RenderPart<R>& rp = fp.parts[part];
@@ -367,76 +367,88 @@ CUTAWAY_HD bool begin_span(const FrameParams<R>& fp, RayState<R>& s, int g, R a,
 // partition of the ray (the volume box, parts that touch at a cut) is exact for piecewise-constant
 // media: a cut face is neither sampled twice nor skipped.
 //
-// Runs at most `budget` loop iterations (a batch, a single sample or a skipped brick each); true
-// when the span is finished (s.T <= stop_transmittance: the whole ray is).
-template <class R, class Sampler>
+// Each iteration is a brick lookup (skipping the brick if it is empty) or one batch: the current
+// segment and the next kBatch - 1 while their midpoints stay in the brick and they start before
+// the occupied end. The batch's fetches are issued before any compositing (independent fetches in
+// flight hide memory latency), and every lane of a GPU warp runs the same batch code whatever its
+// position, with the segments it does not own predicated off.
+//
+// Runs at most `budget` iterations; true when the span is finished (s.T <= stop_transmittance:
+// the whole ray is).
+template <bool kLabels, class R, class Sampler>
 CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, RayState<R>& s, int budget) {
   using std::ceil;
   const R dt = fp.step_mm;
-  for (int it = 0; it < budget; ++it, ++s.j) {
+  for (int it = 0; it < budget; ++it) {
     R sb = s.base + R(s.j + 1) * dt;
     sb = sb < s.t1 ? sb : s.t1;
-    if (sb > s.sa) {
-      const R tm = R(0.5) * (s.sa + sb);
+    if (!(sb > s.sa)) {  // an empty first segment (it ends where the span starts)
+      if (sb >= s.u1) return true;
+      ++s.j;
+      continue;
+    }
+    const R tm = R(0.5) * (s.sa + sb);
+    if (fp.occupancy && tm >= s.brick_end) {
       const Vec3<R> p = s.o + s.d * tm;
-      if (fp.occupancy && tm >= s.brick_end) {
-        const int bx = brick_of(p.x, fp.index_max.x, fp.brick_shift, fp.bricks_x);
-        const int by = brick_of(p.y, fp.index_max.y, fp.brick_shift, fp.bricks_y);
-        const int bz = brick_of(p.z, fp.index_max.z, fp.brick_shift, fp.bricks_z);
-        R ex = brick_exit(s.o.x, s.inv_d.x, s.d.x, bx, fp.brick_shift, fp.bricks_x);
-        const R ey = brick_exit(s.o.y, s.inv_d.y, s.d.y, by, fp.brick_shift, fp.bricks_y);
-        const R ez = brick_exit(s.o.z, s.inv_d.z, s.d.z, bz, fp.brick_shift, fp.bricks_z);
-        ex = ey < ex ? ey : ex;
-        ex = ez < ex ? ez : ex;
-        s.brick_end = ex;
-        if (!(load_ro(fp.occupancy + (bx + fp.bricks_x * (by + fp.bricks_y * bz))) & s.mask)) {
-          // Every segment whose midpoint lies before the exit samples this empty brick: skip
-          // them all. The first segment at or past the exit has j >= (exit - base)/dt - 1/2.
-          if (s.brick_end >= s.u1) return true;
-          int jn = int(ceil((s.brick_end - s.base) * s.inv_dt - R(0.5)));
-          if (jn <= s.j) jn = s.j + 1;
-          s.j = jn - 1;  // the loop's ++j lands on jn
-          const R next = s.base + R(jn) * dt;
-          s.sa = next > s.t0 ? next : s.t0;
-          if (s.sa >= s.u1) return true;
-          continue;
-        }
-      }
-      // Where the next kBatch whole segments all lie in this occupied brick, fetch their samples
-      // before compositing any: independent fetches in flight hide the memory latency that one
-      // dependent fetch per iteration would expose.
-      const R bj = s.base + R(s.j) * dt;
-      if (bj >= s.t0 && s.base + (R(s.j + kBatch) - R(0.5)) * dt < s.brick_end && s.base + R(s.j + kBatch) * dt <= s.u1) {
-        R v[kBatch];
-#if defined(__CUDA_ARCH__)
-#pragma unroll
-#endif
-        for (int i = 0; i < kBatch; ++i) v[i] = sampler(s.o + s.d * (s.base + (R(s.j + i) + R(0.5)) * dt));
-        bool done = false;
-#if defined(__CUDA_ARCH__)
-#pragma unroll
-#endif
-        for (int i = 0; i < kBatch; ++i) {
-          if (!done) {
-            ++s.samples;
-            const Vec3<R> q = s.o + s.d * (s.base + (R(s.j + i) + R(0.5)) * dt);
-            LutEntry<R> e;
-            if (medium(fp, s, q, v[i], e)) done = composite(fp, sampler, e, dt, q, s);
-          }
-        }
-        if (done) return true;
-        s.j += kBatch - 1;  // the loop's ++j moves past the batch
-        s.sa = s.base + R(s.j + 1) * dt;
+      const int bx = brick_of(p.x, fp.index_max.x, fp.brick_shift, fp.bricks_x);
+      const int by = brick_of(p.y, fp.index_max.y, fp.brick_shift, fp.bricks_y);
+      const int bz = brick_of(p.z, fp.index_max.z, fp.brick_shift, fp.bricks_z);
+      R ex = brick_exit(s.o.x, s.inv_d.x, s.d.x, bx, fp.brick_shift, fp.bricks_x);
+      const R ey = brick_exit(s.o.y, s.inv_d.y, s.d.y, by, fp.brick_shift, fp.bricks_y);
+      const R ez = brick_exit(s.o.z, s.inv_d.z, s.d.z, bz, fp.brick_shift, fp.bricks_z);
+      ex = ey < ex ? ey : ex;
+      ex = ez < ex ? ez : ex;
+      // The segment whose midpoint found the brick belongs to it, even where rounding puts the
+      // exit at or before that midpoint.
+      s.brick_end = ex > tm ? ex : tm + R(0.5) * dt;
+      if (!(load_ro(fp.occupancy + (bx + fp.bricks_x * (by + fp.bricks_y * bz))) & s.mask)) {
+        // Every segment whose midpoint lies before the exit samples this empty brick: skip
+        // them all. The first segment at or past the exit has j >= (exit - base)/dt - 1/2.
+        if (s.brick_end >= s.u1) return true;
+        int jn = int(ceil((s.brick_end - s.base) * s.inv_dt - R(0.5)));
+        if (jn <= s.j) jn = s.j + 1;
+        s.j = jn;
+        const R next = s.base + R(jn) * dt;
+        s.sa = next > s.t0 ? next : s.t0;
         if (s.sa >= s.u1) return true;
         continue;
       }
-      const R v = sampler(p);
-      ++s.samples;
-      LutEntry<R> e;
-      if (medium(fp, s, p, v, e) && composite(fp, sampler, e, sb - s.sa, p, s)) return true;
-      s.sa = sb;
     }
-    if (sb >= s.u1) return true;
+    R v[kBatch], len[kBatch], mid[kBatch];
+    bool ok[kBatch];
+    R a = s.sa, b = sb;
+#if defined(__CUDA_ARCH__)
+#pragma unroll
+#endif
+    for (int i = 0; i < kBatch; ++i) {
+      if (i > 0) {
+        a = s.base + R(s.j + i) * dt;
+        b = s.base + R(s.j + i + 1) * dt;  // as the next iteration's start: no gap, no overlap
+        b = b < s.t1 ? b : s.t1;
+      }
+      mid[i] = R(0.5) * (a + b);
+      ok[i] = i == 0 || (ok[i - 1] && a < s.u1 && b > a && mid[i] < s.brick_end);
+      len[i] = b - a;
+      v[i] = ok[i] ? sampler(s.o + s.d * mid[i]) : R(0);
+    }
+    int taken = 0;
+    bool done = false;
+#if defined(__CUDA_ARCH__)
+#pragma unroll
+#endif
+    for (int i = 0; i < kBatch; ++i) {
+      if (ok[i] && !done) {
+        ++taken;
+        const Vec3<R> q = s.o + s.d * mid[i];
+        LutEntry<R> e;
+        if (medium<kLabels>(fp, s, q, v[i], e)) done = composite(fp, sampler, e, len[i], q, s);
+      }
+    }
+    s.samples += std::uint32_t(taken);
+    if (done) return true;
+    s.j += taken;
+    s.sa = s.base + R(s.j) * dt;
+    if (s.sa >= s.u1 || s.sa >= s.t1) return true;
   }
   return false;
 }
@@ -478,7 +490,7 @@ CUTAWAY_HD bool march_overlap(const FrameParams<R>& fp, const Sampler& sampler, 
         const R v = sampler(p);
         ++s.samples;
         LutEntry<R> e;
-        if (!medium(fp, s, p, v, e) || !(e.sigma > R(0))) continue;
+        if (!medium<true>(fp, s, p, v, e) || !(e.sigma > R(0))) continue;
         Vec3<R> ci{e.r, e.g, e.b};
         if (fp.shading) ci = shade(fp, sampler, fp.groups[s.group].to_index.linear, p, ci, s.dir);
         sigma += e.sigma;
@@ -503,9 +515,16 @@ CUTAWAY_HD bool march_overlap(const FrameParams<R>& fp, const Sampler& sampler, 
 // have (the backend picks the instantiation). The intervals are sorted by entry; between
 // consecutive entry and exit events the set of groups the ray is inside is fixed: a lone group
 // is marched with skipping and termination, several overlapping ones by march_overlap.
-template <int kCap, class R, class Sampler>
+template <int kCap, bool kLabels, class R, class Sampler>
 CUTAWAY_HD RayResult<R> cast_composite(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
   RayState<R> s;
+  if constexpr (kCap == 1) {  // one group: no sweep
+    R a, b;
+    start_ray(fp, px, py, s);
+    if (fp.group_count == 1 && group_interval(fp, s, 0, a, b) && begin_span(fp, s, 0, a, b))
+      advance_ray<kLabels>(fp, sampler, s, 0x7fffffff);
+    return finish_ray(s);
+  }
   start_ray(fp, px, py, s);
   R ta[kCap], tb[kCap];
   short gid[kCap];
@@ -549,7 +568,7 @@ CUTAWAY_HD RayResult<R> cast_composite(const FrameParams<R>& fp, const Sampler& 
         end = tb[cur];
       }
       active[0] = short(cur);
-      stop = begin_span(fp, s, gid[active[0]], cursor, end) && advance_ray(fp, sampler, s, 0x7fffffff) &&
+      stop = begin_span(fp, s, gid[active[0]], cursor, end) && advance_ray<kLabels>(fp, sampler, s, 0x7fffffff) &&
              s.T <= fp.stop_transmittance;
     } else {
       stop = march_overlap(fp, sampler, s, active, gid, n_active, cursor, end);
@@ -590,7 +609,7 @@ CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Samp
         const R v = sampler(p);
         ++out.samples;
         LutEntry<R> e;
-        if ((!any || (is_max ? v > extreme : v < extreme)) && medium(fp, s, p, v, e)) {
+        if ((!any || (is_max ? v > extreme : v < extreme)) && medium<true>(fp, s, p, v, e)) {
           extreme = v;
           best = e;
           any = true;
@@ -608,10 +627,11 @@ CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Samp
   return out;
 }
 
-template <int kCap, class R, class Sampler>
+// kLabels false: the frame has no label map (the label code is compiled out).
+template <int kCap, bool kLabels = true, class R, class Sampler>
 CUTAWAY_HD RayResult<R> cast_ray(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
   if (fp.mode != kModeComposite) return cast_projection_ray<kCap>(fp, sampler, px, py);
-  return cast_composite<kCap>(fp, sampler, px, py);
+  return cast_composite<kCap, kLabels>(fp, sampler, px, py);
 }
 
 // Final pixel: the ray's colour over the background, clamped to [0, 1].
