@@ -42,6 +42,8 @@ struct RenderGroup {
   int part;            // the group's one part, or -1: each sample's label picks the part
   int labeled;         // samples need a label lookup
   unsigned tf_mask;    // occupancy bits of the tables its parts use
+  int same_ray;        // 1: the same transform and box as the group before it (rays reuse its
+                       // index-space ray and box interval; only the planes differ)
   int medium;          // groups with one part, no labels, the same transform, table and opacity
                        // share this (>= 0): where their intervals touch, one march runs on
 };

@@ -496,6 +496,14 @@ CompiledParts<R> compile_parts(const Scene& s) {
       add_part(0, 0.0, add_group(Affine<double>{}, box_lo, box_lo, 0, 0), -1);
     }
   }
+  for (std::size_t i = 0; i < c.groups.size(); ++i) {
+    RenderGroup<R>& G = c.groups[i];
+    G.same_ray = 0;
+    if (i == 0) continue;
+    const RenderGroup<R>& H = c.groups[i - 1];
+    G.same_ray = std::memcmp(&G.to_index, &H.to_index, sizeof G.to_index) == 0 && std::memcmp(&G.lo, &H.lo, sizeof G.lo) == 0 &&
+                 std::memcmp(&G.hi, &H.hi, sizeof G.hi) == 0;
+  }
   // Media: single-part unlabelled groups with equal transforms, tables and opacities.
   for (std::size_t i = 0; i < c.groups.size(); ++i) {
     RenderGroup<R>& G = c.groups[i];

@@ -291,14 +291,23 @@ CUTAWAY_HD void start_ray(const FrameParams<R>& fp, int px, int py, RayState<R>&
   s.samples = 0;
 }
 
-// Where the ray crosses group g (after the near clip): its box, then each of its planes. False
-// on a miss. A ray lying in a strict plane belongs to the other side only.
+// Where the ray (index space of group g: o + d t) crosses the group's box, after the near clip.
 template <class R>
-CUTAWAY_HD bool group_interval(const FrameParams<R>& fp, const RayState<R>& s, int g, R& ta, R& tb) {
+CUTAWAY_HD bool group_box_interval(const FrameParams<R>& fp, const RayState<R>& s, int g, Vec3<R>& o, Vec3<R>& d, R& ta,
+                                   R& tb) {
   const RenderGroup<R>& G = fp.groups[g];
-  const Vec3<R> o = G.to_index.apply(s.origin), d = G.to_index.apply_vector(s.dir);
+  o = G.to_index.apply(s.origin);
+  d = G.to_index.apply_vector(s.dir);
   if (!intersect_box(o, d, G.lo, G.hi, ta, tb)) return false;
   ta = ta > s.t_min ? ta : s.t_min;
+  return ta < tb;
+}
+
+// Narrows [ta, tb] to group g's planes. False on a miss. A ray lying in a strict plane belongs to
+// the other side only.
+template <class R>
+CUTAWAY_HD bool clip_to_planes(const FrameParams<R>& fp, int g, Vec3<R> o, Vec3<R> d, R& ta, R& tb) {
+  const RenderGroup<R>& G = fp.groups[g];
   for (int i = 0; i < G.plane_count; ++i) {
     const RenderPlane<R>& P = fp.planes[G.plane_begin + i];
     const R nd = dot(P.n, d), no = dot(P.n, o);
@@ -311,6 +320,13 @@ CUTAWAY_HD bool group_interval(const FrameParams<R>& fp, const RayState<R>& s, i
     else ta = t > ta ? t : ta;
   }
   return ta < tb;
+}
+
+// Where the ray crosses group g (after the near clip): its box, then each of its planes.
+template <class R>
+CUTAWAY_HD bool group_interval(const FrameParams<R>& fp, const RayState<R>& s, int g, R& ta, R& tb) {
+  Vec3<R> o, d;
+  return group_box_interval(fp, s, g, o, d, ta, tb) && clip_to_planes(fp, g, o, d, ta, tb);
 }
 
 // Points the span at group g: its index-space ray and its part's table.
@@ -529,20 +545,40 @@ CUTAWAY_HD RayResult<R> cast_composite(const FrameParams<R>& fp, const Sampler& 
   R ta[kCap], tb[kCap];
   short gid[kCap];
   int n = 0;
+  // Groups that share a transform and box (the parts of one cut at rest, a slab stack) share the
+  // index-space ray and its box interval: only their planes are tested per group.
+  Vec3<R> o, d;
+  R box_a = R(0), box_b = R(0);
+  bool box_hit = false;
   for (int g = 0; g < fp.group_count && g < kCap; ++g) {
-    R a, b;
-    if (!group_interval(fp, s, g, a, b)) continue;
-    // Insertion by entry (ties by group index: deterministic).
-    int i = n++;
-    while (i > 0 && ta[i - 1] > a) {
-      ta[i] = ta[i - 1];
-      tb[i] = tb[i - 1];
-      gid[i] = gid[i - 1];
-      --i;
+    if (g == 0 || !fp.groups[g].same_ray) box_hit = group_box_interval(fp, s, g, o, d, box_a, box_b);
+    if (!box_hit) continue;
+    R a = box_a, b = box_b;
+    if (!clip_to_planes(fp, g, o, d, a, b)) continue;
+    ta[n] = a;
+    tb[n] = b;
+    gid[n] = short(g);
+    ++n;
+  }
+  // Sort by entry, ties by group index (deterministic). Cuts list their cells in order, so the
+  // hits arrive sorted or reversed (a ray against the cut's direction): reversing first leaves the
+  // insertion sort linear in both cases.
+  if (n > 1 && ta[0] > ta[n - 1])
+    for (int i = 0, k = n - 1; i < k; ++i, --k) {
+      const R x = ta[i], y = tb[i];
+      const short z = gid[i];
+      ta[i] = ta[k], tb[i] = tb[k], gid[i] = gid[k];
+      ta[k] = x, tb[k] = y, gid[k] = z;
     }
-    ta[i] = a;
-    tb[i] = b;
-    gid[i] = short(g);
+  for (int i = 1; i < n; ++i) {
+    const R x = ta[i], y = tb[i];
+    const short z = gid[i];
+    int k = i;
+    while (k > 0 && (ta[k - 1] > x || (ta[k - 1] == x && gid[k - 1] > z))) {
+      ta[k] = ta[k - 1], tb[k] = tb[k - 1], gid[k] = gid[k - 1];
+      --k;
+    }
+    ta[k] = x, tb[k] = y, gid[k] = z;
   }
   short active[kCap];
   int n_active = 0, next = 0;
