@@ -93,19 +93,66 @@ TEST(SceneJson, EveryExampleParsesAndRoundTrips) {
     const std::string name = entry.path().filename().string();
     if (name.find("scene") != std::string::npos) {
       const SceneDocument d = scene_document_from_json(j);
-      const Scene s = make_scene(d, open_volume("phantom:16"));
+      // Documents with cuts are made on their own volume (the cut planes are in its mm).
+      const Scene s = make_scene(d, open_volume(d.cut ? d.volume : "phantom:16"));
       EXPECT_NO_THROW(validate(s)) << name;
       const SceneDocument again = scene_document_from_json(to_json(s, d.volume));
       const Scene s2 = make_scene(again, s.volume);
       EXPECT_EQ(s2.transfer_function.digest(), s.transfer_function.digest()) << name;
       EXPECT_DOUBLE_EQ(s2.camera.position.x, s.camera.position.x) << name;
       EXPECT_EQ(s2.width, s.width) << name;
+      ASSERT_EQ(s2.parts.size(), s.parts.size()) << name;
+      for (std::size_t i = 0; i < s.parts.size(); ++i) {
+        EXPECT_DOUBLE_EQ(s2.parts[i].offset.z, s.parts[i].offset.z) << name;
+        EXPECT_EQ(s2.parts[i].region.size(), s.parts[i].region.size()) << name;
+        EXPECT_EQ(bool(s2.parts[i].transfer_function), bool(s.parts[i].transfer_function)) << name;
+      }
     } else {
       EXPECT_NO_THROW(transfer_function_from_json(j, -1024, 3071)) << name;
     }
     ++n;
   }
   EXPECT_GE(n, 4);
+}
+
+TEST(SceneJson, CutsLayoutsAndParts) {
+  const VolumePtr v = open_volume("phantom:48");
+  json j = {{"volume", "phantom:48"},
+            {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}},
+            {"layout", {{"factor", 1}, {"select", {{"part", 2}}}}},
+            {"parts", {{{"part", 0}, {"visible", false}}, {{"part", 3}, {"opacity", 0.5}}}},
+            {"context", {{"opacity", 0.1}}}};
+  Scene s = make_scene(scene_document_from_json(j), v);
+  ASSERT_EQ(s.parts.size(), 4u);
+  EXPECT_FALSE(s.parts[0].visible);
+  EXPECT_DOUBLE_EQ(s.parts[3].opacity, 0.5);
+  EXPECT_DOUBLE_EQ(s.context_opacity, 0.1);
+  // Exploding from slab 2: the slabs below move down, the one above moves up.
+  EXPECT_LT(s.parts[1].offset.z, -1);
+  EXPECT_GT(s.parts[3].offset.z, 1);
+  // Explicit parts restore as given.
+  const Scene back = make_scene(scene_document_from_json(to_json(s, "phantom:48")), v);
+  ASSERT_EQ(back.parts.size(), 4u);
+  EXPECT_DOUBLE_EQ(back.parts[3].offset.z, s.parts[3].offset.z);
+  EXPECT_FALSE(back.parts[0].visible);
+
+  EXPECT_EQ(field_of([&] { make_scene(scene_document_from_json(json{{"layout", {{"factor", 1}}}}), v); }), "scene.layout");
+  EXPECT_EQ(field_of([&] { scene_document_from_json(json{{"cut", {{"slabs", {{"axis", "w"}, {"count", 2}}}}}}); }),
+            "scene.cut.slabs.axis");
+  EXPECT_EQ(field_of([&] { scene_document_from_json(json{{"cut", {{"slabs", {{"axis", "x"}, {"count", 1000}}}}}}); }),
+            "scene.cut.slabs.count");
+  EXPECT_EQ(field_of([&] {
+              make_scene(scene_document_from_json(json{{"cut", {{"slabs", {{"axis", "x"}, {"count", 2}}}}},
+                                                       {"parts", {{{"part", 5}}}}}),
+                         v);
+            }),
+            "scene.parts[0].part");
+  EXPECT_EQ(field_of([&] {
+              make_scene(scene_document_from_json(json{{"parts", {{{"region", {{{"normal", {0, 0, 0}}, {"offset", 1}}}}}}}}), v);
+            }),
+            "scene.parts[0].region[0].normal");
+  EXPECT_EQ(field_of([&] { make_scene(scene_document_from_json(json{{"parts", {{{"opacity", 11}}}}}), v); }),
+            "scene.parts[0].opacity");
 }
 
 TEST(SceneJson, BadDocuments) {
