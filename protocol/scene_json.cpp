@@ -344,7 +344,29 @@ SceneDocument scene_document_from_json(const json& j) {
   if (j.contains("cut")) d.cut = cut_from_json(j["cut"]);
   if (j.contains("layout")) {
     const json& l = j["layout"];
-    only_keys(l, "scene.layout", {"explode", "view", "spacing", "return", "factor", "select"});
+    only_keys(l, "scene.layout", {"explode", "view", "spacing", "return", "factor", "select", "constraints"});
+    if (l.contains("constraints")) {
+      const json& cs = l["constraints"];
+      if (!cs.is_array() || cs.size() > std::size_t(kMaxParts)) bad("scene.layout.constraints", "must be an array");
+      for (std::size_t i = 0; i < cs.size(); ++i) {
+        const std::string f = "scene.layout.constraints[" + std::to_string(i) + "]";
+        only_keys(cs[i], f, {"part", "pin", "axis", "plane"});
+        if (!cs[i].contains("part")) bad(f, "needs part (an index)");
+        PartConstraint c;
+        c.part = int(number(cs[i]["part"], f + ".part", 0, kMaxParts - 1));
+        const int kinds = int(cs[i].contains("pin")) + int(cs[i].contains("axis")) + int(cs[i].contains("plane"));
+        if (kinds != 1) bad(f, "give exactly one of pin, axis (move along it) or plane (its normal: move across it)");
+        if (cs[i].contains("pin")) {
+          c.kind = boolean(cs[i]["pin"], f + ".pin") ? Constraint::Pinned : Constraint::None;
+        } else {
+          const char* key = cs[i].contains("axis") ? "axis" : "plane";
+          c.kind = cs[i].contains("axis") ? Constraint::Axis : Constraint::Plane;
+          c.direction = vec3(cs[i][key], f + "." + key);
+          if (!(length(c.direction) > 1e-12)) bad(f + "." + key, "must not be zero");
+        }
+        d.layout.constraints.push_back(c);
+      }
+    }
     LayoutCoefficients& k = d.layout.k;
     if (l.contains("explode")) k.explode = number(l["explode"], "scene.layout.explode", 0, 2);
     if (l.contains("view")) k.view = number(l["view"], "scene.layout.view", 0, 10);

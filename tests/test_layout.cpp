@@ -7,6 +7,8 @@
 
 #include "kernels/core/error.hpp"
 #include "kernels/parts/layout.hpp"
+#include "kernels/parts/exploded.hpp"
+#include "kernels/io/volume_io.hpp"
 
 namespace cutaway {
 namespace {
@@ -126,6 +128,43 @@ TEST(Layout, ValidationAndAnimation) {
   EXPECT_EQ(animate(a, b, 0, 1)[0].x, 0);
   EXPECT_EQ(animate(a, b, 0.5, 1)[0].x, 5);
   EXPECT_EQ(animate(a, b, 2, 1)[0].x, 10);
+}
+
+TEST(ExplodedView, SolvesOnlyWhenItsInputsChangeAndAnimates) {
+  const VolumePtr v = make_phantom(48, 48, 48);
+  CutSpec cut;
+  cut.slab_axis = 2, cut.slabs = 5;
+  ExplodedView view(v, nullptr, cut);
+  view.set_animation(1.0);
+  ExplodeSpec ex;
+  ex.k.factor = 1;
+  const Vec3d eye{0, -300, 0};
+  EXPECT_TRUE(view.set_layout(ex, eye, 0.0));
+  EXPECT_FALSE(view.set_layout(ex, eye, 0.1));                  // nothing changed
+  EXPECT_FALSE(view.set_layout(ex, Vec3d{300, 0, 0}, 0.2));     // the eye, with the viewing force off
+  EXPECT_EQ(view.solves(), 1u);
+  // The animation: at rest at t = 0, part way at 0.5, there at 1, and smooth (no overshoot).
+  const double top = view.layout().offsets[4].z;
+  ASSERT_GT(top, 1);
+  EXPECT_NEAR(view.parts_at(0.0)[4].offset.z, 0, 1e-12);
+  const double mid = view.parts_at(0.5)[4].offset.z;
+  EXPECT_NEAR(mid, 0.5 * top, 1e-9);
+  EXPECT_NEAR(view.parts_at(1.0)[4].offset.z, top, 1e-12);
+  EXPECT_NEAR(view.parts_at(5.0)[4].offset.z, top, 1e-12);
+  EXPECT_FALSE(view.animating(1.5));
+  // The viewing force on: now the eye is an input.
+  ex.k.view = 1;
+  ex.selected = 2;
+  EXPECT_TRUE(view.set_layout(ex, eye, 2.0));
+  EXPECT_FALSE(view.set_layout(ex, eye, 2.1));
+  EXPECT_TRUE(view.set_layout(ex, Vec3d{300, 0, 0}, 2.2));
+  EXPECT_EQ(view.solves(), 3u);
+  // A new layout mid-animation starts from where the parts are, not from where they were going.
+  const double before = view.parts_at(2.2)[4].offset.z;
+  ex.k.factor = 0;
+  EXPECT_TRUE(view.set_layout(ex, eye, 2.2));
+  EXPECT_NEAR(view.parts_at(2.2)[4].offset.z, before, 1e-9);
+  EXPECT_NEAR(view.parts_at(3.2)[4].offset.z, 0, 1e-9);
 }
 
 }  // namespace

@@ -136,6 +136,17 @@ TEST(SceneJson, CutsLayoutsAndParts) {
   EXPECT_DOUBLE_EQ(back.parts[3].offset.z, s.parts[3].offset.z);
   EXPECT_FALSE(back.parts[0].visible);
 
+  // Constraints: a pinned slab stays, one held to the x axis moves along x only.
+  json jc = j;
+  jc["layout"]["constraints"] = {{{"part", 1}, {"pin", true}}, {{"part", 3}, {"axis", {1, 0, 0}}}};
+  const Scene c = make_scene(scene_document_from_json(jc), v);
+  EXPECT_DOUBLE_EQ(length(c.parts[1].offset), 0.0);
+  EXPECT_DOUBLE_EQ(c.parts[3].offset.y, 0.0);
+  EXPECT_DOUBLE_EQ(c.parts[3].offset.z, 0.0);
+  EXPECT_GT(length(c.parts[0].offset), 1.0);
+  jc["layout"]["constraints"] = {{{"part", 1}, {"pin", true}, {"axis", {1, 0, 0}}}};
+  EXPECT_EQ(field_of([&] { scene_document_from_json(jc); }), "scene.layout.constraints[0]");
+
   EXPECT_EQ(field_of([&] { make_scene(scene_document_from_json(json{{"layout", {{"factor", 1}}}}), v); }), "scene.layout");
   EXPECT_EQ(field_of([&] { scene_document_from_json(json{{"cut", {{"slabs", {{"axis", "w"}, {"count", 2}}}}}}); }),
             "scene.cut.slabs.axis");

@@ -118,6 +118,14 @@ LayoutResult layout_parts(const Volume& volume, std::vector<ScenePart>& parts, c
   const VolumeGeometry& g = volume.geometry();
   LayoutProblem prob;
   prob.bodies = bodies;
+  for (const PartConstraint& c : ex.constraints) {
+    if (c.part < 0 || c.part >= int(parts.size()))
+      throw InvalidArgument("layout.constraints: no part " + std::to_string(c.part));
+    if (c.kind != Constraint::None && c.kind != Constraint::Pinned && !(length(c.direction) > 1e-12))
+      throw InvalidArgument("layout.constraints: part " + std::to_string(c.part) + " needs a non-zero direction");
+    prob.bodies[std::size_t(c.part)].constraint = c.kind;
+    prob.bodies[std::size_t(c.part)].direction = c.direction;
+  }
   prob.selected = ex.selected;
   prob.volume_center = g.center();
   double lo = 1e300, hi = -1e300;
@@ -180,6 +188,55 @@ int part_with_label(const std::vector<ScenePart>& parts, int label) {
   for (std::size_t i = 0; i < parts.size(); ++i)
     if (std::find(parts[i].labels.begin(), parts[i].labels.end(), label) != parts[i].labels.end()) return int(i);
   return -1;
+}
+
+namespace {
+bool same_constraints(const std::vector<PartConstraint>& a, const std::vector<PartConstraint>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (a[i].part != b[i].part || a[i].kind != b[i].kind || a[i].direction.x != b[i].direction.x ||
+        a[i].direction.y != b[i].direction.y || a[i].direction.z != b[i].direction.z)
+      return false;
+  return true;
+}
+}  // namespace
+
+ExplodedView::ExplodedView(VolumePtr volume, VolumePtr labels, const CutSpec& cut)
+    : volume_(std::move(volume)), labels_(std::move(labels)) {
+  if (!volume_) throw InvalidArgument("exploded view: no volume");
+  parts_ = cut_parts(*volume_, labels_.get(), cut);
+  bodies_ = layout_bodies(*volume_, labels_.get(), parts_);
+  from_.assign(parts_.size(), Vec3d{0, 0, 0});
+  to_ = from_;
+}
+
+bool ExplodedView::set_layout(const ExplodeSpec& ex, const Vec3d& eye, double now_s) {
+  const LayoutCoefficients& a = ex.k;
+  const LayoutCoefficients& b = spec_.k;
+  const bool same_inputs = solved_ && a.explode == b.explode && a.view == b.view && a.spacing == b.spacing &&
+                           a.ret == b.ret && a.factor == b.factor && ex.selected == spec_.selected &&
+                           same_constraints(ex.constraints, spec_.constraints);
+  // The eye only matters to the viewing force.
+  const bool same_eye = a.view == 0 || (eye.x == eye_.x && eye.y == eye_.y && eye.z == eye_.z);
+  if (same_inputs && same_eye) return false;
+  std::vector<ScenePart> scratch = parts_;
+  const std::vector<Vec3d> start = to_;
+  result_ = layout_parts(*volume_, scratch, bodies_, ex, eye, solved_ ? &start : nullptr);
+  ++solves_;
+  // The new animation starts where the parts are now (mid-way through the last one, perhaps).
+  from_ = animate(from_, to_, now_s - start_s_, animation_s_);
+  to_ = result_.offsets;
+  start_s_ = now_s;
+  spec_ = ex;
+  eye_ = eye;
+  solved_ = true;
+  return true;
+}
+
+const std::vector<ScenePart>& ExplodedView::parts_at(double now_s) {
+  const std::vector<Vec3d> now = animate(from_, to_, now_s - start_s_, animation_s_);
+  for (std::size_t i = 0; i < parts_.size(); ++i) parts_[i].offset = now[i];
+  return parts_;
 }
 
 }  // namespace cutaway

@@ -23,9 +23,16 @@ struct CutSpec {
   std::vector<std::vector<int>> label_groups;   // with by_label: these sets (default: each label alone)
 };
 
+struct PartConstraint {
+  int part = 0;                      // index into the parts
+  Constraint kind = Constraint::None;  // Axis: move only along direction; Plane: only across it; Pinned
+  Vec3d direction{0, 0, 1};
+};
+
 struct ExplodeSpec {
   LayoutCoefficients k;
   int selected = -1;  // index into the parts, or -1: explode from the volume's centre
+  std::vector<PartConstraint> constraints;
 };
 
 struct ExplodedParts {
@@ -57,5 +64,38 @@ std::array<Vec3d, 8> parts_extent(const Volume& volume, const Volume* labels, co
 
 // The index of the part that holds `label` (by_label parts), or -1.
 int part_with_label(const std::vector<ScenePart>& parts, int label);
+
+// One viewer's exploded view: the parts of one cut and their layout. The layout is solved only
+// when its inputs change — the coefficients, the selection, or the eye while the viewing force is
+// on — warm-started from the last solution, and offsets move from the old layout to the new one
+// along a smoothstep over `animation_s` seconds.
+class ExplodedView {
+ public:
+  ExplodedView(VolumePtr volume, VolumePtr labels, const CutSpec& cut);
+
+  // New layout inputs at time now_s (seconds, any monotonic clock). True when it re-solved.
+  bool set_layout(const ExplodeSpec& ex, const Vec3d& eye, double now_s);
+  void set_animation(double seconds) { animation_s_ = seconds > 0 ? seconds : 0; }
+
+  // The parts with their offsets at time now_s. Their look (visible, opacity, transfer
+  // function) is the caller's to set through parts().
+  const std::vector<ScenePart>& parts_at(double now_s);
+  std::vector<ScenePart>& parts() { return parts_; }
+  bool animating(double now_s) const { return now_s < start_s_ + animation_s_; }
+  std::uint64_t solves() const { return solves_; }
+  const LayoutResult& layout() const { return result_; }
+
+ private:
+  VolumePtr volume_, labels_;
+  std::vector<ScenePart> parts_;
+  std::vector<LayoutBody> bodies_;
+  ExplodeSpec spec_;
+  Vec3d eye_{0, 0, 0};
+  bool solved_ = false;
+  LayoutResult result_;
+  std::vector<Vec3d> from_, to_;
+  double start_s_ = 0, animation_s_ = 0.4;
+  std::uint64_t solves_ = 0;
+};
 
 }  // namespace cutaway
