@@ -68,4 +68,19 @@ inline Scene plane_cut_phantom_scene(int size) {
   return s;
 }
 
+// Renders the phantom cut into `slabs` slabs along `axis` at explode factors 0, 0.5 and 1, each
+// `repeat` times: what a user pulling the parts apart makes a renderer do.
+template <class RendererT>
+void render_exploding_slabs(RendererT& r, int axis, int slabs, int repeat) {
+  Scene s = phantom_parts_scene(48, 64, "CT-AAA");
+  CutSpec cut;
+  cut.slab_axis = axis, cut.slabs = slabs;
+  ExplodeSpec ex;
+  for (double f : {0.0, 0.5, 1.0}) {
+    ex.k.factor = f;
+    s.parts = explode_parts(*s.volume, nullptr, cut, ex, s.camera.position).parts;
+    for (int i = 0; i < repeat; ++i) r.render(s);
+  }
+}
+
 }  // namespace cutaway::test

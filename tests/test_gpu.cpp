@@ -158,17 +158,8 @@ TEST(CudaParts, GoldenImages) {
 
 TEST(CudaParts, MovingPartsUploadsOnlyThePartTables) {
   REQUIRE_GPU();
-  Scene s = test::phantom_parts_scene(48, 64, "CT-AAA");
-  CutSpec cut;
-  cut.slab_axis = 0, cut.slabs = 6;
-  ExplodeSpec ex;
   auto r = make_renderer("cuda");
-  for (double f : {0.0, 0.5, 1.0}) {
-    ex.k.factor = f;
-    s.parts = explode_parts(*s.volume, nullptr, cut, ex, s.camera.position).parts;
-    r->render(s);
-    r->render(s);  // unchanged: nothing uploaded
-  }
+  test::render_exploding_slabs(*r, 0, 6, 2);  // the second render of each layout uploads nothing
   EXPECT_EQ(r->counters().lut_builds, 1u);
   EXPECT_EQ(r->counters().parts_uploads, 3u);
 }

@@ -226,16 +226,8 @@ TEST(PartsRender, OverlappingLabelSetsAreRefused) {
 }
 
 TEST(PartsRender, MovingPartsRebuildsNoTable) {
-  Scene s = test::phantom_parts_scene(48, 64, "CT-AAA");
-  CutSpec cut;
-  cut.slab_axis = 2, cut.slabs = 8;
-  ExplodeSpec ex;
   auto r = make_renderer("cpu");
-  for (double f : {0.0, 0.5, 1.0}) {
-    ex.k.factor = f;
-    s.parts = explode_parts(*s.volume, nullptr, cut, ex, s.camera.position).parts;
-    r->render(s);
-  }
+  test::render_exploding_slabs(*r, 2, 8, 1);
   EXPECT_EQ(r->counters().lut_builds, 1u);
   EXPECT_EQ(r->counters().occupancy_builds, 1u);
 }
