@@ -6,61 +6,13 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "protocol/json_checks.hpp"
+
 namespace cutaway {
 
 using nlohmann::json;
+using namespace json_checks;
 
-namespace {
-
-[[noreturn]] void bad(const std::string& field, const std::string& what) { throw ProtocolError(field, what); }
-
-void only_keys(const json& j, const std::string& field, std::initializer_list<const char*> keys) {
-  if (!j.is_object()) bad(field, "must be an object");
-  std::set<std::string> allowed(keys.begin(), keys.end());
-  for (auto it = j.begin(); it != j.end(); ++it)
-    if (!allowed.count(it.key())) {
-      std::string list;
-      for (const auto& k : allowed) list += (list.empty() ? "" : ", ") + k;
-      bad(field + "." + it.key(), "unknown field (allowed: " + list + ")");
-    }
-}
-
-double number(const json& j, const std::string& field, double lo, double hi) {
-  if (!j.is_number()) bad(field, "must be a number");
-  const double v = j.get<double>();
-  if (!std::isfinite(v) || v < lo || v > hi) bad(field, "must be in [" + json(lo).dump() + ", " + json(hi).dump() + "]");
-  return v;
-}
-
-bool boolean(const json& j, const std::string& field) {
-  if (!j.is_boolean()) bad(field, "must be true or false");
-  return j.get<bool>();
-}
-
-std::string string(const json& j, const std::string& field) {
-  if (!j.is_string()) bad(field, "must be a string");
-  return j.get<std::string>();
-}
-
-Vec3d vec3(const json& j, const std::string& field, double lo = -1e9, double hi = 1e9) {
-  if (!j.is_array() || j.size() != 3) bad(field, "must be an array of 3 numbers");
-  return {number(j[0], field + "[0]", lo, hi), number(j[1], field + "[1]", lo, hi), number(j[2], field + "[2]", lo, hi)};
-}
-
-json vec3_json(const Vec3d& v) { return json::array({v.x, v.y, v.z}); }
-
-template <class F>
-auto rethrow_as(const std::string& field, F&& f) {
-  try {
-    return f();
-  } catch (const ProtocolError&) {
-    throw;
-  } catch (const InvalidArgument& e) {
-    bad(field, e.what());
-  }
-}
-
-}  // namespace
 
 TransferFunction transfer_function_from_json(const json& j, double vmin, double vmax, const std::string& field) {
   only_keys(j, field, {"preset", "name", "mode", "unit_distance", "opacity", "color", "material", "window"});
@@ -245,14 +197,16 @@ std::vector<int> label_list(const json& j, const std::string& field) {
   return out;
 }
 
-CutSpec cut_from_json(const json& j) {
-  only_keys(j, "scene.cut", {"planes", "slabs", "labels"});
+}  // namespace
+
+CutSpec cut_from_json(const json& j, const std::string& field) {
+  only_keys(j, field, {"planes", "slabs", "labels"});
   CutSpec c;
   if (j.contains("planes")) {
     const json& p = j["planes"];
-    if (!p.is_array() || p.empty() || p.size() > 12) bad("scene.cut.planes", "must be an array of 1 to 12 planes");
+    if (!p.is_array() || p.empty() || p.size() > 12) bad(field + ".planes", "must be an array of 1 to 12 planes");
     for (std::size_t i = 0; i < p.size(); ++i) {
-      const std::string f = "scene.cut.planes[" + std::to_string(i) + "]";
+      const std::string f = field + ".planes[" + std::to_string(i) + "]";
       only_keys(p[i], f, {"point", "normal"});
       if (!p[i].contains("point") || !p[i].contains("normal")) bad(f, "needs point and normal");
       const Vec3d n = vec3(p[i]["normal"], f + ".normal");
@@ -262,23 +216,25 @@ CutSpec cut_from_json(const json& j) {
   }
   if (j.contains("slabs")) {
     const json& s = j["slabs"];
-    only_keys(s, "scene.cut.slabs", {"axis", "count"});
-    if (!s.contains("axis") || !s.contains("count")) bad("scene.cut.slabs", "needs axis and count");
-    c.slab_axis = axis_of(s["axis"], "scene.cut.slabs.axis");
-    c.slabs = int(number(s["count"], "scene.cut.slabs.count", 1, 256));
+    only_keys(s, field + ".slabs", {"axis", "count"});
+    if (!s.contains("axis") || !s.contains("count")) bad(field + ".slabs", "needs axis and count");
+    c.slab_axis = axis_of(s["axis"], field + ".slabs.axis");
+    c.slabs = int(number(s["count"], field + ".slabs.count", 1, 256));
   }
   if (j.contains("labels")) {
     const json& l = j["labels"];
     if (l.is_boolean()) {
       c.by_label = l.get<bool>();
     } else {
-      if (!l.is_array() || l.empty()) bad("scene.cut.labels", "must be true or an array of label groups");
+      if (!l.is_array() || l.empty()) bad(field + ".labels", "must be true or an array of label groups");
       c.by_label = true;
-      for (std::size_t i = 0; i < l.size(); ++i) c.label_groups.push_back(label_list(l[i], "scene.cut.labels[" + std::to_string(i) + "]"));
+      for (std::size_t i = 0; i < l.size(); ++i) c.label_groups.push_back(label_list(l[i], field + ".labels[" + std::to_string(i) + "]"));
     }
   }
   return c;
 }
+
+namespace {
 
 HalfSpace half_space_from_json(const json& j, const std::string& f) {
   only_keys(j, f, {"normal", "offset", "strict"});
@@ -324,6 +280,45 @@ ScenePart part_from_json(const json& j, const std::string& f, const Volume& v) {
 
 }  // namespace
 
+void layout_from_json(const json& l, const std::string& field, ExplodeSpec& ex, int& select_label) {
+    only_keys(l, field, {"explode", "view", "spacing", "return", "factor", "select", "constraints"});
+    if (l.contains("constraints")) {
+      const json& cs = l["constraints"];
+      if (!cs.is_array() || cs.size() > std::size_t(kMaxParts)) bad(field + ".constraints", "must be an array");
+      for (std::size_t i = 0; i < cs.size(); ++i) {
+        const std::string f = field + ".constraints[" + std::to_string(i) + "]";
+        only_keys(cs[i], f, {"part", "pin", "axis", "plane"});
+        if (!cs[i].contains("part")) bad(f, "needs part (an index)");
+        PartConstraint c;
+        c.part = int(number(cs[i]["part"], f + ".part", 0, kMaxParts - 1));
+        const int kinds = int(cs[i].contains("pin")) + int(cs[i].contains("axis")) + int(cs[i].contains("plane"));
+        if (kinds != 1) bad(f, "give exactly one of pin, axis (move along it) or plane (its normal: move across it)");
+        if (cs[i].contains("pin")) {
+          c.kind = boolean(cs[i]["pin"], f + ".pin") ? Constraint::Pinned : Constraint::None;
+        } else {
+          const char* key = cs[i].contains("axis") ? "axis" : "plane";
+          c.kind = cs[i].contains("axis") ? Constraint::Axis : Constraint::Plane;
+          c.direction = vec3(cs[i][key], f + "." + key);
+          if (!(length(c.direction) > 1e-12)) bad(f + "." + key, "must not be zero");
+        }
+        ex.constraints.push_back(c);
+      }
+    }
+    LayoutCoefficients& k = ex.k;
+    if (l.contains("explode")) k.explode = number(l["explode"], field + ".explode", 0, 2);
+    if (l.contains("view")) k.view = number(l["view"], field + ".view", 0, 10);
+    if (l.contains("spacing")) k.spacing = number(l["spacing"], field + ".spacing", 0, 10);
+    if (l.contains("return")) k.ret = number(l["return"], field + ".return", 0.25, 10);
+    if (l.contains("factor")) k.factor = number(l["factor"], field + ".factor", 0, 1);
+    if (l.contains("select") && !l["select"].is_null()) {
+      const json& sel = l["select"];
+      only_keys(sel, field + ".select", {"part", "label"});
+      if (sel.contains("part")) ex.selected = int(number(sel["part"], field + ".select.part", 0, kMaxParts - 1));
+      else if (sel.contains("label")) select_label = int(number(sel["label"], field + ".select.label", 1, 65535));
+      else bad(field + ".select", "needs part or label");
+    }
+}
+
 SceneDocument scene_document_from_json(const json& j) {
   only_keys(j, "scene", {"volume", "size", "background", "transfer_function", "camera", "quality", "labels", "cut", "layout",
                          "parts", "context"});
@@ -341,45 +336,9 @@ SceneDocument scene_document_from_json(const json& j) {
   if (j.contains("quality")) d.quality = quality_from_json(j["quality"], "scene.quality");
   else d.quality = quality_preset("standard");
   if (j.contains("labels")) d.labels = string(j["labels"], "scene.labels");
-  if (j.contains("cut")) d.cut = cut_from_json(j["cut"]);
+  if (j.contains("cut")) d.cut = cut_from_json(j["cut"], "scene.cut");
   if (j.contains("layout")) {
-    const json& l = j["layout"];
-    only_keys(l, "scene.layout", {"explode", "view", "spacing", "return", "factor", "select", "constraints"});
-    if (l.contains("constraints")) {
-      const json& cs = l["constraints"];
-      if (!cs.is_array() || cs.size() > std::size_t(kMaxParts)) bad("scene.layout.constraints", "must be an array");
-      for (std::size_t i = 0; i < cs.size(); ++i) {
-        const std::string f = "scene.layout.constraints[" + std::to_string(i) + "]";
-        only_keys(cs[i], f, {"part", "pin", "axis", "plane"});
-        if (!cs[i].contains("part")) bad(f, "needs part (an index)");
-        PartConstraint c;
-        c.part = int(number(cs[i]["part"], f + ".part", 0, kMaxParts - 1));
-        const int kinds = int(cs[i].contains("pin")) + int(cs[i].contains("axis")) + int(cs[i].contains("plane"));
-        if (kinds != 1) bad(f, "give exactly one of pin, axis (move along it) or plane (its normal: move across it)");
-        if (cs[i].contains("pin")) {
-          c.kind = boolean(cs[i]["pin"], f + ".pin") ? Constraint::Pinned : Constraint::None;
-        } else {
-          const char* key = cs[i].contains("axis") ? "axis" : "plane";
-          c.kind = cs[i].contains("axis") ? Constraint::Axis : Constraint::Plane;
-          c.direction = vec3(cs[i][key], f + "." + key);
-          if (!(length(c.direction) > 1e-12)) bad(f + "." + key, "must not be zero");
-        }
-        d.layout.constraints.push_back(c);
-      }
-    }
-    LayoutCoefficients& k = d.layout.k;
-    if (l.contains("explode")) k.explode = number(l["explode"], "scene.layout.explode", 0, 2);
-    if (l.contains("view")) k.view = number(l["view"], "scene.layout.view", 0, 10);
-    if (l.contains("spacing")) k.spacing = number(l["spacing"], "scene.layout.spacing", 0, 10);
-    if (l.contains("return")) k.ret = number(l["return"], "scene.layout.return", 0.25, 10);
-    if (l.contains("factor")) k.factor = number(l["factor"], "scene.layout.factor", 0, 1);
-    if (l.contains("select") && !l["select"].is_null()) {
-      const json& sel = l["select"];
-      only_keys(sel, "scene.layout.select", {"part", "label"});
-      if (sel.contains("part")) d.layout.selected = int(number(sel["part"], "scene.layout.select.part", 0, kMaxParts - 1));
-      else if (sel.contains("label")) d.select_label = int(number(sel["label"], "scene.layout.select.label", 1, 65535));
-      else bad("scene.layout.select", "needs part or label");
-    }
+    layout_from_json(j["layout"], "scene.layout", d.layout, d.select_label);
     if (!d.cut) bad("scene.layout", "needs a cut (the layout moves the parts a cut makes)");
   }
   if (j.contains("parts")) {

@@ -64,6 +64,9 @@ struct SceneDocument {
   nlohmann::json context_transfer_function;  // null: the scene's
 };
 SceneDocument scene_document_from_json(const nlohmann::json& j);
+// The "cut" and "layout" objects of a scene document (errors name `field`).
+CutSpec cut_from_json(const nlohmann::json& j, const std::string& field);
+void layout_from_json(const nlohmann::json& j, const std::string& field, ExplodeSpec& ex, int& select_label);
 // Parses the document's transfer function and camera against a loaded volume (and label map,
 // which the document's "labels" names), cuts and lays out its parts. An orbit camera frames the
 // parts where the layout put them.

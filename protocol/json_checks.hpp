@@ -1,0 +1,68 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#pragma once
+
+// Checked reads of JSON values for the protocol's parsers: each throws ProtocolError naming the
+// field and the allowed range.
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+
+#include "protocol/scene_json.hpp"
+
+namespace cutaway::json_checks {
+
+using nlohmann::json;
+
+[[noreturn]] inline void bad(const std::string& field, const std::string& what) { throw ProtocolError(field, what); }
+
+inline void only_keys(const json& j, const std::string& field, std::initializer_list<const char*> keys) {
+  if (!j.is_object()) bad(field, "must be an object");
+  std::set<std::string> allowed(keys.begin(), keys.end());
+  for (auto it = j.begin(); it != j.end(); ++it)
+    if (!allowed.count(it.key())) {
+      std::string list;
+      for (const auto& k : allowed) list += (list.empty() ? "" : ", ") + k;
+      bad(field + "." + it.key(), "unknown field (allowed: " + list + ")");
+    }
+}
+
+inline double number(const json& j, const std::string& field, double lo, double hi) {
+  if (!j.is_number()) bad(field, "must be a number");
+  const double v = j.get<double>();
+  if (!std::isfinite(v) || v < lo || v > hi) bad(field, "must be in [" + json(lo).dump() + ", " + json(hi).dump() + "]");
+  return v;
+}
+
+inline bool boolean(const json& j, const std::string& field) {
+  if (!j.is_boolean()) bad(field, "must be true or false");
+  return j.get<bool>();
+}
+
+inline std::string string(const json& j, const std::string& field) {
+  if (!j.is_string()) bad(field, "must be a string");
+  return j.get<std::string>();
+}
+
+inline Vec3d vec3(const json& j, const std::string& field, double lo = -1e9, double hi = 1e9) {
+  if (!j.is_array() || j.size() != 3) bad(field, "must be an array of 3 numbers");
+  return {number(j[0], field + "[0]", lo, hi), number(j[1], field + "[1]", lo, hi), number(j[2], field + "[2]", lo, hi)};
+}
+
+inline json vec3_json(const Vec3d& v) { return json::array({v.x, v.y, v.z}); }
+
+template <class F>
+auto rethrow_as(const std::string& field, F&& f) {
+  try {
+    return f();
+  } catch (const ProtocolError&) {
+    throw;
+  } catch (const InvalidArgument& e) {
+    bad(field, e.what());
+  }
+}
+
+
+}  // namespace cutaway::json_checks

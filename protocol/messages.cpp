@@ -1,0 +1,345 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#include "protocol/messages.hpp"
+
+#include <cmath>
+#include <set>
+
+#include "protocol/json_checks.hpp"
+
+namespace cutaway::api {
+
+using nlohmann::json;
+using namespace json_checks;
+
+const std::vector<std::string>& request_types() {
+  static const std::vector<std::string> t = {"hello",   "list_volumes", "open_volume", "camera",     "orbit",
+                                             "pan",     "zoom",         "transfer_function", "window", "cut",
+                                             "parts",   "layout",       "quality",     "size",       "still",
+                                             "get_scene", "set_scene",  "frame_ack",   "close"};
+  return t;
+}
+
+namespace {
+
+Body parse_body(const std::string& type, const json& j) {
+  const std::string f = type;
+  auto keys = [&](std::initializer_list<const char*> k) {
+    std::initializer_list<const char*> base = {"id", "type"};
+    std::vector<const char*> all(base);
+    all.insert(all.end(), k.begin(), k.end());
+    // only_keys takes an initializer list; check by hand with the same message.
+    std::set<std::string> allowed(all.begin(), all.end());
+    for (auto it = j.begin(); it != j.end(); ++it)
+      if (!allowed.count(it.key())) {
+        std::string list;
+        for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
+        bad(f + "." + it.key(), "unknown field (allowed: " + list + ")");
+      }
+  };
+  auto need = [&](const char* k) -> const json& {
+    if (!j.contains(k)) bad(f + "." + k, "required");
+    return j[k];
+  };
+  if (type == "hello") {
+    keys({"version", "client"});
+    Hello h;
+    h.version = int(number(need("version"), f + ".version", 1, 1000));
+    if (j.contains("client")) h.client = string(j["client"], f + ".client").substr(0, 200);
+    return h;
+  }
+  if (type == "list_volumes") {
+    keys({});
+    return ListVolumes{};
+  }
+  if (type == "open_volume") {
+    keys({"name", "labels"});
+    OpenVolume o;
+    o.name = string(need("name"), f + ".name");
+    if (j.contains("labels")) o.labels = string(j["labels"], f + ".labels");
+    if (o.name.empty() || o.name.size() > 4096) bad(f + ".name", "must be 1 to 4096 characters");
+    return o;
+  }
+  if (type == "camera") {
+    keys({"camera"});
+    const json& c = need("camera");
+    if (!c.is_object()) bad(f + ".camera", "must be an object");
+    return SetCamera{c};
+  }
+  if (type == "orbit") {
+    keys({"azimuth", "elevation"});
+    Orbit o;
+    if (j.contains("azimuth")) o.azimuth = number(j["azimuth"], f + ".azimuth", -360, 360);
+    if (j.contains("elevation")) o.elevation = number(j["elevation"], f + ".elevation", -180, 180);
+    return o;
+  }
+  if (type == "pan") {
+    keys({"dx", "dy"});
+    Pan p;
+    if (j.contains("dx")) p.dx = number(j["dx"], f + ".dx", -100, 100);
+    if (j.contains("dy")) p.dy = number(j["dy"], f + ".dy", -100, 100);
+    return p;
+  }
+  if (type == "zoom") {
+    keys({"factor"});
+    return Zoom{number(need("factor"), f + ".factor", 1e-3, 1e3)};
+  }
+  if (type == "transfer_function") {
+    keys({"transfer_function"});
+    const json& t = need("transfer_function");
+    if (!t.is_object()) bad(f + ".transfer_function", "must be an object");
+    return SetTransferFunction{t};
+  }
+  if (type == "window") {
+    keys({"width", "level"});
+    return SetWindow{number(need("width"), f + ".width", 1e-6, 1e9), number(need("level"), f + ".level", -1e9, 1e9)};
+  }
+  if (type == "cut") {
+    keys({"cut"});
+    SetCut c;
+    const json& v = need("cut");
+    if (!v.is_null()) c.cut = cut_from_json(v, f + ".cut");
+    return c;
+  }
+  if (type == "parts") {
+    keys({"parts", "context_opacity"});
+    SetParts p;
+    if (j.contains("parts")) {
+      if (!j["parts"].is_array() || j["parts"].size() > std::size_t(kMaxParts)) bad(f + ".parts", "must be an array of at most 256 entries");
+      p.parts = j["parts"];
+    }
+    if (j.contains("context_opacity")) p.context_opacity = number(j["context_opacity"], f + ".context_opacity", 0, 10);
+    return p;
+  }
+  if (type == "layout") {
+    keys({"layout", "animation"});
+    SetLayout l;
+    layout_from_json(need("layout"), f + ".layout", l.layout, l.select_label);
+    if (j.contains("animation")) l.animation_s = number(j["animation"], f + ".animation", 0, 60);
+    return l;
+  }
+  if (type == "quality") {
+    keys({"interactive", "still", "idle"});
+    SetQuality q;
+    if (j.contains("interactive")) q.interactive = quality_from_json(j["interactive"], f + ".interactive");
+    if (j.contains("still")) q.still = quality_from_json(j["still"], f + ".still");
+    if (j.contains("idle")) q.idle_s = number(j["idle"], f + ".idle", 0, 3600);
+    return q;
+  }
+  if (type == "size") {
+    keys({"width", "height", "device_pixel_ratio"});
+    SetSize z;
+    z.width = int(number(need("width"), f + ".width", 1, 8192));
+    z.height = int(number(need("height"), f + ".height", 1, 8192));
+    if (j.contains("device_pixel_ratio")) z.device_pixel_ratio = number(j["device_pixel_ratio"], f + ".device_pixel_ratio", 0.25, 4);
+    if (double(z.width) * z.device_pixel_ratio > 8192 || double(z.height) * z.device_pixel_ratio > 8192)
+      bad(f + ".device_pixel_ratio", "width and height times the ratio must be at most 8192");
+    return z;
+  }
+  if (type == "still") {
+    keys({});
+    return RequestStill{};
+  }
+  if (type == "get_scene") {
+    keys({});
+    return GetScene{};
+  }
+  if (type == "set_scene") {
+    keys({"scene"});
+    SetScene s;
+    s.raw = need("scene");
+    s.document = scene_document_from_json(s.raw);
+    return s;
+  }
+  if (type == "frame_ack") {
+    keys({"frame"});
+    return FrameAck{std::uint64_t(number(need("frame"), f + ".frame", 0, 9.007199254740992e15))};
+  }
+  if (type == "close") {
+    keys({});
+    return Close{};
+  }
+  std::string list;
+  for (const auto& t : request_types()) list += (list.empty() ? "" : ", ") + t;
+  bad("type", "unknown request type '" + type.substr(0, 64) + "' (known: " + list + ")");
+}
+
+}  // namespace
+
+Request parse_request(std::string_view text) {
+  std::int64_t id = -1;
+  try {
+    if (text.size() > kMaxMessageBytes)
+      throw ProtocolError("message", "larger than " + std::to_string(kMaxMessageBytes) + " bytes");
+    json j;
+    try {
+      j = json::parse(text.begin(), text.end());
+    } catch (const json::parse_error& e) {
+      throw ProtocolError("message", std::string("not valid JSON: ") + e.what());
+    }
+    if (!j.is_object()) throw ProtocolError("message", "must be a JSON object");
+    if (!j.contains("id")) throw ProtocolError("id", "required: an integer in [0, 2^53]");
+    const json& jid = j["id"];
+    if (!jid.is_number_integer() && !(jid.is_number_float() && jid.get<double>() == std::floor(jid.get<double>())))
+      throw ProtocolError("id", "must be an integer in [0, 2^53]");
+    const double idv = jid.get<double>();
+    if (!(idv >= 0 && idv <= 9.007199254740992e15)) throw ProtocolError("id", "must be an integer in [0, 2^53]");
+    id = std::int64_t(idv);
+    if (!j.contains("type") || !j["type"].is_string()) throw ProtocolError("type", "required: a string");
+    Request r;
+    r.id = id;
+    r.type = j["type"].get<std::string>();
+    r.body = parse_body(r.type, j);
+    return r;
+  } catch (const RequestError&) {
+    throw;
+  } catch (const ProtocolError& e) {
+    throw RequestError(id, e.field(), std::string(e.what()).substr(e.field().size() + 2));
+  } catch (const std::exception& e) {
+    throw RequestError(id, "message", e.what());
+  }
+}
+
+json to_json(const Request& r) {
+  json j = {{"id", r.id}, {"type", request_types()[r.body.index()]}};
+  std::visit(
+      [&](const auto& b) {
+        using T = std::decay_t<decltype(b)>;
+        if constexpr (std::is_same_v<T, Hello>) {
+          j["version"] = b.version;
+          if (!b.client.empty()) j["client"] = b.client;
+        } else if constexpr (std::is_same_v<T, OpenVolume>) {
+          j["name"] = b.name;
+          if (!b.labels.empty()) j["labels"] = b.labels;
+        } else if constexpr (std::is_same_v<T, SetCamera>) {
+          j["camera"] = b.camera;
+        } else if constexpr (std::is_same_v<T, Orbit>) {
+          j["azimuth"] = b.azimuth, j["elevation"] = b.elevation;
+        } else if constexpr (std::is_same_v<T, Pan>) {
+          j["dx"] = b.dx, j["dy"] = b.dy;
+        } else if constexpr (std::is_same_v<T, Zoom>) {
+          j["factor"] = b.factor;
+        } else if constexpr (std::is_same_v<T, SetTransferFunction>) {
+          j["transfer_function"] = b.transfer_function;
+        } else if constexpr (std::is_same_v<T, SetWindow>) {
+          j["width"] = b.width, j["level"] = b.level;
+        } else if constexpr (std::is_same_v<T, SetCut>) {
+          if (!b.cut) {
+            j["cut"] = nullptr;
+          } else {
+            json c = json::object();
+            if (!b.cut->planes.empty()) {
+              c["planes"] = json::array();
+              for (const auto& [p, n] : b.cut->planes) c["planes"].push_back({{"point", vec3_json(p)}, {"normal", vec3_json(n)}});
+            }
+            if (b.cut->slab_axis >= 0) c["slabs"] = {{"axis", std::string(1, "xyz"[b.cut->slab_axis])}, {"count", b.cut->slabs}};
+            if (b.cut->by_label) c["labels"] = b.cut->label_groups.empty() ? json(true) : json(b.cut->label_groups);
+            j["cut"] = c;
+          }
+        } else if constexpr (std::is_same_v<T, SetParts>) {
+          if (!b.parts.is_null()) j["parts"] = b.parts;
+          if (b.context_opacity) j["context_opacity"] = *b.context_opacity;
+        } else if constexpr (std::is_same_v<T, SetLayout>) {
+          const LayoutCoefficients& k = b.layout.k;
+          json l = {{"explode", k.explode}, {"view", k.view}, {"spacing", k.spacing}, {"return", k.ret}, {"factor", k.factor}};
+          if (b.layout.selected >= 0) l["select"] = {{"part", b.layout.selected}};
+          else if (b.select_label > 0) l["select"] = {{"label", b.select_label}};
+          if (!b.layout.constraints.empty()) {
+            l["constraints"] = json::array();
+            for (const PartConstraint& c : b.layout.constraints) {
+              json e = {{"part", c.part}};
+              if (c.kind == Constraint::Pinned || c.kind == Constraint::None) e["pin"] = c.kind == Constraint::Pinned;
+              else e[c.kind == Constraint::Axis ? "axis" : "plane"] = vec3_json(c.direction);
+              l["constraints"].push_back(e);
+            }
+          }
+          j["layout"] = l;
+          if (b.animation_s) j["animation"] = *b.animation_s;
+        } else if constexpr (std::is_same_v<T, SetQuality>) {
+          if (b.interactive) j["interactive"] = cutaway::to_json(*b.interactive);
+          if (b.still) j["still"] = cutaway::to_json(*b.still);
+          if (b.idle_s) j["idle"] = *b.idle_s;
+        } else if constexpr (std::is_same_v<T, SetSize>) {
+          j["width"] = b.width, j["height"] = b.height, j["device_pixel_ratio"] = b.device_pixel_ratio;
+        } else if constexpr (std::is_same_v<T, SetScene>) {
+          j["scene"] = b.raw;
+        } else if constexpr (std::is_same_v<T, FrameAck>) {
+          j["frame"] = b.frame;
+        }
+      },
+      r.body);
+  return j;
+}
+
+json ack(std::int64_t id, json result) { return {{"type", "ack"}, {"id", id}, {"result", std::move(result)}}; }
+
+json error_reply(std::int64_t id, const std::string& field, const std::string& message, const std::string& code) {
+  json j = {{"type", "error"}, {"code", code}, {"field", field}, {"message", message}};
+  j["id"] = id >= 0 ? json(id) : json(nullptr);
+  return j;
+}
+
+json event(const std::string& name, json body) { return {{"type", "event"}, {"event", name}, {"body", std::move(body)}}; }
+
+namespace {
+
+template <class T>
+void put(std::uint8_t* p, T v) {
+  for (std::size_t i = 0; i < sizeof(T); ++i) p[i] = std::uint8_t(std::uint64_t(v) >> (8 * i));
+}
+
+template <class T>
+T get(const std::uint8_t* p) {
+  std::uint64_t v = 0;
+  for (std::size_t i = 0; i < sizeof(T); ++i) v |= std::uint64_t(p[i]) << (8 * i);
+  return T(v);
+}
+
+}  // namespace
+
+// Byte layout (little-endian; PROTOCOL.md has the table): 0 magic u32, 4 version u16, 6 flags
+// u16, 8 frame u64, 16 last_command i64, 24 received_us u64, then microseconds after receipt as
+// u32: 32 render start, 36 render end, 40 encode end, 44 send; 48 width u16, 50 height u16,
+// 52 JPEG quality u8, 53 resolution percent u8, 54-63 zero.
+std::array<std::uint8_t, FrameHeader::kBytes> encode(const FrameHeader& h) {
+  std::array<std::uint8_t, FrameHeader::kBytes> b{};
+  put<std::uint32_t>(&b[0], FrameHeader::kMagic);
+  put<std::uint16_t>(&b[4], h.version);
+  put<std::uint16_t>(&b[6], h.flags);
+  put<std::uint64_t>(&b[8], h.frame);
+  put<std::uint64_t>(&b[16], std::uint64_t(h.last_command));
+  // Times relative to receipt keep the header small: microseconds after received_us.
+  put<std::uint64_t>(&b[24], h.received_us);
+  put<std::uint32_t>(&b[32], std::uint32_t(h.render_start_us - h.received_us));
+  put<std::uint32_t>(&b[36], std::uint32_t(h.render_end_us - h.received_us));
+  put<std::uint32_t>(&b[40], std::uint32_t(h.encode_end_us - h.received_us));
+  put<std::uint32_t>(&b[44], std::uint32_t(h.send_us - h.received_us));
+  put<std::uint16_t>(&b[48], h.width);
+  put<std::uint16_t>(&b[50], h.height);
+  b[52] = h.jpeg_quality;
+  b[53] = h.resolution_percent;
+  return b;
+}
+
+FrameHeader decode_frame_header(const std::uint8_t* data, std::size_t size) {
+  if (size < FrameHeader::kBytes) throw ProtocolError("frame", "shorter than the 64-byte header");
+  if (get<std::uint32_t>(data) != FrameHeader::kMagic) throw ProtocolError("frame.magic", "not a Cutaway frame");
+  FrameHeader h;
+  h.version = get<std::uint16_t>(data + 4);
+  if (h.version != kProtocolVersion) throw ProtocolError("frame.version", "version " + std::to_string(h.version) + " is not 1");
+  h.flags = get<std::uint16_t>(data + 6);
+  h.frame = get<std::uint64_t>(data + 8);
+  h.last_command = std::int64_t(get<std::uint64_t>(data + 16));
+  h.received_us = get<std::uint64_t>(data + 24);
+  h.render_start_us = h.received_us + get<std::uint32_t>(data + 32);
+  h.render_end_us = h.received_us + get<std::uint32_t>(data + 36);
+  h.encode_end_us = h.received_us + get<std::uint32_t>(data + 40);
+  h.send_us = h.received_us + get<std::uint32_t>(data + 44);
+  h.width = get<std::uint16_t>(data + 48);
+  h.height = get<std::uint16_t>(data + 50);
+  h.jpeg_quality = data[52];
+  h.resolution_percent = data[53];
+  return h;
+}
+
+}  // namespace cutaway::api

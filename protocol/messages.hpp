@@ -1,0 +1,141 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#pragma once
+
+// The WebSocket API's messages (protocol/PROTOCOL.md): requests as typed, range-checked values,
+// replies, and the binary frame header. The server and C++ clients both use this library; it
+// knows nothing of sockets.
+
+#include <array>
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <variant>
+#include <vector>
+
+#include "protocol/scene_json.hpp"
+
+namespace cutaway::api {
+
+inline constexpr int kProtocolVersion = 1;
+inline constexpr std::size_t kMaxMessageBytes = 1 << 20;  // a text message larger than this is refused
+
+struct Hello {
+  int version = kProtocolVersion;
+  std::string client;  // free text, for logs (never a patient identifier)
+};
+struct ListVolumes {};
+struct OpenVolume {
+  std::string name;    // a file inside the data directory, or phantom:N
+  std::string labels;  // optional label map inside the data directory
+};
+// Absolute camera, as in a scene document (orbit or position/focal point).
+struct SetCamera {
+  nlohmann::json camera;
+};
+// Relative moves of the current camera: degrees, fractions of the view, a factor.
+struct Orbit {
+  double azimuth = 0, elevation = 0;
+};
+struct Pan {
+  double dx = 0, dy = 0;  // in view heights; +x right, +y up
+};
+struct Zoom {
+  double factor = 1;  // > 1 moves closer (perspective) or magnifies (orthographic)
+};
+struct SetTransferFunction {
+  nlohmann::json transfer_function;  // a preset with overrides, or a full definition
+};
+struct SetWindow {
+  double width = 400, level = 40;
+};
+struct SetCut {
+  std::optional<CutSpec> cut;  // none: back to the whole volume
+};
+struct SetParts {
+  nlohmann::json parts;  // the look of parts: [{"part" | "label", "visible", "opacity", "transfer_function"}]
+  std::optional<double> context_opacity;
+};
+struct SetLayout {
+  ExplodeSpec layout;
+  int select_label = -1;
+  std::optional<double> animation_s;
+};
+struct SetQuality {
+  std::optional<Quality> interactive, still;
+  std::optional<double> idle_s;  // input-free time before the still frame
+};
+struct SetSize {
+  int width = 512, height = 512;
+  double device_pixel_ratio = 1;
+};
+struct RequestStill {};
+struct GetScene {};
+struct SetScene {
+  SceneDocument document;
+  nlohmann::json raw;
+};
+struct FrameAck {
+  std::uint64_t frame = 0;
+};
+struct Close {};
+
+using Body = std::variant<Hello, ListVolumes, OpenVolume, SetCamera, Orbit, Pan, Zoom, SetTransferFunction, SetWindow,
+                          SetCut, SetParts, SetLayout, SetQuality, SetSize, RequestStill, GetScene, SetScene, FrameAck,
+                          Close>;
+
+struct Request {
+  std::int64_t id = 0;
+  std::string type;
+  Body body;
+};
+
+// Every request type's name, in the order of Body's alternatives.
+const std::vector<std::string>& request_types();
+
+// A request that could not be parsed: the id when one was readable (else -1), the field at
+// fault, and what is wrong (with the allowed range).
+class RequestError : public ProtocolError {
+ public:
+  RequestError(std::int64_t id, const std::string& field, const std::string& what)
+      : ProtocolError(field, what), id_(id) {}
+  std::int64_t id() const { return id_; }
+
+ private:
+  std::int64_t id_;
+};
+
+// Parses one text message. Throws RequestError (never anything else) for malformed JSON, a
+// message over kMaxMessageBytes, an unknown type or field, a wrong type or a value out of range.
+Request parse_request(std::string_view text);
+nlohmann::json to_json(const Request& r);
+
+// Replies (text messages).
+nlohmann::json ack(std::int64_t id, nlohmann::json result = nlohmann::json::object());
+nlohmann::json error_reply(std::int64_t id, const std::string& field, const std::string& message,
+                           const std::string& code = "invalid");
+nlohmann::json event(const std::string& name, nlohmann::json body);
+
+// The binary frame message: this header (little-endian, 64 bytes), then the JPEG.
+struct FrameHeader {
+  static constexpr std::uint32_t kMagic = 0x46574143;  // "CAWF" as bytes C A W F
+  static constexpr std::size_t kBytes = 64;
+  std::uint16_t version = kProtocolVersion;
+  std::uint16_t flags = 0;  // bit 0: still (full quality); bit 1: the last command is applied
+  std::uint64_t frame = 0;  // 1, 2, 3, ... per session, never repeated or reordered
+  std::int64_t last_command = -1;  // id of the last request the frame reflects, -1 for none
+  // Server clock (microseconds, steady): the last command's receipt, render start and end,
+  // encode end, send. On the wire the last four are offsets from receipt (u32, 71 minutes).
+  std::uint64_t received_us = 0, render_start_us = 0, render_end_us = 0, encode_end_us = 0, send_us = 0;
+  std::uint16_t width = 0, height = 0;  // of the JPEG
+  std::uint8_t jpeg_quality = 0;
+  std::uint8_t resolution_percent = 0;  // the quality's resolution scale, in percent
+};
+
+std::array<std::uint8_t, FrameHeader::kBytes> encode(const FrameHeader& h);
+// Throws ProtocolError for a short buffer, a wrong magic or version.
+FrameHeader decode_frame_header(const std::uint8_t* data, std::size_t size);
+
+}  // namespace cutaway::api

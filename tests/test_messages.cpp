@@ -1,0 +1,160 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+// The API's messages: every request type round-trips; bad input gives a RequestError naming
+// the field (and the id when readable), never anything else; the frame header's bytes.
+
+#include <gtest/gtest.h>
+
+#include "protocol/messages.hpp"
+
+namespace cutaway::api {
+namespace {
+
+using nlohmann::json;
+
+// One valid example of every request type (the ones PROTOCOL.md shows).
+std::vector<json> examples() {
+  return {
+      {{"id", 1}, {"type", "hello"}, {"version", 1}, {"client", "viewer 1.0"}},
+      {{"id", 2}, {"type", "list_volumes"}},
+      {{"id", 3}, {"type", "open_volume"}, {"name", "ch2.nii.gz"}, {"labels", "aal.nii.gz"}},
+      {{"id", 4}, {"type", "camera"}, {"camera", {{"orbit", {{"azimuth", 30}, {"elevation", 10}}}}}},
+      {{"id", 5}, {"type", "orbit"}, {"azimuth", 5.0}, {"elevation", -2.5}},
+      {{"id", 6}, {"type", "pan"}, {"dx", 0.1}, {"dy", 0.0}},
+      {{"id", 7}, {"type", "zoom"}, {"factor", 1.25}},
+      {{"id", 8}, {"type", "transfer_function"}, {"transfer_function", {{"preset", "CT-Bone"}}}},
+      {{"id", 9}, {"type", "window"}, {"width", 400.0}, {"level", 40.0}},
+      {{"id", 10}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}}},
+      {{"id", 11}, {"type", "parts"}, {"parts", {{{"part", 1}, {"visible", false}}}}, {"context_opacity", 0.1}},
+      {{"id", 12}, {"type", "layout"}, {"layout", {{"explode", 0.5}, {"view", 0.0}, {"spacing", 1.0}, {"return", 1.0}, {"factor", 1.0}, {"select", {{"part", 2}}}}}, {"animation", 0.4}},
+      {{"id", 13}, {"type", "quality"}, {"interactive", {{"preset", "interactive"}}}, {"idle", 0.3}},
+      {{"id", 14}, {"type", "size"}, {"width", 1024}, {"height", 768}, {"device_pixel_ratio", 2.0}},
+      {{"id", 15}, {"type", "still"}},
+      {{"id", 16}, {"type", "get_scene"}},
+      {{"id", 17}, {"type", "set_scene"}, {"scene", {{"volume", "phantom:64"}}}},
+      {{"id", 18}, {"type", "frame_ack"}, {"frame", 41}},
+      {{"id", 19}, {"type", "close"}},
+  };
+}
+
+TEST(Messages, EveryTypeParsesAndRoundTrips) {
+  const auto ex = examples();
+  ASSERT_EQ(ex.size(), request_types().size());
+  for (std::size_t i = 0; i < ex.size(); ++i) {
+    const Request r = parse_request(ex[i].dump());
+    EXPECT_EQ(r.id, ex[i]["id"].get<std::int64_t>());
+    EXPECT_EQ(r.body.index(), i) << ex[i].dump();
+    const json back = to_json(r);
+    const Request again = parse_request(back.dump());
+    EXPECT_EQ(to_json(again), back) << ex[i].dump();
+  }
+  const Request s = parse_request(ex[13].dump());
+  EXPECT_EQ(std::get<SetSize>(s.body).width, 1024);
+  EXPECT_DOUBLE_EQ(std::get<SetLayout>(parse_request(ex[11].dump()).body).layout.k.factor, 1.0);
+}
+
+struct Bad {
+  std::string text;
+  std::int64_t id;
+  std::string field;
+};
+
+TEST(Messages, BadInputNamesTheFieldAndKeepsTheId) {
+  // JSON has no NaN or Inf; "1e400" overflows the parser and is refused as not JSON.
+  const std::vector<Bad> cases = {
+      {"{", -1, "message"},
+      {"[1,2]", -1, "message"},
+      {"\"text\"", -1, "message"},
+      {R"({"type":"hello","version":1})", -1, "id"},
+      {R"({"id":-4,"type":"hello","version":1})", -1, "id"},
+      {R"({"id":1.5,"type":"hello","version":1})", -1, "id"},
+      {R"({"id":"7","type":"hello","version":1})", -1, "id"},
+      {R"({"id":7})", 7, "type"},
+      {R"({"id":7,"type":"explode_everything"})", 7, "type"},
+      {R"({"id":7,"type":"hello"})", 7, "hello.version"},
+      {R"({"id":7,"type":"hello","version":1,"extra":true})", 7, "hello.extra"},
+      {R"({"id":7,"type":"zoom","factor":"2"})", 7, "zoom.factor"},
+      {R"({"id":7,"type":"zoom","factor":1e308})", 7, "zoom.factor"},
+      {R"({"id":7,"type":"zoom","factor":0})", 7, "zoom.factor"},
+      {R"({"id":7,"type":"orbit","azimuth":1e400})", -1, "message"},  // not JSON (overflow)
+      {R"({"id":7,"type":"size","width":100000,"height":10})", 7, "size.width"},
+      {R"({"id":7,"type":"size","width":5000,"height":10,"device_pixel_ratio":4})", 7, "size.device_pixel_ratio"},
+      {R"({"id":7,"type":"cut","cut":{"slabs":{"axis":"q","count":2}}})", 7, "cut.cut.slabs.axis"},
+      {R"({"id":7,"type":"layout","layout":{"factor":3}})", 7, "layout.layout.factor"},
+      {R"({"id":7,"type":"quality","still":{"step":-1}})", 7, "quality.still.step"},
+      {R"({"id":7,"type":"set_scene","scene":{"size":[0,1]}})", 7, "scene.size[0]"},
+      {R"({"id":7,"type":"open_volume","name":""})", 7, "open_volume.name"},
+      {R"({"id":7,"type":"frame_ack","frame":-1})", 7, "frame_ack.frame"},
+  };
+  for (const Bad& c : cases) {
+    try {
+      parse_request(c.text);
+      ADD_FAILURE() << "accepted: " << c.text;
+    } catch (const RequestError& e) {
+      EXPECT_EQ(e.id(), c.id) << c.text;
+      EXPECT_EQ(e.field(), c.field) << c.text << ": " << e.what();
+    } catch (...) {
+      ADD_FAILURE() << "not a RequestError: " << c.text;
+    }
+  }
+  // Oversize messages are refused before parsing.
+  const std::string big(kMaxMessageBytes + 1, ' ');
+  EXPECT_THROW(parse_request(big), RequestError);
+  // Binary garbage is not JSON.
+  const std::string bin("\x00\xff\xfe{", 4);
+  EXPECT_THROW(parse_request(bin), RequestError);
+}
+
+TEST(Messages, RepliesCarryIdFieldAndMessage) {
+  const json e = error_reply(7, "zoom.factor", "must be in [0.001, 1000]");
+  EXPECT_EQ(e["type"], "error");
+  EXPECT_EQ(e["id"], 7);
+  EXPECT_EQ(e["field"], "zoom.factor");
+  EXPECT_TRUE(error_reply(-1, "message", "x")["id"].is_null());
+  EXPECT_EQ(ack(3)["type"], "ack");
+  EXPECT_EQ(event("progress", {{"fraction", 0.5}})["event"], "progress");
+}
+
+TEST(Messages, FrameHeaderBytes) {
+  FrameHeader h;
+  h.flags = 3;
+  h.frame = 0x0102030405060708ull;
+  h.last_command = 42;
+  h.received_us = 1000000;
+  h.render_start_us = 1000100;
+  h.render_end_us = 1000600;
+  h.encode_end_us = 1000750;
+  h.send_us = 1000800;
+  h.width = 1024;
+  h.height = 768;
+  h.jpeg_quality = 85;
+  h.resolution_percent = 50;
+  const auto b = encode(h);
+  // Little-endian, at the documented offsets.
+  EXPECT_EQ(b[0], 'C');
+  EXPECT_EQ(b[1], 'A');
+  EXPECT_EQ(b[2], 'W');
+  EXPECT_EQ(b[3], 'F');
+  EXPECT_EQ(b[8], 0x08);
+  EXPECT_EQ(b[15], 0x01);
+  EXPECT_EQ(b[16], 42);
+  EXPECT_EQ(b[32], 100);  // render start, microseconds after receipt
+  EXPECT_EQ(b[48] | (b[49] << 8), 1024);
+  EXPECT_EQ(b[52], 85);
+  const FrameHeader d = decode_frame_header(b.data(), b.size());
+  EXPECT_EQ(d.frame, h.frame);
+  EXPECT_EQ(d.last_command, 42);
+  EXPECT_EQ(d.send_us, h.send_us);
+  EXPECT_EQ(d.encode_end_us, h.encode_end_us);
+  EXPECT_EQ(d.height, 768);
+  EXPECT_EQ(d.flags, 3);
+  FrameHeader none;
+  EXPECT_EQ(decode_frame_header(encode(none).data(), 64).last_command, -1);
+  EXPECT_THROW(decode_frame_header(b.data(), 63), ProtocolError);
+  auto wrong = b;
+  wrong[0] = 'X';
+  EXPECT_THROW(decode_frame_header(wrong.data(), 64), ProtocolError);
+}
+
+}  // namespace
+}  // namespace cutaway::api
