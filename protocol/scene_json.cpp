@@ -319,6 +319,24 @@ void layout_from_json(const json& l, const std::string& field, ExplodeSpec& ex, 
     }
 }
 
+void apply_part_looks(const json& looks, const std::string& field, std::vector<ScenePart>& parts, const Volume& v) {
+  if (!looks.is_array()) bad(field, "must be an array");
+  // Checked in full first, then applied: a bad entry changes nothing.
+  std::vector<ScenePart> out = parts;
+  for (std::size_t i = 0; i < looks.size(); ++i) {
+    const json& o = looks[i];
+    const std::string f = field + "[" + std::to_string(i) + "]";
+    only_keys(o, f, {"part", "label", "visible", "opacity", "transfer_function"});
+    int at = -1;
+    if (o.contains("part")) at = int(number(o["part"], f + ".part", 0, double(out.size()) - 1));
+    else if (o.contains("label")) at = part_with_label(out, int(number(o["label"], f + ".label", 1, 65535)));
+    else bad(f, "a part entry names its part (index) or label");
+    if (at < 0) bad(f + ".label", "no part holds that label");
+    part_look_from_json(o, f, out[std::size_t(at)], v);
+  }
+  parts = std::move(out);
+}
+
 SceneDocument scene_document_from_json(const json& j) {
   only_keys(j, "scene", {"volume", "size", "background", "transfer_function", "camera", "quality", "labels", "cut", "layout",
                          "parts", "context"});
@@ -385,18 +403,7 @@ Scene make_scene(const SceneDocument& doc, VolumePtr volume, VolumePtr labels) {
       layout_parts(v, s.parts, layout_bodies(v, s.labels.get(), s.parts), ex, s.camera.position);
       return 0;
     });
-    if (doc.parts.is_array())
-      for (std::size_t i = 0; i < doc.parts.size(); ++i) {
-        const json& o = doc.parts[i];
-        const std::string f = "scene.parts[" + std::to_string(i) + "]";
-        only_keys(o, f, {"part", "label", "visible", "opacity", "transfer_function"});
-        int at = -1;
-        if (o.contains("part")) at = int(number(o["part"], f + ".part", 0, double(s.parts.size()) - 1));
-        else if (o.contains("label")) at = part_with_label(s.parts, int(number(o["label"], f + ".label", 1, 65535)));
-        else bad(f, "with a cut, a part entry names its part (index) or label");
-        if (at < 0) bad(f + ".label", "no part holds that label");
-        part_look_from_json(o, f, s.parts[std::size_t(at)], v);
-      }
+    if (doc.parts.is_array()) apply_part_looks(doc.parts, "scene.parts", s.parts, v);
   } else if (doc.parts.is_array()) {
     for (std::size_t i = 0; i < doc.parts.size(); ++i)
       s.parts.push_back(part_from_json(doc.parts[i], "scene.parts[" + std::to_string(i) + "]", v));

@@ -67,6 +67,9 @@ SceneDocument scene_document_from_json(const nlohmann::json& j);
 // The "cut" and "layout" objects of a scene document (errors name `field`).
 CutSpec cut_from_json(const nlohmann::json& j, const std::string& field);
 void layout_from_json(const nlohmann::json& j, const std::string& field, ExplodeSpec& ex, int& select_label);
+// Applies [{"part": i | "label": L, "visible", "opacity", "transfer_function"}] to cut parts; all
+// or nothing.
+void apply_part_looks(const nlohmann::json& looks, const std::string& field, std::vector<ScenePart>& parts, const Volume& v);
 // Parses the document's transfer function and camera against a loaded volume (and label map,
 // which the document's "labels" names), cuts and lays out its parts. An orbit camera frames the
 // parts where the layout put them.

@@ -1,0 +1,103 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#include "server/session/catalog.hpp"
+
+#include <algorithm>
+#include <filesystem>
+
+#include "kernels/core/error.hpp"
+#include "kernels/io/volume_io.hpp"
+
+namespace cutaway::server {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+bool known_format(const std::string& n) {
+  for (const char* e : {".nii", ".nii.gz", ".hdr", ".nrrd", ".nhdr", ".mha", ".mhd", ".dat"}) {
+    const std::string ext(e);
+    if (n.size() > ext.size() && n.compare(n.size() - ext.size(), ext.size(), ext) == 0) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
+Catalog::Catalog(std::string data_dir, std::uint64_t budget_bytes) : dir_(std::move(data_dir)), budget_(budget_bytes) {
+  if (!dir_.empty()) {
+    std::error_code ec;
+    const fs::path canon = fs::canonical(dir_, ec);
+    if (ec || !fs::is_directory(canon)) throw InvalidArgument("--data " + dir_ + ": not a directory");
+    dir_ = canon.string();
+  }
+}
+
+std::string Catalog::resolve(const std::string& name) const {
+  if (name.rfind("phantom:", 0) == 0) return name;
+  if (dir_.empty()) throw InvalidArgument("open_volume.name: this server has no data directory (only phantom:N)");
+  if (name.empty() || name.find('\0') != std::string::npos) throw InvalidArgument("open_volume.name: empty or not text");
+  const fs::path p = fs::path(name);
+  if (p.is_absolute()) throw InvalidArgument("open_volume.name: must be relative to the data directory");
+  std::error_code ec;
+  const fs::path full = fs::weakly_canonical(fs::path(dir_) / p, ec);
+  const std::string s = full.string();
+  // Inside the data directory after resolving "..", links and all.
+  if (ec || s.compare(0, dir_.size(), dir_) != 0 || (s.size() > dir_.size() && s[dir_.size()] != '/'))
+    throw InvalidArgument("open_volume.name: '" + name + "' is outside the data directory");
+  if (!known_format(s)) throw InvalidArgument("open_volume.name: '" + name + "' is not a volume format this server reads");
+  return s;
+}
+
+std::vector<VolumeEntry> Catalog::list() const {
+  std::vector<VolumeEntry> out;
+  if (!dir_.empty()) {
+    std::error_code ec;
+    for (fs::recursive_directory_iterator it(dir_, fs::directory_options::skip_permission_denied, ec), end; it != end;
+         it.increment(ec)) {
+      if (ec) break;
+      if (!it->is_regular_file(ec)) continue;
+      const std::string rel = fs::relative(it->path(), dir_, ec).string();
+      if (known_format(rel) && rel.find(".img") == std::string::npos)
+        out.push_back({rel, std::uint64_t(it->file_size(ec))});
+    }
+  }
+  std::sort(out.begin(), out.end(), [](const VolumeEntry& a, const VolumeEntry& b) { return a.name < b.name; });
+  for (const char* p : {"phantom:128", "phantom:256"}) out.push_back({p, 0});
+  return out;
+}
+
+VolumePtr Catalog::open(const std::string& name) {
+  const std::string path = resolve(name);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (auto it = recent_.begin(); it != recent_.end(); ++it)
+      if (it->first == path) {
+        recent_.splice(recent_.begin(), recent_, it);
+        return recent_.front().second;
+      }
+  }
+  VolumePtr v = open_volume(path);  // outside the lock: other sessions keep going
+  std::lock_guard<std::mutex> lock(mutex_);
+  ++loads_;
+  recent_.emplace_front(path, v);
+  // Evict the least recently used volumes no session holds while over the budget.
+  std::uint64_t total = 0;
+  for (const auto& [p, vol] : recent_) total += vol->bytes();
+  for (auto it = std::prev(recent_.end()); total > budget_ && it != recent_.begin();) {
+    auto prev = std::prev(it);
+    if (it->second.use_count() == 1) {
+      total -= it->second->bytes();
+      recent_.erase(it);
+    }
+    it = prev;
+  }
+  return v;
+}
+
+std::uint64_t Catalog::loads() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return loads_;
+}
+
+}  // namespace cutaway::server

@@ -1,0 +1,47 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#pragma once
+
+// The volumes a server offers: the files of its data directory and the phantom. A name resolves
+// only inside the data directory; a volume is loaded once and shared by every session while any
+// holds it, and kept (least recently used first out) under a memory budget after the last lets go.
+
+#include <cstdint>
+#include <list>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "kernels/core/volume.hpp"
+
+namespace cutaway::server {
+
+struct VolumeEntry {
+  std::string name;  // relative to the data directory, or phantom:N
+  std::uint64_t bytes = 0;  // file size (0 for the phantom)
+};
+
+class Catalog {
+ public:
+  // data_dir may be empty: only the phantom is offered. budget_bytes bounds the volumes kept
+  // loaded that no session holds.
+  Catalog(std::string data_dir, std::uint64_t budget_bytes = std::uint64_t(8) << 30);
+
+  std::vector<VolumeEntry> list() const;
+  // Throws InvalidArgument for a name outside the data directory or of no known format, and
+  // VolumeError for a file that will not read.
+  VolumePtr open(const std::string& name);
+  std::uint64_t loads() const;
+
+  // The path a name resolves to, or throws InvalidArgument ("phantom:N" resolves to itself).
+  std::string resolve(const std::string& name) const;
+
+ private:
+  std::string dir_;
+  std::uint64_t budget_;
+  mutable std::mutex mutex_;
+  std::list<std::pair<std::string, VolumePtr>> recent_;  // most recent first
+  std::uint64_t loads_ = 0;
+};
+
+}  // namespace cutaway::server

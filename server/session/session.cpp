@@ -1,0 +1,252 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#include "server/session/session.hpp"
+
+#include <cmath>
+
+#include "kernels/core/error.hpp"
+
+namespace cutaway::server {
+
+using nlohmann::json;
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// Rotates v about the unit axis a by angle t (Rodrigues).
+Vec3d rotate(const Vec3d& v, const Vec3d& a, double t) {
+  const double c = std::cos(t), s = std::sin(t);
+  return v * c + cross(a, v) * s + a * (dot(a, v) * (1 - c));
+}
+
+}  // namespace
+
+Session::Session(std::shared_ptr<Catalog> catalog, SessionLimits limits)
+    : catalog_(std::move(catalog)), limits_(limits) {}
+
+json Session::handle_text(std::string_view text, std::uint64_t now_us) {
+  try {
+    return handle(api::parse_request(text), now_us);
+  } catch (const api::RequestError& e) {
+    return api::error_reply(e.id(), e.field(), std::string(e.what()).substr(e.field().size() + 2));
+  }
+}
+
+json Session::handle(const api::Request& r, std::uint64_t now_us) {
+  try {
+    const std::uint64_t before = version_;
+    json result = apply(r, now_us);
+    // Frames report the last request that changed what they show (not acks or queries).
+    if (version_ != before) {
+      last_command_ = r.id;
+      last_received_us_ = now_us;
+    }
+    return api::ack(r.id, std::move(result));
+  } catch (const ProtocolError& e) {
+    return api::error_reply(r.id, e.field(), std::string(e.what()).substr(e.field().size() + 2));
+  } catch (const InvalidArgument& e) {
+    return api::error_reply(r.id, r.type, e.what());
+  } catch (const VolumeError& e) {
+    return api::error_reply(r.id, r.type, e.what(), "volume");
+  } catch (const std::exception& e) {
+    return api::error_reply(r.id, r.type, e.what(), "internal");
+  }
+}
+
+void Session::open(const std::string& name, const std::string& labels) {
+  VolumePtr v = catalog_->open(name);
+  VolumePtr l = labels.empty() ? nullptr : catalog_->open(labels);
+  if (l) check_aligned(v->geometry(), l->geometry(), 1e-3);
+  Scene s;
+  s.volume = v;
+  s.labels = l;
+  s.transfer_function = make_preset(v->units() == "HU" ? "CT-AAA" : "MR-Default", v->min_value(), v->max_value());
+  s.camera = orbit_camera(v->geometry(), 0, 0, aspect());
+  scene_ = std::move(s);
+  volume_name_ = name;
+  labels_name_ = labels;
+  view_.reset();
+  explicit_parts_.clear();
+}
+
+json Session::apply(const api::Request& r, std::uint64_t now_us) {
+  auto need_volume = [&] {
+    if (!scene_.volume) throw ProtocolError(r.type, "no volume open (send open_volume first)");
+  };
+  json result = json::object();
+  bool changes = true;
+  std::visit(
+      [&](const auto& b) {
+        using T = std::decay_t<decltype(b)>;
+        if constexpr (std::is_same_v<T, api::Hello>) {
+          if (b.version != api::kProtocolVersion)
+            throw ProtocolError("hello.version", "this server speaks version " + std::to_string(api::kProtocolVersion));
+          result = {{"version", api::kProtocolVersion},
+                    {"capabilities", {"jpeg", "parts", "labels", "layout", "still", "flow_control"}},
+                    {"max_in_flight", limits_.max_in_flight}};
+          changes = false;
+        } else if constexpr (std::is_same_v<T, api::ListVolumes>) {
+          json list = json::array();
+          for (const VolumeEntry& e : catalog_->list()) list.push_back({{"name", e.name}, {"bytes", e.bytes}});
+          result = {{"volumes", list}};
+          changes = false;
+        } else if constexpr (std::is_same_v<T, api::OpenVolume>) {
+          open(b.name, b.labels);
+          const auto& d = scene_.volume->dims();
+          result = {{"dims", {d[0], d[1], d[2]}}, {"range", {scene_.volume->min_value(), scene_.volume->max_value()}}};
+        } else if constexpr (std::is_same_v<T, api::SetCamera>) {
+          need_volume();
+          scene_.camera = camera_from_json(b.camera, scene_.volume->geometry(), aspect(), "camera.camera");
+        } else if constexpr (std::is_same_v<T, api::Orbit>) {
+          need_volume();
+          Camera& c = scene_.camera;
+          const Vec3d up = normalize(c.view_up);
+          Vec3d off = rotate(c.position - c.focal_point, up, b.azimuth * kPi / 180);
+          const Vec3d right = normalize(cross(c.focal_point - (c.focal_point + off), up));
+          const Vec3d off2 = rotate(off, right, -b.elevation * kPi / 180);
+          // Keep clear of the pole: no step that would flip the view over the top.
+          if (length(cross(normalize(off2), up)) > 1e-3) off = off2;
+          c.position = c.focal_point + off;
+          c.view_up = normalize(cross(right, c.focal_point - c.position));
+        } else if constexpr (std::is_same_v<T, api::Pan>) {
+          need_volume();
+          Camera& c = scene_.camera;
+          const Vec3d f = c.focal_point - c.position;
+          const Vec3d right = normalize(cross(f, c.view_up)), up = normalize(cross(right, f));
+          const double h = c.projection == Projection::Orthographic
+                               ? 2 * c.parallel_scale
+                               : 2 * length(f) * std::tan(0.5 * c.fov_y_deg * kPi / 180);
+          const Vec3d move = right * (-b.dx * h) + up * (-b.dy * h);  // the scene follows the pointer
+          c.position = c.position + move;
+          c.focal_point = c.focal_point + move;
+        } else if constexpr (std::is_same_v<T, api::Zoom>) {
+          need_volume();
+          Camera& c = scene_.camera;
+          if (c.projection == Projection::Orthographic) c.parallel_scale /= b.factor;
+          else c.position = c.focal_point + (c.position - c.focal_point) / b.factor;
+        } else if constexpr (std::is_same_v<T, api::SetTransferFunction>) {
+          need_volume();
+          scene_.transfer_function = transfer_function_from_json(b.transfer_function, scene_.volume->min_value(),
+                                                                 scene_.volume->max_value(), "transfer_function.transfer_function");
+        } else if constexpr (std::is_same_v<T, api::SetWindow>) {
+          need_volume();
+          scene_.transfer_function.window = WindowLevel{b.width, b.level};
+        } else if constexpr (std::is_same_v<T, api::SetCut>) {
+          need_volume();
+          explicit_parts_.clear();
+          if (!b.cut) {
+            view_.reset();
+          } else {
+            auto v = std::make_unique<ExplodedView>(scene_.volume, scene_.labels, *b.cut);
+            v->set_layout(layout_, scene_.camera.position, double(now_us) * 1e-6);
+            view_ = std::move(v);
+            result = {{"parts", view_->parts().size()}};
+          }
+        } else if constexpr (std::is_same_v<T, api::SetParts>) {
+          need_volume();
+          if (!b.parts.is_null()) {
+            if (!view_) throw ProtocolError("parts.parts", "no cut (send cut first)");
+            apply_part_looks(b.parts, "parts.parts", view_->parts(), *scene_.volume);
+          }
+          if (b.context_opacity) scene_.context_opacity = *b.context_opacity;
+        } else if constexpr (std::is_same_v<T, api::SetLayout>) {
+          need_volume();
+          if (!view_) throw ProtocolError("layout", "no cut (send cut first)");
+          ExplodeSpec ex = b.layout;
+          if (b.select_label > 0) {
+            ex.selected = part_with_label(view_->parts(), b.select_label);
+            if (ex.selected < 0) throw ProtocolError("layout.layout.select.label", "no part holds that label");
+          }
+          if (ex.selected >= int(view_->parts().size()))
+            throw ProtocolError("layout.layout.select.part", "there are " + std::to_string(view_->parts().size()) + " parts");
+          if (b.animation_s) view_->set_animation(*b.animation_s);
+          view_->set_layout(ex, scene_.camera.position, double(now_us) * 1e-6);
+          layout_ = ex;
+        } else if constexpr (std::is_same_v<T, api::SetQuality>) {
+          if (b.interactive) interactive_ = *b.interactive;
+          if (b.still) still_ = *b.still;
+          if (b.idle_s) limits_.idle_s = *b.idle_s;
+        } else if constexpr (std::is_same_v<T, api::SetSize>) {
+          width_ = b.width;
+          height_ = b.height;
+          dpr_ = b.device_pixel_ratio;
+        } else if constexpr (std::is_same_v<T, api::RequestStill>) {
+          still_rendered_ = false;
+          last_input_us_ = 0;  // no idle wait
+          changes = false;
+        } else if constexpr (std::is_same_v<T, api::GetScene>) {
+          need_volume();
+          result = {{"scene", cutaway::to_json(current_scene(now_us), volume_name_, labels_name_)}};
+          changes = false;
+        } else if constexpr (std::is_same_v<T, api::SetScene>) {
+          const SceneDocument& d = b.document;
+          VolumePtr v = catalog_->open(d.volume);
+          VolumePtr l = d.labels.empty() ? nullptr : catalog_->open(d.labels);
+          Scene s = make_scene(d, v, l);
+          scene_ = s;
+          scene_.parts.clear();
+          volume_name_ = d.volume;
+          labels_name_ = d.labels;
+          view_.reset();
+          explicit_parts_ = s.parts;
+          width_ = s.width;
+          height_ = s.height;
+          dpr_ = 1;
+          still_ = s.quality;
+        } else if constexpr (std::is_same_v<T, api::FrameAck>) {
+          if (b.frame > sent_) throw ProtocolError("frame_ack.frame", "frame " + std::to_string(b.frame) + " was never sent");
+          acked_ = std::max<std::uint64_t>(acked_, b.frame);
+          changes = false;
+        } else if constexpr (std::is_same_v<T, api::Close>) {
+          closed_ = true;
+          changes = false;
+        }
+      },
+      r.body);
+  if (changes) {
+    ++version_;
+    still_rendered_ = false;
+    last_input_us_ = now_us;
+  }
+  return result;
+}
+
+Scene Session::current_scene(std::uint64_t now_us) {
+  Scene s = scene_;
+  if (view_) s.parts = view_->parts_at(double(now_us) * 1e-6);
+  else s.parts = explicit_parts_;
+  s.width = std::max(1, int(std::lround(width_ * dpr_)));
+  s.height = std::max(1, int(std::lround(height_ * dpr_)));
+  return s;
+}
+
+bool Session::frame_due(std::uint64_t now_us) const {
+  if (closed_ || !scene_.volume || in_flight() >= limits_.max_in_flight) return false;
+  if (version_ != rendered_version_) return true;
+  if (view_ && view_->animating(double(now_us) * 1e-6)) return true;
+  return !still_rendered_ && double(now_us - std::min(now_us, last_input_us_)) * 1e-6 >= limits_.idle_s;
+}
+
+FrameJob Session::take_frame(std::uint64_t now_us) {
+  FrameJob job;
+  job.scene = current_scene(now_us);
+  const bool animating = view_ && view_->animating(double(now_us) * 1e-6);
+  const bool still = version_ == rendered_version_ && !animating &&
+                     double(now_us - std::min(now_us, last_input_us_)) * 1e-6 >= limits_.idle_s;
+  job.scene.quality = still ? still_ : interactive_;
+  api::FrameHeader& h = job.header;
+  h.frame = ++sent_;
+  h.last_command = last_command_;
+  h.received_us = last_received_us_;
+  h.flags = std::uint16_t((still ? 1 : 0) | 2);
+  h.jpeg_quality = std::uint8_t(still ? limits_.jpeg_still : limits_.jpeg_interactive);
+  h.resolution_percent = std::uint8_t(std::lround(job.scene.quality.resolution_scale * 100));
+  h.width = std::uint16_t(job.scene.width);
+  h.height = std::uint16_t(job.scene.height);
+  rendered_version_ = version_;
+  if (still) still_rendered_ = true;
+  return job;
+}
+
+}  // namespace cutaway::server

@@ -1,0 +1,81 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#pragma once
+
+// One client's session, apart from any socket: requests in, replies out, and the frames it is
+// owed. Latest wins (requests that arrive while a frame renders are folded into the next one),
+// at most `max_in_flight` frames go unacknowledged, and after `idle` seconds without input one
+// still frame at full quality follows the interactive ones. The WebSocket server (issue 4) drives
+// it; the tests drive it directly.
+
+#include <cstdint>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "kernels/parts/exploded.hpp"
+#include "protocol/messages.hpp"
+#include "server/session/catalog.hpp"
+
+namespace cutaway::server {
+
+struct SessionLimits {
+  int max_in_flight = 2;
+  double idle_s = 0.3;
+  int jpeg_interactive = 75, jpeg_still = 92;
+};
+
+// What to render next and what its frame header says.
+struct FrameJob {
+  Scene scene;
+  api::FrameHeader header;  // frame, last_command, received_us, flags, quality fields
+};
+
+class Session {
+ public:
+  explicit Session(std::shared_ptr<Catalog> catalog, SessionLimits limits = {});
+
+  // One text message in, its reply out. Never throws; a rejected request changes nothing.
+  nlohmann::json handle_text(std::string_view text, std::uint64_t now_us);
+  nlohmann::json handle(const api::Request& r, std::uint64_t now_us);
+
+  bool frame_due(std::uint64_t now_us) const;
+  // The next frame (call when frame_due): its number follows the last, its scene has every
+  // request so far applied.
+  FrameJob take_frame(std::uint64_t now_us);
+
+  bool closed() const { return closed_; }
+  bool has_volume() const { return bool(scene_.volume); }
+  int in_flight() const { return int(sent_ - acked_); }
+  std::uint64_t frames() const { return sent_; }
+  const Scene& scene() const { return scene_; }
+
+ private:
+  nlohmann::json apply(const api::Request& r, std::uint64_t now_us);
+  void open(const std::string& name, const std::string& labels);
+  Scene current_scene(std::uint64_t now_us);
+  double aspect() const { return double(width_) / double(height_); }
+
+  std::shared_ptr<Catalog> catalog_;
+  SessionLimits limits_;
+  Scene scene_;  // volume, transfer function, camera, labels, context; parts come from view_
+  std::string volume_name_, labels_name_;
+  std::unique_ptr<ExplodedView> view_;
+  ExplodeSpec layout_;
+  int select_label_ = -1;
+  std::vector<ScenePart> explicit_parts_;  // set_scene with explicit parts (no cut)
+  Quality interactive_ = quality_preset("interactive"), still_ = quality_preset("standard");
+  int width_ = 512, height_ = 512;
+  double dpr_ = 1;
+  bool closed_ = false;
+  // Change tracking: every applied request bumps `version_`; a frame renders one version.
+  std::uint64_t version_ = 0, rendered_version_ = 0;
+  bool still_rendered_ = true;
+  std::int64_t last_command_ = -1;
+  std::uint64_t last_input_us_ = 0, last_received_us_ = 0;
+  std::uint64_t sent_ = 0, acked_ = 0;
+};
+
+}  // namespace cutaway::server

@@ -1,0 +1,175 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+// A session without a socket: requests, replies, latest-wins frames, flow control, the still
+// frame after idle, bad input that changes nothing, data-directory confinement.
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "server/session/session.hpp"
+#include "tests/test_util.hpp"
+
+namespace cutaway::server {
+namespace {
+
+using nlohmann::json;
+
+std::string msg(json j) { return j.dump(); }
+
+struct Fixture {
+  std::shared_ptr<Catalog> catalog = std::make_shared<Catalog>("");
+  Session s{catalog};
+  std::uint64_t now = 1'000'000;
+  json send(json j) { return s.handle_text(msg(std::move(j)), now += 1000); }
+  void open() { ASSERT_EQ(send({{"id", 1}, {"type", "open_volume"}, {"name", "phantom:32"}})["type"], "ack"); }
+};
+
+TEST(Session, HelloAnnouncesVersionAndCapabilities) {
+  Fixture f;
+  const json a = f.send({{"id", 0}, {"type", "hello"}, {"version", 1}});
+  EXPECT_EQ(a["type"], "ack");
+  EXPECT_EQ(a["result"]["version"], 1);
+  EXPECT_FALSE(a["result"]["capabilities"].empty());
+  const json e = f.send({{"id", 1}, {"type", "hello"}, {"version", 2}});
+  EXPECT_EQ(e["type"], "error");
+  EXPECT_EQ(e["field"], "hello.version");
+}
+
+TEST(Session, LatestWinsAndFramesCarryTheLastCommand) {
+  Fixture f;
+  EXPECT_FALSE(f.s.frame_due(f.now));  // nothing open
+  f.open();
+  ASSERT_TRUE(f.s.frame_due(f.now));
+  FrameJob j1 = f.s.take_frame(f.now);
+  EXPECT_EQ(j1.header.frame, 1u);
+  EXPECT_EQ(j1.header.last_command, 1);
+  EXPECT_EQ(j1.scene.quality.name, "interactive");
+  f.send({{"id", 2}, {"type", "frame_ack"}, {"frame", 1}});
+  for (int i = 0; i < 5; ++i) f.send({{"id", 10 + i}, {"type", "orbit"}, {"azimuth", 3}});
+  ASSERT_TRUE(f.s.frame_due(f.now));
+  const FrameJob j2 = f.s.take_frame(f.now);
+  EXPECT_EQ(j2.header.frame, 2u);
+  EXPECT_EQ(j2.header.last_command, 14);  // the five orbits in one frame
+  EXPECT_FALSE(f.s.frame_due(f.now));     // nothing new
+}
+
+TEST(Session, FlowControlHoldsFramesUntilAcknowledged) {
+  Fixture f;
+  f.open();
+  f.s.take_frame(f.now);
+  f.send({{"id", 2}, {"type", "orbit"}, {"azimuth", 1}});
+  f.s.take_frame(f.now);
+  f.send({{"id", 3}, {"type", "orbit"}, {"azimuth", 1}});
+  EXPECT_EQ(f.s.in_flight(), 2);
+  EXPECT_FALSE(f.s.frame_due(f.now));  // two unacknowledged: wait
+  EXPECT_EQ(f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 9}})["field"], "frame_ack.frame");  // never sent
+  f.send({{"id", 5}, {"type", "frame_ack"}, {"frame", 1}});
+  ASSERT_TRUE(f.s.frame_due(f.now));
+  EXPECT_EQ(f.s.take_frame(f.now).header.last_command, 3);
+}
+
+TEST(Session, AStillFrameFollowsIdleInput) {
+  Fixture f;
+  f.open();
+  f.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "high"}}}, {"idle", 0.25}});
+  f.s.take_frame(f.now);
+  f.send({{"id", 3}, {"type", "frame_ack"}, {"frame", 1}});
+  EXPECT_FALSE(f.s.frame_due(f.now + 100'000));  // 0.1 s: not idle yet
+  ASSERT_TRUE(f.s.frame_due(f.now + 300'000));
+  const FrameJob still = f.s.take_frame(f.now + 300'000);
+  EXPECT_EQ(still.header.flags & 1, 1);
+  EXPECT_EQ(still.scene.quality.name, "high");
+  f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 2}});
+  EXPECT_FALSE(f.s.frame_due(f.now + 10'000'000));  // one still, not a stream of them
+  f.send({{"id", 5}, {"type", "still"}});
+  EXPECT_TRUE(f.s.frame_due(f.now));
+}
+
+TEST(Session, BadRequestsChangeNothing) {
+  Fixture f;
+  f.open();
+  f.s.take_frame(f.now);
+  f.send({{"id", 2}, {"type", "frame_ack"}, {"frame", 1}});
+  const Camera before = f.s.scene().camera;
+  const std::vector<json> bad = {
+      {{"id", 3}, {"type", "camera"}, {"camera", {{"orbit", {{"azimuth", "left"}}}}}},
+      {{"id", 4}, {"type", "transfer_function"}, {"transfer_function", {{"preset", "Nope"}}}},
+      {{"id", 5}, {"type", "layout"}, {"layout", {{"factor", 1}}}},  // no cut yet
+      {{"id", 6}, {"type", "zoom"}, {"factor", -2}},
+      {{"id", 7}, {"type", "open_volume"}, {"name", "../../etc/passwd"}},
+      {{"id", 8}, {"type", "set_scene"}, {"scene", {{"volume", "/etc/passwd"}}}},
+  };
+  for (const json& b : bad) EXPECT_EQ(f.send(b)["type"], "error") << b.dump();
+  EXPECT_EQ(f.s.handle_text("{not json", f.now)["id"], nullptr);
+  EXPECT_DOUBLE_EQ(f.s.scene().camera.position.y, before.position.y);
+  EXPECT_FALSE(f.s.frame_due(f.now));  // no change, no frame
+}
+
+TEST(Session, CameraMovesAreExact) {
+  Fixture f;
+  f.open();
+  const Camera c0 = f.s.scene().camera;
+  const double d0 = length(c0.position - c0.focal_point);
+  for (int i = 0; i < 4; ++i) f.send({{"id", 2 + i}, {"type", "orbit"}, {"azimuth", 90}});
+  const Camera c1 = f.s.scene().camera;
+  EXPECT_NEAR(length(c1.position - c0.position), 0, 1e-9 * d0);
+  f.send({{"id", 6}, {"type", "orbit"}, {"azimuth", 90}});
+  // Azimuth +90 from the front swings the camera to the patient's left (+x in LPS).
+  EXPECT_NEAR(f.s.scene().camera.position.x - c0.focal_point.x, d0, 1e-6 * d0);
+  f.send({{"id", 7}, {"type", "zoom"}, {"factor", 2}});
+  const Camera c2 = f.s.scene().camera;
+  EXPECT_NEAR(length(c2.position - c2.focal_point), d0 / 2, 1e-9 * d0);
+  f.send({{"id", 8}, {"type", "pan"}, {"dx", 0.5}});
+  EXPECT_NEAR(length(f.s.scene().camera.position - c2.position), length(f.s.scene().camera.focal_point - c2.focal_point), 1e-9);
+}
+
+TEST(Session, CutsLayoutAndPartsAnimateAndSaveRestore) {
+  Fixture f;
+  f.open();
+  EXPECT_EQ(f.send({{"id", 2}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}}})["result"]["parts"], 4);
+  f.send({{"id", 3}, {"type", "layout"}, {"layout", {{"factor", 1}}}, {"animation", 0.5}});
+  f.send({{"id", 4}, {"type", "parts"}, {"parts", {{{"part", 0}, {"visible", false}}}}});
+  EXPECT_EQ(f.send({{"id", 5}, {"type", "parts"}, {"parts", {{{"part", 9}}}}})["field"], "parts.parts[0].part");
+  const FrameJob a = f.s.take_frame(f.now);
+  ASSERT_EQ(a.scene.parts.size(), 4u);
+  EXPECT_FALSE(a.scene.parts[0].visible);
+  f.send({{"id", 6}, {"type", "frame_ack"}, {"frame", 1}});
+  EXPECT_TRUE(f.s.frame_due(f.now + 100'000));  // still animating
+  const FrameJob b = f.s.take_frame(f.now + 250'000);
+  const FrameJob end = f.s.take_frame(f.now + 2'000'000);
+  EXPECT_LT(std::abs(b.scene.parts[3].offset.z), std::abs(end.scene.parts[3].offset.z));
+  // Save (once the animation is over) and restore into another session: the same parts.
+  f.now += 5'000'000;
+  const json saved = f.send({{"id", 7}, {"type", "get_scene"}})["result"]["scene"];
+  Session other(f.catalog);
+  EXPECT_EQ(other.handle_text(msg({{"id", 1}, {"type", "set_scene"}, {"scene", saved}}), f.now)["type"], "ack");
+  const FrameJob r = other.take_frame(f.now);
+  ASSERT_EQ(r.scene.parts.size(), 4u);
+  EXPECT_NEAR(r.scene.parts[3].offset.z, end.scene.parts[3].offset.z, 1e-9);
+  EXPECT_FALSE(r.scene.parts[0].visible);
+  EXPECT_EQ(f.catalog->loads(), 1u);  // one volume for both sessions
+}
+
+TEST(Catalog, NamesResolveOnlyInsideTheDataDirectory) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / "cutaway-catalog-test";
+  fs::create_directories(dir / "sub");
+  std::ofstream(dir / "sub" / "a.nii") << "x";
+  std::ofstream(dir / "notes.txt") << "x";
+  Catalog c(dir.string());
+  EXPECT_NO_THROW(c.resolve("sub/a.nii"));
+  EXPECT_THROW(c.resolve("../a.nii"), InvalidArgument);
+  EXPECT_THROW(c.resolve("sub/../../etc/passwd.nii"), InvalidArgument);
+  EXPECT_THROW(c.resolve("/etc/hosts.nii"), InvalidArgument);
+  EXPECT_THROW(c.resolve("notes.txt"), InvalidArgument);
+  const auto list = c.list();
+  ASSERT_GE(list.size(), 3u);
+  EXPECT_EQ(list[0].name, "sub/a.nii");
+  EXPECT_THROW(c.open("sub/a.nii"), Error);  // not a real NIfTI: a clear error, no crash
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace cutaway::server
