@@ -18,9 +18,12 @@ using nlohmann::json;
 
 [[noreturn]] inline void bad(const std::string& field, const std::string& what) { throw ProtocolError(field, what); }
 
-inline void only_keys(const json& j, const std::string& field, std::initializer_list<const char*> keys) {
+// Unknown fields are errors naming the field and the allowed ones (`keys` and `more`).
+inline void only_keys(const json& j, const std::string& field, std::initializer_list<const char*> keys,
+                      std::initializer_list<const char*> more = {}) {
   if (!j.is_object()) bad(field, "must be an object");
   std::set<std::string> allowed(keys.begin(), keys.end());
+  allowed.insert(more.begin(), more.end());
   for (auto it = j.begin(); it != j.end(); ++it)
     if (!allowed.count(it.key())) {
       std::string list;

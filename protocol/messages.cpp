@@ -24,19 +24,7 @@ namespace {
 
 Body parse_body(const std::string& type, const json& j) {
   const std::string f = type;
-  auto keys = [&](std::initializer_list<const char*> k) {
-    std::initializer_list<const char*> base = {"id", "type"};
-    std::vector<const char*> all(base);
-    all.insert(all.end(), k.begin(), k.end());
-    // only_keys takes an initializer list; check by hand with the same message.
-    std::set<std::string> allowed(all.begin(), all.end());
-    for (auto it = j.begin(); it != j.end(); ++it)
-      if (!allowed.count(it.key())) {
-        std::string list;
-        for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
-        bad(f + "." + it.key(), "unknown field (allowed: " + list + ")");
-      }
-  };
+  auto keys = [&](std::initializer_list<const char*> k) { only_keys(j, f, k, {"id", "type"}); };
   auto need = [&](const char* k) -> const json& {
     if (!j.contains(k)) bad(f + "." + k, "required");
     return j[k];
