@@ -40,6 +40,9 @@ find_package(Threads REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(JPEG REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+# Boost.Beast (headers only; CONFIG: CMake 4 has no FindBoost) and spdlog, for the server.
+find_package(Boost 1.74 CONFIG REQUIRED)
+find_package(spdlog REQUIRED)
 
 add_subdirectory(kernels)
 add_subdirectory(protocol)

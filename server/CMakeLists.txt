@@ -1,6 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-# server: the image encoders (PNG, JPEG) and the session logic of the WebSocket service (issue 4);
-# the Beast server itself is not written yet.
+# server: the image encoders (PNG, JPEG), the session logic and the Beast WebSocket server.
 add_library(cutaway_encode STATIC encode/png.cpp encode/jpeg.cpp)
 add_library(cutaway::encode ALIAS cutaway_encode)
 target_link_libraries(cutaway_encode PUBLIC cutaway::core PRIVATE ZLIB::ZLIB JPEG::JPEG)
@@ -11,3 +10,9 @@ add_library(cutaway_session STATIC session/catalog.cpp session/session.cpp)
 add_library(cutaway::session ALIAS cutaway_session)
 target_link_libraries(cutaway_session PUBLIC cutaway::protocol cutaway::parts cutaway::io)
 target_compile_options(cutaway_session PRIVATE -Wall -Wextra)
+
+# The network side: the only translation unit with Boost.Beast (about 15 s to compile).
+add_library(cutaway_http STATIC http/server.cpp)
+add_library(cutaway::http ALIAS cutaway_http)
+target_link_libraries(cutaway_http PUBLIC cutaway::session cutaway::render cutaway::encode Boost::headers spdlog::spdlog Threads::Threads)
+target_compile_options(cutaway_http PRIVATE -Wall -Wextra)

@@ -11,3 +11,6 @@ if(CUTAWAY_HAVE_CUDA)
   target_link_libraries(cutaway-bench PRIVATE cutaway::cuda)
   target_compile_definitions(cutaway-bench PRIVATE CUTAWAY_HAVE_CUDA=1)
 endif()
+
+add_executable(cutaway-server server_main.cpp)
+target_link_libraries(cutaway-server PRIVATE cutaway_tool_common cutaway::http)

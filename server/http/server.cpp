@@ -1,0 +1,458 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#include "server/http/server.hpp"
+
+#include <utility>  // before Asio: Boost 1.74's awaitable.hpp uses std::exchange without it
+
+#include <boost/asio.hpp>
+#include <boost/beast.hpp>
+#include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <spdlog/spdlog.h>
+#include <thread>
+
+#include "kernels/core/error.hpp"
+#include "kernels/render/renderer.hpp"
+#include "protocol/messages.hpp"
+#include "server/encode/encode.hpp"
+#include "server/session/session.hpp"
+
+namespace cutaway::server {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+namespace net = boost::asio;
+using tcp = net::ip::tcp;
+
+namespace {
+
+std::uint64_t now_us() {
+  return std::uint64_t(
+      std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count());
+}
+
+// Counters for /metrics.
+struct Metrics {
+  std::atomic<std::uint64_t> sessions_opened{0}, sessions_refused{0}, frames{0}, requests{0}, request_errors{0};
+  std::atomic<std::uint64_t> render_us_total{0}, encode_us_total{0};
+};
+
+class WsConnection;
+
+// The state one session's connection and the render thread share.
+struct SessionSlot {
+  std::mutex mutex;  // guards session
+  Session session;
+  std::unique_ptr<Renderer> renderer;  // used by the render thread only
+  std::weak_ptr<WsConnection> connection;
+  SessionSlot(std::shared_ptr<Catalog> c, SessionLimits l) : session(std::move(c), l) {}
+};
+
+}  // namespace
+
+struct Server::Impl {
+  ServerConfig cfg;
+  net::io_context ioc;
+  tcp::acceptor acceptor{ioc};
+  std::shared_ptr<Catalog> catalog;
+  Metrics metrics;
+  std::atomic<bool> draining{false};
+  mutable std::mutex port_mutex;
+  mutable std::condition_variable port_cv;
+  int bound_port = -1;
+
+  // Sessions, visited round-robin by the render thread: one heavy session cannot starve others.
+  std::mutex sessions_mutex;
+  std::condition_variable render_cv;
+  std::vector<std::shared_ptr<SessionSlot>> sessions;
+  std::thread render_thread;
+  bool render_stop = false;
+
+  explicit Impl(ServerConfig c) : cfg(std::move(c)), catalog(std::make_shared<Catalog>(cfg.data_dir)) {}
+
+  void accept();
+  void render_loop();
+  void wake() { render_cv.notify_one(); }
+  std::size_t session_count() {
+    std::lock_guard<std::mutex> lock(sessions_mutex);
+    return sessions.size();
+  }
+  std::string metrics_text();
+};
+
+namespace {
+
+class WsConnection : public std::enable_shared_from_this<WsConnection> {
+ public:
+  WsConnection(tcp::socket&& s, Server::Impl& srv) : ws_(std::move(s)), srv_(srv) {}
+
+  void start(http::request<http::string_body> req) {
+    ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
+    ws_.read_message_max(api::kMaxMessageBytes);
+    ws_.async_accept(req, beast::bind_front_handler(&WsConnection::on_accept, shared_from_this()));
+  }
+
+  // Queues a message (text or binary); writes go out one at a time on the connection's strand.
+  void send(std::shared_ptr<const std::string> data, bool binary) {
+    net::post(ws_.get_executor(), [self = shared_from_this(), data, binary] {
+      self->queue_.push_back({data, binary});
+      if (self->queue_.size() == 1) self->write_next();
+    });
+  }
+
+  void close(websocket::close_code code) {
+    net::post(ws_.get_executor(), [self = shared_from_this(), code] {
+      if (self->closing_) return;
+      self->closing_ = true;
+      self->ws_.async_close(code, [self](beast::error_code) {});
+    });
+  }
+
+ private:
+  void on_accept(beast::error_code ec) {
+    if (ec) return;
+    SessionLimits limits;
+    limits.max_in_flight = srv_.cfg.max_in_flight;
+    slot_ = std::make_shared<SessionSlot>(srv_.catalog, limits);
+    slot_->connection = shared_from_this();
+    {
+      std::lock_guard<std::mutex> lock(srv_.sessions_mutex);
+      if (int(srv_.sessions.size()) >= srv_.cfg.max_sessions || srv_.draining) {
+        ++srv_.metrics.sessions_refused;
+        send(std::make_shared<std::string>(
+                 api::error_reply(-1, "session", "the server is full (" + std::to_string(srv_.cfg.max_sessions) +
+                                                     " sessions) or draining; try again later",
+                                  "unavailable")
+                     .dump()),
+             false);
+        close(websocket::close_code::try_again_later);
+        return;
+      }
+      srv_.sessions.push_back(slot_);
+    }
+    ++srv_.metrics.sessions_opened;
+    if (!srv_.cfg.demo_scene.empty()) {
+      std::lock_guard<std::mutex> lock(slot_->mutex);
+      const nlohmann::json reply = slot_->session.handle_text(srv_.cfg.demo_scene, now_us());
+      if (reply["type"] != "ack") spdlog::warn("demo scene refused: {}", reply.dump());
+    }
+    srv_.wake();
+    read();
+  }
+
+  void read() {
+    ws_.async_read(buffer_, beast::bind_front_handler(&WsConnection::on_read, shared_from_this()));
+  }
+
+  void on_read(beast::error_code ec, std::size_t) {
+    if (ec) {
+      finish();
+      return;
+    }
+    const std::uint64_t t = now_us();
+    ++srv_.metrics.requests;
+    nlohmann::json reply;
+    // A token bucket per session: a flood gets errors, not service.
+    tokens_ = std::min(double(srv_.cfg.max_requests_per_s), tokens_ + double(t - last_us_) * 1e-6 * srv_.cfg.max_requests_per_s);
+    last_us_ = t;
+    if (!ws_.got_text()) {
+      reply = api::error_reply(-1, "message", "binary messages are not requests (send JSON text)");
+    } else if (tokens_ < 1) {
+      reply = api::error_reply(-1, "message", "too many requests (at most " + std::to_string(srv_.cfg.max_requests_per_s) +
+                                                  " per second)", "rate_limited");
+    } else {
+      tokens_ -= 1;
+      const std::string text = beast::buffers_to_string(buffer_.data());
+      std::lock_guard<std::mutex> lock(slot_->mutex);
+      reply = slot_->session.handle_text(text, t);
+    }
+    buffer_.consume(buffer_.size());
+    if (reply["type"] == "error") ++srv_.metrics.request_errors;
+    send(std::make_shared<std::string>(reply.dump()), false);
+    bool closed;
+    {
+      std::lock_guard<std::mutex> lock(slot_->mutex);
+      closed = slot_->session.closed();
+    }
+    srv_.wake();
+    if (closed) {
+      close(websocket::close_code::normal);
+      return;
+    }
+    read();
+  }
+
+  void write_next() {
+    auto& [data, binary] = queue_.front();
+    ws_.binary(binary);
+    ws_.async_write(net::buffer(*data), beast::bind_front_handler(&WsConnection::on_write, shared_from_this()));
+  }
+
+  void on_write(beast::error_code ec, std::size_t) {
+    if (ec) {
+      queue_.clear();
+      return;
+    }
+    queue_.pop_front();
+    if (!queue_.empty()) write_next();
+  }
+
+  void finish() {
+    std::lock_guard<std::mutex> lock(srv_.sessions_mutex);
+    auto& v = srv_.sessions;
+    v.erase(std::remove(v.begin(), v.end(), slot_), v.end());
+  }
+
+  websocket::stream<beast::tcp_stream> ws_;
+  Server::Impl& srv_;
+  beast::flat_buffer buffer_;
+  std::shared_ptr<SessionSlot> slot_;
+  std::deque<std::pair<std::shared_ptr<const std::string>, bool>> queue_;
+  bool closing_ = false;
+  double tokens_ = 50;
+  std::uint64_t last_us_ = now_us();
+};
+
+std::string mime(const std::string& path) {
+  for (const auto& [ext, type] : std::vector<std::pair<std::string, std::string>>{
+           {".html", "text/html"}, {".js", "text/javascript"}, {".css", "text/css"}, {".json", "application/json"},
+           {".png", "image/png"}, {".svg", "image/svg+xml"}})
+    if (path.size() >= ext.size() && path.compare(path.size() - ext.size(), ext.size(), ext) == 0) return type;
+  return "application/octet-stream";
+}
+
+// Query parameter `key` of a target, or empty.
+std::string query(const std::string& target, const std::string& key) {
+  const auto q = target.find('?');
+  if (q == std::string::npos) return "";
+  std::string rest = target.substr(q + 1);
+  for (std::size_t p = 0; p <= rest.size();) {
+    const auto amp = rest.find('&', p);
+    const std::string kv = rest.substr(p, amp == std::string::npos ? std::string::npos : amp - p);
+    const auto eq = kv.find('=');
+    if (eq != std::string::npos && kv.substr(0, eq) == key) return kv.substr(eq + 1);
+    if (amp == std::string::npos) break;
+    p = amp + 1;
+  }
+  return "";
+}
+
+class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
+ public:
+  HttpConnection(tcp::socket&& s, Server::Impl& srv) : stream_(std::move(s)), srv_(srv) {}
+  void start() { read(); }
+
+ private:
+  void read() {
+    req_ = {};
+    stream_.expires_after(std::chrono::seconds(30));
+    http::async_read(stream_, buffer_, req_, beast::bind_front_handler(&HttpConnection::on_read, shared_from_this()));
+  }
+
+  void on_read(beast::error_code ec, std::size_t) {
+    if (ec) return;
+    const std::string target(req_.target());
+    const std::string path = target.substr(0, target.find('?'));
+    if (websocket::is_upgrade(req_)) {
+      if (path != "/ws") return reply(http::status::not_found, "the API is at /ws\n", "text/plain");
+      if (!srv_.cfg.token.empty()) {
+        const std::string auth(req_[http::field::authorization]);
+        if (query(target, "token") != srv_.cfg.token && auth != "Bearer " + srv_.cfg.token)
+          return reply(http::status::unauthorized, "a token is required: /ws?token=... or Authorization: Bearer ...\n",
+                       "text/plain");
+      }
+      if (!srv_.cfg.allowed_origins.empty()) {
+        const std::string origin(req_[http::field::origin]);
+        if (std::find(srv_.cfg.allowed_origins.begin(), srv_.cfg.allowed_origins.end(), origin) ==
+            srv_.cfg.allowed_origins.end())
+          return reply(http::status::forbidden, "origin not allowed\n", "text/plain");
+      }
+      stream_.expires_never();
+      std::make_shared<WsConnection>(stream_.release_socket(), srv_)->start(std::move(req_));
+      return;
+    }
+    if (req_.method() != http::verb::get && req_.method() != http::verb::head)
+      return reply(http::status::method_not_allowed, "GET only\n", "text/plain");
+    if (path == "/healthz") return reply(http::status::ok, "ok\n", "text/plain");
+    if (path == "/readyz") {
+      const bool ready = !srv_.draining && int(srv_.session_count()) < srv_.cfg.max_sessions;
+      return reply(ready ? http::status::ok : http::status::service_unavailable, ready ? "ready\n" : "not ready\n",
+                   "text/plain");
+    }
+    if (path == "/metrics") return reply(http::status::ok, srv_.metrics_text(), "text/plain; version=0.0.4");
+    // Static files of the web client, confined to its folder.
+    if (!srv_.cfg.web_root.empty()) {
+      namespace fs = std::filesystem;
+      std::error_code e;
+      const fs::path root = fs::canonical(srv_.cfg.web_root, e);
+      const fs::path file = fs::weakly_canonical(root / ("." + (path == "/" ? std::string("/index.html") : path)), e);
+      const std::string r = root.string(), f = file.string();
+      if (!e && f.compare(0, r.size(), r) == 0 && fs::is_regular_file(file, e)) {
+        std::ifstream in(file, std::ios::binary);
+        std::string body((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+        return reply(http::status::ok, std::move(body), mime(f));
+      }
+    }
+    reply(http::status::not_found, "not found\n", "text/plain");
+  }
+
+  void reply(http::status status, std::string body, const std::string& type) {
+    auto res = std::make_shared<http::response<http::string_body>>(status, req_.version());
+    res->set(http::field::server, "cutaway");
+    res->set(http::field::content_type, type);
+    res->keep_alive(req_.keep_alive());
+    res->body() = std::move(body);
+    res->prepare_payload();
+    http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
+      if (!ec && res->keep_alive()) self->read();
+    });
+  }
+
+  beast::tcp_stream stream_;
+  Server::Impl& srv_;
+  beast::flat_buffer buffer_;
+  http::request<http::string_body> req_;
+};
+
+}  // namespace
+
+void Server::Impl::accept() {
+  acceptor.async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket s) {
+    if (ec) {
+      if (!draining) spdlog::warn("accept: {}", ec.message());
+    } else {
+      std::make_shared<HttpConnection>(std::move(s), *this)->start();
+    }
+    if (!draining) accept();
+  });
+}
+
+void Server::Impl::render_loop() {
+  std::size_t next = 0;
+  std::unique_lock<std::mutex> lock(sessions_mutex);
+  while (!render_stop) {
+    // Round-robin: the next session with a frame due gets the renderer.
+    std::shared_ptr<SessionSlot> slot;
+    const std::uint64_t t = now_us();
+    for (std::size_t k = 0; k < sessions.size() && !slot; ++k) {
+      auto& s = sessions[(next + k) % sessions.size()];
+      std::lock_guard<std::mutex> sl(s->mutex);
+      if (s->session.frame_due(t)) {
+        slot = s;
+        next = (next + k + 1) % sessions.size();
+      }
+    }
+    if (!slot) {
+      // Wake on a request, or soon for idle stills and animations.
+      render_cv.wait_for(lock, std::chrono::milliseconds(5));
+      continue;
+    }
+    lock.unlock();
+    FrameJob job;
+    {
+      std::lock_guard<std::mutex> sl(slot->mutex);
+      job = slot->session.take_frame(t);
+    }
+    try {
+      if (!slot->renderer) slot->renderer = make_renderer(cfg.backend);
+      job.header.render_start_us = now_us();
+      FrameStats st;
+      const Image img = slot->renderer->render(job.scene, &st);
+      job.header.render_end_us = now_us();
+      const std::vector<std::uint8_t> jpeg = encode_jpeg(img, job.header.jpeg_quality);
+      job.header.encode_end_us = now_us();
+      job.header.send_us = now_us();
+      const auto head = api::encode(job.header);
+      auto msg = std::make_shared<std::string>(reinterpret_cast<const char*>(head.data()), head.size());
+      msg->append(reinterpret_cast<const char*>(jpeg.data()), jpeg.size());
+      metrics.render_us_total += job.header.render_end_us - job.header.render_start_us;
+      metrics.encode_us_total += job.header.encode_end_us - job.header.render_end_us;
+      ++metrics.frames;
+      if (auto c = slot->connection.lock()) c->send(msg, true);
+    } catch (const std::exception& e) {
+      if (auto c = slot->connection.lock())
+        c->send(std::make_shared<std::string>(api::error_reply(-1, "frame", e.what(), "render").dump()), false);
+    }
+    lock.lock();
+  }
+}
+
+std::string Server::Impl::metrics_text() {
+  std::string m;
+  auto line = [&](const char* name, const char* help, double v) {
+    m += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " counter\n" + name + " " + std::to_string(v) + "\n";
+  };
+  line("cutaway_sessions_opened_total", "WebSocket sessions accepted", double(metrics.sessions_opened));
+  line("cutaway_sessions_refused_total", "sessions refused (full or draining)", double(metrics.sessions_refused));
+  line("cutaway_frames_total", "frames sent", double(metrics.frames));
+  line("cutaway_requests_total", "requests received", double(metrics.requests));
+  line("cutaway_request_errors_total", "requests answered with an error", double(metrics.request_errors));
+  line("cutaway_render_seconds_total", "time spent rendering frames", double(metrics.render_us_total) * 1e-6);
+  line("cutaway_encode_seconds_total", "time spent encoding frames", double(metrics.encode_us_total) * 1e-6);
+  m += "# HELP cutaway_sessions sessions open now\n# TYPE cutaway_sessions gauge\ncutaway_sessions " +
+       std::to_string(session_count()) + "\n";
+  return m;
+}
+
+Server::Server(ServerConfig cfg) : impl_(std::make_unique<Impl>(std::move(cfg))) {}
+
+Server::~Server() {
+  stop();
+}
+
+void Server::run() {
+  Impl& s = *impl_;
+  const tcp::endpoint ep(net::ip::make_address(s.cfg.bind), static_cast<unsigned short>(s.cfg.port));
+  s.acceptor.open(ep.protocol());
+  s.acceptor.set_option(net::socket_base::reuse_address(true));
+  s.acceptor.bind(ep);
+  s.acceptor.listen(net::socket_base::max_listen_connections);
+  {
+    std::lock_guard<std::mutex> lock(s.port_mutex);
+    s.bound_port = s.acceptor.local_endpoint().port();
+  }
+  s.port_cv.notify_all();
+  spdlog::info("cutaway-server listening on http://{}:{}/ (API at /ws)", s.cfg.bind, s.bound_port);
+  s.render_thread = std::thread([&s] { s.render_loop(); });
+  s.accept();
+  s.ioc.run();
+  {
+    std::lock_guard<std::mutex> lock(s.sessions_mutex);
+    s.render_stop = true;
+  }
+  s.render_cv.notify_all();
+  if (s.render_thread.joinable()) s.render_thread.join();
+}
+
+void Server::stop() {
+  Impl& s = *impl_;
+  if (s.draining.exchange(true)) return;
+  net::post(s.ioc, [&s] {
+    beast::error_code ec;
+    s.acceptor.close(ec);
+    std::vector<std::shared_ptr<SessionSlot>> open;
+    {
+      std::lock_guard<std::mutex> lock(s.sessions_mutex);
+      open = s.sessions;
+    }
+    for (auto& slot : open)
+      if (auto c = slot->connection.lock()) c->close(websocket::close_code::going_away);
+    // Give the closes a moment, then stop the loop.
+    auto timer = std::make_shared<net::steady_timer>(s.ioc, std::chrono::milliseconds(300));
+    timer->async_wait([&s, timer](beast::error_code) { s.ioc.stop(); });
+  });
+}
+
+int Server::port() const {
+  std::unique_lock<std::mutex> lock(impl_->port_mutex);
+  impl_->port_cv.wait(lock, [&] { return impl_->bound_port >= 0; });
+  return impl_->bound_port;
+}
+
+}  // namespace cutaway::server

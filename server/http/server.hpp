@@ -1,0 +1,47 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#pragma once
+
+// cutaway-server's network side: one port for the web client's files, the WebSocket API at /ws,
+// /healthz, /readyz and /metrics. The only translation unit that includes Boost.Beast.
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace cutaway::server {
+
+struct ServerConfig {
+  std::string bind = "127.0.0.1";
+  int port = 8080;                // 0: any free port (see Server::port)
+  std::string data_dir;           // volumes offered besides the phantom; empty: phantom only
+  std::string web_root;           // the web client's files, served at /
+  std::string backend = "auto";   // cpu | cuda | auto
+  std::string token;              // when set, /ws needs ?token=... or "Authorization: Bearer ..."
+  std::vector<std::string> allowed_origins;  // empty: any Origin (or none)
+  int max_sessions = 16;
+  int max_in_flight = 2;
+  int max_requests_per_s = 400;   // per session; beyond it requests are refused
+  std::string demo_scene;         // a scene document every new session starts with (may be empty)
+};
+
+class Server {
+ public:
+  explicit Server(ServerConfig cfg);
+  ~Server();
+  // Binds, then serves on the calling thread (and a render thread) until stop().
+  void run();
+  // Thread-safe: stop accepting, close sessions with 1001 (going away), return from run().
+  void stop();
+  // The bound port (after run() has started listening; blocks until then).
+  int port() const;
+
+  struct Impl;  // opaque: server.cpp
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace cutaway::server

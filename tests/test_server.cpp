@@ -1,0 +1,230 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+// cutaway-server over a real socket on localhost: handshake, frames whose headers match the
+// commands, flow control, bad input answered while other sessions go on, the token, HTTP
+// endpoints, many sessions, graceful shutdown.
+
+#include <utility>  // before Asio (Boost 1.74)
+
+#include <boost/asio.hpp>
+#include <boost/beast.hpp>
+#include <gtest/gtest.h>
+#include <thread>
+
+#include "protocol/messages.hpp"
+#include "server/encode/encode.hpp"
+#include "server/http/server.hpp"
+
+namespace cutaway::server {
+namespace {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+namespace net = boost::asio;
+using tcp = net::ip::tcp;
+using nlohmann::json;
+
+struct Running {
+  Server server;
+  std::thread thread;
+  explicit Running(ServerConfig cfg) : server([&] {
+    cfg.port = 0;
+    cfg.backend = "cpu";
+    return cfg;
+  }()) {
+    thread = std::thread([this] { server.run(); });
+  }
+  ~Running() {
+    server.stop();
+    thread.join();
+  }
+  int port() const { return server.port(); }
+};
+
+struct Client {
+  net::io_context ioc;
+  websocket::stream<tcp::socket> ws{ioc};
+  Client(int port, const std::string& target = "/ws") {
+    tcp::resolver r(ioc);
+    net::connect(ws.next_layer(), r.resolve("127.0.0.1", std::to_string(port)));
+    ws.handshake("127.0.0.1", target);
+  }
+  void send(const json& j) {
+    ws.text(true);
+    ws.write(net::buffer(j.dump()));
+  }
+  // Reads messages until a text reply to `id` (frames met on the way are kept).
+  json reply(std::int64_t id) {
+    for (;;) {
+      beast::flat_buffer b;
+      ws.read(b);
+      if (ws.got_binary()) {
+        frames.push_back(beast::buffers_to_string(b.data()));
+        continue;
+      }
+      json j = json::parse(beast::buffers_to_string(b.data()));
+      if (j["type"] == "event") continue;
+      if (j["id"] == id || (id < 0 && j["id"].is_null())) return j;
+    }
+  }
+  // The next frame (binary message).
+  std::string frame() {
+    if (!frames.empty()) {
+      std::string f = frames.front();
+      frames.erase(frames.begin());
+      return f;
+    }
+    for (;;) {
+      beast::flat_buffer b;
+      ws.read(b);
+      if (ws.got_binary()) return beast::buffers_to_string(b.data());
+    }
+  }
+  std::vector<std::string> frames;
+};
+
+api::FrameHeader header_of(const std::string& f) {
+  return api::decode_frame_header(reinterpret_cast<const std::uint8_t*>(f.data()), f.size());
+}
+
+Image jpeg_of(const std::string& f) {
+  return decode_jpeg(std::vector<std::uint8_t>(f.begin() + api::FrameHeader::kBytes, f.end()));
+}
+
+TEST(Server, HandshakeOpenOrbitAndFramesThatMatchTheCommands) {
+  Running srv({});
+  Client c(srv.port());
+  c.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
+  EXPECT_EQ(c.reply(1)["result"]["version"], 1);
+  c.send({{"id", 2}, {"type", "size"}, {"width", 96}, {"height", 64}});
+  c.send({{"id", 3}, {"type", "open_volume"}, {"name", "phantom:32"}});
+  EXPECT_EQ(c.reply(3)["type"], "ack");
+  std::string f = c.frame();
+  api::FrameHeader h = header_of(f);
+  EXPECT_EQ(h.frame, 1u);
+  EXPECT_EQ(h.last_command, 3);
+  EXPECT_EQ(h.width, 96);
+  EXPECT_EQ(h.height, 64);
+  EXPECT_LE(h.received_us, h.render_start_us);
+  EXPECT_LE(h.render_start_us, h.render_end_us);
+  EXPECT_LE(h.render_end_us, h.encode_end_us);
+  const Image img = jpeg_of(f);
+  EXPECT_EQ(img.width, 96);
+  EXPECT_EQ(img.height, 64);
+  c.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 1}});
+  c.send({{"id", 5}, {"type", "orbit"}, {"azimuth", 30}});
+  c.reply(5);
+  // Frames never go backwards, and one soon reflects the orbit.
+  std::uint64_t last = 1;
+  for (int i = 0; i < 20; ++i) {
+    h = header_of(c.frame());
+    EXPECT_GT(h.frame, last);
+    last = h.frame;
+    c.send({{"id", 100 + i}, {"type", "frame_ack"}, {"frame", h.frame}});
+    if (h.last_command == 5) break;
+  }
+  EXPECT_EQ(h.last_command, 5);
+}
+
+TEST(Server, FlowControlSendsNoMoreThanTheWindow) {
+  ServerConfig cfg;
+  cfg.max_in_flight = 2;
+  Running srv(cfg);
+  Client c(srv.port());
+  c.send({{"id", 1}, {"type", "size"}, {"width", 32}, {"height", 32}});
+  c.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
+  for (int i = 0; i < 30; ++i) c.send({{"id", 10 + i}, {"type", "orbit"}, {"azimuth", 1}});
+  c.reply(39);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  // Without acknowledgements at most two frames arrive, however many commands.
+  c.send({{"id", 50}, {"type", "hello"}, {"version", 1}});
+  c.reply(50);
+  EXPECT_LE(c.frames.size(), 2u);
+  ASSERT_GE(c.frames.size(), 1u);
+  EXPECT_EQ(header_of(c.frames.back()).last_command <= 39, true);
+}
+
+TEST(Server, BadInputGetsItsReplyWhileOtherSessionsAreServed) {
+  Running srv({});
+  Client good(srv.port()), bad(srv.port());
+  good.send({{"id", 1}, {"type", "size"}, {"width", 32}, {"height", 32}});
+  good.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
+  good.reply(2);
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"{nope", "message"},
+      {R"({"id":1,"type":"zoom","factor":"x"})", "zoom.factor"},
+      {R"({"id":2,"type":"open_volume","name":"../../etc/passwd"})", "open_volume"},
+      {R"({"id":3,"type":"warp"})", "type"},
+      {R"({"id":4,"type":"size","width":1e9,"height":1})", "size.width"},
+  };
+  for (const auto& [text, field] : cases) {
+    bad.ws.text(true);
+    bad.ws.write(net::buffer(text));
+    beast::flat_buffer b;
+    bad.ws.read(b);
+    const json r = json::parse(beast::buffers_to_string(b.data()));
+    EXPECT_EQ(r["type"], "error") << text;
+    EXPECT_EQ(r["field"].get<std::string>().rfind(field, 0), 0u) << text << " -> " << r.dump();
+  }
+  bad.ws.binary(true);
+  bad.ws.write(net::buffer(std::string("\x01\x02", 2)));
+  EXPECT_EQ(bad.reply(-1)["type"], "error");
+  // The good session still gets its frames.
+  EXPECT_EQ(header_of(good.frame()).last_command, 2);
+}
+
+TEST(Server, TokenOriginAndHttpEndpoints) {
+  ServerConfig cfg;
+  cfg.token = "s3cret";
+  Running srv(cfg);
+  EXPECT_THROW(Client(srv.port()), beast::system_error);  // no token: 401
+  Client ok(srv.port(), "/ws?token=s3cret");
+  ok.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
+  EXPECT_EQ(ok.reply(1)["type"], "ack");
+  net::io_context ioc;
+  for (const auto& [target, status] : std::vector<std::pair<std::string, int>>{{"/healthz", 200}, {"/readyz", 200}, {"/metrics", 200}, {"/nope", 404}}) {
+    beast::tcp_stream s(ioc);
+    tcp::resolver r(ioc);
+    s.connect(r.resolve("127.0.0.1", std::to_string(srv.port())));
+    http::request<http::empty_body> req{http::verb::get, target, 11};
+    req.set(http::field::host, "127.0.0.1");
+    http::write(s, req);
+    beast::flat_buffer b;
+    http::response<http::string_body> res;
+    http::read(s, b, res);
+    EXPECT_EQ(res.result_int(), status) << target;
+    if (target == "/metrics") EXPECT_NE(res.body().find("cutaway_sessions "), std::string::npos);
+  }
+}
+
+TEST(Server, EightSessionsAtOnceAndAGracefulShutdown) {
+  ServerConfig cfg;
+  cfg.max_sessions = 8;
+  auto srv = std::make_unique<Running>(cfg);
+  std::vector<std::unique_ptr<Client>> clients;
+  for (int i = 0; i < 8; ++i) {
+    clients.push_back(std::make_unique<Client>(srv->port()));
+    clients.back()->send({{"id", 1}, {"type", "size"}, {"width", 24}, {"height", 24}});
+    clients.back()->send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
+  }
+  for (auto& c : clients) EXPECT_EQ(header_of(c->frame()).last_command, 2);
+  // A ninth is refused with a reason.
+  Client ninth(srv->port());
+  EXPECT_EQ(ninth.reply(-1)["code"], "unavailable");
+  // Shutdown closes every session with 1001 (going away).
+  srv->server.stop();
+  beast::flat_buffer b;
+  beast::error_code ec;
+  for (;;) {
+    clients[0]->ws.read(b, ec);
+    if (ec) break;
+    b.consume(b.size());
+  }
+  EXPECT_EQ(ec, websocket::error::closed);
+  EXPECT_EQ(clients[0]->ws.reason().code, websocket::close_code::going_away);
+  srv.reset();
+}
+
+}  // namespace
+}  // namespace cutaway::server
