@@ -14,3 +14,6 @@ endif()
 
 add_executable(cutaway-server server_main.cpp)
 target_link_libraries(cutaway-server PRIVATE cutaway_tool_common cutaway::http)
+
+add_executable(cutaway-latency latency_main.cpp)
+target_link_libraries(cutaway-latency PRIVATE cutaway_tool_common cutaway::protocol Boost::headers Threads::Threads)

@@ -1,0 +1,124 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+// cutaway-latency: command-to-frame latency of a running cutaway-server, one session. Sends an
+// orbit step, waits for the first frame that reflects it, acknowledges it, repeats; prints p50
+// and p99 of the client-side round trip and of the server's receipt-to-send time (from the
+// frame headers), and writes them as JSON with --json.
+
+#include <utility>  // before Asio (Boost 1.74)
+
+#include <algorithm>
+#include <boost/asio.hpp>
+#include <boost/beast.hpp>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+
+#include "protocol/messages.hpp"
+#include "tools/cli.hpp"
+
+namespace beast = boost::beast;
+namespace websocket = beast::websocket;
+namespace net = boost::asio;
+using tcp = net::ip::tcp;
+using nlohmann::json;
+using namespace cutaway;
+
+namespace {
+
+const char* kUsage = R"(cutaway-latency: command-to-frame latency of one session of a running cutaway-server
+
+  --url HOST:PORT        the server (default 127.0.0.1:8080)
+  --token T              the server's token, if it has one
+  --volume NAME          what to open (default phantom:256)
+  --size WxH             view size (default 1024x1024)
+  --quality NAME         the interactive quality (default standard)
+  --commands N           orbit steps timed (default 200)
+  --json FILE            write the figures
+)";
+
+double pct(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, std::size_t(q * double(v.size() - 1) + 0.5))];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    const cli::Args a(argc, argv, {"help"}, {"url", "token", "volume", "size", "quality", "commands", "json"});
+    if (a.has("help")) {
+      std::cout << kUsage;
+      return 0;
+    }
+    const auto hp = cli::split(a.get("url", "127.0.0.1:8080"), ':');
+    if (hp.size() != 2) throw std::runtime_error("--url must be HOST:PORT");
+    int w = 1024, h = 1024;
+    a.size("size", w, h);
+    const int n = int(a.number("commands", 200, 1, 1e6));
+    net::io_context ioc;
+    websocket::stream<tcp::socket> ws{ioc};
+    tcp::resolver r(ioc);
+    net::connect(ws.next_layer(), r.resolve(hp[0], hp[1]));
+    ws.handshake(hp[0], a.has("token") ? "/ws?token=" + a.get("token") : "/ws");
+    ws.text(true);
+    auto send = [&](const json& j) {
+      ws.text(true);
+      ws.write(net::buffer(j.dump()));
+    };
+    const std::string q = a.get("quality", "standard");
+    send({{"id", 1}, {"type", "hello"}, {"version", 1}, {"client", "cutaway-latency"}});
+    send({{"id", 2}, {"type", "size"}, {"width", w}, {"height", h}});
+    send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", q}}}, {"still", {{"preset", q}}}, {"idle", 3600}});
+    send({{"id", 4}, {"type", "open_volume"}, {"name", a.get("volume", "phantom:256")}});
+    std::vector<double> round_trip_ms, server_ms, render_ms, encode_ms;
+    std::int64_t want = 4;
+    auto clock = [] { return std::chrono::steady_clock::now(); };
+    auto sent = clock();
+    int done = -1;  // the first frame (the open) is not timed
+    while (done < n) {
+      beast::flat_buffer b;
+      ws.read(b);
+      if (!ws.got_binary()) {
+        const json j = json::parse(beast::buffers_to_string(b.data()));
+        if (j["type"] == "error") throw std::runtime_error("server: " + j.dump());
+        continue;
+      }
+      const std::string f = beast::buffers_to_string(b.data());
+      const api::FrameHeader fh = api::decode_frame_header(reinterpret_cast<const std::uint8_t*>(f.data()), f.size());
+      send({{"id", 1000000 + std::int64_t(fh.frame)}, {"type", "frame_ack"}, {"frame", fh.frame}});
+      if (fh.last_command != want) continue;
+      if (done >= 0) {
+        round_trip_ms.push_back(std::chrono::duration<double, std::milli>(clock() - sent).count());
+        server_ms.push_back(double(fh.send_us - fh.received_us) * 1e-3);
+        render_ms.push_back(double(fh.render_end_us - fh.render_start_us) * 1e-3);
+        encode_ms.push_back(double(fh.encode_end_us - fh.render_end_us) * 1e-3);
+      }
+      ++done;
+      want = 10 + done;
+      sent = clock();
+      send({{"id", want}, {"type", "orbit"}, {"azimuth", 360.0 / 97}});
+    }
+    send({{"id", 5}, {"type", "close"}});
+    std::printf("%-28s %9s %9s\n", "ms (one session)", "p50", "p99");
+    std::printf("%-28s %9.3f %9.3f\n", "command to frame (client)", pct(round_trip_ms, 0.5), pct(round_trip_ms, 0.99));
+    std::printf("%-28s %9.3f %9.3f\n", "receipt to send (server)", pct(server_ms, 0.5), pct(server_ms, 0.99));
+    std::printf("%-28s %9.3f %9.3f\n", "render", pct(render_ms, 0.5), pct(render_ms, 0.99));
+    std::printf("%-28s %9.3f %9.3f\n", "encode", pct(encode_ms, 0.5), pct(encode_ms, 0.99));
+    if (a.has("json")) {
+      std::ofstream out(a.get("json"));
+      out << json{{"volume", a.get("volume", "phantom:256")}, {"width", w}, {"height", h}, {"quality", q}, {"commands", n},
+                  {"round_trip_ms_p50", pct(round_trip_ms, 0.5)}, {"round_trip_ms_p99", pct(round_trip_ms, 0.99)},
+                  {"server_ms_p50", pct(server_ms, 0.5)}, {"server_ms_p99", pct(server_ms, 0.99)},
+                  {"render_ms_p50", pct(render_ms, 0.5)}, {"encode_ms_p50", pct(encode_ms, 0.5)}}
+                 .dump(2)
+          << "\n";
+    }
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "cutaway-latency: %s\n", e.what());
+    return 2;
+  }
+}
