@@ -62,6 +62,7 @@ int main(int argc, char** argv) {
     websocket::stream<tcp::socket> ws{ioc};
     tcp::resolver r(ioc);
     net::connect(ws.next_layer(), r.resolve(hp[0], hp[1]));
+    ws.next_layer().set_option(tcp::no_delay(true));
     ws.handshake(hp[0], a.has("token") ? "/ws?token=" + a.get("token") : "/ws");
     ws.text(true);
     auto send = [&](const json& j) {

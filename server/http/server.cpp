@@ -327,6 +327,9 @@ void Server::Impl::accept() {
     if (ec) {
       if (!draining) spdlog::warn("accept: {}", ec.message());
     } else {
+      // Small messages (replies, acks) must not wait for Nagle's algorithm and delayed ACKs.
+      beast::error_code nd;
+      s.set_option(tcp::no_delay(true), nd);
       std::make_shared<HttpConnection>(std::move(s), *this)->start();
     }
     if (!draining) accept();
