@@ -99,6 +99,15 @@ TEST(Server, HandshakeOpenOrbitAndFramesThatMatchTheCommands) {
   EXPECT_EQ(c.reply(1)["result"]["version"], 1);
   c.send({{"id", 2}, {"type", "size"}, {"width", 96}, {"height", 64}});
   c.send({{"id", 3}, {"type", "open_volume"}, {"name", "phantom:32"}});
+  // A load announces itself ("loading", then "loaded") before its ack.
+  json ev;
+  do {  // past the size request's ack
+    beast::flat_buffer eb;
+    c.ws.read(eb);
+    ev = json::parse(beast::buffers_to_string(eb.data()));
+  } while (ev["type"] != "event");
+  EXPECT_EQ(ev["event"], "loading");
+  EXPECT_EQ(ev["body"]["id"], 3);
   EXPECT_EQ(c.reply(3)["type"], "ack");
   std::string f = c.frame();
   api::FrameHeader h = header_of(f);
@@ -161,9 +170,12 @@ TEST(Server, BadInputGetsItsReplyWhileOtherSessionsAreServed) {
   for (const auto& [text, field] : cases) {
     bad.ws.text(true);
     bad.ws.write(net::buffer(text));
-    beast::flat_buffer b;
-    bad.ws.read(b);
-    const json r = json::parse(beast::buffers_to_string(b.data()));
+    json r;
+    do {  // skip events (a load announces itself)
+      beast::flat_buffer b;
+      bad.ws.read(b);
+      r = json::parse(beast::buffers_to_string(b.data()));
+    } while (r["type"] == "event");
     EXPECT_EQ(r["type"], "error") << text;
     EXPECT_EQ(r["field"].get<std::string>().rfind(field, 0), 0u) << text << " -> " << r.dump();
   }

@@ -63,6 +63,10 @@ struct Server::Impl {
   std::shared_ptr<Catalog> catalog;
   Metrics metrics;
   std::atomic<bool> draining{false};
+  // Volume loads in flight (threads of their own); run() waits for them before returning.
+  std::mutex loaders_mutex;
+  std::condition_variable loaders_cv;
+  int loaders = 0;
   mutable std::mutex port_mutex;
   mutable std::condition_variable port_cv;
   int bound_port = -1;
@@ -137,12 +141,16 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
       srv_.sessions.push_back(slot_);
     }
     ++srv_.metrics.sessions_opened;
-    if (!srv_.cfg.demo_scene.empty()) {
-      std::lock_guard<std::mutex> lock(slot_->mutex);
-      const nlohmann::json reply = slot_->session.handle_text(srv_.cfg.demo_scene, now_us());
-      if (reply["type"] != "ack") spdlog::warn("demo scene refused: {}", reply.dump());
-    }
     srv_.wake();
+    if (!srv_.cfg.demo_scene.empty()) {
+      // The scene every session starts with, applied as its request 0 (the client sees the ack).
+      try {
+        load_then_apply(api::parse_request(srv_.cfg.demo_scene), now_us());
+        return;
+      } catch (const api::RequestError& e) {
+        spdlog::warn("the start scene is not a valid request: {}", e.what());
+      }
+    }
     read();
   }
 
@@ -162,17 +170,69 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
     tokens_ = std::min(double(srv_.cfg.max_requests_per_s), tokens_ + double(t - last_us_) * 1e-6 * srv_.cfg.max_requests_per_s);
     last_us_ = t;
     if (!ws_.got_text()) {
+      buffer_.consume(buffer_.size());
       reply = api::error_reply(-1, "message", "binary messages are not requests (send JSON text)");
     } else if (tokens_ < 1) {
+      buffer_.consume(buffer_.size());
       reply = api::error_reply(-1, "message", "too many requests (at most " + std::to_string(srv_.cfg.max_requests_per_s) +
                                                   " per second)", "rate_limited");
     } else {
       tokens_ -= 1;
       const std::string text = beast::buffers_to_string(buffer_.data());
-      std::lock_guard<std::mutex> lock(slot_->mutex);
-      reply = slot_->session.handle_text(text, t);
+      buffer_.consume(buffer_.size());
+      try {
+        api::Request r = api::parse_request(text);
+        if (std::holds_alternative<api::OpenVolume>(r.body) || std::holds_alternative<api::SetScene>(r.body)) {
+          load_then_apply(std::move(r), t);  // reads resume when it is applied: order is kept
+          return;
+        }
+        std::lock_guard<std::mutex> lock(slot_->mutex);
+        reply = slot_->session.handle(r, t);
+      } catch (const api::RequestError& e) {
+        reply = api::error_reply(e.id(), e.field(), std::string(e.what()).substr(e.field().size() + 2));
+      }
     }
-    buffer_.consume(buffer_.size());
+    answer(reply);
+  }
+
+  // Volumes load on a thread of their own, outside the session's lock, so neither this
+  // connection's I/O thread nor the render thread (nor any other session) waits for the disk;
+  // the request is then applied on the connection's strand, finding the volume in the catalog.
+  void load_then_apply(api::Request r, std::uint64_t t) {
+    std::vector<std::string> names;
+    if (const auto* o = std::get_if<api::OpenVolume>(&r.body)) names = {o->name, o->labels};
+    else if (const auto* s = std::get_if<api::SetScene>(&r.body)) names = {s->document.volume, s->document.labels};
+    send(std::make_shared<std::string>(api::event("loading", {{"id", r.id}, {"name", names[0]}}).dump()), false);
+    {
+      std::lock_guard<std::mutex> lock(srv_.loaders_mutex);
+      ++srv_.loaders;
+    }
+    std::thread([self = shared_from_this(), r = std::move(r), names, t, catalog = srv_.catalog, &srv = srv_]() mutable {
+      std::vector<VolumePtr> keep;  // held until applied: the catalog cannot evict them meanwhile
+      for (const std::string& n : names)
+        if (!n.empty()) try {
+            keep.push_back(catalog->open(n));
+          } catch (const std::exception&) {
+            // Applying the request reports the error.
+          }
+      net::post(self->ws_.get_executor(), [self, r = std::move(r), keep, t] {
+        nlohmann::json reply;
+        {
+          std::lock_guard<std::mutex> lock(self->slot_->mutex);
+          reply = self->slot_->session.handle(r, t);
+        }
+        self->send(std::make_shared<std::string>(api::event("loaded", {{"id", r.id}}).dump()), false);
+        self->answer(reply);
+      });
+      {
+        std::lock_guard<std::mutex> lock(srv.loaders_mutex);
+        --srv.loaders;
+      }
+      srv.loaders_cv.notify_all();
+    }).detach();
+  }
+
+  void answer(const nlohmann::json& reply) {
     if (reply["type"] == "error") ++srv_.metrics.request_errors;
     send(std::make_shared<std::string>(reply.dump()), false);
     bool closed;
@@ -425,6 +485,10 @@ void Server::run() {
   s.render_thread = std::thread([&s] { s.render_loop(); });
   s.accept();
   s.ioc.run();
+  {
+    std::unique_lock<std::mutex> lock(s.loaders_mutex);
+    s.loaders_cv.wait(lock, [&s] { return s.loaders == 0; });
+  }
   {
     std::lock_guard<std::mutex> lock(s.sessions_mutex);
     s.render_stop = true;
