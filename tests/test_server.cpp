@@ -206,7 +206,10 @@ TEST(Server, TokenOriginAndHttpEndpoints) {
     http::response<http::string_body> res;
     http::read(s, b, res);
     EXPECT_EQ(res.result_int(), status) << target;
-    if (target == "/metrics") EXPECT_NE(res.body().find("cutaway_sessions "), std::string::npos);
+    if (target == "/metrics") {
+      EXPECT_NE(res.body().find("cutaway_sessions "), std::string::npos);
+      EXPECT_NE(res.body().find("cutaway_render_seconds_bucket{le=\"+Inf\"}"), std::string::npos);
+    }
   }
 }
 

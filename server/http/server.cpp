@@ -37,10 +37,36 @@ std::uint64_t now_us() {
       std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count());
 }
 
+// A Prometheus histogram of milliseconds with fixed buckets (lock-free).
+struct Histogram {
+  static constexpr double kBounds[] = {0.25, 0.5, 1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 4096};
+  static constexpr std::size_t kN = sizeof(kBounds) / sizeof(kBounds[0]);
+  std::atomic<std::uint64_t> buckets[kN + 1] = {};
+  std::atomic<std::uint64_t> count{0}, sum_us{0};
+  void add(double ms) {
+    std::size_t i = 0;
+    while (i < kN && ms > kBounds[i]) ++i;
+    ++buckets[i];
+    ++count;
+    sum_us += std::uint64_t(ms * 1000);
+  }
+  std::string text(const std::string& name, const std::string& help) const {
+    std::string m = "# HELP " + name + " " + help + "\n# TYPE " + name + " histogram\n";
+    std::uint64_t cum = 0;
+    for (std::size_t i = 0; i <= kN; ++i) {
+      cum += buckets[i];
+      m += name + "_bucket{le=\"" + (i < kN ? std::to_string(kBounds[i] / 1000) : std::string("+Inf")) + "\"} " +
+           std::to_string(cum) + "\n";
+    }
+    m += name + "_sum " + std::to_string(double(sum_us) * 1e-6) + "\n" + name + "_count " + std::to_string(count) + "\n";
+    return m;
+  }
+};
+
 // Counters for /metrics.
 struct Metrics {
+  Histogram render, encode, latency;  // per frame: render, JPEG, last command's receipt to send
   std::atomic<std::uint64_t> sessions_opened{0}, sessions_refused{0}, frames{0}, requests{0}, request_errors{0};
-  std::atomic<std::uint64_t> render_us_total{0}, encode_us_total{0};
 };
 
 class WsConnection;
@@ -434,8 +460,9 @@ void Server::Impl::render_loop() {
       const auto head = api::encode(job.header);
       auto msg = std::make_shared<std::string>(reinterpret_cast<const char*>(head.data()), head.size());
       msg->append(reinterpret_cast<const char*>(jpeg.data()), jpeg.size());
-      metrics.render_us_total += job.header.render_end_us - job.header.render_start_us;
-      metrics.encode_us_total += job.header.encode_end_us - job.header.render_end_us;
+      metrics.render.add(double(job.header.render_end_us - job.header.render_start_us) * 1e-3);
+      metrics.encode.add(double(job.header.encode_end_us - job.header.render_end_us) * 1e-3);
+      if (job.header.received_us) metrics.latency.add(double(job.header.send_us - job.header.received_us) * 1e-3);
       ++metrics.frames;
       if (auto c = slot->connection.lock()) c->send(msg, true);
     } catch (const std::exception& e) {
@@ -456,8 +483,9 @@ std::string Server::Impl::metrics_text() {
   line("cutaway_frames_total", "frames sent", double(metrics.frames));
   line("cutaway_requests_total", "requests received", double(metrics.requests));
   line("cutaway_request_errors_total", "requests answered with an error", double(metrics.request_errors));
-  line("cutaway_render_seconds_total", "time spent rendering frames", double(metrics.render_us_total) * 1e-6);
-  line("cutaway_encode_seconds_total", "time spent encoding frames", double(metrics.encode_us_total) * 1e-6);
+  m += metrics.render.text("cutaway_render_seconds", "time to render a frame");
+  m += metrics.encode.text("cutaway_encode_seconds", "time to encode a frame as JPEG");
+  m += metrics.latency.text("cutaway_command_to_send_seconds", "from receipt of the last command a frame shows to its send");
   m += "# HELP cutaway_sessions sessions open now\n# TYPE cutaway_sessions gauge\ncutaway_sessions " +
        std::to_string(session_count()) + "\n";
   return m;
