@@ -213,6 +213,21 @@ TEST(Server, TokenOriginAndHttpEndpoints) {
   }
 }
 
+TEST(Server, IdleSessionsAreClosed) {
+  ServerConfig cfg;
+  cfg.idle_timeout_s = 0.3;
+  Running srv(cfg);
+  Client c(srv.port());
+  c.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
+  c.reply(1);
+  beast::flat_buffer b;
+  beast::error_code ec;
+  const auto t0 = std::chrono::steady_clock::now();
+  c.ws.read(b, ec);  // nothing more is sent: the server closes after the idle time
+  EXPECT_EQ(ec, websocket::error::closed);
+  EXPECT_GE(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(200));
+}
+
 TEST(Server, EightSessionsAtOnceAndAGracefulShutdown) {
   ServerConfig cfg;
   cfg.max_sessions = 8;

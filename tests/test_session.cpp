@@ -152,6 +152,16 @@ TEST(Session, CutsLayoutAndPartsAnimateAndSaveRestore) {
   EXPECT_EQ(f.catalog->loads(), 1u);  // one volume for both sessions
 }
 
+TEST(Catalog, AnOpenPastTheMemoryBudgetIsRefused) {
+  // phantom:64 is 64^3 i16 = 0.5 MiB; a budget of 1.2 MiB holds two.
+  Catalog c("", std::uint64_t(1.2 * (1 << 20)));
+  VolumePtr a = c.open("phantom:64");
+  VolumePtr b = c.open("phantom:65");
+  EXPECT_THROW(c.open("phantom:66"), InvalidArgument);
+  a.reset();  // one let go: room again
+  EXPECT_NO_THROW(c.open("phantom:66"));
+}
+
 TEST(Catalog, NamesResolveOnlyInsideTheDataDirectory) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::temp_directory_path() / "cutaway-catalog-test";

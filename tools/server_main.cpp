@@ -29,6 +29,8 @@ const char* kUsage = R"(cutaway-server: serve volumes to browser and scripted cl
   --allow-origin O       accept WebSocket handshakes only from this Origin (repeatable)
   --max-sessions N       refuse sessions beyond N (default 16)
   --max-in-flight N      unacknowledged frames per session (default 2)
+  --memory-budget MIB    volumes loaded at once, MiB (default 8192); an open past it is refused
+  --idle-timeout S       close sessions that send nothing for S seconds (default 900)
   --scene FILE           a scene document every new session starts with
   --config FILE          the same settings as JSON: {"port": 8080, "data": "...", ...}
 )";
@@ -45,7 +47,7 @@ int main(int argc, char** argv) {
   try {
     const cli::Args a(argc, argv, {"help"},
                       {"port", "bind", "data", "web-root", "backend", "token", "allow-origin", "max-sessions",
-                       "max-in-flight", "scene", "config"});
+                       "max-in-flight", "scene", "config", "memory-budget", "idle-timeout"});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;
@@ -64,7 +66,10 @@ int main(int argc, char** argv) {
         else if (k == "allow_origins") cfg.allowed_origins = it->get<std::vector<std::string>>();
         else if (k == "max_sessions") cfg.max_sessions = it->get<int>();
         else if (k == "max_in_flight") cfg.max_in_flight = it->get<int>();
-        else if (k == "scene") cfg.demo_scene = read_text(it->get<std::string>());
+        else if (k == "memory_budget_mib") cfg.memory_budget_bytes = it->get<std::uint64_t>() << 20;
+        else if (k == "idle_timeout") cfg.idle_timeout_s = it->get<double>();
+        else if (k == "scene")
+          cfg.demo_scene = nlohmann::json{{"id", 0}, {"type", "set_scene"}, {"scene", nlohmann::json::parse(read_text(it->get<std::string>()))}}.dump();
         else throw InvalidArgument("--config: unknown setting '" + k + "'");
       }
     }
@@ -77,6 +82,8 @@ int main(int argc, char** argv) {
     for (const auto& o : a.all("allow-origin")) cfg.allowed_origins.push_back(o);
     if (a.has("max-sessions")) cfg.max_sessions = int(a.number("max-sessions", 16, 1, 10000));
     if (a.has("max-in-flight")) cfg.max_in_flight = int(a.number("max-in-flight", 2, 1, 64));
+    if (a.has("memory-budget")) cfg.memory_budget_bytes = std::uint64_t(a.number("memory-budget", 8192, 1, 1 << 24)) << 20;
+    if (a.has("idle-timeout")) cfg.idle_timeout_s = a.number("idle-timeout", 900, 1, 1e7);
     if (a.has("scene")) {
       // Sessions start from the document: sent to each as its first set_scene request.
       const nlohmann::json doc = nlohmann::json::parse(read_text(a.get("scene")));

@@ -104,7 +104,8 @@ struct Server::Impl {
   std::thread render_thread;
   bool render_stop = false;
 
-  explicit Impl(ServerConfig c) : cfg(std::move(c)), catalog(std::make_shared<Catalog>(cfg.data_dir)) {}
+  explicit Impl(ServerConfig c)
+      : cfg(std::move(c)), catalog(std::make_shared<Catalog>(cfg.data_dir, cfg.memory_budget_bytes)) {}
 
   void accept();
   void render_loop();
@@ -120,7 +121,7 @@ namespace {
 
 class WsConnection : public std::enable_shared_from_this<WsConnection> {
  public:
-  WsConnection(tcp::socket&& s, Server::Impl& srv) : ws_(std::move(s)), srv_(srv) {}
+  WsConnection(tcp::socket&& s, Server::Impl& srv) : ws_(std::move(s)), srv_(srv), idle_(ws_.get_executor()) {}
 
   void start(http::request<http::string_body> req) {
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
@@ -181,10 +182,16 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
   }
 
   void read() {
+    // A session that sends nothing for idle_timeout_s is closed; every request restarts the clock.
+    idle_.expires_after(std::chrono::milliseconds(std::int64_t(srv_.cfg.idle_timeout_s * 1000)));
+    idle_.async_wait([self = shared_from_this()](beast::error_code ec) {
+      if (!ec) self->close(websocket::close_code::normal);
+    });
     ws_.async_read(buffer_, beast::bind_front_handler(&WsConnection::on_read, shared_from_this()));
   }
 
   void on_read(beast::error_code ec, std::size_t) {
+    idle_.cancel();
     if (ec) {
       finish();
       return;
@@ -297,6 +304,7 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
 
   websocket::stream<beast::tcp_stream> ws_;
   Server::Impl& srv_;
+  net::steady_timer idle_;
   beast::flat_buffer buffer_;
   std::shared_ptr<SessionSlot> slot_;
   std::deque<std::pair<std::shared_ptr<const std::string>, bool>> queue_;

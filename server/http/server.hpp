@@ -24,6 +24,8 @@ struct ServerConfig {
   int max_sessions = 16;
   int max_in_flight = 2;
   int max_requests_per_s = 400;   // per session; beyond it requests are refused
+  double idle_timeout_s = 900;    // a session with no request for this long is closed (1000)
+  std::uint64_t memory_budget_bytes = std::uint64_t(8) << 30;  // volumes loaded at once (GPU copies alike)
   std::string demo_scene;         // a scene document every new session starts with (may be empty)
 };
 

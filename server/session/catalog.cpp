@@ -80,6 +80,14 @@ VolumePtr Catalog::open(const std::string& name) {
   VolumePtr v = open_volume(path);  // outside the lock: other sessions keep going
   std::lock_guard<std::mutex> lock(mutex_);
   ++loads_;
+  // Admission: what sessions hold (the catalog's own reference aside) plus this one.
+  std::uint64_t held = v->bytes();
+  for (const auto& [p, vol] : recent_)
+    if (vol.use_count() > 1 && p != path) held += vol->bytes();
+  if (held > budget_)
+    throw InvalidArgument("open_volume.name: '" + name + "' (" + std::to_string(v->bytes() >> 20) +
+                          " MiB) would take the volumes in use to " + std::to_string(held >> 20) +
+                          " MiB, over this server's budget of " + std::to_string(budget_ >> 20) + " MiB");
   recent_.emplace_front(path, v);
   // Evict the least recently used volumes no session holds while over the budget.
   std::uint64_t total = 0;

@@ -23,8 +23,9 @@ struct VolumeEntry {
 
 class Catalog {
  public:
-  // data_dir may be empty: only the phantom is offered. budget_bytes bounds the volumes kept
-  // loaded that no session holds.
+  // data_dir may be empty: only the phantom is offered. budget_bytes bounds every volume kept
+  // loaded: an open that would take the volumes sessions hold past it is refused, and volumes no
+  // session holds are let go, least recently used first, to stay under it.
   Catalog(std::string data_dir, std::uint64_t budget_bytes = std::uint64_t(8) << 30);
 
   std::vector<VolumeEntry> list() const;
