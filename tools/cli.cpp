@@ -2,6 +2,8 @@
 // Copyright 2026 The Cutaway Authors
 #include "tools/cli.hpp"
 
+#include <fstream>
+
 #include <cmath>
 #include <cstdio>
 #include <set>
@@ -84,6 +86,12 @@ std::vector<std::string> split(const std::string& s, char sep) {
   while (std::getline(in, cur, sep))
     if (!cur.empty()) out.push_back(cur);
   return out;
+}
+
+std::string read_text(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw Error(path + ": cannot open");
+  return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
 }
 
 }  // namespace cutaway::cli

@@ -26,4 +26,7 @@ class Args {
 
 std::vector<std::string> split(const std::string& s, char sep);
 
+// The whole of a text file; throws Error naming the file when it cannot be read.
+std::string read_text(const std::string& path);
+
 }  // namespace cutaway::cli

@@ -48,12 +48,6 @@ const char* kUsage = R"(cutaway-render: render one frame of a volume to PNG or J
   --print-scene          print the scene document that was rendered
 )";
 
-std::string read_text(const std::string& path) {
-  std::ifstream f(path);
-  if (!f) throw Error(path + ": cannot open");
-  return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -70,7 +64,7 @@ int main(int argc, char** argv) {
     if (a.has("scene")) {
       nlohmann::json j;
       try {
-        j = nlohmann::json::parse(read_text(a.get("scene")));
+        j = nlohmann::json::parse(cli::read_text(a.get("scene")));
       } catch (const nlohmann::json::parse_error& e) {
         throw Error(a.get("scene") + ": not valid JSON: " + e.what());
       }

@@ -35,12 +35,6 @@ const char* kUsage = R"(cutaway-server: serve volumes to browser and scripted cl
   --config FILE          the same settings as JSON: {"port": 8080, "data": "...", ...}
 )";
 
-std::string read_text(const std::string& path) {
-  std::ifstream f(path);
-  if (!f) throw Error(path + ": cannot open");
-  return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -54,7 +48,7 @@ int main(int argc, char** argv) {
     }
     server::ServerConfig cfg;
     if (a.has("config")) {
-      const nlohmann::json j = nlohmann::json::parse(read_text(a.get("config")));
+      const nlohmann::json j = nlohmann::json::parse(cli::read_text(a.get("config")));
       for (auto it = j.begin(); it != j.end(); ++it) {
         const std::string& k = it.key();
         if (k == "port") cfg.port = it->get<int>();
@@ -69,7 +63,7 @@ int main(int argc, char** argv) {
         else if (k == "memory_budget_mib") cfg.memory_budget_bytes = it->get<std::uint64_t>() << 20;
         else if (k == "idle_timeout") cfg.idle_timeout_s = it->get<double>();
         else if (k == "scene")
-          cfg.demo_scene = nlohmann::json{{"id", 0}, {"type", "set_scene"}, {"scene", nlohmann::json::parse(read_text(it->get<std::string>()))}}.dump();
+          cfg.demo_scene = nlohmann::json{{"id", 0}, {"type", "set_scene"}, {"scene", nlohmann::json::parse(cli::read_text(it->get<std::string>()))}}.dump();
         else throw InvalidArgument("--config: unknown setting '" + k + "'");
       }
     }
@@ -86,7 +80,7 @@ int main(int argc, char** argv) {
     if (a.has("idle-timeout")) cfg.idle_timeout_s = a.number("idle-timeout", 900, 1, 1e7);
     if (a.has("scene")) {
       // Sessions start from the document: sent to each as its first set_scene request.
-      const nlohmann::json doc = nlohmann::json::parse(read_text(a.get("scene")));
+      const nlohmann::json doc = nlohmann::json::parse(cli::read_text(a.get("scene")));
       cfg.demo_scene = nlohmann::json{{"id", 0}, {"type", "set_scene"}, {"scene", doc}}.dump();
     }
     server::Server srv(cfg);
