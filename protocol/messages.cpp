@@ -182,7 +182,7 @@ Request parse_request(std::string_view text) {
   } catch (const RequestError&) {
     throw;
   } catch (const ProtocolError& e) {
-    throw RequestError(id, e.field(), std::string(e.what()).substr(e.field().size() + 2));
+    throw RequestError(id, e.field(), e.message());
   } catch (const std::exception& e) {
     throw RequestError(id, "message", e.what());
   }

@@ -414,11 +414,8 @@ Scene make_scene(const SceneDocument& doc, VolumePtr volume, VolumePtr labels) {
         transfer_function_from_json(doc.context_transfer_function, v.min_value(), v.max_value(), "scene.context.transfer_function");
   // An orbit frames the parts where they are drawn.
   if (!s.parts.empty() && doc.camera.is_object() && doc.camera.contains("orbit")) {
-    const auto corners = parts_extent(v, s.labels.get(), s.parts);
-    Vec3d c{0, 0, 0};
-    for (const Vec3d& q : corners) c = c + q * 0.125;
     const json& o = doc.camera["orbit"];
-    s.camera = orbit_camera(corners, c, o.value("azimuth", 0.0), o.value("elevation", 0.0), aspect, s.camera.projection,
+    s.camera = orbit_camera(parts_extent(v, s.labels.get(), s.parts), o.value("azimuth", 0.0), o.value("elevation", 0.0), aspect, s.camera.projection,
                             s.camera.fov_y_deg);
     if (doc.camera.contains("near_clip")) s.camera.near_clip = doc.camera["near_clip"].get<double>();
   }

@@ -19,11 +19,12 @@ namespace cutaway {
 class ProtocolError : public InvalidArgument {
  public:
   ProtocolError(const std::string& field, const std::string& what)
-      : InvalidArgument(field + ": " + what), field_(field) {}
+      : InvalidArgument(field + ": " + what), field_(field), message_(what) {}
   const std::string& field() const { return field_; }
+  const std::string& message() const { return message_; }  // what() without the field
 
  private:
-  std::string field_;
+  std::string field_, message_;
 };
 
 // {"preset": NAME, ...overrides} or a full {"opacity": [[v, a], ...], "color": [[v, r, g, b], ...]}.

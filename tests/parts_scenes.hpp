@@ -41,10 +41,7 @@ inline Scene aal_scene(int size, double factor, double context) {
   ex.k.factor = factor;
   const Camera start = orbit_camera(ch2->geometry(), 20, 15, 1.0);
   s.parts = explode_parts(*ch2, aal.get(), cut, ex, start.position).parts;
-  const auto corners = parts_extent(*ch2, aal.get(), s.parts);
-  Vec3d c{0, 0, 0};
-  for (const Vec3d& q : corners) c = c + q * 0.125;
-  s.camera = orbit_camera(corners, c, 20, 15, 1.0);
+  s.camera = orbit_camera(parts_extent(*ch2, aal.get(), s.parts), 20, 15, 1.0);
   s.context_opacity = context;
   return s;
 }
@@ -61,10 +58,7 @@ inline Scene plane_cut_phantom_scene(int size) {
   s.parts[1].visible = false;
   s.context_opacity = 0.2;
   s.parts[2].transfer_function = make_preset("CT-Bone", s.volume->min_value(), s.volume->max_value());
-  const auto corners = parts_extent(*s.volume, nullptr, s.parts);
-  Vec3d c{0, 0, 0};
-  for (const Vec3d& q : corners) c = c + q * 0.125;
-  s.camera = orbit_camera(corners, c, 30, 20, 1.0);
+  s.camera = orbit_camera(parts_extent(*s.volume, nullptr, s.parts), 30, 20, 1.0);
   return s;
 }
 

@@ -31,15 +31,14 @@ RayResult<R> trace(const Scene& s, int px, int py) {
   set_parts(fp, parts, parts.groups.data(), parts.planes.data(), parts.parts.data(),
             parts.label_voxels ? parts.label_voxels->data() : nullptr, parts.label_slot.data(), parts.label_part.data());
   fp.lut = lut.entries.data();
-  fp.lut_size = int(lut.entries.size() / tables.size());
+  fp.lut_size = lut.size;
   fp.lut_lo = R(lut.lo);
   fp.lut_scale = R(lut.scale);
   Occupancy occ;
   std::shared_ptr<const BrickGrid> grid;
   if (s.quality.empty_space_skipping) {
     grid = brick_grid_for(*s.volume);
-    occ = classify_bricks(*grid, bake_tables<float>(tables, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size),
-                          int(tables.size()));
+    occ = classify_bricks(*grid, bake_tables<float>(tables, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size));
     set_skipping(fp, grid.get(), &occ, occ.bricks.data());
   }
   const auto& d = s.volume->dims();

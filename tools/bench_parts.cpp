@@ -88,13 +88,11 @@ nlohmann::json run_parts_bench(const PartsBenchOptions& o) {
         // The same framing for every count at one explode factor: the exploded extent of the slabs
         // changes little with the count.
         const auto corners = parts_extent(*ch2, s.labels.get(), s.parts);
-        Vec3d c{0, 0, 0};
-        for (const Vec3d& q : corners) c = c + q * 0.125;
         std::vector<double> times, setup;
         double samples = 0, sample_ms = 0;
         for (int v = 0; v < o.views; ++v) {
           const double az = o.views == 1 ? 30.0 : 360.0 * v / o.views;
-          s.camera = orbit_camera(corners, c, az, 10, aspect);
+          s.camera = orbit_camera(corners, az, 10, aspect);
           FrameStats st;
           r->render(s, &st);  // warm-up
           for (int i = 0; i < repeat; ++i) {

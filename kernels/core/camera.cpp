@@ -35,11 +35,13 @@ void validate(const Camera& c) {
 
 Camera orbit_camera(const VolumeGeometry& g, double azimuth_deg, double elevation_deg, double aspect,
                     Projection projection, double fov_y_deg) {
-  return orbit_camera(g.corners(), g.center(), azimuth_deg, elevation_deg, aspect, projection, fov_y_deg);
+  return orbit_camera(g.corners(), azimuth_deg, elevation_deg, aspect, projection, fov_y_deg);
 }
 
-Camera orbit_camera(const std::array<Vec3d, 8>& corners, const Vec3d& center, double azimuth_deg, double elevation_deg,
-                    double aspect, Projection projection, double fov_y_deg) {
+Camera orbit_camera(const std::array<Vec3d, 8>& corners, double azimuth_deg, double elevation_deg, double aspect,
+                    Projection projection, double fov_y_deg) {
+  Vec3d center{0, 0, 0};
+  for (const Vec3d& q : corners) center = center + q * 0.125;
   if (!(aspect > 0) || !std::isfinite(aspect)) aspect = 1;
   const double az = azimuth_deg * kPi / 180, el = elevation_deg * kPi / 180;
   // LPS: anterior is -y, the patient's left is +x, superior is +z.

@@ -31,8 +31,9 @@ void validate(const Camera& c);
 // the smallest that shows the whole volume box in a view of the given aspect (width / height).
 Camera orbit_camera(const VolumeGeometry& g, double azimuth_deg, double elevation_deg, double aspect,
                     Projection projection = Projection::Perspective, double fov_y_deg = 30);
-// The same orbit framing any box given by its corners, about `center` (an exploded view's extent).
-Camera orbit_camera(const std::array<Vec3d, 8>& corners, const Vec3d& center, double azimuth_deg, double elevation_deg,
-                    double aspect, Projection projection = Projection::Perspective, double fov_y_deg = 30);
+// The same orbit framing any box given by its corners (an exploded view's extent), about the
+// box's centre.
+Camera orbit_camera(const std::array<Vec3d, 8>& corners, double azimuth_deg, double elevation_deg, double aspect,
+                    Projection projection = Projection::Perspective, double fov_y_deg = 30);
 
 }  // namespace cutaway

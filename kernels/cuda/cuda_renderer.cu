@@ -339,14 +339,14 @@ class CudaRenderer final : public Renderer {
     const Lut<R> lut = bake_tables<R>(tables, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
     ++counters_.lut_builds;
     const std::size_t lut_bytes = lut.entries.size() * sizeof(LutEntry<R>);
-    lut_size_ = int(lut.entries.size() / tables.size());
+    lut_size_ = lut.size;
     lut_lo_ = lut.lo;
     lut_scale_ = lut.scale;
     CUDA_CHECK(cudaMemcpyAsync(lut_.ensure(lut_bytes), lut.entries.data(), lut_bytes, cudaMemcpyHostToDevice, stream_.get()));
     occupancy_valid_ = false;
     if constexpr (sizeof(R) == 4) {
       grid_ = brick_grid_for(*s.volume);
-      occupancy_host_ = classify_bricks(*grid_, lut, int(tables.size()));
+      occupancy_host_ = classify_bricks(*grid_, lut);
       const std::vector<std::uint8_t>& occ = occupancy_host_.bricks;
       ++counters_.occupancy_builds;
       CUDA_CHECK(cudaMemcpyAsync(occupancy_.ensure(occ.size()), occ.data(), occ.size(), cudaMemcpyHostToDevice, stream_.get()));

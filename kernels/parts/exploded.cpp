@@ -35,6 +35,20 @@ std::vector<ScenePart> split(const VolumeGeometry& g, const std::vector<ScenePar
   return out;
 }
 
+// The patient-space corners of the voxel boxes of `labels` (each voxel widened by `pad` index
+// units: 0.5 gives the cells around the voxels).
+std::vector<Vec3d> label_corners(const LabelPartition& partition, const std::vector<int>& labels,
+                                 const Affine<double>& i2p, double pad) {
+  std::vector<Vec3d> out;
+  for (int l : labels)
+    if (const LabelInfo* info = partition.find(l))
+      for (int k = 0; k < 8; ++k)
+        out.push_back(i2p.apply({k & 1 ? double(info->index_hi[0]) + pad : double(info->index_lo[0]) - pad,
+                                 k & 2 ? double(info->index_hi[1]) + pad : double(info->index_lo[1]) - pad,
+                                 k & 4 ? double(info->index_hi[2]) + pad : double(info->index_lo[2]) - pad}));
+  return out;
+}
+
 }  // namespace
 
 std::vector<ScenePart> cut_parts(const Volume& volume, const Volume* labels, const CutSpec& cut) {
@@ -87,18 +101,14 @@ std::vector<LayoutBody> layout_bodies(const Volume& volume, const Volume* labels
       // The voxel-weighted centroid of the part's labels and the sphere around their boxes.
       Vec3d c{0, 0, 0};
       double n = 0;
-      Vec3d llo{1e300, 1e300, 1e300}, lhi{-1e300, -1e300, -1e300};
       for (int l : p.labels)
         if (const LabelInfo* info = partition->find(l)) {
           c = c + info->centroid * double(info->voxels);
           n += double(info->voxels);
-          for (int k = 0; k < 8; ++k) {
-            const Vec3d q = i2p.apply({double(k & 1 ? info->index_hi[0] : info->index_lo[0]),
-                                       double(k & 2 ? info->index_hi[1] : info->index_lo[1]),
-                                       double(k & 4 ? info->index_hi[2] : info->index_lo[2])});
-            for (int a = 0; a < 3; ++a) llo[a] = std::min(llo[a], q[a]), lhi[a] = std::max(lhi[a], q[a]);
-          }
         }
+      Vec3d llo{1e300, 1e300, 1e300}, lhi{-1e300, -1e300, -1e300};
+      for (const Vec3d& q : label_corners(*partition, p.labels, i2p, 0.0))
+        for (int a = 0; a < 3; ++a) llo[a] = std::min(llo[a], q[a]), lhi[a] = std::max(lhi[a], q[a]);
       if (n > 0) {
         b.rest_center = c / n;
         b.radius = 0.5 * length(lhi - llo);
@@ -164,13 +174,7 @@ std::array<Vec3d, 8> parts_extent(const Volume& volume, const Volume* labels, co
     if (!p.labels.empty() && labels) {
       // The label boxes instead (tighter), when they exist.
       if (!partition) partition = label_partition(*labels);
-      std::vector<Vec3d> lp;
-      for (int l : p.labels)
-        if (const LabelInfo* info = partition->find(l))
-          for (int k = 0; k < 8; ++k)
-            lp.push_back(i2p.apply({double(k & 1 ? info->index_hi[0] : info->index_lo[0]) + (k & 1 ? 0.5 : -0.5),
-                                    double(k & 2 ? info->index_hi[1] : info->index_lo[1]) + (k & 2 ? 0.5 : -0.5),
-                                    double(k & 4 ? info->index_hi[2] : info->index_lo[2]) + (k & 4 ? 0.5 : -0.5)}));
+      std::vector<Vec3d> lp = label_corners(*partition, p.labels, i2p, 0.5);
       if (!lp.empty()) pts = lp;
     }
     for (const Vec3d& q : pts) {

@@ -26,7 +26,6 @@ struct PreparedTf {
   std::uint64_t key = 0;
   bool valid = false;
   Lut<R> lut;
-  int lut_size = 0;
   Occupancy occupancy;
   std::shared_ptr<const BrickGrid> grid;
 };
@@ -37,12 +36,11 @@ void prepare(const Scene& s, PreparedTf<R>& prep, RenderCounters& ctr) {
   if (prep.valid && prep.key == key) return;
   const std::vector<const TransferFunction*> tables = scene_tables(s);
   prep.lut = bake_tables<R>(tables, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
-  prep.lut_size = s.quality.lut_size < 2 ? 2 : s.quality.lut_size;
   ++ctr.lut_builds;
   prep.occupancy = {};
   if constexpr (sizeof(R) == 4) {
     prep.grid = brick_grid_for(*s.volume);
-    prep.occupancy = classify_bricks(*prep.grid, prep.lut, int(tables.size()));
+    prep.occupancy = classify_bricks(*prep.grid, prep.lut);
     ++ctr.occupancy_builds;
   }
   prep.key = key;
@@ -99,7 +97,7 @@ Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, Rende
   set_parts(fp, parts, parts.groups.data(), parts.planes.data(), parts.parts.data(),
             parts.label_voxels ? parts.label_voxels->data() : nullptr, parts.label_slot.data(), parts.label_part.data());
   fp.lut = prep.lut.entries.data();
-  fp.lut_size = prep.lut_size;
+  fp.lut_size = prep.lut.size;
   fp.lut_lo = R(prep.lut.lo);
   fp.lut_scale = R(prep.lut.scale);
   if (s.quality.empty_space_skipping && !prep.occupancy.bricks.empty())

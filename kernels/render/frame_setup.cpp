@@ -71,6 +71,8 @@ Lut<R> bake_lut(const TransferFunction& tf, double lo, double hi, int size) {
   if (!(hi > lo)) hi = lo + 1;
   size = std::max(2, size);
   Lut<R> lut;
+  lut.size = size;
+  lut.tables = 1;
   lut.lo = lo;
   lut.scale = double(size - 1) / (hi - lo);
   lut.entries.resize(std::size_t(size));
@@ -93,6 +95,8 @@ Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo
     Lut<R> one = bake_lut<R>(*tf, lo, hi, size);
     out.lo = one.lo;
     out.scale = one.scale;
+    out.size = one.size;
+    ++out.tables;
     out.entries.insert(out.entries.end(), one.entries.begin(), one.entries.end());
   }
   return out;
@@ -101,10 +105,10 @@ Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo
 template Lut<float> bake_tables<float>(const std::vector<const TransferFunction*>&, double, double, int);
 template Lut<double> bake_tables<double>(const std::vector<const TransferFunction*>&, double, double, int);
 
-Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut, int tables) {
+Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut) {
   const auto& dims = g.dims;
-  tables = std::max(1, tables);
-  const int n = int(lut.entries.size()) / tables;
+  const int tables = std::max(1, lut.tables);
+  const int n = lut.size;
   // prefix[t][i] = number of entries < i of table t with non-zero extinction.
   std::vector<std::vector<int>> prefix(std::size_t(tables), std::vector<int>(std::size_t(n) + 1, 0));
   for (int t = 0; t < tables; ++t)

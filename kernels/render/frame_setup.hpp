@@ -29,8 +29,9 @@ std::shared_ptr<const BrickGrid> brick_grid_for(const Volume& v);
 // extinction at lo + i (hi - lo) / (n - 1).
 template <class R>
 struct Lut {
-  std::vector<LutEntry<R>> entries;
+  std::vector<LutEntry<R>> entries;  // `tables` tables of `size` entries, back to back
   double lo = 0, scale = 1;  // index = (value - lo) * scale
+  int size = 0, tables = 0;
 };
 
 template <class R>
@@ -41,13 +42,12 @@ template <class R>
 Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size);
 
 // Per brick, bit t set where table t gives a non-zero extinction to some sample the brick can
-// hold; and the index-space box around every occupied brick (empty when lo > hi). `tables` is
-// the number of tables back to back in `lut`.
+// hold; and the index-space box around every occupied brick (empty when lo > hi).
 struct Occupancy {
   std::vector<std::uint8_t> bricks;
   Vec3d lo{0, 0, 0}, hi{-1, -1, -1};
 };
-Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut, int tables = 1);
+Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut);
 
 // The distinct transfer functions a scene draws with, by digest, in a fixed order: the scene's,
 // then the overrides of the parts and the context that are drawn. At most kMaxTables.

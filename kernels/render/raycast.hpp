@@ -535,10 +535,7 @@ template <int kCap, bool kLabels, class R, class Sampler>
 CUTAWAY_HD RayResult<R> cast_composite(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
   RayState<R> s;
   if constexpr (kCap == 1) {  // one group: no sweep
-    R a, b;
-    start_ray(fp, px, py, s);
-    if (fp.group_count == 1 && group_interval(fp, s, 0, a, b) && begin_span(fp, s, 0, a, b))
-      advance_ray<kLabels>(fp, sampler, s, 0x7fffffff);
+    if (init_ray(fp, px, py, s)) advance_ray<kLabels>(fp, sampler, s, 0x7fffffff);
     return finish_ray(s);
   }
   start_ray(fp, px, py, s);

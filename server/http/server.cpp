@@ -222,7 +222,7 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
         std::lock_guard<std::mutex> lock(slot_->mutex);
         reply = slot_->session.handle(r, t);
       } catch (const api::RequestError& e) {
-        reply = api::error_reply(e.id(), e.field(), std::string(e.what()).substr(e.field().size() + 2));
+        reply = api::error_reply(e.id(), e.field(), e.message());
       }
     }
     answer(reply);

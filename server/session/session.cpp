@@ -29,7 +29,7 @@ json Session::handle_text(std::string_view text, std::uint64_t now_us) {
   try {
     return handle(api::parse_request(text), now_us);
   } catch (const api::RequestError& e) {
-    return api::error_reply(e.id(), e.field(), std::string(e.what()).substr(e.field().size() + 2));
+    return api::error_reply(e.id(), e.field(), e.message());
   }
 }
 
@@ -44,7 +44,7 @@ json Session::handle(const api::Request& r, std::uint64_t now_us) {
     }
     return api::ack(r.id, std::move(result));
   } catch (const ProtocolError& e) {
-    return api::error_reply(r.id, e.field(), std::string(e.what()).substr(e.field().size() + 2));
+    return api::error_reply(r.id, e.field(), e.message());
   } catch (const InvalidArgument& e) {
     return api::error_reply(r.id, r.type, e.what());
   } catch (const VolumeError& e) {
