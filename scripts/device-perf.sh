@@ -10,7 +10,7 @@ bash scripts/device-check.sh build >/dev/null 2>&1 || { tail -20 "$OUT/build.log
 head -2 "$OUT/gpu.txt" | tail -1
 tests() {  # kernel
   echo "== tests, $1 kernel"
-  (cd build-gpu && CUTAWAY_KERNEL=$1 CUTAWAY_REQUIRE_DATA=1 timeout 120 ./tests/cutaway_tests --gtest_brief=1 \
+  (cd build-gpu && CUTAWAY_KERNEL=$1 CUTAWAY_REQUIRE_DATA=1 CUTAWAY_REQUIRE_NVJPEG=1 timeout 120 ./tests/cutaway_tests --gtest_brief=1 \
     --gtest_filter='*Cuda*:*UniformBox*:*PartsRender*' 2>&1 | tail -3) | tee -a "$OUT/summary.txt"
 }
 bench() {  # kernel qualities

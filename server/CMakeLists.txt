@@ -12,7 +12,7 @@ target_link_libraries(cutaway_session PUBLIC cutaway::protocol cutaway::parts cu
 target_compile_options(cutaway_session PRIVATE -Wall -Wextra)
 
 # The network side: the only translation unit with Boost.Beast (about 15 s to compile).
-add_library(cutaway_http STATIC http/server.cpp)
+add_library(cutaway_http STATIC http/server.cpp http/config.cpp)
 add_library(cutaway::http ALIAS cutaway_http)
 target_link_libraries(cutaway_http PUBLIC cutaway::session cutaway::render cutaway::encode Boost::headers spdlog::spdlog Threads::Threads)
 target_compile_options(cutaway_http PRIVATE -Wall -Wextra)

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <map>
 #include <tuple>
 
@@ -172,6 +173,41 @@ TEST(Cuda, InvalidScenesAreRejectedBeforeTheDevice) {
   s.transfer_function = make_preset("CT-Bone", 0, 1);
   s.quality.step_voxels = -1;
   EXPECT_THROW(r->render(s), InvalidArgument);
+}
+
+// Frames encoded on the device (nvJPEG) decode to the image render() returns, at full and at a
+// reduced internal resolution (upscaled on the device), as closely as libjpeg-turbo's do.
+TEST(CudaJpeg, DeviceEncodedFramesDecodeToTheRenderedImage) {
+  REQUIRE_GPU();
+  auto r = make_renderer("cuda");
+  Scene s;
+  s.volume = volume_for("phantom:96");
+  s.transfer_function = make_preset("CT-Bone", s.volume->min_value(), s.volume->max_value());
+  s.width = 320;
+  s.height = 200;
+  s.camera = orbit_camera(s.volume->geometry(), 30, 20, double(s.width) / s.height);
+  std::vector<std::uint8_t> jpeg;
+  if (!r->render_jpeg(s, 90, &jpeg)) {
+    if (std::getenv("CUTAWAY_REQUIRE_NVJPEG")) FAIL() << "CUTAWAY_REQUIRE_NVJPEG is set, but render_jpeg is unavailable";
+    GTEST_SKIP() << "GPU JPEG test skipped: this build has no nvJPEG";
+  }
+  for (const char* quality : {"standard", "interactive"}) {
+    s.quality = quality_preset(quality);
+    FrameStats st;
+    ASSERT_TRUE(r->render_jpeg(s, 90, &jpeg, &st));
+    const Image gpu = decode_jpeg(jpeg);
+    ASSERT_EQ(gpu.width, s.width);
+    ASSERT_EQ(gpu.height, s.height);
+    EXPECT_GT(st.encode_ms, 0) << quality;
+    EXPECT_GT(st.samples, 0u) << quality;
+    const Image rendered = r->render(s);
+    const Image cpu = decode_jpeg(encode_jpeg(rendered, 90));
+    const double gpu_db = compare(gpu, rendered).psnr_db, cpu_db = compare(cpu, rendered).psnr_db;
+    // JPEG at quality 90 of a rendering: above 35 dB, and within 2 dB of libjpeg-turbo's.
+    EXPECT_GT(gpu_db, 35) << quality;
+    EXPECT_GT(gpu_db, cpu_db - 2) << quality << ": libjpeg-turbo " << cpu_db << " dB";
+  }
+  EXPECT_THROW(r->render_jpeg(s, 0, &jpeg), InvalidArgument);
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 // cutaway-server: the WebSocket service (protocol/PROTOCOL.md).
 
 #include <csignal>
+#include <filesystem>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -11,6 +12,8 @@
 #include <thread>
 
 #include "kernels/core/error.hpp"
+#include "protocol/scene_json.hpp"
+#include "server/http/config.hpp"
 #include "server/http/server.hpp"
 #include "tools/cli.hpp"
 
@@ -29,10 +32,17 @@ const char* kUsage = R"(cutaway-server: serve volumes to browser and scripted cl
   --allow-origin O       accept WebSocket handshakes only from this Origin (repeatable)
   --max-sessions N       refuse sessions beyond N (default 16)
   --max-in-flight N      unacknowledged frames per session (default 2)
-  --memory-budget MIB    volumes loaded at once, MiB (default 8192); an open past it is refused
+  --gpu-memory-budget MIB  volumes loaded at once, MiB (default 8192; each has one GPU copy of
+                         its size); an open past it is refused (--memory-budget: the same)
+  --jpeg auto|cpu|gpu    where frames are encoded (auto: nvJPEG on the GPU where built, else CPU)
+  --encode-threads N     CPU JPEG threads (default min(4, cores))
+  --log-format text|json  log lines as text (default) or JSON objects
+  --log-level L          trace, debug, info (default), warn, error
   --idle-timeout S       close sessions that send nothing for S seconds (default 900)
   --scene FILE           a scene document every new session starts with
-  --config FILE          the same settings as JSON: {"port": 8080, "data": "...", ...}
+  --config FILE          the same settings as JSON, keys with _ for -: {"port": 8080,
+                         "data": "volumes", "gpu_memory_budget": 4096, ...}; relative paths
+                         are the file's; flags given as well override the file
 )";
 
 }  // namespace
@@ -41,30 +51,26 @@ int main(int argc, char** argv) {
   try {
     const cli::Args a(argc, argv, {"help"},
                       {"port", "bind", "data", "web-root", "backend", "token", "allow-origin", "max-sessions",
-                       "max-in-flight", "scene", "config", "memory-budget", "idle-timeout"});
+                       "max-in-flight", "scene", "config", "gpu-memory-budget", "memory-budget", "idle-timeout", "jpeg",
+                       "encode-threads", "log-format", "log-level"});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;
     }
+    server::setup_logging(a.get("log-format", "text"), a.get("log-level", "info"));
     server::ServerConfig cfg;
     if (a.has("config")) {
-      const nlohmann::json j = nlohmann::json::parse(cli::read_text(a.get("config")));
-      for (auto it = j.begin(); it != j.end(); ++it) {
-        const std::string& k = it.key();
-        if (k == "port") cfg.port = it->get<int>();
-        else if (k == "bind") cfg.bind = it->get<std::string>();
-        else if (k == "data") cfg.data_dir = it->get<std::string>();
-        else if (k == "web_root") cfg.web_root = it->get<std::string>();
-        else if (k == "backend") cfg.backend = it->get<std::string>();
-        else if (k == "token") cfg.token = it->get<std::string>();
-        else if (k == "allow_origins") cfg.allowed_origins = it->get<std::vector<std::string>>();
-        else if (k == "max_sessions") cfg.max_sessions = it->get<int>();
-        else if (k == "max_in_flight") cfg.max_in_flight = it->get<int>();
-        else if (k == "memory_budget_mib") cfg.memory_budget_bytes = it->get<std::uint64_t>() << 20;
-        else if (k == "idle_timeout") cfg.idle_timeout_s = it->get<double>();
-        else if (k == "scene")
-          cfg.demo_scene = nlohmann::json{{"id", 0}, {"type", "set_scene"}, {"scene", nlohmann::json::parse(cli::read_text(it->get<std::string>()))}}.dump();
-        else throw InvalidArgument("--config: unknown setting '" + k + "'");
+      const std::string path = a.get("config");
+      nlohmann::json doc;
+      try {
+        doc = nlohmann::json::parse(cli::read_text(path));
+      } catch (const nlohmann::json::exception& e) {
+        throw InvalidArgument("--config " + path + ": not JSON: " + e.what());
+      }
+      try {
+        server::apply_config(cfg, doc, std::filesystem::path(path).parent_path().string());
+      } catch (const ProtocolError& e) {
+        throw InvalidArgument("--config " + path + ": " + e.what());
       }
     }
     if (a.has("port")) cfg.port = int(a.number("port", 8080, 0, 65535));
@@ -76,13 +82,17 @@ int main(int argc, char** argv) {
     for (const auto& o : a.all("allow-origin")) cfg.allowed_origins.push_back(o);
     if (a.has("max-sessions")) cfg.max_sessions = int(a.number("max-sessions", 16, 1, 10000));
     if (a.has("max-in-flight")) cfg.max_in_flight = int(a.number("max-in-flight", 2, 1, 64));
-    if (a.has("memory-budget")) cfg.memory_budget_bytes = std::uint64_t(a.number("memory-budget", 8192, 1, 1 << 24)) << 20;
-    if (a.has("idle-timeout")) cfg.idle_timeout_s = a.number("idle-timeout", 900, 1, 1e7);
-    if (a.has("scene")) {
-      // Sessions start from the document: sent to each as its first set_scene request.
-      const nlohmann::json doc = nlohmann::json::parse(cli::read_text(a.get("scene")));
-      cfg.demo_scene = nlohmann::json{{"id", 0}, {"type", "set_scene"}, {"scene", doc}}.dump();
+    for (const char* k : {"gpu-memory-budget", "memory-budget"})
+      if (a.has(k)) cfg.memory_budget_bytes = std::uint64_t(a.number(k, 8192, 1, 1 << 24)) << 20;
+    if (a.has("jpeg")) {
+      cfg.jpeg = a.get("jpeg");
+      if (cfg.jpeg != "auto" && cfg.jpeg != "cpu" && cfg.jpeg != "gpu")
+        throw InvalidArgument("--jpeg must be auto, cpu or gpu");
     }
+    if (a.has("encode-threads")) cfg.encode_threads = int(a.number("encode-threads", 0, 0, 256));
+    if (a.has("idle-timeout")) cfg.idle_timeout_s = a.number("idle-timeout", 900, 1, 1e7);
+    // Sessions start from the document: sent to each as its first set_scene request.
+    if (a.has("scene")) cfg.demo_scene = server::start_scene_request(nlohmann::json::parse(cli::read_text(a.get("scene"))));
     server::Server srv(cfg);
     // SIGTERM and SIGINT: stop accepting, close sessions with 1001, exit.
     sigset_t set;

@@ -7,7 +7,12 @@
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
+#include <type_traits>
 #include <vector>
+
+#if CUTAWAY_HAVE_NVJPEG
+#include <nvjpeg.h>
+#endif
 
 #include "kernels/cuda/cuda_check.hpp"
 #include "kernels/core/derived_cache.hpp"
@@ -280,6 +285,108 @@ void launch_sw(const FrameParams<R>& fp, const DeviceVolume& dv, uchar4* out, fl
   }
 }
 
+// RGBA at the internal resolution to interleaved RGB at the frame's size, bilinear (the same
+// filter as resize_bilinear on the host), for the device JPEG encoder.
+__global__ void to_rgb_kernel(const uchar4* src, int sw, int sh, unsigned char* dst, int dw, int dh) {
+  const int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
+  if (x >= dw || y >= dh) return;
+  float4 v;
+  if (sw == dw && sh == dh) {
+    const uchar4 p = src[std::size_t(y) * sw + x];
+    v = make_float4(p.x, p.y, p.z, 0);
+  } else {
+    const float fx = fminf(fmaxf((x + 0.5f) * float(sw) / dw - 0.5f, 0.f), float(sw - 1));
+    const float fy = fminf(fmaxf((y + 0.5f) * float(sh) / dh - 0.5f, 0.f), float(sh - 1));
+    const int x0 = int(fx), y0 = int(fy), x1 = min(x0 + 1, sw - 1), y1 = min(y0 + 1, sh - 1);
+    const float wx = fx - x0, wy = fy - y0;
+    const uchar4 a = src[std::size_t(y0) * sw + x0], b = src[std::size_t(y0) * sw + x1],
+                 c = src[std::size_t(y1) * sw + x0], d = src[std::size_t(y1) * sw + x1];
+    auto mix = [&](float pa, float pb, float pc, float pd) {
+      return (pa * (1 - wx) + pb * wx) * (1 - wy) + (pc * (1 - wx) + pd * wx) * wy;
+    };
+    v = make_float4(mix(a.x, b.x, c.x, d.x), mix(a.y, b.y, c.y, d.y), mix(a.z, b.z, c.z, d.z), 0);
+  }
+  unsigned char* o = dst + (std::size_t(y) * dw + x) * 3;
+  o[0] = (unsigned char)__float2int_rn(v.x);
+  o[1] = (unsigned char)__float2int_rn(v.y);
+  o[2] = (unsigned char)__float2int_rn(v.z);
+}
+
+#if CUTAWAY_HAVE_NVJPEG
+#define NVJPEG_CHECK(expr)                                                                          \
+  do {                                                                                              \
+    const nvjpegStatus_t cutaway_st_ = (expr);                                                      \
+    if (cutaway_st_ != NVJPEG_STATUS_SUCCESS)                                                       \
+      throw ::cutaway::Error(std::string(#expr) + " failed: nvJPEG status " + std::to_string(int(cutaway_st_))); \
+  } while (0)
+
+// Baseline JPEG on the device (nvJPEG), one encoder per renderer (its stream). Creation fails
+// softly: where nvJPEG cannot start, ok() is false and frames are encoded on the CPU.
+class DeviceJpeg {
+ public:
+  explicit DeviceJpeg(cudaStream_t s) {
+    nvjpegHandle_t h = nullptr;
+    if (nvjpegCreateSimple(&h) != NVJPEG_STATUS_SUCCESS) return;
+    handle_.reset(h);
+    nvjpegEncoderState_t st = nullptr;
+    if (nvjpegEncoderStateCreate(h, &st, s) != NVJPEG_STATUS_SUCCESS) return;
+    state_.reset(st);
+    nvjpegEncoderParams_t p = nullptr;
+    if (nvjpegEncoderParamsCreate(h, &p, s) != NVJPEG_STATUS_SUCCESS) return;
+    params_.reset(p);
+    // 4:2:0, as libjpeg-turbo's defaults, so the two encoders give comparable frames.
+    if (nvjpegEncoderParamsSetSamplingFactors(p, NVJPEG_CSS_420, s) != NVJPEG_STATUS_SUCCESS) return;
+    ok_ = true;
+  }
+  bool ok() const { return ok_; }
+  // Queues the encode of interleaved RGB (device memory) on the stream.
+  void encode(const unsigned char* rgb, int w, int h, int quality, cudaStream_t s) {
+    if (quality != quality_) {
+      NVJPEG_CHECK(nvjpegEncoderParamsSetQuality(params_.get(), quality, s));
+      quality_ = quality;
+    }
+    nvjpegImage_t img{};
+    img.channel[0] = const_cast<unsigned char*>(rgb);
+    img.pitch[0] = std::size_t(w) * 3;
+    NVJPEG_CHECK(nvjpegEncodeImage(handle_.get(), state_.get(), params_.get(), &img, NVJPEG_INPUT_RGBI, w, h, s));
+  }
+  // Waits for the encode and copies the bitstream out.
+  void retrieve(std::vector<std::uint8_t>* out, cudaStream_t s) {
+    std::size_t n = 0;
+    NVJPEG_CHECK(nvjpegEncodeRetrieveBitstream(handle_.get(), state_.get(), nullptr, &n, s));
+    out->resize(n);
+    NVJPEG_CHECK(nvjpegEncodeRetrieveBitstream(handle_.get(), state_.get(), out->data(), &n, s));
+    CUDA_CHECK(cudaStreamSynchronize(s));
+    out->resize(n);
+  }
+
+ private:
+  struct HandleDestroy {
+    void operator()(std::remove_pointer_t<nvjpegHandle_t>* h) const { nvjpegDestroy(h); }
+  };
+  struct StateDestroy {
+    void operator()(std::remove_pointer_t<nvjpegEncoderState_t>* p) const { nvjpegEncoderStateDestroy(p); }
+  };
+  struct ParamsDestroy {
+    void operator()(std::remove_pointer_t<nvjpegEncoderParams_t>* p) const { nvjpegEncoderParamsDestroy(p); }
+  };
+  // Declared so that the handle outlives the state and parameters made from it.
+  std::unique_ptr<std::remove_pointer_t<nvjpegHandle_t>, HandleDestroy> handle_;
+  std::unique_ptr<std::remove_pointer_t<nvjpegEncoderState_t>, StateDestroy> state_;
+  std::unique_ptr<std::remove_pointer_t<nvjpegEncoderParams_t>, ParamsDestroy> params_;
+  int quality_ = -1;
+  bool ok_ = false;
+};
+#else
+class DeviceJpeg {
+ public:
+  explicit DeviceJpeg(cudaStream_t) {}
+  bool ok() const { return false; }
+  void encode(const unsigned char*, int, int, int, cudaStream_t) {}
+  void retrieve(std::vector<std::uint8_t>*, cudaStream_t) {}
+};
+#endif
+
 template <class T>
 struct DeviceBuffer {
   UniqueDevicePtr<T> ptr;
@@ -297,7 +404,7 @@ struct DeviceBuffer {
 class CudaRenderer final : public Renderer {
  public:
   explicit CudaRenderer(bool reference)
-      : reference_(reference), stream_(make_stream()), start_(make_event()), stop_(make_event()) {
+      : reference_(reference), stream_(make_stream()), start_(make_event()), stop_(make_event()), encoded_(make_event()) {
     samples_.ensure(1);
     counter_.ensure(1);
   }
@@ -310,13 +417,26 @@ class CudaRenderer final : public Renderer {
 
   Image render(const Scene& s, FrameStats* stats) override {
     Image img;
-    render_impl(s, stats, &img, nullptr);
+    render_impl(s, stats, &img, nullptr, nullptr);
     return img;
+  }
+
+  bool render_jpeg(const Scene& s, int quality, std::vector<std::uint8_t>* jpeg, FrameStats* stats) override {
+    if (quality < 1 || quality > 100) throw InvalidArgument("jpeg quality must be in [1, 100]");
+    if (!jpeg_tried_) {
+      jpeg_tried_ = true;
+      auto j = std::make_unique<DeviceJpeg>(stream_.get());
+      if (j->ok()) jpeg_ = std::move(j);
+    }
+    if (!jpeg_) return false;
+    jpeg_quality_ = quality;
+    render_impl(s, stats, nullptr, nullptr, jpeg);
+    return true;
   }
 
   ImageF render_float(const Scene& s) {
     ImageF f;
-    render_impl(s, nullptr, nullptr, &f);
+    render_impl(s, nullptr, nullptr, &f, nullptr);
     return f;
   }
 
@@ -413,7 +533,9 @@ class CudaRenderer final : public Renderer {
     return fp;
   }
 
-  void render_impl(const Scene& in, FrameStats* stats, Image* img, ImageF* fimg) {
+  // Renders into the device image, then either reads it back (img, fimg) or encodes it on the
+  // device and reads back the JPEG only (jpeg).
+  void render_impl(const Scene& in, FrameStats* stats, Image* img, ImageF* fimg, std::vector<std::uint8_t>* jpeg) {
     // Only the reference renderer changes the scene; the others render it as given, uncopied.
     Scene ref;
     if (reference_) ref = reference_scene(in);
@@ -452,12 +574,30 @@ class CudaRenderer final : public Renderer {
         launch_sw(fp, *volume_, d_img, d_f, samples_.ptr.get(), counter_.ptr.get(), stream_.get());
     }
     CUDA_CHECK(cudaEventRecord(stop_.get(), stream_.get()));
+    unsigned long long samples = 0;
+    if (jpeg) {
+      const std::size_t out_pix = std::size_t(s.width) * s.height;
+      unsigned char* d_rgb = rgb_.ensure(out_pix * 3);
+      const dim3 block(32, 8), grid((s.width + 31) / 32, (s.height + 7) / 8);
+      to_rgb_kernel<<<grid, block, 0, stream_.get()>>>(d_img, w, h, d_rgb, s.width, s.height);
+      CUDA_CHECK_LAUNCH();
+      jpeg_->encode(d_rgb, s.width, s.height, jpeg_quality_, stream_.get());
+      CUDA_CHECK(cudaEventRecord(encoded_.get(), stream_.get()));
+      CUDA_CHECK(cudaMemcpyAsync(&samples, samples_.ptr.get(), sizeof samples, cudaMemcpyDeviceToHost, stream_.get()));
+      jpeg_->retrieve(jpeg, stream_.get());  // synchronises the stream
+      finish_stats(stats, samples, setup_ms, groups, w, h);
+      if (stats) {
+        float ems = 0;
+        CUDA_CHECK(cudaEventElapsedTime(&ems, stop_.get(), encoded_.get()));
+        stats->encode_ms = ems;
+      }
+      return;
+    }
     if (host_capacity_ < npix) {
       host_.reset();
       host_ = pinned_alloc<uchar4>(npix);
       host_capacity_ = npix;
     }
-    unsigned long long samples = 0;
     CUDA_CHECK(cudaMemcpyAsync(host_.get(), d_img, npix * sizeof(uchar4), cudaMemcpyDeviceToHost, stream_.get()));
     CUDA_CHECK(cudaMemcpyAsync(&samples, samples_.ptr.get(), sizeof samples, cudaMemcpyDeviceToHost, stream_.get()));
     if (fimg) {
@@ -467,17 +607,7 @@ class CudaRenderer final : public Renderer {
       CUDA_CHECK(cudaMemcpyAsync(fimg->rgb.data(), d_f, npix * 3 * sizeof(float), cudaMemcpyDeviceToHost, stream_.get()));
     }
     CUDA_CHECK(cudaStreamSynchronize(stream_.get()));
-    float ms = 0;
-    CUDA_CHECK(cudaEventElapsedTime(&ms, start_.get(), stop_.get()));
-    ++counters_.frames;
-    if (stats) {
-      stats->render_ms = ms;
-      stats->setup_ms = setup_ms;
-      stats->groups = groups;
-      stats->samples = samples;
-      stats->internal_width = w;
-      stats->internal_height = h;
-    }
+    finish_stats(stats, samples, setup_ms, groups, w, h);
     if (img) {
       Image small(w, h);
       std::memcpy(small.rgba.data(), host_.get(), npix * 4);
@@ -485,9 +615,28 @@ class CudaRenderer final : public Renderer {
     }
   }
 
+  // After the stream has synchronised.
+  void finish_stats(FrameStats* stats, unsigned long long samples, double setup_ms, int groups, int w, int h) {
+    float ms = 0;
+    CUDA_CHECK(cudaEventElapsedTime(&ms, start_.get(), stop_.get()));
+    ++counters_.frames;
+    if (!stats) return;
+    stats->render_ms = ms;
+    stats->setup_ms = setup_ms;
+    stats->groups = groups;
+    stats->samples = samples;
+    stats->internal_width = w;
+    stats->internal_height = h;
+    stats->encode_ms = 0;
+  }
+
   bool reference_;
   UniqueStream stream_;
-  UniqueEvent start_, stop_;
+  UniqueEvent start_, stop_, encoded_;
+  std::unique_ptr<DeviceJpeg> jpeg_;
+  bool jpeg_tried_ = false;
+  int jpeg_quality_ = 90;
+  DeviceBuffer<unsigned char> rgb_;
   std::shared_ptr<DeviceVolume> volume_;
   std::uint64_t volume_id_ = 0;
   std::shared_ptr<const BrickGrid> grid_;
@@ -551,6 +700,17 @@ ImageF cuda_render_reference(const Scene& scene) {
 }
 
 std::uint64_t cuda_volume_uploads() { return g_uploads; }
+
+bool cuda_memory_info(std::uint64_t* used, std::uint64_t* total) {
+  std::size_t free_b = 0, total_b = 0;
+  if (cudaMemGetInfo(&free_b, &total_b) != cudaSuccess) {
+    cudaGetLastError();
+    return false;
+  }
+  if (used) *used = total_b - free_b;
+  if (total) *total = total_b;
+  return true;
+}
 
 TextureRate measure_texture_rate(int nx, int ny, int nz) {
   VolumeGeometry g;

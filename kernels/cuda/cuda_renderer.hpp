@@ -4,6 +4,7 @@
 
 // Host-only declarations of the CUDA backend; no CUDA header is needed to include this.
 
+#include <cstdint>
 #include <memory>
 #include <string>
 
@@ -23,6 +24,9 @@ std::unique_ptr<Renderer> make_cuda_renderer(bool reference);
 
 // The reference image as floats, on the GPU (the scene's quality is used as given).
 ImageF cuda_render_reference(const Scene& scene);
+
+// cudaMemGetInfo of the current device: bytes in use (by every process) and total.
+bool cuda_memory_info(std::uint64_t* used, std::uint64_t* total);
 
 // Device copies made so far in this process (tests check that sharing works).
 std::uint64_t cuda_volume_uploads();

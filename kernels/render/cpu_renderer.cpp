@@ -171,6 +171,16 @@ bool cuda_available(std::string* why) {
 #endif
 }
 
+bool gpu_memory(std::uint64_t* used, std::uint64_t* total) {
+#if defined(CUTAWAY_HAVE_CUDA)
+  if (!cuda_available()) return false;
+  return cuda_memory_info(used, total);
+#else
+  (void)used, (void)total;
+  return false;
+#endif
+}
+
 std::unique_ptr<Renderer> make_renderer(const std::string& backend) {
   if (backend == "cpu") return std::make_unique<CpuRenderer>();
   if (backend == "reference") return std::make_unique<ReferenceRenderer>();

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "kernels/core/image.hpp"
 #include "kernels/core/scene.hpp"
@@ -17,6 +18,7 @@ struct FrameStats {
   int internal_width = 0, internal_height = 0;
   double setup_ms = 0;        // host preparation of the frame: parts compiled (and uploaded)
   int groups = 0;             // part groups the rays were tested against
+  double encode_ms = 0;       // JPEG encoding on the device (render_jpeg), device time; else 0
 };
 
 // How often each cached stage ran; tests use these to prove that a stage runs only when its
@@ -36,7 +38,17 @@ class Renderer {
   // Renders the scene at scene.width x scene.height. Validates the scene (InvalidArgument).
   virtual Image render(const Scene& scene, FrameStats* stats = nullptr) = 0;
   virtual RenderCounters counters() const = 0;
+  // Renders and encodes the frame as a baseline JPEG (4:2:0) on the device, reading back only the
+  // JPEG, where this backend can (the CUDA backend built with nvJPEG). Returns false, having done
+  // nothing, where it cannot: the caller then encodes render()'s image itself.
+  virtual bool render_jpeg(const Scene&, int /*quality*/, std::vector<std::uint8_t>* /*jpeg*/,
+                           FrameStats* /*stats*/ = nullptr) {
+    return false;
+  }
 };
+
+// Device memory of GPU 0 in bytes (used by every process, and total); false without a device.
+bool gpu_memory(std::uint64_t* used, std::uint64_t* total);
 
 // "cpu", "cuda", "reference" (double precision on the CPU), "cuda-reference" (the same on the
 // GPU) or "auto" (cuda when a device is present, else cpu). Throws InvalidArgument for an unknown

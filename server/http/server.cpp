@@ -17,6 +17,7 @@
 #include <thread>
 
 #include "kernels/core/error.hpp"
+#include "kernels/core/work_queue.hpp"
 #include "kernels/render/renderer.hpp"
 #include "protocol/messages.hpp"
 #include "server/encode/encode.hpp"
@@ -67,6 +68,9 @@ struct Histogram {
 struct Metrics {
   Histogram render, encode, latency;  // per frame: render, JPEG, last command's receipt to send
   std::atomic<std::uint64_t> sessions_opened{0}, sessions_refused{0}, frames{0}, requests{0}, request_errors{0};
+  // Frames encoded after a newer one of the same session had gone out (never sent: latest wins).
+  std::atomic<std::uint64_t> frames_stale{0};
+  std::atomic<std::uint64_t> gpu_encodes{0}, cpu_encodes{0};
 };
 
 class WsConnection;
@@ -77,6 +81,8 @@ struct SessionSlot {
   Session session;
   std::unique_ptr<Renderer> renderer;  // used by the render thread only
   std::weak_ptr<WsConnection> connection;
+  std::mutex send_mutex;  // orders frames: one finished after a newer one was sent is dropped
+  std::uint64_t last_sent_frame = 0;
   SessionSlot(std::shared_ptr<Catalog> c, SessionLimits l) : session(std::move(c), l) {}
 };
 
@@ -103,12 +109,15 @@ struct Server::Impl {
   std::vector<std::shared_ptr<SessionSlot>> sessions;
   std::thread render_thread;
   bool render_stop = false;
+  // CPU JPEG encoding, off the render thread: frame N encodes while N+1 renders.
+  std::unique_ptr<WorkQueue> encoders;
 
   explicit Impl(ServerConfig c)
       : cfg(std::move(c)), catalog(std::make_shared<Catalog>(cfg.data_dir, cfg.memory_budget_bytes)) {}
 
   void accept();
   void render_loop();
+  void deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h, const std::vector<std::uint8_t>& jpeg);
   void wake() { render_cv.notify_one(); }
   std::size_t session_count() {
     std::lock_guard<std::mutex> lock(sessions_mutex);
@@ -460,25 +469,56 @@ void Server::Impl::render_loop() {
       if (!slot->renderer) slot->renderer = make_renderer(cfg.backend);
       job.header.render_start_us = now_us();
       FrameStats st;
-      const Image img = slot->renderer->render(job.scene, &st);
-      job.header.render_end_us = now_us();
-      const std::vector<std::uint8_t> jpeg = encode_jpeg(img, job.header.jpeg_quality);
-      job.header.encode_end_us = now_us();
-      job.header.send_us = now_us();
-      const auto head = api::encode(job.header);
-      auto msg = std::make_shared<std::string>(reinterpret_cast<const char*>(head.data()), head.size());
-      msg->append(reinterpret_cast<const char*>(jpeg.data()), jpeg.size());
-      metrics.render.add(double(job.header.render_end_us - job.header.render_start_us) * 1e-3);
-      metrics.encode.add(double(job.header.encode_end_us - job.header.render_end_us) * 1e-3);
-      if (job.header.received_us) metrics.latency.add(double(job.header.send_us - job.header.received_us) * 1e-3);
-      ++metrics.frames;
-      if (auto c = slot->connection.lock()) c->send(msg, true);
+      std::vector<std::uint8_t> jpeg;
+      if (cfg.jpeg != "cpu" && slot->renderer->render_jpeg(job.scene, job.header.jpeg_quality, &jpeg, &st)) {
+        // Rendered and encoded on the device: only the JPEG came back.
+        job.header.encode_end_us = now_us();
+        job.header.render_end_us =
+            std::max(job.header.render_start_us, job.header.encode_end_us - std::uint64_t(st.encode_ms * 1000));
+        ++metrics.gpu_encodes;
+        deliver(slot, job.header, jpeg);
+      } else {
+        auto img = std::make_shared<Image>(slot->renderer->render(job.scene, &st));
+        job.header.render_end_us = now_us();
+        encoders->submit([this, slot, header = job.header, img]() mutable {
+          try {
+            const std::vector<std::uint8_t> bytes = encode_jpeg(*img, header.jpeg_quality);
+            header.encode_end_us = now_us();
+            ++metrics.cpu_encodes;
+            deliver(slot, header, bytes);
+          } catch (const std::exception& e) {
+            if (auto c = slot->connection.lock())
+              c->send(std::make_shared<std::string>(api::error_reply(-1, "frame", e.what(), "encode").dump()), false);
+          }
+        });
+      }
     } catch (const std::exception& e) {
       if (auto c = slot->connection.lock())
         c->send(std::make_shared<std::string>(api::error_reply(-1, "frame", e.what(), "render").dump()), false);
     }
     lock.lock();
   }
+}
+
+// Sends a finished frame unless a newer frame of the session went out first. A dropped frame
+// needs no acknowledgement: acknowledgements are cumulative, and the newer frame's covers it.
+void Server::Impl::deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h,
+                           const std::vector<std::uint8_t>& jpeg) {
+  std::lock_guard<std::mutex> order(slot->send_mutex);
+  if (h.frame <= slot->last_sent_frame) {
+    ++metrics.frames_stale;
+    return;
+  }
+  slot->last_sent_frame = h.frame;
+  h.send_us = now_us();
+  const auto head = api::encode(h);
+  auto msg = std::make_shared<std::string>(reinterpret_cast<const char*>(head.data()), head.size());
+  msg->append(reinterpret_cast<const char*>(jpeg.data()), jpeg.size());
+  metrics.render.add(double(h.render_end_us - h.render_start_us) * 1e-3);
+  metrics.encode.add(double(h.encode_end_us - h.render_end_us) * 1e-3);
+  if (h.received_us) metrics.latency.add(double(h.send_us - h.received_us) * 1e-3);
+  ++metrics.frames;
+  if (auto c = slot->connection.lock()) c->send(msg, true);
 }
 
 std::string Server::Impl::metrics_text() {
@@ -494,8 +534,22 @@ std::string Server::Impl::metrics_text() {
   m += metrics.render.text("cutaway_render_seconds", "time to render a frame");
   m += metrics.encode.text("cutaway_encode_seconds", "time to encode a frame as JPEG");
   m += metrics.latency.text("cutaway_command_to_send_seconds", "from receipt of the last command a frame shows to its send");
-  m += "# HELP cutaway_sessions sessions open now\n# TYPE cutaway_sessions gauge\ncutaway_sessions " +
-       std::to_string(session_count()) + "\n";
+  line("cutaway_frames_stale_total", "frames dropped because a newer frame of the session had been sent",
+       double(metrics.frames_stale));
+  line("cutaway_jpeg_gpu_total", "frames encoded on the GPU (nvJPEG)", double(metrics.gpu_encodes));
+  line("cutaway_jpeg_cpu_total", "frames encoded on the CPU (libjpeg-turbo)", double(metrics.cpu_encodes));
+  auto gauge = [&](const char* name, const char* help, double v) {
+    m += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " gauge\n" + name + " " + std::to_string(v) + "\n";
+  };
+  gauge("cutaway_sessions", "sessions open now", double(session_count()));
+  gauge("cutaway_volume_bytes", "bytes of the volumes loaded now (each has one GPU copy of this size)",
+        double(catalog->resident_bytes()));
+  gauge("cutaway_volume_budget_bytes", "the volume memory budget", double(cfg.memory_budget_bytes));
+  std::uint64_t used = 0, total = 0;
+  if (gpu_memory(&used, &total)) {
+    gauge("cutaway_gpu_memory_used_bytes", "device memory in use on GPU 0 (all processes)", double(used));
+    gauge("cutaway_gpu_memory_total_bytes", "device memory of GPU 0", double(total));
+  }
   return m;
 }
 
@@ -518,6 +572,8 @@ void Server::run() {
   }
   s.port_cv.notify_all();
   spdlog::info("cutaway-server listening on http://{}:{}/ (API at /ws)", s.cfg.bind, s.bound_port);
+  const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
+  s.encoders = std::make_unique<WorkQueue>(s.cfg.encode_threads > 0 ? unsigned(s.cfg.encode_threads) : std::min(4u, hw));
   s.render_thread = std::thread([&s] { s.render_loop(); });
   s.accept();
   s.ioc.run();
@@ -531,6 +587,7 @@ void Server::run() {
   }
   s.render_cv.notify_all();
   if (s.render_thread.joinable()) s.render_thread.join();
+  s.encoders.reset();  // finishes the frames queued for encoding
 }
 
 void Server::stop() {

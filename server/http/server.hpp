@@ -25,8 +25,13 @@ struct ServerConfig {
   int max_in_flight = 2;
   int max_requests_per_s = 400;   // per session; beyond it requests are refused
   double idle_timeout_s = 900;    // a session with no request for this long is closed (1000)
-  std::uint64_t memory_budget_bytes = std::uint64_t(8) << 30;  // volumes loaded at once (GPU copies alike)
-  std::string demo_scene;         // a scene document every new session starts with (may be empty)
+  // Volume bytes loaded at once: every loaded volume has one device copy of the same size, so
+  // this is the GPU memory budget for volumes (--gpu-memory-budget).
+  std::uint64_t memory_budget_bytes = std::uint64_t(8) << 30;
+  std::string demo_scene;         // the request every new session starts with (may be empty)
+  std::string jpeg = "auto";      // auto: on the GPU (nvJPEG) where the backend can, else cpu;
+                                  // cpu: libjpeg-turbo on the encode threads; gpu: as auto
+  int encode_threads = 0;         // CPU JPEG threads; 0: min(4, hardware threads)
 };
 
 class Server {

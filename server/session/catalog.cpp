@@ -108,4 +108,11 @@ std::uint64_t Catalog::loads() const {
   return loads_;
 }
 
+std::uint64_t Catalog::resident_bytes() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::uint64_t total = 0;
+  for (const auto& [p, vol] : recent_) total += vol->bytes();
+  return total;
+}
+
 }  // namespace cutaway::server

@@ -33,6 +33,8 @@ class Catalog {
   // VolumeError for a file that will not read.
   VolumePtr open(const std::string& name);
   std::uint64_t loads() const;
+  // Bytes of the volumes loaded now (held by a session or kept under the budget).
+  std::uint64_t resident_bytes() const;
 
   // The path a name resolves to, or throws InvalidArgument ("phantom:N" resolves to itself).
   std::string resolve(const std::string& name) const;
