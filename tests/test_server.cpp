@@ -186,6 +186,44 @@ TEST(Server, BadInputGetsItsReplyWhileOtherSessionsAreServed) {
   EXPECT_EQ(header_of(good.frame()).last_command, 2);
 }
 
+TEST(Server, ACommandFloodIsRateLimitedButAcknowledgementsAreNot) {
+  ServerConfig cfg;
+  cfg.max_requests_per_s = 100;
+  Running srv(cfg);
+  Client flood(srv.port()), other(srv.port());
+  other.send({{"id", 1}, {"type", "size"}, {"width", 24}, {"height", 24}});
+  other.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
+  flood.send({{"id", 1}, {"type", "size"}, {"width", 16}, {"height", 16}});
+  flood.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
+  flood.reply(2);
+  for (int i = 0; i < 300; ++i) flood.send({{"id", 1000 + i}, {"type", "zoom"}, {"factor", 1.001}});
+  for (int i = 0; i < 300; ++i) flood.send({{"id", 2000 + i}, {"type", "frame_ack"}, {"frame", 0}});
+  int limited = 0, acked = 0, acks_limited = 0;
+  for (int n = 0; n < 600;) {
+    beast::flat_buffer b;
+    flood.ws.read(b);
+    if (flood.ws.got_binary()) continue;
+    const json r = json::parse(beast::buffers_to_string(b.data()));
+    if (r["type"] == "event") continue;
+    ++n;
+    const bool is_ack_request = r["id"].is_number() && r["id"].get<int>() >= 2000;
+    if (r["type"] == "error") {
+      EXPECT_EQ(r["code"], "rate_limited") << r.dump();
+      ++limited;
+      if (is_ack_request) ++acks_limited;
+    } else {
+      ++acked;
+    }
+  }
+  // The bucket holds at most 100 (one second's worth) and the 300 arrive within well under a
+  // second: most are refused, and every frame_ack goes through.
+  EXPECT_GT(limited, 100);
+  EXPECT_GE(acked, 300);
+  EXPECT_EQ(acks_limited, 0);
+  // The other session is served meanwhile.
+  EXPECT_EQ(header_of(other.frame()).last_command, 2);
+}
+
 TEST(Server, TokenOriginAndHttpEndpoints) {
   ServerConfig cfg;
   cfg.token = "s3cret";

@@ -38,6 +38,7 @@ const char* kUsage = R"(cutaway-server: serve volumes to browser and scripted cl
   --encode-threads N     CPU JPEG threads (default min(4, cores))
   --log-format text|json  log lines as text (default) or JSON objects
   --log-level L          trace, debug, info (default), warn, error
+  --max-requests-per-s N  commands a session may send per second (default 400; frame_ack is free)
   --idle-timeout S       close sessions that send nothing for S seconds (default 900)
   --scene FILE           a scene document every new session starts with
   --config FILE          the same settings as JSON, keys with _ for -: {"port": 8080,
@@ -52,7 +53,7 @@ int main(int argc, char** argv) {
     const cli::Args a(argc, argv, {"help"},
                       {"port", "bind", "data", "web-root", "backend", "token", "allow-origin", "max-sessions",
                        "max-in-flight", "scene", "config", "gpu-memory-budget", "memory-budget", "idle-timeout", "jpeg",
-                       "encode-threads", "log-format", "log-level"});
+                       "encode-threads", "log-format", "log-level", "max-requests-per-s"});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;
@@ -90,6 +91,7 @@ int main(int argc, char** argv) {
         throw InvalidArgument("--jpeg must be auto, cpu or gpu");
     }
     if (a.has("encode-threads")) cfg.encode_threads = int(a.number("encode-threads", 0, 0, 256));
+    if (a.has("max-requests-per-s")) cfg.max_requests_per_s = int(a.number("max-requests-per-s", 400, 1, 100000));
     if (a.has("idle-timeout")) cfg.idle_timeout_s = a.number("idle-timeout", 900, 1, 1e7);
     // Sessions start from the document: sent to each as its first set_scene request.
     if (a.has("scene")) cfg.demo_scene = server::start_scene_request(nlohmann::json::parse(cli::read_text(a.get("scene"))));

@@ -214,16 +214,24 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
     if (!ws_.got_text()) {
       buffer_.consume(buffer_.size());
       reply = api::error_reply(-1, "message", "binary messages are not requests (send JSON text)");
-    } else if (tokens_ < 1) {
-      buffer_.consume(buffer_.size());
-      reply = api::error_reply(-1, "message", "too many requests (at most " + std::to_string(srv_.cfg.max_requests_per_s) +
-                                                  " per second)", "rate_limited");
     } else {
-      tokens_ -= 1;
       const std::string text = beast::buffers_to_string(buffer_.data());
       buffer_.consume(buffer_.size());
+      const bool limited = tokens_ < 1;
+      const auto rate_limited = [&](std::int64_t id) {
+        return api::error_reply(id, "message", "too many requests (at most " + std::to_string(srv_.cfg.max_requests_per_s) +
+                                                   " per second)", "rate_limited");
+      };
       try {
         api::Request r = api::parse_request(text);
+        // Frame acknowledgements are flow control, not commands: they cost no token.
+        if (!std::holds_alternative<api::FrameAck>(r.body)) {
+          if (limited) {
+            answer(rate_limited(r.id));
+            return;
+          }
+          tokens_ -= 1;
+        }
         if (std::holds_alternative<api::OpenVolume>(r.body) || std::holds_alternative<api::SetScene>(r.body)) {
           load_then_apply(std::move(r), t);  // reads resume when it is applied: order is kept
           return;
@@ -231,7 +239,8 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
         std::lock_guard<std::mutex> lock(slot_->mutex);
         reply = slot_->session.handle(r, t);
       } catch (const api::RequestError& e) {
-        reply = api::error_reply(e.id(), e.field(), e.message());
+        tokens_ = std::max(0.0, tokens_ - 1);
+        reply = limited ? rate_limited(e.id()) : api::error_reply(e.id(), e.field(), e.message());
       }
     }
     answer(reply);
