@@ -16,7 +16,7 @@ add_library(cutaway::io ALIAS cutaway_io)
 target_link_libraries(cutaway_io PUBLIC cutaway::core PRIVATE ZLIB::ZLIB)
 target_compile_options(cutaway_io PRIVATE -Wall -Wextra)
 
-add_library(cutaway_frame STATIC render/frame_setup.cpp)
+add_library(cutaway_frame STATIC render/frame_setup.cpp render/pick.cpp)
 add_library(cutaway::frame ALIAS cutaway_frame)
 target_link_libraries(cutaway_frame PUBLIC cutaway::core cutaway::parts)
 target_compile_options(cutaway_frame PRIVATE -Wall -Wextra)

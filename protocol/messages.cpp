@@ -16,7 +16,7 @@ const std::vector<std::string>& request_types() {
   static const std::vector<std::string> t = {"hello",   "list_volumes", "open_volume", "camera",     "orbit",
                                              "pan",     "zoom",         "transfer_function", "window", "cut",
                                              "parts",   "layout",       "quality",     "size",       "still",
-                                             "get_scene", "set_scene",  "frame_ack",   "close"};
+                                             "get_scene", "set_scene",  "frame_ack",   "close",      "pick"};
   return t;
 }
 
@@ -67,6 +67,10 @@ Body parse_body(const std::string& type, const json& j) {
     if (j.contains("dx")) p.dx = number(j["dx"], f + ".dx", -100, 100);
     if (j.contains("dy")) p.dy = number(j["dy"], f + ".dy", -100, 100);
     return p;
+  }
+  if (type == "pick") {
+    keys({"x", "y"});
+    return Pick{number(need("x"), f + ".x", 0, 1), number(need("y"), f + ".y", 0, 1)};
   }
   if (type == "zoom") {
     keys({"factor"});
@@ -207,6 +211,8 @@ json to_json(const Request& r) {
           j["dx"] = b.dx, j["dy"] = b.dy;
         } else if constexpr (std::is_same_v<T, Zoom>) {
           j["factor"] = b.factor;
+        } else if constexpr (std::is_same_v<T, Pick>) {
+          j["x"] = b.x, j["y"] = b.y;
         } else if constexpr (std::is_same_v<T, SetTransferFunction>) {
           j["transfer_function"] = b.transfer_function;
         } else if constexpr (std::is_same_v<T, SetWindow>) {

@@ -81,10 +81,14 @@ struct FrameAck {
   std::uint64_t frame = 0;
 };
 struct Close {};
+// The part under a point of the view (fractions of its width and height from the top left).
+struct Pick {
+  double x = 0.5, y = 0.5;
+};
 
 using Body = std::variant<Hello, ListVolumes, OpenVolume, SetCamera, Orbit, Pan, Zoom, SetTransferFunction, SetWindow,
                           SetCut, SetParts, SetLayout, SetQuality, SetSize, RequestStill, GetScene, SetScene, FrameAck,
-                          Close>;
+                          Close, Pick>;
 
 struct Request {
   std::int64_t id = 0;

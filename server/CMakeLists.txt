@@ -8,7 +8,7 @@ target_compile_options(cutaway_encode PRIVATE -Wall -Wextra)
 # A session apart from any socket: requests in, replies and frame jobs out.
 add_library(cutaway_session STATIC session/catalog.cpp session/session.cpp)
 add_library(cutaway::session ALIAS cutaway_session)
-target_link_libraries(cutaway_session PUBLIC cutaway::protocol cutaway::parts cutaway::io)
+target_link_libraries(cutaway_session PUBLIC cutaway::protocol cutaway::parts cutaway::io cutaway::frame)
 target_compile_options(cutaway_session PRIVATE -Wall -Wextra)
 
 # The network side: the only translation unit with Boost.Beast (about 15 s to compile).

@@ -34,6 +34,7 @@ std::vector<json> examples() {
       {{"id", 17}, {"type", "set_scene"}, {"scene", {{"volume", "phantom:64"}}}},
       {{"id", 18}, {"type", "frame_ack"}, {"frame", 41}},
       {{"id", 19}, {"type", "close"}},
+      {{"id", 20}, {"type", "pick"}, {"x", 0.25}, {"y", 0.5}},
   };
 }
 

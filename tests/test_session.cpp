@@ -152,6 +152,27 @@ TEST(Session, CutsLayoutAndPartsAnimateAndSaveRestore) {
   EXPECT_EQ(f.catalog->loads(), 1u);  // one volume for both sessions
 }
 
+// What the web client does on a click: pick the part under the pointer, then select it.
+TEST(Session, PickThenSelectThePartUnderThePointer) {
+  Fixture f;
+  const json opened = f.send({{"id", 1}, {"type", "open_volume"}, {"name", "phantom:32"}});
+  const json& hist = opened["result"]["histogram"];
+  ASSERT_EQ(hist["bins"].size(), 128u);
+  std::uint64_t total = 0;
+  for (const auto& b : hist["bins"]) total += b.get<std::uint64_t>();
+  EXPECT_GT(total, 0u);
+  // Without parts nothing is picked; with slabs the view's centre is on one of them.
+  EXPECT_EQ(f.send({{"id", 2}, {"type", "pick"}, {"x", 0.5}, {"y", 0.5}})["result"]["part"], -1);
+  f.send({{"id", 3}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "x"}, {"count", 3}}}}}});
+  const json p = f.send({{"id", 4}, {"type", "pick"}, {"x", 0.5}, {"y", 0.5}})["result"];
+  ASSERT_GE(p["part"].get<int>(), 0) << p.dump();
+  EXPECT_EQ(p["name"].get<std::string>().empty(), false);
+  // The corner of the view shows background.
+  EXPECT_EQ(f.send({{"id", 5}, {"type", "pick"}, {"x", 0.0}, {"y", 0.0}})["result"]["part"], -1);
+  EXPECT_EQ(f.send({{"id", 6}, {"type", "pick"}, {"x", 2}, {"y", 0}})["field"], "pick.x");
+  EXPECT_EQ(f.send({{"id", 7}, {"type", "layout"}, {"layout", {{"factor", 1}, {"select", {{"part", p["part"]}}}}}})["type"], "ack");
+}
+
 TEST(Catalog, AnOpenPastTheMemoryBudgetIsRefused) {
   // phantom:64 is 64^3 i16 = 0.5 MiB; a budget of 1.2 MiB holds two.
   Catalog c("", std::uint64_t(1.2 * (1 << 20)));

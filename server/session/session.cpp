@@ -2,9 +2,11 @@
 // Copyright 2026 The Cutaway Authors
 #include "server/session/session.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "kernels/core/error.hpp"
+#include "kernels/render/pick.hpp"
 
 namespace cutaway::server {
 
@@ -18,6 +20,22 @@ constexpr double kPi = 3.14159265358979323846;
 Vec3d rotate(const Vec3d& v, const Vec3d& a, double t) {
   const double c = std::cos(t), s = std::sin(t);
   return v * c + cross(a, v) * s + a * (dot(a, v) * (1 - c));
+}
+
+// Counts of voxel values in `bins` equal bins over the volume's range (for transfer-function
+// editors), from at most about four million voxels evenly strided.
+json histogram(const Volume& v, int bins) {
+  std::vector<std::uint64_t> h(std::size_t(bins), 0);
+  const auto& d = v.dims();
+  const std::int64_t n = d[0] * d[1] * d[2];
+  const std::int64_t stride = std::max<std::int64_t>(1, n / (std::int64_t(1) << 22));
+  const double lo = v.min_value(), span = std::max(1e-300, v.max_value() - v.min_value());
+  for (std::int64_t i = 0; i < n; i += stride) {
+    const std::int64_t x = i % d[0], y = (i / d[0]) % d[1], z = i / (d[0] * d[1]);
+    const int b = std::clamp(int((v.value(x, y, z) - lo) / span * bins), 0, bins - 1);
+    ++h[std::size_t(b)];
+  }
+  return {{"bins", h}, {"lo", v.min_value()}, {"hi", v.max_value()}, {"stride", stride}};
 }
 
 }  // namespace
@@ -83,7 +101,7 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           if (b.version != api::kProtocolVersion)
             throw ProtocolError("hello.version", "this server speaks version " + std::to_string(api::kProtocolVersion));
           result = {{"version", api::kProtocolVersion},
-                    {"capabilities", {"jpeg", "parts", "labels", "layout", "still", "flow_control"}},
+                    {"capabilities", {"jpeg", "parts", "labels", "layout", "still", "flow_control", "pick", "histogram"}},
                     {"max_in_flight", limits_.max_in_flight}};
           changes = false;
         } else if constexpr (std::is_same_v<T, api::ListVolumes>) {
@@ -94,7 +112,10 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
         } else if constexpr (std::is_same_v<T, api::OpenVolume>) {
           open(b.name, b.labels);
           const auto& d = scene_.volume->dims();
-          result = {{"dims", {d[0], d[1], d[2]}}, {"range", {scene_.volume->min_value(), scene_.volume->max_value()}}};
+          result = {{"dims", {d[0], d[1], d[2]}},
+                    {"range", {scene_.volume->min_value(), scene_.volume->max_value()}},
+                    {"units", scene_.volume->units()},
+                    {"histogram", histogram(*scene_.volume, 128)}};
         } else if constexpr (std::is_same_v<T, api::SetCamera>) {
           need_volume();
           scene_.camera = camera_from_json(b.camera, scene_.volume->geometry(), aspect(), "camera.camera");
@@ -200,6 +221,18 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           changes = false;
         } else if constexpr (std::is_same_v<T, api::Close>) {
           closed_ = true;
+          changes = false;
+        } else if constexpr (std::is_same_v<T, api::Pick>) {
+          need_volume();
+          const Scene cur = current_scene(now_us);
+          const Pick p = pick_part(cur, b.x, b.y);
+          result = {{"part", p.part}, {"opacity", p.opacity}};
+          if (p.part >= 0) {
+            const ScenePart& part = cur.parts[std::size_t(p.part)];
+            result["name"] = part.name;
+            result["labels"] = part.labels;
+            result["point"] = {p.point.x, p.point.y, p.point.z};
+          }
           changes = false;
         }
       },
