@@ -200,8 +200,40 @@ std::vector<int> label_list(const json& j, const std::string& field) {
 }  // namespace
 
 CutSpec cut_from_json(const json& j, const std::string& field) {
-  only_keys(j, field, {"planes", "slabs", "labels"});
+  only_keys(j, field, {"planes", "slabs", "labels", "box", "block"});
   CutSpec c;
+  if (j.contains("box")) {
+    const json& b = j["box"];
+    const std::string f = field + ".box";
+    only_keys(b, f, {"center", "size", "axes"});
+    if (!b.contains("center") || !b.contains("size")) bad(f, "needs center and size");
+    c.box_center = vec3(b["center"], f + ".center");
+    c.box_half = vec3(b["size"], f + ".size", 1e-6, 1e9) * 0.5;
+    if (b.contains("axes")) {
+      const json& a = b["axes"];
+      if (!a.is_array() || a.size() != 3) bad(f + ".axes", "must be three orthonormal vectors");
+      Vec3d ax[3];
+      for (int i = 0; i < 3; ++i) ax[i] = vec3(a[i], f + ".axes[" + std::to_string(i) + "]", -1, 1);
+      for (int i = 0; i < 3; ++i) {
+        if (std::abs(length(ax[i]) - 1) > 1e-6) bad(f + ".axes[" + std::to_string(i) + "]", "must be a unit vector");
+        for (int k = i + 1; k < 3; ++k)
+          if (std::abs(dot(ax[i], ax[k])) > 1e-6) bad(f + ".axes", "must be orthogonal");
+      }
+      c.box_axes = Mat3d::from_columns(ax[0], ax[1], ax[2]);
+    }
+  }
+  if (j.contains("block")) {
+    const json& b = j["block"];
+    const std::string f = field + ".block";
+    only_keys(b, f, {"start", "size"});
+    if (!b.contains("start") || !b.contains("size")) bad(f, "needs start and size (voxels)");
+    const Vec3d st = vec3(b["start"], f + ".start", 0, 65535), sz = vec3(b["size"], f + ".size", 1, 65535);
+    for (int a = 0; a < 3; ++a) {
+      if (st[a] != std::floor(st[a]) || sz[a] != std::floor(sz[a])) bad(f, "start and size are whole voxels");
+      c.block_start[std::size_t(a)] = std::int64_t(st[a]);
+      c.block_size[std::size_t(a)] = std::int64_t(sz[a]);
+    }
+  }
   if (j.contains("planes")) {
     const json& p = j["planes"];
     if (!p.is_array() || p.empty() || p.size() > 12) bad(field + ".planes", "must be an array of 1 to 12 planes");

@@ -173,6 +173,23 @@ TEST(Session, PickThenSelectThePartUnderThePointer) {
   EXPECT_EQ(f.send({{"id", 7}, {"type", "layout"}, {"layout", {{"factor", 1}, {"select", {{"part", p["part"]}}}}}})["type"], "ack");
 }
 
+// A box cut-away: the box is part 0, its outside six more; hiding the box opens the view.
+TEST(Session, BoxAndBlockCutsFromJson) {
+  Fixture f;
+  f.open();  // phantom:32, about 32 mm across, centred on the origin
+  EXPECT_EQ(f.send({{"id", 2}, {"type", "cut"}, {"cut", {{"box", {{"center", {0, 0, 0}}, {"size", {10, 10, 10}}}}}}})["result"]["parts"], 7);
+  const json scene = f.send({{"id", 3}, {"type", "get_scene"}})["result"]["scene"];
+  EXPECT_EQ(scene["parts"][0]["region"].size(), 6u);  // the box: six half-spaces
+  EXPECT_EQ(f.send({{"id", 4}, {"type", "cut"}, {"cut", {{"block", {{"start", {0, 0, 0}}, {"size", {8, 8, 8}}}}}}})["result"]["parts"].get<int>() >= 2, true);
+  const json tilted = f.send({{"id", 5}, {"type", "cut"}, {"cut", {{"box", {{"center", {0, 0, 0}}, {"size", {10, 10, 10}},
+                                                                      {"axes", {{0.6, 0.8, 0}, {-0.8, 0.6, 0}, {0, 0, 1}}}}}}}});
+  EXPECT_EQ(tilted["result"]["parts"], 7);
+  EXPECT_EQ(f.send({{"id", 6}, {"type", "cut"}, {"cut", {{"box", {{"center", {0, 0, 0}}, {"size", {10, -1, 10}}}}}}})["field"], "cut.cut.box.size[1]");
+  EXPECT_EQ(f.send({{"id", 7}, {"type", "cut"}, {"cut", {{"box", {{"center", {0, 0, 0}}, {"size", {1, 1, 1}},
+                                                                   {"axes", {{1, 0, 0}, {1, 0, 0}, {0, 0, 1}}}}}}}})["field"], "cut.cut.box.axes");
+  EXPECT_EQ(f.send({{"id", 8}, {"type", "cut"}, {"cut", {{"block", {{"start", {0.5, 0, 0}}, {"size", {8, 8, 8}}}}}}})["field"], "cut.cut.block");
+}
+
 TEST(Catalog, AnOpenPastTheMemoryBudgetIsRefused) {
   // phantom:64 is 64^3 i16 = 0.5 MiB; a budget of 1.2 MiB holds two.
   Catalog c("", std::uint64_t(1.2 * (1 << 20)));

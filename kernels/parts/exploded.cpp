@@ -79,6 +79,10 @@ std::vector<ScenePart> cut_parts(const Volume& volume, const Volume* labels, con
     parts = split(g, parts, cut_slabs(cut.slab_axis, cut.slabs, lo, hi), "slab");
   }
   if (!cut.planes.empty()) parts = split(g, parts, cut_by_planes(cut.planes), "cell");
+  if (cut.box_half.x > 0 && cut.box_half.y > 0 && cut.box_half.z > 0)
+    parts = split(g, parts, cut_box(cut.box_center, cut.box_half, cut.box_axes), "box");
+  if (cut.block_size[0] > 0 && cut.block_size[1] > 0 && cut.block_size[2] > 0)
+    parts = split(g, parts, cut_block(g, cut.block_start, cut.block_size), "block");
   if (parts.size() == 1 && parts[0].name.empty()) parts[0].name = "volume";
   return parts;
 }

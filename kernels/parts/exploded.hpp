@@ -7,6 +7,7 @@
 // session's cut command asks for, in one place.
 
 #include <string>
+#include <array>
 #include <vector>
 
 #include "kernels/core/scene.hpp"
@@ -21,6 +22,13 @@ struct CutSpec {
   int slabs = 0;                                // k >= 1 slabs over the volume's extent
   bool by_label = false;                        // one part per label (or per group) of Scene::labels
   std::vector<std::vector<int>> label_groups;   // with by_label: these sets (default: each label alone)
+  // An oriented box (centre and half extents in mm along the columns of axes): the box first,
+  // then the six cells of its outside. Active when every half extent is > 0.
+  Vec3d box_center{0, 0, 0}, box_half{0, 0, 0};
+  Mat3d box_axes = Mat3d::identity();
+  // The seed paper's block split (index space, voxels [start, start + size)): the block and the
+  // rest. Active when every size is > 0.
+  std::array<std::int64_t, 3> block_start{0, 0, 0}, block_size{0, 0, 0};
 };
 
 struct PartConstraint {
