@@ -190,6 +190,20 @@ TEST(Session, BoxAndBlockCutsFromJson) {
   EXPECT_EQ(f.send({{"id", 8}, {"type", "cut"}, {"cut", {{"block", {{"start", {0.5, 0, 0}}, {"size", {8, 8, 8}}}}}}})["field"], "cut.cut.block");
 }
 
+// A restored scene with a cut stays live: the layout and parts requests work on it.
+TEST(Session, ASceneWithACutCanBeLaidOutAfterSetScene) {
+  Fixture f;
+  const json doc = {{"volume", "phantom:32"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 3}}}}},
+                    {"layout", {{"factor", 1}}}, {"parts", {{{"part", 1}, {"visible", false}}}}};
+  ASSERT_EQ(f.send({{"id", 1}, {"type", "set_scene"}, {"scene", doc}})["type"], "ack");
+  const FrameJob a = f.s.take_frame(f.now);
+  ASSERT_EQ(a.scene.parts.size(), 3u);
+  EXPECT_FALSE(a.scene.parts[1].visible);
+  EXPECT_GT(std::abs(a.scene.parts[2].offset.z), 1.0);  // laid out at once, not animated from rest
+  EXPECT_EQ(f.send({{"id", 2}, {"type", "layout"}, {"layout", {{"factor", 0}}}})["type"], "ack");
+  EXPECT_EQ(f.send({{"id", 3}, {"type", "parts"}, {"parts", {{{"part", 1}, {"visible", true}}}}})["type"], "ack");
+}
+
 TEST(Catalog, AnOpenPastTheMemoryBudgetIsRefused) {
   // phantom:64 is 64^3 i16 = 0.5 MiB; a budget of 1.2 MiB holds two.
   Catalog c("", std::uint64_t(1.2 * (1 << 20)));

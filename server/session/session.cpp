@@ -210,7 +210,21 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           volume_name_ = d.volume;
           labels_name_ = d.labels;
           view_.reset();
-          explicit_parts_ = s.parts;
+          explicit_parts_.clear();
+          layout_ = ExplodeSpec{};
+          if (d.cut) {
+            // A cut stays live: later cut, layout and parts requests work on it as after `cut`.
+            auto view = std::make_unique<ExplodedView>(v, l, *d.cut);
+            ExplodeSpec ex = d.layout;
+            if (d.select_label > 0) ex.selected = part_with_label(view->parts(), d.select_label);
+            view->set_animation(0);  // restored where it was, not animated there
+            view->set_layout(ex, s.camera.position, double(now_us) * 1e-6);
+            if (!d.parts.is_null()) apply_part_looks(d.parts, "set_scene.scene.parts", view->parts(), *v);
+            layout_ = ex;
+            view_ = std::move(view);
+          } else {
+            explicit_parts_ = s.parts;
+          }
           width_ = s.width;
           height_ = s.height;
           dpr_ = 1;
