@@ -221,33 +221,13 @@ json to_json(const Request& r) {
           if (!b.cut) {
             j["cut"] = nullptr;
           } else {
-            json c = json::object();
-            if (!b.cut->planes.empty()) {
-              c["planes"] = json::array();
-              for (const auto& [p, n] : b.cut->planes) c["planes"].push_back({{"point", vec3_json(p)}, {"normal", vec3_json(n)}});
-            }
-            if (b.cut->slab_axis >= 0) c["slabs"] = {{"axis", std::string(1, "xyz"[b.cut->slab_axis])}, {"count", b.cut->slabs}};
-            if (b.cut->by_label) c["labels"] = b.cut->label_groups.empty() ? json(true) : json(b.cut->label_groups);
-            j["cut"] = c;
+            j["cut"] = cutaway::to_json(*b.cut);
           }
         } else if constexpr (std::is_same_v<T, SetParts>) {
           if (!b.parts.is_null()) j["parts"] = b.parts;
           if (b.context_opacity) j["context_opacity"] = *b.context_opacity;
         } else if constexpr (std::is_same_v<T, SetLayout>) {
-          const LayoutCoefficients& k = b.layout.k;
-          json l = {{"explode", k.explode}, {"view", k.view}, {"spacing", k.spacing}, {"return", k.ret}, {"factor", k.factor}};
-          if (b.layout.selected >= 0) l["select"] = {{"part", b.layout.selected}};
-          else if (b.select_label > 0) l["select"] = {{"label", b.select_label}};
-          if (!b.layout.constraints.empty()) {
-            l["constraints"] = json::array();
-            for (const PartConstraint& c : b.layout.constraints) {
-              json e = {{"part", c.part}};
-              if (c.kind == Constraint::Pinned || c.kind == Constraint::None) e["pin"] = c.kind == Constraint::Pinned;
-              else e[c.kind == Constraint::Axis ? "axis" : "plane"] = vec3_json(c.direction);
-              l["constraints"].push_back(e);
-            }
-          }
-          j["layout"] = l;
+          j["layout"] = layout_to_json(b.layout, b.select_label);
           if (b.animation_s) j["animation"] = *b.animation_s;
         } else if constexpr (std::is_same_v<T, SetQuality>) {
           if (b.interactive) j["interactive"] = cutaway::to_json(*b.interactive);

@@ -371,7 +371,7 @@ void apply_part_looks(const json& looks, const std::string& field, std::vector<S
 
 SceneDocument scene_document_from_json(const json& j) {
   only_keys(j, "scene", {"volume", "size", "background", "transfer_function", "camera", "quality", "labels", "cut", "layout",
-                         "parts", "context"});
+                         "parts", "context", "part_names"});  // part_names: informative (get_scene), ignored
   SceneDocument d;
   if (j.contains("volume")) d.volume = string(j["volume"], "scene.volume");
   if (j.contains("size")) {
@@ -456,6 +456,40 @@ Scene make_scene(const SceneDocument& doc, VolumePtr volume, VolumePtr labels) {
     return 0;
   });
   return s;
+}
+
+json to_json(const CutSpec& cut) {
+  json c = json::object();
+  if (!cut.planes.empty()) {
+    c["planes"] = json::array();
+    for (const auto& [p, n] : cut.planes) c["planes"].push_back({{"point", vec3_json(p)}, {"normal", vec3_json(n)}});
+  }
+  if (cut.slab_axis >= 0) c["slabs"] = {{"axis", std::string(1, "xyz"[cut.slab_axis])}, {"count", cut.slabs}};
+  if (cut.by_label) c["labels"] = cut.label_groups.empty() ? json(true) : json(cut.label_groups);
+  if (cut.box_half.x > 0 && cut.box_half.y > 0 && cut.box_half.z > 0) {
+    c["box"] = {{"center", vec3_json(cut.box_center)}, {"size", vec3_json(cut.box_half * 2.0)},
+                {"axes", {vec3_json(cut.box_axes.column(0)), vec3_json(cut.box_axes.column(1)), vec3_json(cut.box_axes.column(2))}}};
+  }
+  if (cut.block_size[0] > 0 && cut.block_size[1] > 0 && cut.block_size[2] > 0)
+    c["block"] = {{"start", cut.block_start}, {"size", cut.block_size}};
+  return c;
+}
+
+json layout_to_json(const ExplodeSpec& ex, int select_label) {
+  const LayoutCoefficients& k = ex.k;
+  json l = {{"explode", k.explode}, {"view", k.view}, {"spacing", k.spacing}, {"return", k.ret}, {"factor", k.factor}};
+  if (ex.selected >= 0) l["select"] = {{"part", ex.selected}};
+  else if (select_label > 0) l["select"] = {{"label", select_label}};
+  if (!ex.constraints.empty()) {
+    l["constraints"] = json::array();
+    for (const PartConstraint& c : ex.constraints) {
+      json e = {{"part", c.part}};
+      if (c.kind == Constraint::Pinned || c.kind == Constraint::None) e["pin"] = c.kind == Constraint::Pinned;
+      else e[c.kind == Constraint::Axis ? "axis" : "plane"] = vec3_json(c.direction);
+      l["constraints"].push_back(e);
+    }
+  }
+  return l;
 }
 
 json to_json(const Scene& s, const std::string& volume_name, const std::string& labels_name) {

@@ -67,6 +67,9 @@ struct SceneDocument {
 SceneDocument scene_document_from_json(const nlohmann::json& j);
 // The "cut" and "layout" objects of a scene document (errors name `field`).
 CutSpec cut_from_json(const nlohmann::json& j, const std::string& field);
+nlohmann::json to_json(const CutSpec& c);
+// A layout object; select_label > 0 names the selection by label when no part index is set.
+nlohmann::json layout_to_json(const ExplodeSpec& ex, int select_label = -1);
 void layout_from_json(const nlohmann::json& j, const std::string& field, ExplodeSpec& ex, int& select_label);
 // Applies [{"part": i | "label": L, "visible", "opacity", "transfer_function"}] to cut parts; all
 // or nothing.

@@ -179,7 +179,14 @@ TEST(Session, BoxAndBlockCutsFromJson) {
   f.open();  // phantom:32, about 32 mm across, centred on the origin
   EXPECT_EQ(f.send({{"id", 2}, {"type", "cut"}, {"cut", {{"box", {{"center", {0, 0, 0}}, {"size", {10, 10, 10}}}}}}})["result"]["parts"], 7);
   const json scene = f.send({{"id", 3}, {"type", "get_scene"}})["result"]["scene"];
-  EXPECT_EQ(scene["parts"][0]["region"].size(), 6u);  // the box: six half-spaces
+  // Saved as the live cut (the box first), and restorable with the cut live.
+  EXPECT_EQ(scene["cut"]["box"]["size"], json({10.0, 10.0, 10.0}));
+  EXPECT_EQ(scene["part_names"][0]["name"], "box 1");
+  EXPECT_EQ(scene["parts"].size(), 7u);
+  Session other(f.catalog);
+  ASSERT_EQ(other.handle_text(msg({{"id", 1}, {"type", "set_scene"}, {"scene", scene}}), f.now)["type"], "ack");
+  EXPECT_EQ(other.handle_text(msg({{"id", 2}, {"type", "layout"}, {"layout", {{"factor", 1}}}}), f.now)["type"], "ack");
+  EXPECT_EQ(other.take_frame(f.now).scene.parts.size(), 7u);
   EXPECT_EQ(f.send({{"id", 4}, {"type", "cut"}, {"cut", {{"block", {{"start", {0, 0, 0}}, {"size", {8, 8, 8}}}}}}})["result"]["parts"].get<int>() >= 2, true);
   const json tilted = f.send({{"id", 5}, {"type", "cut"}, {"cut", {{"box", {{"center", {0, 0, 0}}, {"size", {10, 10, 10}},
                                                                       {"axes", {{0.6, 0.8, 0}, {-0.8, 0.6, 0}, {0, 0, 1}}}}}}}});

@@ -38,6 +38,21 @@ json histogram(const Volume& v, int bins) {
   return {{"bins", h}, {"lo", v.min_value()}, {"hi", v.max_value()}, {"stride", stride}};
 }
 
+// What a client needs to know of the volume it shows (open_volume's and set_scene's ack).
+json volume_info(const Volume& v) {
+  const auto& d = v.dims();
+  const auto c = v.geometry().corners();
+  Vec3d lo = c[0], hi = c[0];
+  for (const Vec3d& p : c)
+    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p[a]), hi[a] = std::max(hi[a], p[a]);
+  return {{"dims", {d[0], d[1], d[2]}},
+          {"range", {v.min_value(), v.max_value()}},
+          {"units", v.units()},
+          {"extent", {hi.x - lo.x, hi.y - lo.y, hi.z - lo.z}},
+          {"center", {0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), 0.5 * (lo.z + hi.z)}},
+          {"histogram", histogram(v, 128)}};
+}
+
 }  // namespace
 
 Session::Session(std::shared_ptr<Catalog> catalog, SessionLimits limits)
@@ -111,11 +126,7 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           changes = false;
         } else if constexpr (std::is_same_v<T, api::OpenVolume>) {
           open(b.name, b.labels);
-          const auto& d = scene_.volume->dims();
-          result = {{"dims", {d[0], d[1], d[2]}},
-                    {"range", {scene_.volume->min_value(), scene_.volume->max_value()}},
-                    {"units", scene_.volume->units()},
-                    {"histogram", histogram(*scene_.volume, 128)}};
+          result = volume_info(*scene_.volume);
         } else if constexpr (std::is_same_v<T, api::SetCamera>) {
           need_volume();
           scene_.camera = camera_from_json(b.camera, scene_.volume->geometry(), aspect(), "camera.camera");
@@ -160,6 +171,7 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
             view_.reset();
           } else {
             auto v = std::make_unique<ExplodedView>(scene_.volume, scene_.labels, *b.cut);
+            cut_ = *b.cut;
             v->set_layout(layout_, scene_.camera.position, double(now_us) * 1e-6);
             view_ = std::move(v);
             result = {{"parts", view_->parts().size()}};
@@ -198,7 +210,7 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           changes = false;
         } else if constexpr (std::is_same_v<T, api::GetScene>) {
           need_volume();
-          result = {{"scene", cutaway::to_json(current_scene(now_us), volume_name_, labels_name_)}};
+          result = {{"scene", scene_document(now_us)}};
           changes = false;
         } else if constexpr (std::is_same_v<T, api::SetScene>) {
           const SceneDocument& d = b.document;
@@ -215,6 +227,7 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           if (d.cut) {
             // A cut stays live: later cut, layout and parts requests work on it as after `cut`.
             auto view = std::make_unique<ExplodedView>(v, l, *d.cut);
+            cut_ = *d.cut;
             ExplodeSpec ex = d.layout;
             if (d.select_label > 0) ex.selected = part_with_label(view->parts(), d.select_label);
             view->set_animation(0);  // restored where it was, not animated there
@@ -229,6 +242,7 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           height_ = s.height;
           dpr_ = 1;
           still_ = s.quality;
+          result = volume_info(*v);
         } else if constexpr (std::is_same_v<T, api::FrameAck>) {
           if (b.frame > sent_) throw ProtocolError("frame_ack.frame", "frame " + std::to_string(b.frame) + " was never sent");
           acked_ = std::max<std::uint64_t>(acked_, b.frame);
@@ -257,6 +271,31 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
     last_input_us_ = now_us;
   }
   return result;
+}
+
+// The scene as a document that restores it: with a live cut, the cut, its layout and each part's
+// look (so a restored session can go on laying it out); otherwise the explicit parts.
+json Session::scene_document(std::uint64_t now_us) {
+  Scene s = current_scene(now_us);
+  if (!view_) return cutaway::to_json(s, volume_name_, labels_name_);
+  const std::vector<ScenePart> parts = std::move(s.parts);
+  s.parts.clear();
+  json doc = cutaway::to_json(s, volume_name_, labels_name_);
+  doc["cut"] = cutaway::to_json(cut_);
+  doc["layout"] = layout_to_json(layout_);
+  json looks = json::array();
+  for (std::size_t i = 0; i < parts.size(); ++i) {
+    json look = {{"part", i}, {"visible", parts[i].visible}, {"opacity", parts[i].opacity}};
+    if (parts[i].transfer_function) look["transfer_function"] = cutaway::to_json(*parts[i].transfer_function);
+    looks.push_back(look);
+  }
+  doc["parts"] = looks;
+  // Names and labels for clients' part lists (not read back: the cut makes them again).
+  json names = json::array();
+  for (const ScenePart& p : parts) names.push_back({{"name", p.name}, {"labels", p.labels}});
+  doc["part_names"] = names;
+  if (!doc.contains("context")) doc["context"] = {{"opacity", s.context_opacity}};
+  return doc;
 }
 
 Scene Session::current_scene(std::uint64_t now_us) {

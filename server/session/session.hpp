@@ -56,6 +56,7 @@ class Session {
   nlohmann::json apply(const api::Request& r, std::uint64_t now_us);
   void open(const std::string& name, const std::string& labels);
   Scene current_scene(std::uint64_t now_us);
+  nlohmann::json scene_document(std::uint64_t now_us);
   double aspect() const { return double(width_) / double(height_); }
 
   std::shared_ptr<Catalog> catalog_;
@@ -64,6 +65,7 @@ class Session {
   std::string volume_name_, labels_name_;
   std::unique_ptr<ExplodedView> view_;
   ExplodeSpec layout_;
+  CutSpec cut_;  // the live cut's (with view_)
   int select_label_ = -1;
   std::vector<ScenePart> explicit_parts_;  // set_scene with explicit parts (no cut)
   Quality interactive_ = quality_preset("interactive"), still_ = quality_preset("standard");

@@ -1,0 +1,175 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+// The client's pure logic: pointer gestures to camera requests, reconnect backoff, the scene
+// kept for restore, label search, transfer-function points, and the statistics of the overlay.
+// Degrees of orbit per CSS pixel of drag: half the view's height turns the volume 180 degrees.
+export function dragToOrbit(dx, dy, viewHeight) {
+    const k = 360 / Math.max(1, viewHeight);
+    return { azimuth: clamp(-dx * k, -360, 360), elevation: clamp(dy * k, -180, 180) };
+}
+// Pan in view heights: the scene follows the pointer (PROTOCOL.md: +x right, +y up).
+export function dragToPan(dx, dy, viewHeight) {
+    const h = Math.max(1, viewHeight);
+    return { dx: clamp(dx / h, -100, 100), dy: clamp(-dy / h, -100, 100) };
+}
+// Zoom factor of a wheel step or a vertical right-drag (> 1 moves closer).
+export function wheelToZoom(deltaY) {
+    return clamp(Math.exp(-deltaY * 0.0015), 0.001, 1000);
+}
+export function dragToZoom(dy) {
+    return clamp(Math.exp(-dy * 0.01), 0.001, 1000);
+}
+export function pinchToZoom(before, after) {
+    if (!(before > 0) || !(after > 0))
+        return 1;
+    return clamp(after / before, 0.001, 1000);
+}
+// Reconnect delays: 250 ms doubling to at most 8 s, with up to 20 % jitter (random in [0, 1)).
+export function backoffMs(attempt, random = 0) {
+    const base = Math.min(8000, 250 * 2 ** Math.max(0, Math.min(attempt, 10)));
+    return Math.round(base * (1 + 0.2 * random));
+}
+// Accumulates pointer moves between animation frames so one request carries them all.
+export class Coalescer {
+    ax = 0;
+    ay = 0;
+    add(dx, dy) {
+        this.ax += dx;
+        this.ay += dy;
+    }
+    take() {
+        if (this.ax === 0 && this.ay === 0)
+            return null;
+        const r = { dx: this.ax, dy: this.ay };
+        this.ax = this.ay = 0;
+        return r;
+    }
+}
+// Case-insensitive search over part names and label numbers ("37", "label 4", "hippo").
+export function filterParts(parts, query) {
+    const q = query.trim().toLowerCase();
+    if (!q)
+        return parts;
+    return parts.filter((p) => p.name.toLowerCase().includes(q) || p.labels.some((l) => String(l) === q));
+}
+// The parts of a get_scene result as list entries.
+export function partsOfScene(scene) {
+    const parts = Array.isArray(scene?.parts) ? scene.parts : [];
+    return parts.map((p, i) => ({ part: i, name: String(p.name ?? `part ${i}`), labels: Array.isArray(p.labels) ? p.labels : [] }));
+}
+// Moves point i to (value, alpha), keeping the order (a point cannot pass its neighbours) and the
+// ranges (alpha in [0, 1], value in [lo, hi]).
+export function movePoint(points, i, value, alpha, lo, hi) {
+    const out = points.map((p) => [p[0], p[1]]);
+    const left = i > 0 ? out[i - 1][0] : lo;
+    const right = i < out.length - 1 ? out[i + 1][0] : hi;
+    out[i] = [clamp(value, left, right), clamp(alpha, 0, 1)];
+    return out;
+}
+export function addPoint(points, value, alpha) {
+    const out = points.map((p) => [p[0], p[1]]);
+    out.push([value, clamp(alpha, 0, 1)]);
+    out.sort((a, b) => a[0] - b[0]);
+    return out;
+}
+export function removePoint(points, i) {
+    if (points.length <= 2)
+        return points.slice(); // a transfer function keeps at least two
+    return points.filter((_, k) => k !== i);
+}
+// Histogram bins to bar heights in [0, 1], log-scaled (a CT's air would flatten everything else).
+export function histogramBars(bins) {
+    const logs = bins.map((b) => Math.log1p(Math.max(0, b)));
+    const top = Math.max(1e-12, ...logs);
+    return logs.map((l) => l / top);
+}
+// A rolling one-second window of frames for the overlay: fps, bytes per second, latency.
+export class FrameStats {
+    times = [];
+    bytes = [];
+    latencyMs = null;
+    add(now, size) {
+        this.times.push(now);
+        this.bytes.push(size);
+        while (this.times.length && now - this.times[0] > 1000) {
+            this.times.shift();
+            this.bytes.shift();
+        }
+    }
+    fps(now) {
+        return this.times.filter((t) => now - t <= 1000).length;
+    }
+    bytesPerSecond(now) {
+        let s = 0;
+        this.times.forEach((t, i) => {
+            if (now - t <= 1000)
+                s += this.bytes[i];
+        });
+        return s;
+    }
+}
+export function formatBytesPerSecond(b) {
+    if (b >= 1e6)
+        return `${(b / 1e6).toFixed(1)} MB/s`;
+    if (b >= 1e3)
+        return `${(b / 1e3).toFixed(0)} kB/s`;
+    return `${b.toFixed(0)} B/s`;
+}
+// The plane a line dragged across the view cuts: it holds the eye's rays through both ends of the
+// line. Ends in CSS pixels; the camera as in a get_scene document (position, focal_point, view_up,
+// fov_y or parallel_scale, projection). Returns point and normal in patient mm, or null for a
+// line too short to say.
+export function planeFromLine(camera, width, height, a, b) {
+    if (Math.hypot(b[0] - a[0], b[1] - a[1]) < 4)
+        return null;
+    const pos = vec(camera.position), focal = vec(camera.focal_point), upHint = vec(camera.view_up);
+    const f = normalize(sub(focal, pos));
+    const r = normalize(cross(f, upHint));
+    const u = cross(r, f);
+    const aspect = width / height;
+    const ortho = camera.projection === "orthographic";
+    const tanY = Math.tan(((camera.fov_y ?? 30) * Math.PI) / 360);
+    const half = camera.parallel_scale ?? 100;
+    const ray = (p) => {
+        const sx = (2 * p[0]) / width - 1, sy = 1 - (2 * p[1]) / height;
+        if (ortho)
+            return { o: add(pos, add(scale(r, sx * half * aspect), scale(u, sy * half))), d: f };
+        return { o: pos, d: normalize(add(f, add(scale(r, sx * tanY * aspect), scale(u, sy * tanY)))) };
+    };
+    const ra = ray(a), rb = ray(b);
+    // Both rays lie in the plane: its normal is across them (orthographic: across the line and f).
+    const n = ortho ? cross(sub(rb.o, ra.o), f) : cross(ra.d, rb.d);
+    if (Math.hypot(n.x, n.y, n.z) < 1e-12)
+        return null;
+    // Through the point of the line nearest the focal point.
+    const mid = ortho ? add(scale(add(ra.o, rb.o), 0.5), scale(f, dot(sub(focal, pos), f))) : focal;
+    const nn = normalize(n);
+    const point = sub(mid, scale(nn, dot(sub(mid, ra.o), nn)));
+    return { point, normal: nn };
+}
+function vec(a) {
+    return Array.isArray(a) ? { x: +a[0], y: +a[1], z: +a[2] } : { x: 0, y: 0, z: 0 };
+}
+function add(a, b) {
+    return { x: a.x + b.x, y: a.y + b.y, z: a.z + b.z };
+}
+function sub(a, b) {
+    return { x: a.x - b.x, y: a.y - b.y, z: a.z - b.z };
+}
+function scale(a, k) {
+    return { x: a.x * k, y: a.y * k, z: a.z * k };
+}
+function dot(a, b) {
+    return a.x * b.x + a.y * b.y + a.z * b.z;
+}
+function cross(a, b) {
+    return { x: a.y * b.z - a.z * b.y, y: a.z * b.x - a.x * b.z, z: a.x * b.y - a.y * b.x };
+}
+function normalize(a) {
+    const l = Math.hypot(a.x, a.y, a.z) || 1;
+    return scale(a, 1 / l);
+}
+export function clamp(v, lo, hi) {
+    return Math.min(hi, Math.max(lo, v));
+}
+//# sourceMappingURL=state.js.map

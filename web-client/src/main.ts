@@ -1,0 +1,626 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+// The browser client: one WebSocket to cutaway-server, frames drawn as they arrive, the controls.
+
+import { FrameHeader, Json, Requests, ServerError, frameJpeg, parseFrameHeader, PROTOCOL_VERSION } from "./protocol.js";
+import {
+  Coalescer, FrameStats, LabelEntry, OpacityPoints, addPoint, backoffMs, clamp, dragToOrbit, dragToPan, dragToZoom,
+  filterParts, formatBytesPerSecond, histogramBars, movePoint, partsOfScene, pinchToZoom, planeFromLine, removePoint,
+  wheelToZoom,
+} from "./state.js";
+
+const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
+const canvas = $<HTMLCanvasElement>("view");
+const ctx = canvas.getContext("2d")!;
+
+// What the page knows of the session; `scene` is the last get_scene document (kept for restore).
+const app = {
+  connected: false,
+  framesDrawn: 0,
+  lastFrame: 0,
+  lastHeader: null as FrameHeader | null,
+  scene: null as any,
+  parts: [] as LabelEntry[],
+  selected: -1,
+  histogram: null as null | { bins: number[]; lo: number; hi: number },
+  range: [0, 1] as [number, number],
+  opacity: [] as OpacityPoints,
+  extent: [200, 200, 200] as number[],
+  center: [0, 0, 0] as number[],
+  reconnects: 0,
+  errors: [] as string[],
+};
+(window as any).__cutaway = app; // for tests and the curious
+
+let ws: WebSocket | null = null;
+let api = new Requests(() => {});
+const stats = new FrameStats();
+let attempt = 0;
+
+function wsUrl(): string {
+  const token = new URLSearchParams(location.search).get("token");
+  const proto = location.protocol === "https:" ? "wss" : "ws";
+  return `${proto}://${location.host}/ws${token ? `?token=${encodeURIComponent(token)}` : ""}`;
+}
+
+function setConn(text: string): void {
+  $("st-conn").textContent = text;
+}
+
+function toast(text: string): void {
+  const t = $("toast");
+  t.textContent = text;
+  t.hidden = false;
+  app.errors.push(text);
+  window.setTimeout(() => (t.hidden = true), 4000);
+}
+
+function connect(): void {
+  setConn(attempt ? `reconnecting (try ${attempt})` : "connecting");
+  const sock = new WebSocket(wsUrl());
+  sock.binaryType = "arraybuffer";
+  ws = sock;
+  api = new Requests((text) => sock.readyState === WebSocket.OPEN && sock.send(text));
+  sock.onopen = () => void onOpen();
+  sock.onmessage = (ev) => {
+    if (typeof ev.data === "string") onText(ev.data);
+    else void onFrame(ev.data as ArrayBuffer);
+  };
+  sock.onclose = () => {
+    if (ws !== sock) return;
+    app.connected = false;
+    api.failAll("connection closed");
+    const delay = backoffMs(attempt++, Math.random());
+    setConn(`disconnected; retry in ${(delay / 1000).toFixed(1)} s`);
+    window.setTimeout(connect, delay);
+  };
+}
+
+async function onOpen(): Promise<void> {
+  const restoring = app.scene !== null; // a reconnect: put the scene back as it was
+  try {
+    const hello = await api.request("hello", { version: PROTOCOL_VERSION, client: "cutaway-web 0.1" });
+    app.connected = true;
+    if (attempt > 0) app.reconnects++;
+    attempt = 0;
+    setConn("connected");
+    void hello;
+    sendSize();
+    await listVolumes();
+    if (restoring) {
+      takeVolumeInfo(await api.request("set_scene", { scene: app.scene }));
+      sendSize();
+    }
+    await applyQuality();
+    await refreshScene();
+  } catch (e) {
+    toast(`connect: ${(e as Error).message}`);
+  }
+}
+
+function onText(text: string): void {
+  const r = api.handle(text);
+  if (r.type === "event") {
+    const p = $<HTMLProgressElement>("load-progress");
+    if (r.event === "loading") {
+      p.hidden = false;
+      p.removeAttribute("value"); // indeterminate until a fraction comes
+      $("load-text").textContent = `loading ${r.body?.name ?? ""}`;
+    } else if (r.event === "progress" && typeof r.body?.fraction === "number") {
+      p.value = r.body.fraction;
+    } else if (r.event === "loaded") {
+      p.hidden = true;
+      $("load-text").textContent = "";
+    }
+  } else if (r.type === "error" && (r.id === null || r.id === undefined || r.id === -1)) {
+    toast(`${r.field}: ${r.message}`);
+  } else if (r.type === "ack" && r.id === 0 && r.result?.histogram) {
+    // The server's start scene (request 0, sent for us).
+    takeVolumeInfo(r.result);
+  }
+}
+
+// Frames: decoded off the main thread (createImageBitmap), drawn when decoded unless a newer one
+// already was, acknowledged once drawn. Nothing queues behind a decode.
+async function onFrame(buf: ArrayBuffer): Promise<void> {
+  let h: FrameHeader;
+  try {
+    h = parseFrameHeader(buf);
+  } catch (e) {
+    toast((e as Error).message);
+    return;
+  }
+  const now = performance.now();
+  stats.add(now, buf.byteLength);
+  const sent = api.sentAt.get(h.lastCommand);
+  if (sent !== undefined) stats.latencyMs = now - sent;
+  let bmp: ImageBitmap;
+  try {
+    bmp = await createImageBitmap(new Blob([frameJpeg(buf) as BlobPart], { type: "image/jpeg" }));
+  } catch (e) {
+    toast(`frame ${h.frame}: ${(e as Error).message}`);
+    api.fire("frame_ack", { frame: h.frame });
+    return;
+  }
+  if (h.frame > app.lastFrame) {
+    app.lastFrame = h.frame;
+    app.lastHeader = h;
+    ctx.drawImage(bmp, 0, 0, canvas.width, canvas.height);
+    app.framesDrawn++;
+  }
+  bmp.close();
+  api.fire("frame_ack", { frame: h.frame });
+}
+
+function updateStatus(): void {
+  const now = performance.now();
+  $("st-fps").textContent = `${stats.fps(now)} fps`;
+  $("st-latency").textContent = stats.latencyMs === null ? "– ms" : `${stats.latencyMs.toFixed(0)} ms`;
+  $("st-bw").textContent = formatBytesPerSecond(stats.bytesPerSecond(now));
+  const h = app.lastHeader;
+  $("st-quality").textContent = h ? `${h.still ? "still" : "interactive"} ${h.width}×${h.height} @${h.resolutionPercent}% q${h.jpegQuality}` : "–";
+}
+window.setInterval(updateStatus, 250);
+
+// The canvas follows its box and the device pixel ratio; the server renders at that size.
+let sizeTimer = 0;
+function sendSize(): void {
+  const r = canvas.getBoundingClientRect();
+  const dpr = clamp(window.devicePixelRatio || 1, 0.25, 4);
+  const w = Math.max(1, Math.round(r.width)), h = Math.max(1, Math.round(r.height));
+  canvas.width = Math.round(w * dpr);
+  canvas.height = Math.round(h * dpr);
+  if (app.connected || ws?.readyState === WebSocket.OPEN) api.fire("size", { width: Math.min(w, 8192), height: Math.min(h, 8192), device_pixel_ratio: dpr });
+}
+new ResizeObserver(() => {
+  window.clearTimeout(sizeTimer);
+  sizeTimer = window.setTimeout(sendSize, 60);
+}).observe(canvas);
+
+// ---- the scene as the server has it -------------------------------------------------------
+
+let refreshTimer = 0;
+function refreshSoon(): void {
+  window.clearTimeout(refreshTimer);
+  refreshTimer = window.setTimeout(() => void refreshScene(), 400);
+}
+
+async function refreshScene(): Promise<void> {
+  try {
+    const r = await api.request("get_scene");
+    app.scene = r.scene;
+    try {
+      localStorage.setItem("cutaway.scene", JSON.stringify(r.scene));
+    } catch {
+      /* storage may be off */
+    }
+    takeScene(r.scene);
+  } catch (e) {
+    if (e instanceof ServerError) toast(e.message);
+  }
+}
+
+function takeScene(scene: any): void {
+  app.parts = partsOfScene(scene);
+  renderPartList();
+  const tf = scene?.transfer_function;
+  if (tf && Array.isArray(tf.opacity)) app.opacity = windowed(tf.opacity, tf.window);
+  if (scene?.volume) {
+    const vsel = $<HTMLSelectElement>("volume");
+    if ([...vsel.options].some((o) => o.value === scene.volume)) vsel.value = scene.volume;
+  }
+  drawTfEditor();
+}
+
+// Opacity points in data values: the window (when set) maps the points' span onto its own.
+function windowed(points: number[][], w: { width: number; level: number } | null | undefined): OpacityPoints {
+  const pts = points.map((p) => [p[0], p[1]] as [number, number]);
+  if (!w || pts.length < 2) return pts;
+  const lo = pts[0][0], hi = pts[pts.length - 1][0];
+  const span = Math.max(1e-12, hi - lo);
+  return pts.map(([v, a]) => [w.level - w.width / 2 + ((v - lo) / span) * w.width, a] as [number, number]);
+}
+
+function takeVolumeInfo(result: any): void {
+  if (Array.isArray(result?.extent)) app.extent = result.extent;
+  if (Array.isArray(result?.center)) app.center = result.center;
+  if (result?.histogram) app.histogram = result.histogram;
+  if (Array.isArray(result?.range)) app.range = [result.range[0], result.range[1]];
+  drawTfEditor();
+}
+
+async function listVolumes(): Promise<void> {
+  const r = await api.request("list_volumes");
+  const vsel = $<HTMLSelectElement>("volume"), lsel = $<HTMLSelectElement>("labels");
+  const keepV = vsel.value, keepL = lsel.value;
+  vsel.innerHTML = "";
+  lsel.innerHTML = '<option value="">none</option>';
+  for (const v of r.volumes as { name: string; bytes: number }[]) {
+    vsel.add(new Option(v.name, v.name));
+    if (!v.name.startsWith("phantom")) lsel.add(new Option(v.name, v.name));
+  }
+  if (keepV) vsel.value = keepV;
+  if (keepL) lsel.value = keepL;
+}
+
+// Sends a request that changes the view, then refreshes the kept scene.
+async function change(type: string, fields: Record<string, Json> = {}): Promise<any> {
+  try {
+    const r = await api.request(type, fields);
+    refreshSoon();
+    return r;
+  } catch (e) {
+    toast((e as Error).message);
+    return null;
+  }
+}
+
+// ---- pointer and touch ------------------------------------------------------------------
+
+const orbitAcc = new Coalescer(), panAcc = new Coalescer();
+let zoomAcc = 1;
+let framePending = false;
+function flushSoon(): void {
+  if (framePending) return;
+  framePending = true;
+  requestAnimationFrame(() => {
+    framePending = false;
+    const h = canvas.getBoundingClientRect().height;
+    const o = orbitAcc.take();
+    if (o) api.fire("orbit", dragToOrbit(o.dx, o.dy, h));
+    const p = panAcc.take();
+    if (p) api.fire("pan", dragToPan(p.dx, p.dy, h));
+    if (zoomAcc !== 1) {
+      api.fire("zoom", { factor: clamp(zoomAcc, 0.001, 1000) });
+      zoomAcc = 1;
+    }
+    refreshSoon();
+  });
+}
+
+const pointers = new Map<number, { x: number; y: number }>();
+let dragMode: "orbit" | "pan" | "zoom" | "plane" | null = null;
+let downAt = { x: 0, y: 0 }, moved = 0, pinch = 0, planeTool = false;
+
+canvas.addEventListener("contextmenu", (e) => e.preventDefault());
+canvas.addEventListener("pointerdown", (e) => {
+  canvas.setPointerCapture(e.pointerId);
+  canvas.focus();
+  pointers.set(e.pointerId, { x: e.clientX, y: e.clientY });
+  if (pointers.size === 2) {
+    const [a, b] = [...pointers.values()];
+    pinch = Math.hypot(a.x - b.x, a.y - b.y);
+    dragMode = "pan";
+    return;
+  }
+  downAt = { x: e.clientX, y: e.clientY };
+  moved = 0;
+  if (planeTool && e.button === 0) dragMode = "plane";
+  else if (e.button === 1 || (e.button === 0 && e.shiftKey)) dragMode = "pan";
+  else if (e.button === 2) dragMode = "zoom";
+  else dragMode = "orbit";
+});
+canvas.addEventListener("pointermove", (e) => {
+  const prev = pointers.get(e.pointerId);
+  if (!prev || !dragMode) return;
+  const dx = e.clientX - prev.x, dy = e.clientY - prev.y;
+  pointers.set(e.pointerId, { x: e.clientX, y: e.clientY });
+  moved += Math.abs(dx) + Math.abs(dy);
+  if (pointers.size === 2) {
+    const [a, b] = [...pointers.values()];
+    const d = Math.hypot(a.x - b.x, a.y - b.y);
+    zoomAcc *= pinchToZoom(pinch, d);
+    pinch = d;
+    panAcc.add(dx / 2, dy / 2); // each finger carries half the midpoint's motion
+  } else if (dragMode === "orbit") orbitAcc.add(dx, dy);
+  else if (dragMode === "pan") panAcc.add(dx, dy);
+  else if (dragMode === "zoom") zoomAcc *= dragToZoom(dy);
+  else if (dragMode === "plane") {
+    const r = canvas.getBoundingClientRect();
+    const line = $("cut-line");
+    line.setAttribute("x1", String(downAt.x - r.left));
+    line.setAttribute("y1", String(downAt.y - r.top));
+    line.setAttribute("x2", String(e.clientX - r.left));
+    line.setAttribute("y2", String(e.clientY - r.top));
+    return;
+  }
+  flushSoon();
+});
+function pointerEnd(e: PointerEvent): void {
+  if (!pointers.has(e.pointerId)) return;
+  pointers.delete(e.pointerId);
+  const mode = dragMode;
+  if (pointers.size > 0) return;
+  dragMode = null;
+  const r = canvas.getBoundingClientRect();
+  if (mode === "plane") {
+    $("cut-line").setAttribute("x2", $("cut-line").getAttribute("x1") ?? "0");
+    void cutAlongLine([downAt.x - r.left, downAt.y - r.top], [e.clientX - r.left, e.clientY - r.top], r);
+  } else if (mode === "orbit" && moved < 4 && e.type === "pointerup") {
+    void pickAt((e.clientX - r.left) / r.width, (e.clientY - r.top) / r.height);
+  }
+}
+canvas.addEventListener("pointerup", pointerEnd);
+canvas.addEventListener("pointercancel", pointerEnd);
+canvas.addEventListener("wheel", (e) => {
+  e.preventDefault();
+  zoomAcc *= wheelToZoom(e.deltaY);
+  flushSoon();
+}, { passive: false });
+canvas.addEventListener("dblclick", () => void resetCamera());
+
+async function resetCamera(): Promise<void> {
+  await change("camera", { camera: { orbit: { azimuth: 35, elevation: 20 } } });
+}
+
+async function pickAt(x: number, y: number): Promise<void> {
+  try {
+    const r = await api.request("pick", { x: clamp(x, 0, 1), y: clamp(y, 0, 1) });
+    if (r.part >= 0) await select(r.part);
+  } catch (e) {
+    toast((e as Error).message);
+  }
+}
+
+async function select(part: number): Promise<void> {
+  app.selected = part;
+  $("selected").textContent = part >= 0 ? app.parts[part]?.name ?? `part ${part}` : "none";
+  renderPartList();
+  if (app.parts.length) await sendLayout();
+}
+
+async function cutAlongLine(a: [number, number], b: [number, number], r: DOMRect): Promise<void> {
+  const s = await api.request("get_scene");
+  const plane = planeFromLine(s.scene.camera, r.width, r.height, a, b);
+  if (!plane) return;
+  const cut = currentCut();
+  cut.planes = [...(cut.planes ?? []), { point: [plane.point.x, plane.point.y, plane.point.z], normal: [plane.normal.x, plane.normal.y, plane.normal.z] }].slice(-12);
+  await applyCut(cut);
+}
+
+// ---- controls ---------------------------------------------------------------------------
+
+let cutState: any = null; // the last cut sent (the server's get_scene gives explicit parts)
+function currentCut(): any {
+  return cutState ? JSON.parse(JSON.stringify(cutState)) : {};
+}
+async function applyCut(cut: any): Promise<void> {
+  const r = await change("cut", { cut });
+  if (r) {
+    cutState = cut;
+    app.selected = -1;
+    $("selected").textContent = "none";
+    await sendLayout();
+    await refreshScene();
+  }
+}
+
+function sendLayout(): Promise<any> {
+  const layout: Record<string, Json> = {
+    factor: +$<HTMLInputElement>("explode").value,
+    explode: +$<HTMLInputElement>("k-explode").value,
+    view: +$<HTMLInputElement>("k-view").value,
+    spacing: +$<HTMLInputElement>("k-spacing").value,
+    return: +$<HTMLInputElement>("k-return").value,
+  };
+  if (app.selected >= 0) layout.select = { part: app.selected };
+  return change("layout", { layout, animation: 0.3 });
+}
+
+function applyQuality(): Promise<any> {
+  return change("quality", {
+    interactive: { preset: $<HTMLSelectElement>("quality").value },
+    still: { preset: $<HTMLSelectElement>("still-quality").value },
+  });
+}
+
+function renderPartList(): void {
+  const list = $("part-list");
+  const q = $<HTMLInputElement>("part-search").value;
+  list.innerHTML = "";
+  const shown = filterParts(app.parts, q).slice(0, 300);
+  const looks = Array.isArray(app.scene?.parts) ? app.scene.parts : [];
+  for (const p of shown) {
+    const label = document.createElement("label");
+    const box = document.createElement("input");
+    box.type = "checkbox";
+    box.checked = looks[p.part]?.visible !== false;
+    box.addEventListener("change", () => void change("parts", { parts: [{ part: p.part, visible: box.checked }] }));
+    label.append(box, ` ${p.name}`);
+    if (p.part === app.selected) label.classList.add("sel");
+    label.addEventListener("dblclick", () => void select(p.part));
+    list.append(label);
+  }
+}
+
+for (const name of ["CT-AAA", "CT-Bone", "CT-Cardiac", "CT-Lung", "CT-Muscle", "CT-Soft-Tissue", "MR-Angio", "MR-Default", "MR-T2-Brain", "MIP", "MinIP"])
+  $<HTMLSelectElement>("preset").add(new Option(name, name));
+$<HTMLSelectElement>("preset").value = "CT-Muscle";
+$("preset").addEventListener("change", () => void change("transfer_function", { transfer_function: { preset: $<HTMLSelectElement>("preset").value } }));
+$("apply-window").addEventListener("click", () => void change("window", { width: Math.max(1e-3, +$<HTMLInputElement>("ww").value), level: +$<HTMLInputElement>("wl").value }));
+$("open").addEventListener("click", async () => {
+  const name = $<HTMLSelectElement>("volume").value, labels = $<HTMLSelectElement>("labels").value;
+  const r = await change("open_volume", labels ? { name, labels } : { name });
+  if (r) {
+    cutState = null;
+    takeVolumeInfo(r);
+  }
+});
+$("cut-none").addEventListener("click", async () => {
+  cutState = null;
+  await change("cut", { cut: null });
+  await refreshScene();
+});
+$("cut-slabs").addEventListener("click", () => void applyCut({ slabs: { axis: $<HTMLSelectElement>("slab-axis").value, count: clamp(Math.round(+$<HTMLInputElement>("slab-count").value), 1, 256) } }));
+$("cut-labels").addEventListener("click", () => void applyCut({ labels: true }));
+$("cut-box").addEventListener("click", async () => {
+  // A box about the volume's centre, `size` percent of its extent, cut away (the box hidden).
+  const k = clamp(+$<HTMLInputElement>("box-size").value, 5, 100) / 100;
+  await applyCut({ box: { center: app.center, size: app.extent.map((e) => Math.max(1, e * k)) } });
+  await change("parts", { parts: [{ part: 0, visible: false }], context_opacity: 0 });
+});
+$("part-search").addEventListener("input", renderPartList);
+$("context").addEventListener("change", () => void change("parts", { context_opacity: +$<HTMLInputElement>("context").value }));
+for (const id of ["explode", "k-explode", "k-view", "k-spacing", "k-return"])
+  $(id).addEventListener("input", () => {
+    $("explode-out").textContent = (+$<HTMLInputElement>("explode").value).toFixed(2);
+    if (!app.parts.length) return;
+    void sendLayout();
+  });
+$("deselect").addEventListener("click", () => void select(-1));
+$("quality").addEventListener("change", () => void applyQuality());
+$("still-quality").addEventListener("change", () => void applyQuality());
+$("plane-tool").addEventListener("click", () => togglePlaneTool());
+function togglePlaneTool(): void {
+  planeTool = !planeTool;
+  $("plane-tool").setAttribute("aria-pressed", String(planeTool));
+  canvas.classList.toggle("plane-tool", planeTool);
+}
+$("save").addEventListener("click", async () => {
+  const s = await api.request("get_scene");
+  const a = document.createElement("a");
+  a.href = URL.createObjectURL(new Blob([JSON.stringify(s.scene, null, 2)], { type: "application/json" }));
+  a.download = "cutaway-scene.json";
+  a.click();
+  URL.revokeObjectURL(a.href);
+});
+$("restore").addEventListener("change", async () => {
+  const file = $<HTMLInputElement>("restore").files?.[0];
+  if (!file) return;
+  try {
+    const scene = JSON.parse(await file.text());
+    cutState = scene.cut ?? null;
+    takeVolumeInfo(await change("set_scene", { scene }));
+    sendSize();
+    await refreshScene();
+  } catch (e) {
+    toast(`restore: ${(e as Error).message}`);
+  }
+});
+const help = $<HTMLDialogElement>("help");
+$("help-button").addEventListener("click", () => help.showModal());
+
+window.addEventListener("keydown", (e) => {
+  const t = e.target as HTMLElement;
+  if (t && (t.tagName === "INPUT" || t.tagName === "SELECT" || t.tagName === "TEXTAREA") && t !== canvas) return;
+  const step = 5;
+  const k = e.key;
+  if (k === "?") help.open ? help.close() : help.showModal();
+  else if (k.startsWith("Arrow")) {
+    const dx = k === "ArrowLeft" ? -1 : k === "ArrowRight" ? 1 : 0, dy = k === "ArrowUp" ? -1 : k === "ArrowDown" ? 1 : 0;
+    if (e.shiftKey) api.fire("pan", { dx: dx * 0.05, dy: -dy * 0.05 });
+    else api.fire("orbit", { azimuth: -dx * step, elevation: dy * step });
+    refreshSoon();
+  } else if (k === "+" || k === "=") api.fire("zoom", { factor: 1.1 });
+  else if (k === "-" || k === "_") api.fire("zoom", { factor: 1 / 1.1 });
+  else if (k === "r" || k === "R") void resetCamera();
+  else if (k === "e" || k === "E") {
+    const el = $<HTMLInputElement>("explode");
+    el.value = String(clamp(+el.value + (e.shiftKey ? -0.1 : 0.1), 0, 1));
+    el.dispatchEvent(new Event("input"));
+  } else if (k === "p" || k === "P") togglePlaneTool();
+  else if (k === "s" || k === "S") api.fire("still");
+  else return;
+  e.preventDefault();
+});
+
+// ---- transfer-function editor: opacity points over the histogram -------------------------
+
+const tf = $<HTMLCanvasElement>("tf-editor");
+const tctx = tf.getContext("2d")!;
+let dragPoint = -1, selectedPoint = -1;
+function tfXY(p: [number, number]): [number, number] {
+  const [lo, hi] = app.range;
+  return [((p[0] - lo) / Math.max(1e-12, hi - lo)) * tf.width, (1 - p[1]) * (tf.height - 8) + 4];
+}
+function tfValue(x: number, y: number): [number, number] {
+  const [lo, hi] = app.range;
+  return [lo + (x / tf.width) * (hi - lo), clamp(1 - (y - 4) / (tf.height - 8), 0, 1)];
+}
+function drawTfEditor(): void {
+  tctx.clearRect(0, 0, tf.width, tf.height);
+  if (app.histogram) {
+    const bars = histogramBars(app.histogram.bins);
+    const w = tf.width / bars.length;
+    tctx.fillStyle = "#34404e";
+    bars.forEach((b, i) => tctx.fillRect(i * w, tf.height - b * tf.height, Math.ceil(w), b * tf.height));
+  }
+  if (app.opacity.length) {
+    tctx.strokeStyle = "#ffd35f";
+    tctx.beginPath();
+    app.opacity.forEach((p, i) => {
+      const [x, y] = tfXY(p);
+      if (i === 0) tctx.moveTo(x, y);
+      else tctx.lineTo(x, y);
+    });
+    tctx.stroke();
+    app.opacity.forEach((p, i) => {
+      const [x, y] = tfXY(p);
+      tctx.fillStyle = i === selectedPoint ? "#ffffff" : "#ffd35f";
+      tctx.fillRect(x - 3, y - 3, 6, 6);
+    });
+  }
+}
+function tfEvent(e: MouseEvent): [number, number] {
+  const r = tf.getBoundingClientRect();
+  return [((e.clientX - r.left) / r.width) * tf.width, ((e.clientY - r.top) / r.height) * tf.height];
+}
+function nearestPoint(x: number, y: number): number {
+  let best = -1, bd = 10;
+  app.opacity.forEach((p, i) => {
+    const [px, py] = tfXY(p);
+    const d = Math.hypot(px - x, py - y);
+    if (d < bd) (bd = d), (best = i);
+  });
+  return best;
+}
+function sendOpacity(): void {
+  const cur = app.scene?.transfer_function;
+  if (!cur) return;
+  void change("transfer_function", { transfer_function: { ...cur, opacity: app.opacity, window: null } });
+}
+tf.addEventListener("pointerdown", (e) => {
+  const [x, y] = tfEvent(e);
+  dragPoint = selectedPoint = nearestPoint(x, y);
+  if (dragPoint >= 0) tf.setPointerCapture(e.pointerId);
+  drawTfEditor();
+});
+tf.addEventListener("pointermove", (e) => {
+  if (dragPoint < 0) return;
+  const [x, y] = tfEvent(e);
+  const [v, a] = tfValue(x, y);
+  app.opacity = movePoint(app.opacity, dragPoint, v, a, app.range[0], app.range[1]);
+  drawTfEditor();
+});
+tf.addEventListener("pointerup", () => {
+  if (dragPoint >= 0) sendOpacity();
+  dragPoint = -1;
+});
+tf.addEventListener("dblclick", (e) => {
+  const [x, y] = tfEvent(e);
+  const [v, a] = tfValue(x, y);
+  app.opacity = addPoint(app.opacity, v, a);
+  drawTfEditor();
+  sendOpacity();
+});
+tf.addEventListener("keydown", (e) => {
+  if ((e.key === "Delete" || e.key === "Backspace") && selectedPoint >= 0) {
+    app.opacity = removePoint(app.opacity, selectedPoint);
+    selectedPoint = -1;
+    drawTfEditor();
+    sendOpacity();
+    e.preventDefault();
+  }
+});
+
+// A scene from an earlier visit is restored on first connect only when asked (?restore=1);
+// reconnects always restore the session's scene.
+if (new URLSearchParams(location.search).get("restore") === "1") {
+  try {
+    const s = localStorage.getItem("cutaway.scene");
+    if (s) app.scene = JSON.parse(s);
+  } catch {
+    /* ignore */
+  }
+}
+connect();
