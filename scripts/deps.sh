@@ -7,8 +7,13 @@ pkgs=(cmake g++ make pkg-config libboost-dev nlohmann-json3-dev libspdlog-dev li
       libgtest-dev googletest)
 # Real data for the demo and the tests (never downloaded from elsewhere).
 pkgs+=(mricron-data)
+# The web client builds with Node.js (20 where CI has it; Debian's nodejs otherwise).
+command -v node >/dev/null && command -v npm >/dev/null || pkgs+=(nodejs npm)
 if [ "$mode" = test ]; then
   pkgs+=(insighttoolkit5-examples python3-nibabel python3-pydicom python3-numpy)
+  # Browser tests drive Debian's Chromium (never a downloaded one); the protocol's JSON Schema
+  # is checked with python3-jsonschema.
+  pkgs+=(chromium python3-jsonschema)
 fi
 missing=()
 for p in "${pkgs[@]}"; do

@@ -1,11 +1,18 @@
 #!/usr/bin/env bash
 # SPDX-License-Identifier: Apache-2.0
-# Installs what is missing, builds, and shows the demo scene. Until the WebSocket server lands
-# (issue 4) "the service" is cutaway-render: it renders the demo scene and prints where it is.
+# Installs what is missing, builds the server and the web client, and starts cutaway-server on
+# localhost with the demo scene and the MRI volumes of mricron-data. Extra arguments go to
+# cutaway-server (e.g. --port 9000, --backend cpu).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/deps.sh build
 scripts/build.sh >/dev/null
-mkdir -p out
-./build/tools/cutaway-render --scene protocol/examples/demo_scene.json --out out/demo.png "$@"
-echo "Demo scene rendered: $(pwd)/out/demo.png"
+scripts/web-build.sh
+port=8080
+args=("$@")
+for ((i = 0; i < ${#args[@]}; ++i)); do [ "${args[$i]}" = --port ] && port=${args[$((i + 1))]}; done
+defaults=(--bind 127.0.0.1 --web-root web-client/public --scene protocol/examples/demo_scene.json
+          --data /usr/share/mricron/templates)
+[[ " $* " == *" --port "* ]] || defaults+=(--port "$port")
+echo "Cutaway: open http://127.0.0.1:${port}/ in a browser (Ctrl-C stops the server)"
+exec ./build/tools/cutaway-server "${defaults[@]}" "$@"

@@ -8,6 +8,11 @@ scripts/deps.sh test
 export CUTAWAY_REQUIRE_DATA=1
 echo "== build (default configuration)"
 scripts/build.sh
+echo "== web client: build and unit tests"
+scripts/web-build.sh
+(cd web-client && npm test --silent)
+echo "== web client in Chromium against the server (CPU backend)"
+CUTAWAY_E2E_OUT="$PWD/out/e2e" node web-client/e2e/e2e.mjs build/tools/cutaway-server 2>&1 | grep -v '^\[server\] \[20'
 echo "== build without CUDA"
 CUTAWAY_BUILD_DIR=build-nocuda scripts/build.sh -DCUTAWAY_WITH_CUDA=OFF
 echo "== tests without CUDA"

@@ -59,6 +59,7 @@ function connect(): void {
   setConn(attempt ? `reconnecting (try ${attempt})` : "connecting");
   const sock = new WebSocket(wsUrl());
   sock.binaryType = "arraybuffer";
+  app.lastFrame = 0; // frame numbers start again with each session
   ws = sock;
   api = new Requests((text) => sock.readyState === WebSocket.OPEN && sock.send(text));
   sock.onopen = () => void onOpen();
@@ -168,8 +169,9 @@ function sendSize(): void {
   const r = canvas.getBoundingClientRect();
   const dpr = clamp(window.devicePixelRatio || 1, 0.25, 4);
   const w = Math.max(1, Math.round(r.width)), h = Math.max(1, Math.round(r.height));
-  canvas.width = Math.round(w * dpr);
-  canvas.height = Math.round(h * dpr);
+  // Resizing clears the canvas: only when the size really changes.
+  if (canvas.width !== Math.round(w * dpr)) canvas.width = Math.round(w * dpr);
+  if (canvas.height !== Math.round(h * dpr)) canvas.height = Math.round(h * dpr);
   if (app.connected || ws?.readyState === WebSocket.OPEN) api.fire("size", { width: Math.min(w, 8192), height: Math.min(h, 8192), device_pixel_ratio: dpr });
 }
 new ResizeObserver(() => {
@@ -202,6 +204,14 @@ async function refreshScene(): Promise<void> {
 
 function takeScene(scene: any): void {
   app.parts = partsOfScene(scene);
+  cutState = scene?.cut ?? null;
+  const sel = scene?.layout?.select?.part;
+  app.selected = typeof sel === "number" ? sel : -1;
+  $("selected").textContent = app.selected >= 0 ? app.parts[app.selected]?.name ?? `part ${app.selected}` : "none";
+  if (typeof scene?.layout?.factor === "number") {
+    $<HTMLInputElement>("explode").value = String(scene.layout.factor);
+    $("explode-out").textContent = scene.layout.factor.toFixed(2);
+  }
   renderPartList();
   const tf = scene?.transfer_function;
   if (tf && Array.isArray(tf.opacity)) app.opacity = windowed(tf.opacity, tf.window);

@@ -68,9 +68,10 @@ export function filterParts(parts: LabelEntry[], query: string): LabelEntry[] {
   return parts.filter((p) => p.name.toLowerCase().includes(q) || p.labels.some((l) => String(l) === q));
 }
 
-// The parts of a get_scene result as list entries.
+// The parts of a get_scene result as list entries (a live cut lists them in part_names; explicit
+// parts carry their own names).
 export function partsOfScene(scene: any): LabelEntry[] {
-  const parts = Array.isArray(scene?.parts) ? scene.parts : [];
+  const parts = Array.isArray(scene?.part_names) ? scene.part_names : Array.isArray(scene?.parts) ? scene.parts : [];
   return parts.map((p: any, i: number) => ({ part: i, name: String(p.name ?? `part ${i}`), labels: Array.isArray(p.labels) ? p.labels : [] }));
 }
 

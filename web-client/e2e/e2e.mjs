@@ -1,0 +1,191 @@
+// SPDX-License-Identifier: Apache-2.0
+// End-to-end test of the web client in Debian's Chromium against the real cutaway-server (CPU
+// backend): the demo scene shows; a drag changes the image; the explode slider separates the
+// parts; a preset changes the look; a click selects a part; the server restarts and the client
+// reconnects with its scene. Screenshots go to $CUTAWAY_E2E_OUT (default ../out/e2e).
+// Usage: node e2e/e2e.mjs [path/to/cutaway-server]
+import { chromium } from "playwright-core";
+import { spawn } from "node:child_process";
+import { mkdirSync } from "node:fs";
+import { createServer } from "node:net";
+import path from "node:path";
+import { fileURLToPath } from "node:url";
+
+const here = path.dirname(fileURLToPath(import.meta.url));
+const root = path.resolve(here, "../..");
+const serverBin = process.argv[2] ?? path.join(root, "build/tools/cutaway-server");
+const out = process.env.CUTAWAY_E2E_OUT ?? path.join(root, "out/e2e");
+mkdirSync(out, { recursive: true });
+
+function freePort() {
+  return new Promise((resolve) => {
+    const s = createServer();
+    s.listen(0, "127.0.0.1", () => {
+      const p = s.address().port;
+      s.close(() => resolve(p));
+    });
+  });
+}
+
+function startServer(port) {
+  const p = spawn(serverBin, ["--port", String(port), "--backend", "cpu", "--web-root", path.join(root, "web-client/public"),
+    "--scene", path.join(root, "protocol/examples/demo_scene.json")], { stdio: ["ignore", "pipe", "pipe"] });
+  p.stderr.on("data", (d) => process.stderr.write(`[server] ${d}`));
+  return new Promise((resolve, reject) => {
+    p.stdout.on("data", (d) => {
+      if (String(d).includes("listening")) resolve(p);
+    });
+    p.on("exit", (c) => reject(new Error(`server exited ${c}`)));
+  });
+}
+
+function stopServer(p) {
+  return new Promise((resolve) => {
+    p.removeAllListeners("exit");
+    p.on("exit", resolve);
+    p.kill("SIGTERM");
+  });
+}
+
+let failures = 0;
+function check(cond, what) {
+  console.log(`${cond ? "ok  " : "FAIL"} ${what}`);
+  if (!cond) failures++;
+}
+
+// A digest of the canvas's pixels, and the share of non-black pixels (what the view shows).
+async function canvasInfo(page) {
+  return page.evaluate(() => {
+    const c = document.getElementById("view");
+    const t = document.createElement("canvas");
+    t.width = 160;
+    t.height = Math.round((160 * c.height) / c.width);
+    const g = t.getContext("2d");
+    g.drawImage(c, 0, 0, t.width, t.height);
+    const d = g.getImageData(0, 0, t.width, t.height).data;
+    let lit = 0, hash = 0;
+    for (let i = 0; i < d.length; i += 4) {
+      if (d[i] + d[i + 1] + d[i + 2] > 60) lit++;
+      hash = (hash * 31 + (d[i] >> 3) + (d[i + 1] >> 3) * 7 + (d[i + 2] >> 3) * 13) >>> 0;
+    }
+    return { lit: lit / (d.length / 4), hash, pixels: Array.from(d) };
+  });
+}
+function difference(a, b) {
+  let s = 0;
+  for (let i = 0; i < a.pixels.length; i += 4) s += Math.abs(a.pixels[i] - b.pixels[i]) + Math.abs(a.pixels[i + 1] - b.pixels[i + 1]);
+  return s / (a.pixels.length / 4) / 510;
+}
+async function settle(page, ms = 1500) {
+  // Until the still frame after the last change has been drawn (or ms passed).
+  const start = Date.now();
+  let n = await page.evaluate(() => window.__cutaway.framesDrawn);
+  await page.waitForTimeout(300);
+  while (Date.now() - start < ms * 4) {
+    await page.waitForTimeout(ms / 3);
+    const m = await page.evaluate(() => window.__cutaway.framesDrawn);
+    const still = await page.evaluate(() => window.__cutaway.lastHeader?.still);
+    if (m === n && still) return;
+    n = m;
+  }
+}
+
+const port = await freePort();
+let server = await startServer(port);
+const browser = await chromium.launch({ executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium", args: ["--no-sandbox"] });
+try {
+  const page = await browser.newPage({ viewport: { width: 1100, height: 700 } });
+  page.on("pageerror", (e) => {
+    console.log(`page error: ${e.message}`);
+    failures++;
+  });
+  await page.goto(`http://127.0.0.1:${port}/`);
+  await page.waitForFunction(() => window.__cutaway?.framesDrawn > 0, null, { timeout: 30000 });
+  await settle(page);
+  await page.screenshot({ path: path.join(out, "1-demo.png") });
+  const demo = await canvasInfo(page);
+  check(demo.lit > 0.05, `the demo scene is shown (${(demo.lit * 100).toFixed(1)} % of the view lit)`);
+  check(await page.evaluate(() => window.__cutaway.parts.length) === 8, "the demo's 8 parts are listed");
+
+  // Drag to rotate.
+  const box = await page.locator("#view").boundingBox();
+  const cx = box.x + box.width / 2, cy = box.y + box.height / 2;
+  await page.mouse.move(cx, cy);
+  await page.mouse.down();
+  for (let i = 1; i <= 10; ++i) await page.mouse.move(cx + i * 12, cy + i * 3);
+  await page.mouse.up();
+  await settle(page);
+  const dragged = await canvasInfo(page);
+  check(difference(demo, dragged) > 0.02, `a drag changes the image (mean difference ${difference(demo, dragged).toFixed(3)})`);
+  await page.screenshot({ path: path.join(out, "2-dragged.png") });
+
+  // Explode: at 0 the parts are together, at 1 they separate (the laid-out offsets grow).
+  const offsets = () => page.evaluate(async () => {
+    const s = window.__cutaway.scene;
+    return s?.layout?.factor ?? -1;
+  });
+  await page.locator("#explode").fill("0");
+  await settle(page);
+  const together = await canvasInfo(page);
+  await page.screenshot({ path: path.join(out, "3-explode-0.png") });
+  await page.locator("#explode").fill("1");
+  await settle(page);
+  const apart = await canvasInfo(page);
+  await page.screenshot({ path: path.join(out, "4-explode-1.png") });
+  check(difference(together, apart) > 0.02, `the explode slider moves the parts (difference ${difference(together, apart).toFixed(3)})`);
+  check((await offsets()) === 1, "the session's layout factor is 1");
+
+  // A preset.
+  await page.locator("#preset").selectOption("CT-Bone");
+  await settle(page);
+  const bone = await canvasInfo(page);
+  check(difference(apart, bone) > 0.01, `a preset changes the look (difference ${difference(apart, bone).toFixed(3)})`);
+  await page.screenshot({ path: path.join(out, "5-preset.png") });
+
+  // Click a part: the lit pixel nearest the centre.
+  const target = await page.evaluate(() => {
+    const c = document.getElementById("view");
+    const g = document.createElement("canvas");
+    g.width = c.width;
+    g.height = c.height;
+    const x = g.getContext("2d");
+    x.drawImage(c, 0, 0);
+    const d = x.getImageData(0, 0, g.width, g.height).data;
+    let best = null, bd = 1e18;
+    for (let y = 0; y < g.height; y += 4)
+      for (let xx = 0; xx < g.width; xx += 4) {
+        const i = (y * g.width + xx) * 4;
+        if (d[i] + d[i + 1] + d[i + 2] < 200) continue;
+        const dd = (xx - g.width / 2) ** 2 + (y - g.height / 2) ** 2;
+        if (dd < bd) (bd = dd), (best = [xx / g.width, y / g.height]);
+      }
+    return best;
+  });
+  check(target !== null, "a lit pixel to click");
+  if (target) {
+    await page.mouse.click(box.x + target[0] * box.width, box.y + target[1] * box.height);
+    await page.waitForFunction(() => window.__cutaway.selected >= 0, null, { timeout: 10000 }).catch(() => {});
+    const sel = await page.evaluate(() => window.__cutaway.selected);
+    check(sel >= 0, `a click selects the part under it (part ${sel}: ${await page.locator("#selected").textContent()})`);
+    await settle(page);
+    await page.screenshot({ path: path.join(out, "6-selected.png") });
+  }
+
+  // Restart the server: the client reconnects and restores its scene (CT-Bone, exploded).
+  const before = await canvasInfo(page);
+  await stopServer(server);
+  await page.waitForFunction(() => !window.__cutaway.connected, null, { timeout: 10000 });
+  server = await startServer(port);
+  await page.waitForFunction(() => window.__cutaway.connected && window.__cutaway.reconnects >= 1, null, { timeout: 30000 });
+  await settle(page, 2500);
+  const after = await canvasInfo(page);
+  await page.screenshot({ path: path.join(out, "7-reconnected.png") });
+  check(difference(before, after) < 0.02, `after a restart the client restores its scene (difference ${difference(before, after).toFixed(3)})`);
+  const tf = await page.evaluate(async () => window.__cutaway.scene?.transfer_function?.name ?? "");
+  check(/bone/i.test(tf), `the restored transfer function is the chosen preset (${tf})`);
+} finally {
+  await browser.close();
+  await stopServer(server);
+}
+console.log(failures ? `e2e: ${failures} check(s) failed` : "e2e: all checks passed");
+process.exit(failures ? 1 : 0);

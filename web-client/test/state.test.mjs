@@ -1,0 +1,86 @@
+// SPDX-License-Identifier: Apache-2.0
+// Unit tests of the client's pure logic (node --test), on the compiled modules.
+import { test } from "node:test";
+import assert from "node:assert/strict";
+import {
+  dragToOrbit, dragToPan, wheelToZoom, pinchToZoom, backoffMs, Coalescer, filterParts, partsOfScene, movePoint,
+  addPoint, removePoint, histogramBars, FrameStats, planeFromLine,
+} from "../public/js/state.js";
+
+test("a drag of half the view's height turns 180 degrees, against the pointer", () => {
+  assert.deepEqual(dragToOrbit(300, 0, 600), { azimuth: -180, elevation: 0 });
+  assert.deepEqual(dragToOrbit(0, -150, 600), { azimuth: -0, elevation: -90 });
+  assert.equal(dragToOrbit(1e6, 0, 10).azimuth, -360); // clamped to the protocol's range
+});
+
+test("pan follows the pointer in view heights, y up", () => {
+  assert.deepEqual(dragToPan(60, 30, 600), { dx: 0.1, dy: -0.05 });
+});
+
+test("zoom factors: wheel up zooms in, pinch is the distance ratio, both in range", () => {
+  assert.ok(wheelToZoom(-100) > 1 && wheelToZoom(100) < 1);
+  assert.ok(Math.abs(wheelToZoom(100) * wheelToZoom(-100) - 1) < 1e-12);
+  assert.equal(pinchToZoom(100, 200), 2);
+  assert.equal(pinchToZoom(0, 200), 1);
+  assert.equal(wheelToZoom(-1e9), 1000);
+});
+
+test("reconnect backoff doubles from 250 ms to 8 s, jitter at most 20 %", () => {
+  assert.deepEqual([0, 1, 2, 3, 4, 5, 6, 20].map((a) => backoffMs(a, 0)), [250, 500, 1000, 2000, 4000, 8000, 8000, 8000]);
+  assert.equal(backoffMs(0, 0.999), 300);
+});
+
+test("pointer moves between frames coalesce into one request", () => {
+  const c = new Coalescer();
+  assert.equal(c.take(), null);
+  c.add(3, 1);
+  c.add(-1, 4);
+  assert.deepEqual(c.take(), { dx: 2, dy: 5 });
+  assert.equal(c.take(), null);
+});
+
+test("parts come from part_names of a live cut, or from explicit parts; search by name or label", () => {
+  const live = partsOfScene({ parts: [{ part: 0, visible: true }], part_names: [{ name: "label 37", labels: [37] }, { name: "label 4", labels: [4] }] });
+  assert.deepEqual(live.map((p) => p.name), ["label 37", "label 4"]);
+  assert.deepEqual(filterParts(live, "37").map((p) => p.part), [0]);
+  assert.deepEqual(filterParts(live, "LABEL 4").map((p) => p.part), [1]);
+  assert.deepEqual(filterParts(live, "  ").length, 2);
+  assert.deepEqual(partsOfScene({ parts: [{ name: "slab 1" }] })[0].name, "slab 1");
+  assert.deepEqual(partsOfScene(null), []);
+});
+
+test("opacity points keep their order and ranges", () => {
+  const pts = [[0, 0], [50, 0.5], [100, 1]];
+  assert.deepEqual(movePoint(pts, 1, 150, 2, 0, 100), [[0, 0], [100, 1], [100, 1]]);
+  assert.deepEqual(movePoint(pts, 0, -50, -1, 0, 100)[0], [0, 0]);
+  assert.deepEqual(addPoint(pts, 25, 0.25).map((p) => p[0]), [0, 25, 50, 100]);
+  assert.equal(removePoint(pts, 1).length, 2);
+  assert.equal(removePoint([[0, 0], [1, 1]], 0).length, 2); // never fewer than two
+});
+
+test("histogram bars are log-scaled to [0, 1]", () => {
+  const b = histogramBars([0, 9, 99, 999]);
+  assert.equal(b[0], 0);
+  assert.equal(b[3], 1);
+  assert.ok(Math.abs(b[1] - Math.log(10) / Math.log(1000)) < 1e-12);
+});
+
+test("frame statistics over the last second", () => {
+  const s = new FrameStats();
+  for (let t = 0; t < 2000; t += 100) s.add(t, 1000);
+  assert.equal(s.fps(1950), 10);
+  assert.equal(s.bytesPerSecond(1950), 10000);
+});
+
+test("a vertical line through the middle of a front view cuts the sagittal plane", () => {
+  // Camera in front (anterior, -y in LPS) looking at the origin, head up (+z).
+  const cam = { position: [0, -500, 0], focal_point: [0, 0, 0], view_up: [0, 0, 1], fov_y: 30, projection: "perspective" };
+  const p = planeFromLine(cam, 400, 400, [200, 50], [200, 350]);
+  assert.ok(p);
+  assert.ok(Math.abs(Math.abs(p.normal.x) - 1) < 1e-9, JSON.stringify(p));
+  assert.ok(Math.abs(p.point.x) < 1e-9);
+  const o = planeFromLine({ ...cam, projection: "orthographic", parallel_scale: 100 }, 400, 400, [300, 0], [300, 400]);
+  assert.ok(Math.abs(Math.abs(o.normal.x) - 1) < 1e-9);
+  assert.ok(Math.abs(o.point.x - 50) < 1e-9 || Math.abs(o.point.x + 50) < 1e-9, JSON.stringify(o)); // half-way to the edge
+  assert.equal(planeFromLine(cam, 400, 400, [10, 10], [11, 11]), null); // too short to say
+});
