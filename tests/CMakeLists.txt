@@ -10,3 +10,9 @@ if(CUTAWAY_HAVE_CUDA)
 endif()
 include(GoogleTest)
 gtest_discover_tests(cutaway_tests DISCOVERY_TIMEOUT 60)
+
+# The protocol's JSON Schema against PROTOCOL.md's examples (Debian's python3-jsonschema).
+if(EXISTS /usr/bin/python3)
+  add_test(NAME ProtocolSchema COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_protocol_schema.py)
+  set_tests_properties(ProtocolSchema PROPERTIES SKIP_RETURN_CODE 77)
+endif()

@@ -4,6 +4,8 @@
 // the field (and the id when readable), never anything else; the frame header's bytes.
 
 #include <gtest/gtest.h>
+#include <set>
+#include <fstream>
 
 #include "protocol/messages.hpp"
 
@@ -36,6 +38,33 @@ std::vector<json> examples() {
       {{"id", 19}, {"type", "close"}},
       {{"id", 20}, {"type", "pick"}, {"x", 0.25}, {"y", 0.5}},
   };
+}
+
+// Every request shown in PROTOCOL.md parses and round-trips; every reply there is JSON; every
+// request type has an example.
+TEST(Messages, EveryProtocolMdExampleRoundTrips) {
+  std::ifstream in(std::string(CUTAWAY_SOURCE_DIR) + "/protocol/PROTOCOL.md");
+  ASSERT_TRUE(in) << "protocol/PROTOCOL.md";
+  std::string line;
+  bool in_json = false;
+  std::set<std::string> types;
+  int requests = 0;
+  while (std::getline(in, line)) {
+    if (line.rfind("```", 0) == 0) {
+      in_json = line == "```json";
+      continue;
+    }
+    if (!in_json || line.empty() || line[0] != '{') continue;
+    const json j = json::parse(line);
+    const std::string type = j["type"];
+    if (type == "ack" || type == "error" || type == "event") continue;
+    const Request r = parse_request(line);
+    EXPECT_EQ(to_json(parse_request(to_json(r).dump())), to_json(r)) << line;
+    types.insert(type);
+    ++requests;
+  }
+  EXPECT_GE(requests, int(request_types().size()));
+  for (const std::string& t : request_types()) EXPECT_TRUE(types.count(t)) << "no PROTOCOL.md example of " << t;
 }
 
 TEST(Messages, EveryTypeParsesAndRoundTrips) {

@@ -4,6 +4,8 @@
 // own headers), on synthetic files, and on corrupted copies.
 
 #include <gtest/gtest.h>
+
+#include <thread>
 #include <zlib.h>
 
 #include <chrono>
@@ -435,6 +437,32 @@ TEST(NiftiReader, HeaderAndImagePairs) {
     expect_vec(v->geometry().direction.column(0), {1, 0, 0});  // RAS -x is LPS +x
     expect_vec(v->geometry().direction.column(1), {0, -1, 0});
   }
+}
+
+}  // namespace
+}  // namespace cutaway
+
+namespace cutaway {
+namespace {
+
+// A gzip NIfTI reports its reading and inflating as increasing fractions ending at 1; only on
+// the thread that asked, and not at all without a ReadProgress.
+TEST(ReadProgress, IncreasingFractionsEndingAtOne) {
+  const std::string path = std::string(test::kMricron) + "ch2better.nii.gz";
+  CUTAWAY_REQUIRE_FILE(path, "mricron-data");
+  std::vector<double> seen;
+  {
+    ReadProgress p([&](double f) { seen.push_back(f); }, true);
+    read_volume(path);
+  }
+  ASSERT_GE(seen.size(), 5u);
+  for (std::size_t i = 1; i < seen.size(); ++i) EXPECT_GT(seen[i], seen[i - 1]);
+  EXPECT_EQ(seen.back(), 1.0);
+  EXPECT_GT(seen.front(), 0.0);
+  const std::size_t n = seen.size();
+  read_volume(path);  // no scope: nothing reported
+  std::thread([&] { read_volume(path); }).join();
+  EXPECT_EQ(seen.size(), n);
 }
 
 }  // namespace

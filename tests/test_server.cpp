@@ -14,6 +14,7 @@
 #include "protocol/messages.hpp"
 #include "server/encode/encode.hpp"
 #include "server/http/server.hpp"
+#include "tests/test_util.hpp"
 
 namespace cutaway::server {
 namespace {
@@ -222,6 +223,44 @@ TEST(Server, ACommandFloodIsRateLimitedButAcknowledgementsAreNot) {
   EXPECT_EQ(acks_limited, 0);
   // The other session is served meanwhile.
   EXPECT_EQ(header_of(other.frame()).last_command, 2);
+}
+
+TEST(Server, LoadingAVolumeReportsProgress) {
+  const std::string file = std::string(test::kMricron) + "ch2better.nii.gz";
+  CUTAWAY_REQUIRE_FILE(file, "mricron-data");
+  ServerConfig cfg;
+  cfg.data_dir = test::kMricron;
+  Running srv(cfg);
+  Client c(srv.port());
+  c.send({{"id", 1}, {"type", "open_volume"}, {"name", "ch2better.nii.gz"}});
+  std::vector<json> events;
+  json ack;
+  for (;;) {
+    beast::flat_buffer b;
+    c.ws.read(b);
+    if (c.ws.got_binary()) continue;
+    const json j = json::parse(beast::buffers_to_string(b.data()));
+    if (j["type"] == "event") events.push_back(j);
+    else if (j["id"] == 1) {
+      ack = j;
+      break;
+    }
+  }
+  ASSERT_EQ(ack["type"], "ack") << ack.dump();
+  ASSERT_GE(events.size(), 4u);
+  EXPECT_EQ(events.front()["event"], "loading");
+  EXPECT_EQ(events.back()["event"], "loaded");
+  double last = 0;
+  int progress = 0;
+  for (const json& e : events)
+    if (e["event"] == "progress") {
+      ++progress;
+      EXPECT_EQ(e["body"]["id"], 1);
+      EXPECT_GT(e["body"]["fraction"].get<double>(), last);
+      last = e["body"]["fraction"];
+    }
+  EXPECT_GE(progress, 3);
+  EXPECT_EQ(last, 1.0);
 }
 
 TEST(Server, TokenOriginAndHttpEndpoints) {

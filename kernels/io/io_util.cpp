@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 // Copyright 2026 The Cutaway Authors
 #include "kernels/io/io_util.hpp"
+#include "kernels/io/volume_io.hpp"
 
 #include <zlib.h>
 
@@ -37,6 +38,41 @@ std::uint64_t file_size(const std::string& path) {
   return std::uint64_t(st.st_size);
 }
 
+namespace {
+thread_local ReadProgress* t_progress = nullptr;
+}  // namespace
+
+}  // namespace cutaway::io
+
+namespace cutaway {
+
+ReadProgress::ReadProgress(std::function<void(double)> sink, bool compressed)
+    : sink_(std::move(sink)), read_weight_(compressed ? 0.3 : 1.0), outer_(io::t_progress) {
+  io::t_progress = this;
+}
+ReadProgress::~ReadProgress() { io::t_progress = outer_; }
+void ReadProgress::report(double f) {
+  if (f >= last_ + 0.01 || (f >= 1 && last_ < 1)) {
+    last_ = f;
+    if (sink_) sink_(std::min(1.0, f));
+  }
+}
+void ReadProgress::file_read(std::uint64_t done, std::uint64_t total) {
+  if (ReadProgress* p = io::t_progress) p->report(p->read_weight_ * double(done) / double(std::max<std::uint64_t>(1, total)));
+}
+void ReadProgress::inflated(std::uint64_t done, std::uint64_t total) {
+  if (ReadProgress* p = io::t_progress)
+    p->report(p->read_weight_ + (1 - p->read_weight_) * double(done) / double(std::max<std::uint64_t>(1, total)));
+}
+
+void ReadProgress::streamed(std::uint64_t done, std::uint64_t total) {
+  if (ReadProgress* p = io::t_progress) p->report(double(done) / double(std::max<std::uint64_t>(1, total)));
+}
+
+}  // namespace cutaway
+
+namespace cutaway::io {
+
 std::vector<std::byte> read_range(const std::string& path, std::uint64_t offset, std::uint64_t n) {
   const std::uint64_t size = file_size(path);
   if (offset > size || n > size - offset)
@@ -46,8 +82,15 @@ std::vector<std::byte> read_range(const std::string& path, std::uint64_t offset,
   if (!f) fail(VolumeError::Kind::Io, path, "cannot open");
   std::vector<std::byte> buf(n);
   f.seekg(std::streamoff(offset));
-  f.read(reinterpret_cast<char*>(buf.data()), std::streamsize(n));
-  if (std::uint64_t(f.gcount()) != n) fail(VolumeError::Kind::Truncated, path, "short read");
+  // In pieces, so that a large read reports its progress.
+  constexpr std::uint64_t kChunk = std::uint64_t(1) << 20;
+  for (std::uint64_t done = 0; done < n;) {
+    const std::uint64_t take = std::min(kChunk, n - done);
+    f.read(reinterpret_cast<char*>(buf.data() + done), std::streamsize(take));
+    if (std::uint64_t(f.gcount()) != take) fail(VolumeError::Kind::Truncated, path, "short read");
+    done += take;
+    ReadProgress::file_read(done, n);
+  }
   return buf;
 }
 
@@ -69,11 +112,12 @@ std::vector<std::byte> inflate_exact(const std::string& path, const std::byte* s
       in += take;
       in_left -= take;
     }
-    const std::uint64_t room = std::min<std::uint64_t>(expected - produced, 1u << 30);
+    const std::uint64_t room = std::min<std::uint64_t>(expected - produced, 1u << 20);  // progress per MiB
     zs.next_out = reinterpret_cast<Bytef*>(out.data() + produced);
     zs.avail_out = uInt(room);
     rc = inflate(&zs, Z_NO_FLUSH);
     produced += room - zs.avail_out;
+    ReadProgress::inflated(produced, expected);
     if (rc == Z_STREAM_END) {
       // Concatenated gzip members (pigz, some writers) continue with a new header.
       if (produced < expected && (zs.avail_in > 0 || in_left > 0)) {

@@ -33,7 +33,7 @@ struct GzFile {
     std::uint64_t got = 0;
     auto* p = static_cast<char*>(dst);
     while (got < n) {
-      const unsigned want = unsigned(std::min<std::uint64_t>(n - got, 1u << 30));
+      const unsigned want = unsigned(std::min<std::uint64_t>(n - got, 1u << 20));  // progress per MiB
       const int r = gzread(f, p + got, want);
       if (r < 0) {
         int err = 0;
@@ -42,6 +42,7 @@ struct GzFile {
       }
       if (r == 0) break;
       got += std::uint64_t(r);
+      if (n > (1u << 20)) ReadProgress::streamed(got, n);
     }
     return got;
   }

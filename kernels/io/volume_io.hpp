@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <string>
 
 #include "kernels/core/volume.hpp"
@@ -13,6 +14,28 @@ struct ReadOptions {
   // Largest voxel buffer a header may ask for; guards against hostile headers and decompression
   // bombs (a .nii.gz of a few KiB can claim terabytes).
   std::uint64_t max_bytes = std::uint64_t(16) << 30;
+};
+
+// While one lives, volume reads on the constructing thread report their progress to `sink`:
+// fractions in (0, 1], increasing, at most one per percent. `compressed`: the file is gzip (its
+// reading then counts for 30 %, inflating for the rest). Reads on other threads are unaffected.
+class ReadProgress {
+ public:
+  ReadProgress(std::function<void(double)> sink, bool compressed);
+  ~ReadProgress();
+  ReadProgress(const ReadProgress&) = delete;
+  ReadProgress& operator=(const ReadProgress&) = delete;
+  // Called by the readers.
+  static void file_read(std::uint64_t done, std::uint64_t total);
+  static void inflated(std::uint64_t done, std::uint64_t total);
+  static void streamed(std::uint64_t done, std::uint64_t total);  // read and inflated at once
+
+ private:
+  void report(double f);
+  std::function<void(double)> sink_;
+  double read_weight_;
+  double last_ = 0;
+  ReadProgress* outer_;
 };
 
 // Reads a volume by its file name: .nii, .nii.gz, .hdr (NIfTI-1/-2), .nrrd, .nhdr, .mha, .mhd,

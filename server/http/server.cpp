@@ -262,7 +262,13 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
       std::vector<VolumePtr> keep;  // held until applied: the catalog cannot evict them meanwhile
       for (const std::string& n : names)
         if (!n.empty()) try {
-            keep.push_back(catalog->open(n));
+            double sent = 0;
+            keep.push_back(catalog->open(n, [&](double f) {
+              // At most one event per 5 % (and the last).
+              if (f < sent + 0.05 && f < 1) return;
+              sent = f;
+              self->send(std::make_shared<std::string>(api::event("progress", {{"id", r.id}, {"name", n}, {"fraction", f}}).dump()), false);
+            }));
           } catch (const std::exception&) {
             // Applying the request reports the error.
           }

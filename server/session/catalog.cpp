@@ -67,7 +67,7 @@ std::vector<VolumeEntry> Catalog::list() const {
   return out;
 }
 
-VolumePtr Catalog::open(const std::string& name) {
+VolumePtr Catalog::open(const std::string& name, const std::function<void(double)>& progress) {
   const std::string path = resolve(name);
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -77,7 +77,12 @@ VolumePtr Catalog::open(const std::string& name) {
         return recent_.front().second;
       }
   }
-  VolumePtr v = open_volume(path);  // outside the lock: other sessions keep going
+  VolumePtr v;
+  {
+    const bool gz = path.size() > 3 && path.compare(path.size() - 3, 3, ".gz") == 0;
+    ReadProgress scope(progress, gz);
+    v = open_volume(path);  // outside the lock: other sessions keep going
+  }
   std::lock_guard<std::mutex> lock(mutex_);
   ++loads_;
   // Admission: what sessions hold (the catalog's own reference aside) plus this one.

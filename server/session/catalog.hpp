@@ -7,6 +7,7 @@
 // holds it, and kept (least recently used first out) under a memory budget after the last lets go.
 
 #include <cstdint>
+#include <functional>
 #include <list>
 #include <mutex>
 #include <string>
@@ -31,7 +32,9 @@ class Catalog {
   std::vector<VolumeEntry> list() const;
   // Throws InvalidArgument for a name outside the data directory or of no known format, and
   // VolumeError for a file that will not read.
-  VolumePtr open(const std::string& name);
+  // `progress`, when given, hears the read's progress (fractions, on this thread) of a volume
+  // not yet loaded.
+  VolumePtr open(const std::string& name, const std::function<void(double)>& progress = {});
   std::uint64_t loads() const;
   // Bytes of the volumes loaded now (held by a session or kept under the budget).
   std::uint64_t resident_bytes() const;

@@ -1,0 +1,62 @@
+#!/usr/bin/env python3
+# SPDX-License-Identifier: Apache-2.0
+"""Checks protocol/cutaway-protocol.schema.json: it is a valid draft 2020-12 schema, every JSON
+line of protocol/PROTOCOL.md's examples validates, its request types are the ones PROTOCOL.md's
+table lists, and bad messages (unknown type or field, out of range, wrong type) do not validate.
+Run with Debian's /usr/bin/python3 (python3-jsonschema). Exit 77 (skip) when jsonschema is missing
+and CUTAWAY_REQUIRE_DATA is unset."""
+import json
+import os
+import re
+import sys
+
+root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+try:
+    import jsonschema
+except ImportError:
+    print("schema check skipped: python3-jsonschema is not installed")
+    sys.exit(1 if os.environ.get("CUTAWAY_REQUIRE_DATA") else 77)
+
+schema = json.load(open(os.path.join(root, "protocol/cutaway-protocol.schema.json")))
+jsonschema.Draft202012Validator.check_schema(schema)
+v = jsonschema.Draft202012Validator(schema)
+doc = open(os.path.join(root, "protocol/PROTOCOL.md")).read()
+
+examples = []
+for block in re.findall(r"```json\n(.*?)```", doc, re.S):
+    examples += [json.loads(line) for line in block.splitlines() if line.startswith("{")]
+failures = 0
+for e in examples:
+    errs = sorted(v.iter_errors(e), key=lambda x: x.path)
+    if errs:
+        failures += 1
+        print(f"FAIL {json.dumps(e)[:100]}: {errs[0].message[:200]}")
+table = set(re.findall(r"^\| `([a-z_]+)` \|", doc, re.M))
+in_schema = {d["properties"]["type"]["const"] for k, d in schema["$defs"].items() if k.startswith("req_")}
+shown = {e["type"] for e in examples if e["type"] not in ("ack", "error", "event")}
+if in_schema != table:
+    failures += 1
+    print(f"FAIL schema request types {sorted(in_schema ^ table)} differ from PROTOCOL.md's table")
+if shown != table:
+    failures += 1
+    print(f"FAIL request types without an example: {sorted(table - shown)}")
+bad = [
+    {"id": 1, "type": "warp"},
+    {"id": 1, "type": "zoom", "factor": 0},
+    {"id": 1, "type": "zoom", "factor": "2"},
+    {"id": 1, "type": "zoom", "factor": 2, "speed": 1},
+    {"id": -1, "type": "still"},
+    {"type": "still"},
+    {"id": 1, "type": "size", "width": 9000, "height": 10},
+    {"id": 1, "type": "cut", "cut": {"slabs": {"axis": "w", "count": 2}}},
+    {"id": 1, "type": "layout", "layout": {"factor": 2}},
+    {"id": 1, "type": "pick", "x": 1.5, "y": 0},
+    {"id": 1, "type": "set_scene", "scene": {"volume": "phantom:64", "colour": 1}},
+    {"type": "error", "id": 1, "code": "oops", "field": "x", "message": "y"},
+]
+for b in bad:
+    if v.is_valid(b):
+        failures += 1
+        print(f"FAIL accepted a bad message: {json.dumps(b)}")
+print(f"{len(examples)} PROTOCOL.md examples, {len(bad)} bad messages: {'ok' if not failures else str(failures) + ' failure(s)'}")
+sys.exit(1 if failures else 0)
