@@ -130,6 +130,13 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
         } else if constexpr (std::is_same_v<T, api::SetCamera>) {
           need_volume();
           scene_.camera = camera_from_json(b.camera, scene_.volume->geometry(), aspect(), "camera.camera");
+          // With parts, an orbit frames them where the layout puts them (as in a scene document).
+          if (view_ && b.camera.contains("orbit")) {
+            const json& o = b.camera["orbit"];
+            const Camera& c = scene_.camera;
+            scene_.camera = orbit_camera(parts_extent(*scene_.volume, scene_.labels.get(), view_->parts_at(1e300)),
+                                         o.value("azimuth", 0.0), o.value("elevation", 0.0), aspect(), c.projection, c.fov_y_deg);
+          }
         } else if constexpr (std::is_same_v<T, api::Orbit>) {
           need_volume();
           Camera& c = scene_.camera;
