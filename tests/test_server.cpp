@@ -167,6 +167,15 @@ TEST(Server, BadInputGetsItsReplyWhileOtherSessionsAreServed) {
       {R"({"id":2,"type":"open_volume","name":"../../etc/passwd"})", "open_volume"},
       {R"({"id":3,"type":"warp"})", "type"},
       {R"({"id":4,"type":"size","width":1e9,"height":1})", "size.width"},
+      {R"({"id":5,"type":"zoom","factor":NaN})", "message"},
+      {R"({"id":6,"type":"zoom","factor":Infinity})", "message"},
+      {R"({"id":7,"type":"zoom","factor":1e400})", "message"},
+      {R"({"id":8,"type":"zoom","factor":2,"speed":1})", "zoom.speed"},
+      {R"({"id":9,"type":"orbit","azimuth":[1]})", "orbit.azimuth"},
+      {R"({"id":"x","type":"still"})", "id"},
+      {R"([1,2,3])", "message"},
+      {R"({"id":10,"type":"open_volume","name":"/etc/passwd"})", "open_volume"},
+      {R"({"id":11,"type":"set_scene","scene":{"volume":"phantom:99999"}})", "set_scene"},
   };
   for (const auto& [text, field] : cases) {
     bad.ws.text(true);
@@ -183,8 +192,17 @@ TEST(Server, BadInputGetsItsReplyWhileOtherSessionsAreServed) {
   bad.ws.binary(true);
   bad.ws.write(net::buffer(std::string("\x01\x02", 2)));
   EXPECT_EQ(bad.reply(-1)["type"], "error");
+  // A message over the 1 MiB cap closes that session with 1009 (too big).
+  bad.ws.text(true);
+  beast::error_code ec;
+  bad.ws.write(net::buffer(std::string(api::kMaxMessageBytes + 10, ' ')), ec);
+  beast::flat_buffer b;
+  for (int i = 0; i < 20 && !ec; ++i) bad.ws.read(b, ec), b.consume(b.size());
+  EXPECT_EQ(bad.ws.reason().code, websocket::close_code::too_big);
   // The good session still gets its frames.
   EXPECT_EQ(header_of(good.frame()).last_command, 2);
+  good.send({{"id", 3}, {"type", "zoom"}, {"factor", 1.5}});
+  EXPECT_EQ(good.reply(3)["type"], "ack");
 }
 
 TEST(Server, ACommandFloodIsRateLimitedButAcknowledgementsAreNot) {
@@ -268,6 +286,7 @@ TEST(Server, TokenOriginAndHttpEndpoints) {
   cfg.token = "s3cret";
   Running srv(cfg);
   EXPECT_THROW(Client(srv.port()), beast::system_error);  // no token: 401
+  EXPECT_THROW(Client(srv.port(), "/ws?token=wrong"), beast::system_error);
   Client ok(srv.port(), "/ws?token=s3cret");
   ok.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
   EXPECT_EQ(ok.reply(1)["type"], "ack");
