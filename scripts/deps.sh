@@ -12,8 +12,8 @@ command -v node >/dev/null && command -v npm >/dev/null || pkgs+=(nodejs npm)
 if [ "$mode" = test ]; then
   pkgs+=(insighttoolkit5-examples python3-nibabel python3-pydicom python3-numpy)
   # Browser tests drive Debian's Chromium (never a downloaded one); the protocol's JSON Schema
-  # is checked with python3-jsonschema.
-  pkgs+=(chromium python3-jsonschema)
+  # is checked with python3-jsonschema; the Python client runs on python3-websockets.
+  pkgs+=(chromium python3-jsonschema python3-websockets)
 fi
 missing=()
 for p in "${pkgs[@]}"; do

@@ -16,3 +16,9 @@ if(EXISTS /usr/bin/python3)
   add_test(NAME ProtocolSchema COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_protocol_schema.py)
   set_tests_properties(ProtocolSchema PROPERTIES SKIP_RETURN_CODE 77)
 endif()
+
+# The Python client (protocol/python, python3-websockets) against the real server.
+if(EXISTS /usr/bin/python3)
+  add_test(NAME PythonClient COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_python_client.py $<TARGET_FILE:cutaway-server>)
+  set_tests_properties(PythonClient PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+endif()

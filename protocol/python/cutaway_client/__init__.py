@@ -1,0 +1,289 @@
+# SPDX-License-Identifier: Apache-2.0
+"""A Python client of the Cutaway API (protocol/PROTOCOL.md), for scripts.
+
+Runs on Debian's /usr/bin/python3 with python3-websockets (no PyPI packages). The API is
+synchronous; a private asyncio loop on a thread of its own talks to the server.
+
+    from cutaway_client import Client
+    with Client("ws://127.0.0.1:8080", token=None) as c:
+        c.open_volume("ch2better.nii.gz")
+        c.size(512, 512)
+        c.transfer_function(preset="MR-Default")
+        c.orbit(azimuth=30)
+        c.still().save("view.jpg")
+
+Errors the server sends come back as CutawayError (code, field, message).
+"""
+
+import asyncio
+import json
+import queue
+import struct
+import threading
+from dataclasses import dataclass
+from typing import Any, Dict, Iterator, List, Optional
+
+import websockets
+
+__all__ = ["Client", "CutawayError", "Frame", "FrameHeader", "PROTOCOL_VERSION"]
+
+PROTOCOL_VERSION = 1
+HEADER_BYTES = 64
+_HEADER = struct.Struct("<4sHHQqQIIIIHHBB10x")
+
+
+class CutawayError(Exception):
+    """An error reply of the server: `code` (invalid, volume, unavailable, rate_limited, ...),
+    `field` (the offending field's path) and `message` (what is wrong, with the allowed range)."""
+
+    def __init__(self, reply: Dict[str, Any]):
+        self.reply = reply
+        self.code = reply.get("code", "")
+        self.field = reply.get("field", "")
+        self.message = reply.get("message", "")
+        super().__init__(f"{self.field}: {self.message} ({self.code})")
+
+
+@dataclass
+class FrameHeader:
+    version: int
+    still: bool
+    applied: bool
+    frame: int
+    last_command: int
+    received_us: int
+    render_start_us: int
+    render_end_us: int
+    encode_end_us: int
+    send_us: int
+    width: int
+    height: int
+    jpeg_quality: int
+    resolution_percent: int
+
+    @staticmethod
+    def parse(data: bytes) -> "FrameHeader":
+        if len(data) < HEADER_BYTES:
+            raise ValueError(f"frame of {len(data)} bytes is shorter than its header")
+        (magic, version, flags, frame, last, recv, rs, re, ee, se, w, h, q, res) = _HEADER.unpack_from(data)
+        if magic != b"CAWF":
+            raise ValueError("not a Cutaway frame (bad magic)")
+        if version != PROTOCOL_VERSION:
+            raise ValueError(f"frame version {version}, expected {PROTOCOL_VERSION}")
+        return FrameHeader(version, bool(flags & 1), bool(flags & 2), frame, last, recv, rs, re, ee, se, w, h, q, res)
+
+
+@dataclass
+class Frame:
+    header: FrameHeader
+    jpeg: bytes
+
+    def save(self, path: str) -> None:
+        """Writes the JPEG as it came."""
+        with open(path, "wb") as f:
+            f.write(self.jpeg)
+
+    def array(self):
+        """The image as a numpy array (height x width x 3, uint8); needs numpy and a JPEG decoder
+        (python3-pil)."""
+        import io
+
+        import numpy as np
+        from PIL import Image
+
+        return np.asarray(Image.open(io.BytesIO(self.jpeg)).convert("RGB"))
+
+
+class Client:
+    """One session. `url`: ws://host:port (the /ws path is added when missing)."""
+
+    def __init__(self, url: str, token: Optional[str] = None, timeout: float = 60.0, client: str = "cutaway_client"):
+        if not url.startswith(("ws://", "wss://")):
+            url = "ws://" + url
+        if not url.rstrip("/").endswith("/ws"):
+            url = url.rstrip("/") + "/ws"
+        if token:
+            url += ("&" if "?" in url else "?") + "token=" + token
+        self.timeout = timeout
+        self.events: List[Dict[str, Any]] = []
+        self._frames: "queue.Queue[Frame]" = queue.Queue()
+        self._pending: Dict[int, "asyncio.Future[Any]"] = {}
+        self._next_id = 1
+        self._last_change = -1
+        self._closed = False
+        self._loop = asyncio.new_event_loop()
+        self._thread = threading.Thread(target=self._loop.run_forever, daemon=True)
+        self._thread.start()
+        try:
+            self._ws = self._run(self._connect(url))
+        except Exception:
+            self._stop_loop()
+            raise
+        self._reader = asyncio.run_coroutine_threadsafe(self._read(), self._loop)
+        self.server = self.request("hello", version=PROTOCOL_VERSION, client=client)
+
+    # -- plumbing ------------------------------------------------------------------------------
+
+    @staticmethod
+    async def _connect(url: str):
+        return await websockets.connect(url, max_size=None, compression=None)
+
+    def _run(self, coro):
+        return asyncio.run_coroutine_threadsafe(coro, self._loop).result(self.timeout)
+
+    async def _read(self) -> None:
+        try:
+            async for msg in self._ws:
+                if isinstance(msg, bytes):
+                    self._frames.put(Frame(FrameHeader.parse(msg), msg[HEADER_BYTES:]))
+                    continue
+                r = json.loads(msg)
+                if r.get("type") == "event":
+                    self.events.append(r)
+                    continue
+                fut = self._pending.pop(r.get("id"), None) if isinstance(r.get("id"), int) else None
+                if fut is None:
+                    if r.get("type") == "error":
+                        self.events.append(r)  # an error of no request of ours (the start scene's)
+                    continue
+                if r.get("type") == "ack":
+                    fut.set_result(r.get("result", {}))
+                else:
+                    fut.set_exception(CutawayError(r))
+        except websockets.ConnectionClosed:
+            pass
+        finally:
+            for fut in self._pending.values():
+                if not fut.done():
+                    fut.set_exception(ConnectionError("the connection closed"))
+            self._pending.clear()
+
+    async def _send(self, rid: int, text: str) -> "asyncio.Future[Any]":
+        fut = self._loop.create_future()
+        self._pending[rid] = fut
+        await self._ws.send(text)
+        return fut
+
+    def request(self, type: str, **fields: Any) -> Any:
+        """Sends one request and returns the ack's result; raises CutawayError for an error."""
+        rid = self._next_id
+        self._next_id += 1
+        msg = json.dumps({"id": rid, "type": type, **fields})
+        fut = self._run(self._send(rid, msg))
+        result = asyncio.run_coroutine_threadsafe(asyncio.wait_for(fut, self.timeout), self._loop).result(self.timeout + 1)
+        if type not in ("hello", "list_volumes", "get_scene", "frame_ack", "pick", "close", "still"):
+            self._last_change = rid
+        return result
+
+    # -- requests (PROTOCOL.md) -----------------------------------------------------------------
+
+    def list_volumes(self) -> List[Dict[str, Any]]:
+        return self.request("list_volumes")["volumes"]
+
+    def open_volume(self, name: str, labels: Optional[str] = None) -> Dict[str, Any]:
+        return self.request("open_volume", name=name, **({"labels": labels} if labels else {}))
+
+    def camera(self, **camera: Any) -> None:
+        """Absolute camera: camera(orbit={"azimuth": 30, "elevation": 10}) or position=, focal_point=, ..."""
+        self.request("camera", camera=camera)
+
+    def orbit(self, azimuth: float = 0, elevation: float = 0) -> None:
+        self.request("orbit", azimuth=azimuth, elevation=elevation)
+
+    def pan(self, dx: float = 0, dy: float = 0) -> None:
+        self.request("pan", dx=dx, dy=dy)
+
+    def zoom(self, factor: float) -> None:
+        self.request("zoom", factor=factor)
+
+    def transfer_function(self, definition: Optional[Dict[str, Any]] = None, **fields: Any) -> None:
+        """transfer_function(preset="CT-Bone") or a full definition (TRANSFER_FUNCTION.md)."""
+        self.request("transfer_function", transfer_function={**(definition or {}), **fields})
+
+    def window(self, width: float, level: float) -> None:
+        self.request("window", width=width, level=level)
+
+    def cut(self, cut: Optional[Dict[str, Any]]) -> int:
+        """cut({"slabs": {"axis": "z", "count": 4}}), cut({"labels": True}), cut(None); returns the part count."""
+        r = self.request("cut", cut=cut)
+        return int(r.get("parts", 0))
+
+    def layout(self, animation: Optional[float] = None, **layout: Any) -> None:
+        """layout(factor=1, explode=0.5, select={"part": 2}, animation=0.4)."""
+        self.request("layout", layout=layout, **({"animation": animation} if animation is not None else {}))
+
+    def parts(self, parts: Optional[List[Dict[str, Any]]] = None, context_opacity: Optional[float] = None) -> None:
+        fields: Dict[str, Any] = {}
+        if parts is not None:
+            fields["parts"] = parts
+        if context_opacity is not None:
+            fields["context_opacity"] = context_opacity
+        self.request("parts", **fields)
+
+    def quality(self, interactive: Optional[str] = None, still: Optional[str] = None, idle: Optional[float] = None) -> None:
+        """Presets by name (interactive, standard, high) or quality objects."""
+        fields: Dict[str, Any] = {}
+        for k, v in (("interactive", interactive), ("still", still)):
+            if v is not None:
+                fields[k] = {"preset": v} if isinstance(v, str) else v
+        if idle is not None:
+            fields["idle"] = idle
+        self.request("quality", **fields)
+
+    def size(self, width: int, height: int, device_pixel_ratio: float = 1.0) -> None:
+        self.request("size", width=width, height=height, device_pixel_ratio=device_pixel_ratio)
+
+    def pick(self, x: float, y: float) -> Dict[str, Any]:
+        return self.request("pick", x=x, y=y)
+
+    def get_scene(self) -> Dict[str, Any]:
+        return self.request("get_scene")["scene"]
+
+    def set_scene(self, scene: Dict[str, Any]) -> Dict[str, Any]:
+        return self.request("set_scene", scene=scene)
+
+    # -- frames --------------------------------------------------------------------------------
+
+    def frames(self, timeout: Optional[float] = None) -> Iterator[Frame]:
+        """Streamed frames in arrival order, each acknowledged as it is handed out (flow control)."""
+        while True:
+            try:
+                f = self._frames.get(timeout=timeout if timeout is not None else self.timeout)
+            except queue.Empty:
+                return
+            self.request("frame_ack", frame=f.header.frame)
+            yield f
+
+    def still(self) -> Frame:
+        """Asks for a full-quality frame and returns the first still frame that shows every request
+        sent so far (interactive frames on the way are acknowledged and dropped)."""
+        self.request("still")
+        want = self._last_change
+        for f in self.frames():
+            if f.header.still and f.header.last_command >= want:
+                return f
+        raise TimeoutError(f"no still frame within {self.timeout} s")
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self.request("close")
+        except Exception:
+            pass
+        try:
+            self._run(self._ws.close())
+        except Exception:
+            pass
+        self._stop_loop()
+
+    def _stop_loop(self) -> None:
+        self._loop.call_soon_threadsafe(self._loop.stop)
+        self._thread.join(5)
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
