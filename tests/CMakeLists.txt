@@ -22,3 +22,7 @@ if(EXISTS /usr/bin/python3)
   add_test(NAME PythonClient COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_python_client.py $<TARGET_FILE:cutaway-server>)
   set_tests_properties(PythonClient PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
 endif()
+
+# A bounded cutaway-load run against a local server (issue 6).
+add_test(NAME LoadSmoke COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/load_smoke.sh $<TARGET_FILE:cutaway-server> $<TARGET_FILE:cutaway-load>)
+set_tests_properties(LoadSmoke PROPERTIES TIMEOUT 120)

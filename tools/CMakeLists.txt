@@ -17,3 +17,6 @@ target_link_libraries(cutaway-server PRIVATE cutaway_tool_common cutaway::http)
 
 add_executable(cutaway-latency latency_main.cpp)
 target_link_libraries(cutaway-latency PRIVATE cutaway_tool_common cutaway::protocol Boost::headers Threads::Threads)
+
+add_executable(cutaway-load load_main.cpp)
+target_link_libraries(cutaway-load PRIVATE cutaway_tool_common cutaway::protocol Boost::headers Threads::Threads)

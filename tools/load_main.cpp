@@ -1,0 +1,405 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+// cutaway-load: many sessions of scripted interaction against a running cutaway-server, with
+// command-to-frame latency (from the frame headers: client round trip, the server's share, the
+// network's rest; no clock sync needed), render and encode time, fps, frame-gap jitter, bytes,
+// errors and coalesced commands, per session and overall. Exits 3 when an SLO is missed.
+
+#include <utility>  // before Asio (Boost 1.74)
+
+#include <algorithm>
+#include <boost/asio.hpp>
+#include <boost/beast.hpp>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <atomic>
+#include <deque>
+#include <functional>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include "protocol/messages.hpp"
+#include "tools/cli.hpp"
+
+namespace beast = boost::beast;
+namespace websocket = beast::websocket;
+namespace net = boost::asio;
+using tcp = net::ip::tcp;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+using namespace cutaway;
+
+namespace {
+
+const char* kUsage = R"(cutaway-load: scripted sessions against a running cutaway-server
+
+  --url HOST:PORT        the server (default 127.0.0.1:8080)
+  --token T              the server's token, if it has one
+  --sessions N           sessions (default 4); with --capacity the most to try
+  --ramp S               seconds over which the sessions start (default 1)
+  --duration S           seconds each session drives after it starts (default 10)
+  --rate R               commands per second per session (default 30)
+  --volume NAME          what each session opens (default phantom:256)
+  --size WxH             view size (default 512x512)
+  --quality NAME         quality while interacting (default interactive)
+  --script orbit|mixed   orbit only, or orbit with zooms, cut changes and explode animations (default mixed)
+  --json FILE            write {"overall": {...}, "sessions": [...]} (with --capacity: every step)
+  --slo-p99-ms MS        exit 3 when the overall p99 command-to-frame latency is above MS
+  --min-fps F            exit 3 when a session's delivered fps is below F
+  --capacity             double the session count from 1 up to --sessions while the SLOs hold;
+                         print the largest count that met them
+)";
+
+double pct(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, std::size_t(q * double(v.size() - 1) + 0.5))];
+}
+
+double ms_between(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
+
+struct Options {
+  std::string host, port, token, volume = "phantom:256", quality = "interactive", script = "mixed";
+  int width = 512, height = 512;
+  double duration_s = 10, rate = 30;
+};
+
+struct SessionStats {
+  std::vector<double> latency, network, server, render, encode, gaps;
+  std::uint64_t frames = 0, bytes = 0, errors = 0, commands = 0, acked_commands = 0;
+  std::set<std::int64_t> shown;  // commands a frame reflected
+  double active_s = 0;
+  std::string first_error;
+};
+
+// One session: an async state machine on its own strand.
+class LoadSession : public std::enable_shared_from_this<LoadSession> {
+ public:
+  LoadSession(net::io_context& ioc, const Options& o, int index)
+      : ws_(net::make_strand(ioc)), timer_(ws_.get_executor()), o_(o), index_(index) {}
+
+  void start() {
+    auto self = shared_from_this();
+    auto r = std::make_shared<tcp::resolver>(ws_.get_executor());
+    r->async_resolve(o_.host, o_.port, [self, r](beast::error_code ec, tcp::resolver::results_type res) {
+      if (ec) return self->fail("resolve: " + ec.message());
+      beast::get_lowest_layer(self->ws_).async_connect(res, [self](beast::error_code ec, const tcp::endpoint&) {
+        if (ec) return self->fail("connect: " + ec.message());
+        beast::get_lowest_layer(self->ws_).socket().set_option(tcp::no_delay(true));
+        self->ws_.async_handshake(self->o_.host, self->o_.token.empty() ? "/ws" : "/ws?token=" + self->o_.token,
+                                  [self](beast::error_code ec) {
+                                    if (ec) return self->fail("handshake: " + ec.message());
+                                    self->on_open();
+                                  });
+      });
+    });
+  }
+
+  SessionStats stats;
+  std::function<void()> finished;  // called once, when the session's connection has ended
+
+ private:
+  void end() {
+    if (ended_) return;
+    ended_ = true;
+    if (finished) finished();
+  }
+
+  void on_open() {
+    send({{"id", 1}, {"type", "hello"}, {"version", 1}, {"client", "cutaway-load"}});
+    send({{"id", 2}, {"type", "size"}, {"width", o_.width}, {"height", o_.height}});
+    send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", o_.quality}}}, {"still", {{"preset", "standard"}}}, {"idle", 0.5}});
+    send({{"id", 4}, {"type", "open_volume"}, {"name", o_.volume}});
+    read();
+  }
+
+  void fail(const std::string& what) {
+    ++stats.errors;
+    if (stats.first_error.empty()) stats.first_error = what;
+    done_ = true;
+    end();
+  }
+
+  void send(const json& j) {
+    queue_.push_back(j.dump());
+    if (queue_.size() == 1) write_next();
+  }
+  void write_next() {
+    ws_.text(true);
+    ws_.async_write(net::buffer(queue_.front()), [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec) return self->fail("write: " + ec.message());
+      self->queue_.pop_front();
+      if (!self->queue_.empty()) self->write_next();
+    });
+  }
+
+  void read() {
+    ws_.async_read(buffer_, [self = shared_from_this()](beast::error_code ec, std::size_t) {
+      if (ec) {
+        if (!self->closing_) self->fail("read: " + ec.message());
+        self->end();
+        return;
+      }
+      self->on_message();
+      self->read();  // until the server closes (after our close request)
+    });
+  }
+
+  void on_message() {
+    const auto now = Clock::now();
+    const std::string data = beast::buffers_to_string(buffer_.data());
+    buffer_.consume(buffer_.size());
+    if (!ws_.got_binary()) {
+      const json j = json::parse(data, nullptr, false);
+      if (j.is_discarded() || j.value("type", "") == "error") {
+        ++stats.errors;
+        if (stats.first_error.empty()) stats.first_error = data.substr(0, 300);
+      } else if (j.value("type", "") == "ack" && j.value("id", -1) == 4 && !driving_) {
+        begin_driving();
+      }
+      return;
+    }
+    const api::FrameHeader h = api::decode_frame_header(reinterpret_cast<const std::uint8_t*>(data.data()), data.size());
+    send({{"id", 100000000 + std::int64_t(h.frame)}, {"type", "frame_ack"}, {"frame", h.frame}});
+    if (!driving_) return;
+    ++stats.frames;
+    stats.bytes += data.size();
+    if (have_last_frame_) stats.gaps.push_back(ms_between(last_frame_, now));
+    last_frame_ = now;
+    have_last_frame_ = true;
+    const double server = double(h.send_us - h.received_us) * 1e-3;
+    stats.server.push_back(server);
+    stats.render.push_back(double(h.render_end_us - h.render_start_us) * 1e-3);
+    stats.encode.push_back(double(h.encode_end_us - h.render_end_us) * 1e-3);
+    auto it = sent_.find(h.last_command);
+    if (it != sent_.end() && stats.shown.insert(h.last_command).second) {
+      const double l = ms_between(it->second, now);
+      stats.latency.push_back(l);
+      stats.network.push_back(std::max(0.0, l - server));
+    }
+  }
+
+  void begin_driving() {
+    driving_ = true;
+    start_ = Clock::now();
+    tick();
+  }
+
+  // The scripted interaction: orbit steps; with `mixed`, every 10th a zoom (in, then out),
+  // every 40th a cut change (slabs, then none), every 20th an explode factor step.
+  json next_command(std::int64_t id, std::uint64_t k) {
+    json j = {{"id", id}};
+    if (o_.script == "mixed" && k % 40 == 39) {
+      cut_ = !cut_;
+      j["type"] = "cut";
+      j["cut"] = cut_ ? json{{"slabs", {{"axis", "z"}, {"count", 4}}}} : json(nullptr);
+    } else if (o_.script == "mixed" && k % 20 == 19 && cut_) {
+      j["type"] = "layout";
+      explode_ = explode_ > 0.5 ? 0.0 : 1.0;
+      j["layout"] = {{"factor", explode_}};
+      j["animation"] = 0.3;
+    } else if (o_.script == "mixed" && k % 10 == 9) {
+      j["type"] = "zoom";
+      j["factor"] = (k / 10) % 2 ? 1.1 : 1 / 1.1;
+    } else {
+      j["type"] = "orbit";
+      j["azimuth"] = 2.0;
+      j["elevation"] = ((k / 45) % 2 ? -0.5 : 0.5);
+    }
+    return j;
+  }
+
+  void tick() {
+    const auto now = Clock::now();
+    if (ms_between(start_, now) >= o_.duration_s * 1000) {
+      stats.active_s = ms_between(start_, now) * 1e-3;
+      stats.commands = next_ - 10;
+      closing_ = true;
+      done_ = true;
+      send({{"id", 5}, {"type", "close"}});
+      return;
+    }
+    const std::int64_t id = next_++;
+    sent_[id] = now;
+    send(next_command(id, std::uint64_t(id - 10)));
+    const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / o_.rate));
+    timer_.expires_at(start_ + period * (id - 9));
+    timer_.async_wait([self = shared_from_this()](beast::error_code ec) {
+      if (!ec && !self->done_) self->tick();
+    });
+  }
+
+  websocket::stream<beast::tcp_stream> ws_;
+  net::steady_timer timer_;
+  const Options& o_;
+  int index_;
+  beast::flat_buffer buffer_;
+  std::deque<std::string> queue_;
+  std::map<std::int64_t, Clock::time_point> sent_;
+  Clock::time_point start_, last_frame_;
+  bool have_last_frame_ = false, driving_ = false, done_ = false, closing_ = false, cut_ = false, ended_ = false;
+  double explode_ = 0;
+  std::int64_t next_ = 10;
+};
+
+double stddev(const std::vector<double>& v) {
+  if (v.size() < 2) return 0;
+  double m = 0;
+  for (double x : v) m += x;
+  m /= double(v.size());
+  double s = 0;
+  for (double x : v) s += (x - m) * (x - m);
+  return std::sqrt(s / double(v.size() - 1));
+}
+
+json summary(const SessionStats& s) {
+  const double t = std::max(1e-9, s.active_s);
+  return {{"frames", s.frames}, {"errors", s.errors}, {"fps", double(s.frames) / t}, {"bytes_per_s", double(s.bytes) / t},
+          {"commands", s.commands}, {"coalesced", s.commands - std::min<std::uint64_t>(s.commands, s.shown.size())},
+          {"latency_ms", {{"p50", pct(s.latency, 0.5)}, {"p95", pct(s.latency, 0.95)}, {"p99", pct(s.latency, 0.99)}}},
+          {"network_ms_p50", pct(s.network, 0.5)}, {"server_ms_p50", pct(s.server, 0.5)},
+          {"render_ms_p50", pct(s.render, 0.5)}, {"encode_ms_p50", pct(s.encode, 0.5)},
+          {"frame_gap_ms", {{"mean", s.gaps.empty() ? 0.0 : t * 1000 / double(s.gaps.size() + 1)}, {"stddev", stddev(s.gaps)}}},
+          {"first_error", s.first_error}};
+}
+
+// Runs n sessions to the end; returns {"overall", "sessions"}.
+json run(const Options& o, int n, double ramp_s) {
+  net::io_context ioc;
+  std::vector<std::shared_ptr<LoadSession>> sessions;
+  std::vector<std::unique_ptr<net::steady_timer>> starts;
+  for (int i = 0; i < n; ++i) {
+    sessions.push_back(std::make_shared<LoadSession>(ioc, o, i));
+    starts.push_back(std::make_unique<net::steady_timer>(ioc));
+    starts.back()->expires_after(std::chrono::milliseconds(std::int64_t(ramp_s * 1000 * i / std::max(1, n))));
+    starts.back()->async_wait([s = sessions.back()](beast::error_code ec) {
+      if (!ec) s->start();
+    });
+  }
+  const unsigned threads = std::max(1u, std::min(4u, std::thread::hardware_concurrency()));
+  // Sessions that hang (a server that stops answering) end with the deadline.
+  net::steady_timer deadline(ioc, std::chrono::milliseconds(std::int64_t((o.duration_s + ramp_s + 30) * 1000)));
+  deadline.async_wait([&](beast::error_code ec) {
+    if (!ec) ioc.stop();
+  });
+  std::atomic<int> running{n};
+  for (auto& s : sessions)
+    s->finished = [&] {
+      if (--running == 0) net::post(ioc, [&] { deadline.cancel(); });
+    };
+  std::vector<std::thread> pool;
+  for (unsigned i = 1; i < threads; ++i) pool.emplace_back([&] { ioc.run(); });
+  ioc.run();
+  for (auto& t : pool) t.join();
+  SessionStats all;
+  json per = json::array();
+  double fps_min = 1e300;
+  for (auto& s : sessions) {
+    const SessionStats& st = s->stats;
+    per.push_back(summary(st));
+    fps_min = std::min(fps_min, double(st.frames) / std::max(1e-9, st.active_s));
+    for (std::vector<double> SessionStats::*v : {&SessionStats::latency, &SessionStats::network, &SessionStats::server,
+                                                  &SessionStats::render, &SessionStats::encode, &SessionStats::gaps})
+      (all.*v).insert((all.*v).end(), (st.*v).begin(), (st.*v).end());
+    all.frames += st.frames, all.bytes += st.bytes, all.errors += st.errors, all.commands += st.commands;
+    all.shown.insert(st.shown.begin(), st.shown.end());  // ids repeat across sessions: only for size
+    all.active_s = std::max(all.active_s, st.active_s);
+    if (all.first_error.empty()) all.first_error = st.first_error;
+  }
+  json overall = summary(all);
+  std::uint64_t coalesced = 0;
+  for (const auto& p : per) coalesced += p["coalesced"].get<std::uint64_t>();
+  overall["coalesced"] = coalesced;
+  overall["sessions"] = n;
+  overall["fps_per_session_min"] = n ? fps_min : 0.0;
+  overall["fps"] = double(all.frames) / std::max(1e-9, all.active_s);
+  return {{"overall", overall}, {"sessions", per}};
+}
+
+void print(const json& r) {
+  std::printf("%8s %7s %7s %9s %9s %9s %9s %9s %9s %8s %7s %9s\n", "session", "frames", "fps", "p50 ms", "p95 ms", "p99 ms",
+              "net p50", "render", "encode", "jitter", "errors", "coalesced");
+  auto row = [](const std::string& name, const json& s) {
+    std::printf("%8s %7llu %7.1f %9.2f %9.2f %9.2f %9.2f %9.2f %9.2f %8.2f %7llu %9llu\n", name.c_str(),
+                (unsigned long long)s["frames"].get<std::uint64_t>(), s["fps"].get<double>(), s["latency_ms"]["p50"].get<double>(),
+                s["latency_ms"]["p95"].get<double>(), s["latency_ms"]["p99"].get<double>(), s["network_ms_p50"].get<double>(),
+                s["render_ms_p50"].get<double>(), s["encode_ms_p50"].get<double>(), s["frame_gap_ms"]["stddev"].get<double>(),
+                (unsigned long long)s["errors"].get<std::uint64_t>(), (unsigned long long)s["coalesced"].get<std::uint64_t>());
+  };
+  for (std::size_t i = 0; i < r["sessions"].size(); ++i) row(std::to_string(i), r["sessions"][i]);
+  row("all", r["overall"]);
+  const std::string err = r["overall"]["first_error"];
+  if (!err.empty()) std::printf("first error: %s\n", err.c_str());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    const cli::Args a(argc, argv, {"help", "capacity"},
+                      {"url", "token", "sessions", "ramp", "duration", "rate", "volume", "size", "quality", "script", "json",
+                       "slo-p99-ms", "min-fps"});
+    if (a.has("help")) {
+      std::cout << kUsage;
+      return 0;
+    }
+    Options o;
+    const auto hp = cli::split(a.get("url", "127.0.0.1:8080"), ':');
+    if (hp.size() != 2) throw std::runtime_error("--url must be HOST:PORT");
+    o.host = hp[0];
+    o.port = hp[1];
+    o.token = a.get("token");
+    o.volume = a.get("volume", o.volume);
+    o.quality = a.get("quality", o.quality);
+    o.script = a.get("script", o.script);
+    if (o.script != "orbit" && o.script != "mixed") throw std::runtime_error("--script must be orbit or mixed");
+    a.size("size", o.width, o.height);
+    o.duration_s = a.number("duration", 10, 0.5, 86400);
+    o.rate = a.number("rate", 30, 0.1, 1000);
+    const int sessions = int(a.number("sessions", 4, 1, 10000));
+    const double ramp = a.number("ramp", 1, 0, 3600);
+    const double slo = a.has("slo-p99-ms") ? a.number("slo-p99-ms", 0, 0, 1e7) : -1;
+    const double min_fps = a.has("min-fps") ? a.number("min-fps", 0, 0, 1e4) : -1;
+    auto meets = [&](const json& r) {
+      const json& ov = r["overall"];
+      return ov["errors"].get<std::uint64_t>() == 0 && (slo < 0 || ov["latency_ms"]["p99"].get<double>() <= slo) &&
+             (min_fps < 0 || ov["fps_per_session_min"].get<double>() >= min_fps);
+    };
+    json out;
+    bool ok = true;
+    if (a.has("capacity")) {
+      json steps = json::array();
+      int best = 0;
+      for (int n = 1; n <= sessions; n = n * 2 > sessions && n < sessions ? sessions : n * 2) {
+        std::printf("== %d session(s)\n", n);
+        const json r = run(o, n, ramp);
+        print(r);
+        steps.push_back(r);
+        if (!meets(r)) break;
+        best = n;
+        if (n == sessions) break;
+      }
+      std::printf("capacity: %d session(s) met the SLOs (p99 <= %g ms, fps >= %g, no errors)\n", best, slo, min_fps);
+      out = {{"capacity", best}, {"steps", steps}};
+      ok = best > 0;
+    } else {
+      out = run(o, sessions, ramp);
+      print(out);
+      ok = meets(out);
+      if (!ok) std::printf("SLO missed\n");
+    }
+    out["options"] = {{"url", a.get("url", "127.0.0.1:8080")}, {"volume", o.volume}, {"width", o.width}, {"height", o.height},
+                      {"quality", o.quality}, {"rate", o.rate}, {"duration_s", o.duration_s}, {"script", o.script},
+                      {"slo_p99_ms", slo}, {"min_fps", min_fps}};
+    if (a.has("json")) std::ofstream(a.get("json")) << out.dump(2) << "\n";
+    return ok ? 0 : 3;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "cutaway-load: %s\n", e.what());
+    return 2;
+  }
+}
