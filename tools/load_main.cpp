@@ -374,15 +374,27 @@ int main(int argc, char** argv) {
     bool ok = true;
     if (a.has("capacity")) {
       json steps = json::array();
-      int best = 0;
-      for (int n = 1; n <= sessions; n = n * 2 > sessions && n < sessions ? sessions : n * 2) {
+      int best = 0, failed = 0;
+      auto step = [&](int n) {
         std::printf("== %d session(s)\n", n);
-        const json r = run(o, n, ramp);
+        const json r = run(o, n, ramp * n / std::max(1, sessions) + 0.2);
         print(r);
         steps.push_back(r);
-        if (!meets(r)) break;
+        return meets(r);
+      };
+      // Double until the SLOs fail, then bisect to within an eighth.
+      for (int n = 1; n <= sessions; n = n * 2 > sessions && n < sessions ? sessions : n * 2) {
+        if (!step(n)) {
+          failed = n;
+          break;
+        }
         best = n;
         if (n == sessions) break;
+      }
+      while (failed && failed - best > std::max(1, best / 8)) {
+        const int mid = (best + failed) / 2;
+        if (step(mid)) best = mid;
+        else failed = mid;
       }
       std::printf("capacity: %d session(s) met the SLOs (p99 <= %g ms, fps >= %g, no errors)\n", best, slo, min_fps);
       out = {{"capacity", best}, {"steps", steps}};
