@@ -11,7 +11,7 @@ port=$((19080 + RANDOM % 1000))
   >"$OUT/server-load.log" 2>&1 &
 pid=$!
 for _ in $(seq 100); do (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null && break; sleep 0.1; done
-timeout 400 ./build-gpu/tools/cutaway-load --url "127.0.0.1:$port" --capacity --sessions "${SESSIONS:-64}" --ramp 2 \
+timeout 400 ./build-gpu/tools/cutaway-load --url "127.0.0.1:$port" --capacity --from "${FROM:-1}" --sessions "${SESSIONS:-64}" --ramp "${RAMP:-2}" --warmup 1 \
   --duration "${DURATION:-5}" --rate 30 --size 1024x1024 --quality standard --volume ch2better.nii.gz --script orbit \
   --slo-p99-ms 16 --min-fps 27 --json "$OUT/load-capacity.json" 2>&1 | grep -E "^==|all|capacity|first error"
 (exec 3<>"/dev/tcp/127.0.0.1/$port"; printf 'GET /metrics HTTP/1.0\r\n\r\n' >&3; cat <&3) | grep -E "^cutaway_(gpu|frames_stale|jpeg)"

@@ -42,7 +42,8 @@ const char* kUsage = R"(cutaway-load: scripted sessions against a running cutawa
   --token T              the server's token, if it has one
   --sessions N           sessions (default 4); with --capacity the most to try
   --ramp S               seconds over which the sessions start (default 1)
-  --duration S           seconds each session drives after it starts (default 10)
+  --duration S           seconds each session is measured (default 10), after
+  --warmup S             seconds it drives first, unmeasured (default 1: first frames fill caches)
   --rate R               commands per second per session (default 30)
   --volume NAME          what each session opens (default phantom:256)
   --size WxH             view size (default 512x512)
@@ -51,8 +52,8 @@ const char* kUsage = R"(cutaway-load: scripted sessions against a running cutawa
   --json FILE            write {"overall": {...}, "sessions": [...]} (with --capacity: every step)
   --slo-p99-ms MS        exit 3 when the overall p99 command-to-frame latency is above MS
   --min-fps F            exit 3 when a session's delivered fps is below F
-  --capacity             double the session count from 1 up to --sessions while the SLOs hold;
-                         print the largest count that met them
+  --capacity             double the session count from --from (default 1) up to --sessions while
+                         the SLOs hold, then bisect; print the largest count that met them
 )";
 
 double pct(std::vector<double> v, double q) {
@@ -67,6 +68,7 @@ struct Options {
   std::string host, port, token, volume = "phantom:256", quality = "interactive", script = "mixed";
   int width = 512, height = 512;
   double duration_s = 10, rate = 30;
+  double warmup_s = 1;  // driven but not measured: the first frames build caches and upload the volume
 };
 
 struct SessionStats {
@@ -166,7 +168,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
     }
     const api::FrameHeader h = api::decode_frame_header(reinterpret_cast<const std::uint8_t*>(data.data()), data.size());
     send({{"id", 100000000 + std::int64_t(h.frame)}, {"type", "frame_ack"}, {"frame", h.frame}});
-    if (!driving_) return;
+    if (!driving_ || !measuring(now)) return;
     ++stats.frames;
     stats.bytes += data.size();
     if (have_last_frame_) stats.gaps.push_back(ms_between(last_frame_, now));
@@ -187,8 +189,10 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   void begin_driving() {
     driving_ = true;
     start_ = Clock::now();
+    measure_from_ = start_ + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o_.warmup_s));
     tick();
   }
+  bool measuring(Clock::time_point t) const { return t >= measure_from_; }
 
   // The scripted interaction: orbit steps; with `mixed`, every 10th a zoom (in, then out),
   // every 40th a cut change (slabs, then none), every 20th an explode factor step.
@@ -216,16 +220,18 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
 
   void tick() {
     const auto now = Clock::now();
-    if (ms_between(start_, now) >= o_.duration_s * 1000) {
-      stats.active_s = ms_between(start_, now) * 1e-3;
-      stats.commands = next_ - 10;
+    if (ms_between(start_, now) >= (o_.warmup_s + o_.duration_s) * 1000) {
+      stats.active_s = ms_between(measure_from_, now) * 1e-3;
       closing_ = true;
       done_ = true;
       send({{"id", 5}, {"type", "close"}});
       return;
     }
     const std::int64_t id = next_++;
-    sent_[id] = now;
+    if (measuring(now)) {
+      sent_[id] = now;
+      ++stats.commands;
+    }
     send(next_command(id, std::uint64_t(id - 10)));
     const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / o_.rate));
     timer_.expires_at(start_ + period * (id - 9));
@@ -241,7 +247,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   beast::flat_buffer buffer_;
   std::deque<std::string> queue_;
   std::map<std::int64_t, Clock::time_point> sent_;
-  Clock::time_point start_, last_frame_;
+  Clock::time_point start_, measure_from_, last_frame_;
   bool have_last_frame_ = false, driving_ = false, done_ = false, closing_ = false, cut_ = false, ended_ = false;
   double explode_ = 0;
   std::int64_t next_ = 10;
@@ -343,7 +349,7 @@ int main(int argc, char** argv) {
   try {
     const cli::Args a(argc, argv, {"help", "capacity"},
                       {"url", "token", "sessions", "ramp", "duration", "rate", "volume", "size", "quality", "script", "json",
-                       "slo-p99-ms", "min-fps"});
+                       "slo-p99-ms", "min-fps", "warmup", "from"});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;
@@ -361,6 +367,7 @@ int main(int argc, char** argv) {
     a.size("size", o.width, o.height);
     o.duration_s = a.number("duration", 10, 0.5, 86400);
     o.rate = a.number("rate", 30, 0.1, 1000);
+    o.warmup_s = a.number("warmup", 1, 0, 3600);
     const int sessions = int(a.number("sessions", 4, 1, 10000));
     const double ramp = a.number("ramp", 1, 0, 3600);
     const double slo = a.has("slo-p99-ms") ? a.number("slo-p99-ms", 0, 0, 1e7) : -1;
@@ -383,7 +390,9 @@ int main(int argc, char** argv) {
         return meets(r);
       };
       // Double until the SLOs fail, then bisect to within an eighth.
-      for (int n = 1; n <= sessions; n = n * 2 > sessions && n < sessions ? sessions : n * 2) {
+      const int from = int(a.number("from", 1, 1, sessions));
+      best = 0;
+      for (int n = from; n <= sessions; n = n * 2 > sessions && n < sessions ? sessions : n * 2) {
         if (!step(n)) {
           failed = n;
           break;
@@ -406,7 +415,7 @@ int main(int argc, char** argv) {
       if (!ok) std::printf("SLO missed\n");
     }
     out["options"] = {{"url", a.get("url", "127.0.0.1:8080")}, {"volume", o.volume}, {"width", o.width}, {"height", o.height},
-                      {"quality", o.quality}, {"rate", o.rate}, {"duration_s", o.duration_s}, {"script", o.script},
+                      {"quality", o.quality}, {"rate", o.rate}, {"duration_s", o.duration_s}, {"warmup_s", o.warmup_s}, {"script", o.script},
                       {"slo_p99_ms", slo}, {"min_fps", min_fps}};
     if (a.has("json")) std::ofstream(a.get("json")) << out.dump(2) << "\n";
     return ok ? 0 : 3;
