@@ -106,10 +106,17 @@ TEST(ThreadPool, RunsEveryIndexOnceAndRethrows) {
     if (i == 57) throw std::runtime_error("boom");
   }),
                std::runtime_error);
-  // The pool still works after an exception.
-  std::atomic<int> n{0};
-  pool.parallel_for(10, [&](std::int64_t) { ++n; });
-  EXPECT_EQ(n.load(), 10);
+  // The pool still works after an exception, also when a worker wakes late for the failed call
+  // (it must find no items of a task that is gone): many rounds to give the race its chances.
+  for (int round = 0; round < 300; ++round) {
+    EXPECT_THROW(pool.parallel_for(50, [](std::int64_t i) {
+      if (i == 0) throw std::runtime_error("boom");
+    }),
+                 std::runtime_error);
+    std::atomic<int> n{0};
+    pool.parallel_for(10, [&](std::int64_t) { ++n; });
+    ASSERT_EQ(n.load(), 10) << "round " << round;
+  }
 }
 
 }  // namespace cutaway

@@ -76,6 +76,9 @@ void ThreadPool::parallel_for(std::int64_t count, const std::function<void(std::
   {
     std::unique_lock<std::mutex> lock(mutex_);
     done_.wait(lock, [&] { return busy_ == 0 && (next_ >= count_ || error_); });
+    // No items may be left for a worker that wakes late: after an exception some are, and the
+    // task (and the error that stopped them) is about to go.
+    next_ = count_ = 0;
     task_ = nullptr;
     err = error_;
     error_ = nullptr;
