@@ -4,6 +4,8 @@
 // frame after idle, bad input that changes nothing, data-directory confinement.
 
 #include <gtest/gtest.h>
+#include <atomic>
+#include <thread>
 
 #include <filesystem>
 #include <fstream>
@@ -209,6 +211,40 @@ TEST(Session, ASceneWithACutCanBeLaidOutAfterSetScene) {
   EXPECT_GT(std::abs(a.scene.parts[2].offset.z), 1.0);  // laid out at once, not animated from rest
   EXPECT_EQ(f.send({{"id", 2}, {"type", "layout"}, {"layout", {{"factor", 0}}}})["type"], "ack");
   EXPECT_EQ(f.send({{"id", 3}, {"type", "parts"}, {"parts", {{{"part", 1}, {"visible", true}}}}})["type"], "ack");
+}
+
+// Sessions opening one file at once share one load and one resident copy; a load that fails
+// fails for every waiter, and a later open tries again.
+TEST(Catalog, ConcurrentOpensOfOneFileLoadItOnce) {
+  const std::string dir = test::kMricron;
+  CUTAWAY_REQUIRE_FILE(dir + "ch2better.nii.gz", "mricron-data");
+  Catalog c(dir);
+  std::vector<VolumePtr> got(6);
+  std::vector<std::thread> threads;
+  for (std::size_t i = 0; i < got.size(); ++i) threads.emplace_back([&, i] { got[i] = c.open("ch2better.nii.gz"); });
+  for (auto& t : threads) t.join();
+  for (const auto& v : got) EXPECT_EQ(v.get(), got[0].get());
+  EXPECT_EQ(c.loads(), 1u);
+  EXPECT_EQ(c.resident_bytes(), got[0]->bytes());
+
+  namespace fs = std::filesystem;
+  const fs::path bad = fs::temp_directory_path() / "cutaway-catalog-bad";
+  fs::create_directories(bad);
+  std::ofstream(bad / "broken.nii") << std::string(400, 'x');
+  Catalog b(bad.string());
+  std::atomic<int> errors{0};
+  threads.clear();
+  for (int i = 0; i < 4; ++i) threads.emplace_back([&] {
+    try {
+      b.open("broken.nii");
+    } catch (const std::exception&) {
+      ++errors;
+    }
+  });
+  for (auto& t : threads) t.join();
+  EXPECT_EQ(errors.load(), 4);
+  EXPECT_THROW(b.open("broken.nii"), std::exception);  // not stuck as "loading"
+  fs::remove_all(bad);
 }
 
 TEST(Catalog, AnOpenPastTheMemoryBudgetIsRefused) {

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <future>
 
 #include "kernels/core/error.hpp"
 #include "kernels/io/volume_io.hpp"
@@ -69,31 +70,52 @@ std::vector<VolumeEntry> Catalog::list() const {
 
 VolumePtr Catalog::open(const std::string& name, const std::function<void(double)>& progress) {
   const std::string path = resolve(name);
+  std::promise<VolumePtr> promise;
   {
-    std::lock_guard<std::mutex> lock(mutex_);
+    std::unique_lock<std::mutex> lock(mutex_);
     for (auto it = recent_.begin(); it != recent_.end(); ++it)
       if (it->first == path) {
         recent_.splice(recent_.begin(), recent_, it);
         return recent_.front().second;
       }
+    // One load per file: a second open while the first reads waits for it (one resident copy).
+    if (auto it = loading_.find(path); it != loading_.end()) {
+      std::shared_future<VolumePtr> f = it->second;
+      lock.unlock();
+      return f.get();  // the first open's volume, or its error
+    }
+    loading_.emplace(path, promise.get_future().share());
   }
+  auto give_up = [&](std::exception_ptr e) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      loading_.erase(path);
+    }
+    promise.set_exception(e);
+    std::rethrow_exception(e);
+  };
   VolumePtr v;
-  {
+  try {
     const bool gz = path.size() > 3 && path.compare(path.size() - 3, 3, ".gz") == 0;
     ReadProgress scope(progress, gz);
     v = open_volume(path);  // outside the lock: other sessions keep going
+  } catch (...) {
+    give_up(std::current_exception());
   }
-  std::lock_guard<std::mutex> lock(mutex_);
+  std::unique_lock<std::mutex> lock(mutex_);
   ++loads_;
   // Admission: what sessions hold (the catalog's own reference aside) plus this one.
   std::uint64_t held = v->bytes();
   for (const auto& [p, vol] : recent_)
     if (vol.use_count() > 1 && p != path) held += vol->bytes();
-  if (held > budget_)
-    throw InvalidArgument("open_volume.name: '" + name + "' (" + std::to_string(v->bytes() >> 20) +
-                          " MiB) would take the volumes in use to " + std::to_string(held >> 20) +
-                          " MiB, over this server's budget of " + std::to_string(budget_ >> 20) + " MiB");
+  if (held > budget_) {
+    lock.unlock();
+    give_up(std::make_exception_ptr(InvalidArgument(
+        "open_volume.name: '" + name + "' (" + std::to_string(v->bytes() >> 20) + " MiB) would take the volumes in use to " +
+        std::to_string(held >> 20) + " MiB, over this server's budget of " + std::to_string(budget_ >> 20) + " MiB")));
+  }
   recent_.emplace_front(path, v);
+  loading_.erase(path);
   // Evict the least recently used volumes no session holds while over the budget.
   std::uint64_t total = 0;
   for (const auto& [p, vol] : recent_) total += vol->bytes();
@@ -105,6 +127,8 @@ VolumePtr Catalog::open(const std::string& name, const std::function<void(double
     }
     it = prev;
   }
+  lock.unlock();
+  promise.set_value(v);
   return v;
 }
 

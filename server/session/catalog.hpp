@@ -8,7 +8,9 @@
 
 #include <cstdint>
 #include <functional>
+#include <future>
 #include <list>
+#include <map>
 #include <mutex>
 #include <string>
 #include <vector>
@@ -47,6 +49,7 @@ class Catalog {
   std::uint64_t budget_;
   mutable std::mutex mutex_;
   std::list<std::pair<std::string, VolumePtr>> recent_;  // most recent first
+  std::map<std::string, std::shared_future<VolumePtr>> loading_;  // files being read now
   std::uint64_t loads_ = 0;
 };
 
