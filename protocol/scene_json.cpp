@@ -405,6 +405,24 @@ SceneDocument scene_document_from_json(const json& j) {
   return d;
 }
 
+void resolve_selection(ExplodeSpec& ex, int select_label, const std::vector<ScenePart>& parts, const std::string& field) {
+  if (select_label > 0) {
+    ex.selected = part_with_label(parts, select_label);
+    if (ex.selected < 0) bad(field + ".select.label", "no part holds label " + std::to_string(select_label));
+  }
+  if (ex.selected >= int(parts.size())) bad(field + ".select.part", "there are only " + std::to_string(parts.size()) + " parts");
+}
+
+Camera frame_parts(const json& camera, const Camera& c, const Volume& v, const Volume* labels,
+                   const std::vector<ScenePart>& parts, double aspect) {
+  if (parts.empty() || !camera.is_object() || !camera.contains("orbit")) return c;
+  const json& o = camera["orbit"];
+  Camera framed = orbit_camera(parts_extent(v, labels, parts), o.value("azimuth", 0.0), o.value("elevation", 0.0), aspect,
+                               c.projection, c.fov_y_deg);
+  framed.near_clip = c.near_clip;
+  return framed;
+}
+
 Scene make_scene(const SceneDocument& doc, VolumePtr volume, VolumePtr labels) {
   Scene s;
   s.volume = std::move(volume);
@@ -425,12 +443,7 @@ Scene make_scene(const SceneDocument& doc, VolumePtr volume, VolumePtr labels) {
       s.parts = cut_parts(v, s.labels.get(), *doc.cut);
       return 0;
     });
-    if (doc.select_label > 0) {
-      ex.selected = part_with_label(s.parts, doc.select_label);
-      if (ex.selected < 0) bad("scene.layout.select.label", "no part holds label " + std::to_string(doc.select_label));
-    }
-    if (ex.selected >= int(s.parts.size()))
-      bad("scene.layout.select.part", "there are only " + std::to_string(s.parts.size()) + " parts");
+    resolve_selection(ex, doc.select_label, s.parts, "scene.layout");
     rethrow_as("scene.layout", [&] {
       layout_parts(v, s.parts, layout_bodies(v, s.labels.get(), s.parts), ex, s.camera.position);
       return 0;
@@ -444,13 +457,7 @@ Scene make_scene(const SceneDocument& doc, VolumePtr volume, VolumePtr labels) {
   if (!doc.context_transfer_function.is_null())
     s.context_transfer_function =
         transfer_function_from_json(doc.context_transfer_function, v.min_value(), v.max_value(), "scene.context.transfer_function");
-  // An orbit frames the parts where they are drawn.
-  if (!s.parts.empty() && doc.camera.is_object() && doc.camera.contains("orbit")) {
-    const json& o = doc.camera["orbit"];
-    s.camera = orbit_camera(parts_extent(v, s.labels.get(), s.parts), o.value("azimuth", 0.0), o.value("elevation", 0.0), aspect, s.camera.projection,
-                            s.camera.fov_y_deg);
-    if (doc.camera.contains("near_clip")) s.camera.near_clip = doc.camera["near_clip"].get<double>();
-  }
+  s.camera = frame_parts(doc.camera, s.camera, v, s.labels.get(), s.parts, aspect);
   rethrow_as("scene", [&] {
     validate(s);
     return 0;

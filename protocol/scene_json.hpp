@@ -78,6 +78,13 @@ void apply_part_looks(const nlohmann::json& looks, const std::string& field, std
 // which the document's "labels" names), cuts and lays out its parts. An orbit camera frames the
 // parts where the layout put them.
 Scene make_scene(const SceneDocument& doc, VolumePtr volume, VolumePtr labels = nullptr);
+// A layout's selection by label (select_label > 0) resolved to a part index and checked against
+// the parts; errors name `field`.select.label or .select.part.
+void resolve_selection(ExplodeSpec& ex, int select_label, const std::vector<ScenePart>& parts, const std::string& field);
+// An orbit camera (`camera`, as parsed into c, has "orbit") frames the parts where they are
+// drawn; any other camera, or no parts, gives c as it is.
+Camera frame_parts(const nlohmann::json& camera, const Camera& c, const Volume& v, const Volume* labels,
+                   const std::vector<ScenePart>& parts, double aspect);
 // The scene as a document with explicit parts (offsets included): restoring it gives the same
 // image without re-running the layout.
 nlohmann::json to_json(const Scene& s, const std::string& volume_name, const std::string& labels_name = "");

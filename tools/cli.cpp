@@ -2,6 +2,8 @@
 // Copyright 2026 The Cutaway Authors
 #include "tools/cli.hpp"
 
+#include <algorithm>
+
 #include <fstream>
 
 #include <cmath>
@@ -92,6 +94,12 @@ std::string read_text(const std::string& path) {
   std::ifstream f(path);
   if (!f) throw Error(path + ": cannot open");
   return std::string((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+}
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, std::size_t(q * double(v.size() - 1) + 0.5))];
 }
 
 }  // namespace cutaway::cli

@@ -26,6 +26,9 @@ class Args {
 
 std::vector<std::string> split(const std::string& s, char sep);
 
+// The q-quantile (0..1, nearest rank) of v; 0 for none.
+double percentile(std::vector<double> v, double q);
+
 // The whole of a text file; throws Error naming the file when it cannot be read.
 std::string read_text(const std::string& path);
 

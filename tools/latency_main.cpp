@@ -38,12 +38,6 @@ const char* kUsage = R"(cutaway-latency: command-to-frame latency of one session
   --json FILE            write the figures
 )";
 
-double pct(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, std::size_t(q * double(v.size() - 1) + 0.5))];
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -104,16 +98,16 @@ int main(int argc, char** argv) {
     }
     send({{"id", 5}, {"type", "close"}});
     std::printf("%-28s %9s %9s\n", "ms (one session)", "p50", "p99");
-    std::printf("%-28s %9.3f %9.3f\n", "command to frame (client)", pct(round_trip_ms, 0.5), pct(round_trip_ms, 0.99));
-    std::printf("%-28s %9.3f %9.3f\n", "receipt to send (server)", pct(server_ms, 0.5), pct(server_ms, 0.99));
-    std::printf("%-28s %9.3f %9.3f\n", "render", pct(render_ms, 0.5), pct(render_ms, 0.99));
-    std::printf("%-28s %9.3f %9.3f\n", "encode", pct(encode_ms, 0.5), pct(encode_ms, 0.99));
+    std::printf("%-28s %9.3f %9.3f\n", "command to frame (client)", cli::percentile(round_trip_ms, 0.5), cli::percentile(round_trip_ms, 0.99));
+    std::printf("%-28s %9.3f %9.3f\n", "receipt to send (server)", cli::percentile(server_ms, 0.5), cli::percentile(server_ms, 0.99));
+    std::printf("%-28s %9.3f %9.3f\n", "render", cli::percentile(render_ms, 0.5), cli::percentile(render_ms, 0.99));
+    std::printf("%-28s %9.3f %9.3f\n", "encode", cli::percentile(encode_ms, 0.5), cli::percentile(encode_ms, 0.99));
     if (a.has("json")) {
       std::ofstream out(a.get("json"));
       out << json{{"volume", a.get("volume", "phantom:256")}, {"width", w}, {"height", h}, {"quality", q}, {"commands", n},
-                  {"round_trip_ms_p50", pct(round_trip_ms, 0.5)}, {"round_trip_ms_p99", pct(round_trip_ms, 0.99)},
-                  {"server_ms_p50", pct(server_ms, 0.5)}, {"server_ms_p99", pct(server_ms, 0.99)},
-                  {"render_ms_p50", pct(render_ms, 0.5)}, {"encode_ms_p50", pct(encode_ms, 0.5)}}
+                  {"round_trip_ms_p50", cli::percentile(round_trip_ms, 0.5)}, {"round_trip_ms_p99", cli::percentile(round_trip_ms, 0.99)},
+                  {"server_ms_p50", cli::percentile(server_ms, 0.5)}, {"server_ms_p99", cli::percentile(server_ms, 0.99)},
+                  {"render_ms_p50", cli::percentile(render_ms, 0.5)}, {"encode_ms_p50", cli::percentile(encode_ms, 0.5)}}
                  .dump(2)
           << "\n";
     }

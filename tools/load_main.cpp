@@ -56,12 +56,6 @@ const char* kUsage = R"(cutaway-load: scripted sessions against a running cutawa
                          the SLOs hold, then bisect; print the largest count that met them
 )";
 
-double pct(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, std::size_t(q * double(v.size() - 1) + 0.5))];
-}
-
 double ms_between(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
 
 struct Options {
@@ -267,9 +261,9 @@ json summary(const SessionStats& s) {
   const double t = std::max(1e-9, s.active_s);
   return {{"frames", s.frames}, {"errors", s.errors}, {"fps", double(s.frames) / t}, {"bytes_per_s", double(s.bytes) / t},
           {"commands", s.commands}, {"coalesced", s.commands - std::min<std::uint64_t>(s.commands, s.shown.size())},
-          {"latency_ms", {{"p50", pct(s.latency, 0.5)}, {"p95", pct(s.latency, 0.95)}, {"p99", pct(s.latency, 0.99)}}},
-          {"network_ms_p50", pct(s.network, 0.5)}, {"server_ms_p50", pct(s.server, 0.5)},
-          {"render_ms_p50", pct(s.render, 0.5)}, {"encode_ms_p50", pct(s.encode, 0.5)},
+          {"latency_ms", {{"p50", cli::percentile(s.latency, 0.5)}, {"p95", cli::percentile(s.latency, 0.95)}, {"p99", cli::percentile(s.latency, 0.99)}}},
+          {"network_ms_p50", cli::percentile(s.network, 0.5)}, {"server_ms_p50", cli::percentile(s.server, 0.5)},
+          {"render_ms_p50", cli::percentile(s.render, 0.5)}, {"encode_ms_p50", cli::percentile(s.encode, 0.5)},
           {"frame_gap_ms", {{"mean", s.gaps.empty() ? 0.0 : t * 1000 / double(s.gaps.size() + 1)}, {"stddev", stddev(s.gaps)}}},
           {"first_error", s.first_error}};
 }
@@ -313,11 +307,10 @@ json run(const Options& o, int n, double ramp_s) {
                                                   &SessionStats::render, &SessionStats::encode, &SessionStats::gaps})
       (all.*v).insert((all.*v).end(), (st.*v).begin(), (st.*v).end());
     all.frames += st.frames, all.bytes += st.bytes, all.errors += st.errors, all.commands += st.commands;
-    all.shown.insert(st.shown.begin(), st.shown.end());  // ids repeat across sessions: only for size
     all.active_s = std::max(all.active_s, st.active_s);
     if (all.first_error.empty()) all.first_error = st.first_error;
   }
-  json overall = summary(all);
+  json overall = summary(all);  // its "coalesced" is the sessions' sum (ids repeat across sessions)
   std::uint64_t coalesced = 0;
   for (const auto& p : per) coalesced += p["coalesced"].get<std::uint64_t>();
   overall["coalesced"] = coalesced;

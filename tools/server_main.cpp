@@ -2,7 +2,9 @@
 // Copyright 2026 The Cutaway Authors
 // cutaway-server: the WebSocket service (protocol/PROTOCOL.md).
 
+#include <algorithm>
 #include <csignal>
+#include <cstdlib>
 #include <filesystem>
 #include <cstdio>
 #include <fstream>
@@ -46,6 +48,27 @@ const char* kUsage = R"(cutaway-server: serve volumes to browser and scripted cl
                          are the file's; flags given as well override the file
 )";
 
+// The flags as a --config document (keys with _ for -).
+nlohmann::json flags_as_config(const cli::Args& a) {
+  auto key = [](std::string k) {
+    std::replace(k.begin(), k.end(), '-', '_');
+    return k;
+  };
+  nlohmann::json j = nlohmann::json::object();
+  for (const char* k : {"bind", "data", "web-root", "backend", "token", "jpeg", "scene"})
+    if (a.has(k)) j[key(k)] = a.get(k);
+  for (const char* k : {"port", "max-sessions", "max-in-flight", "gpu-memory-budget", "memory-budget", "idle-timeout",
+                        "encode-threads", "max-requests-per-s"})
+    if (a.has(k)) {
+      const std::string v = a.get(k);
+      char* end = nullptr;
+      const double d = std::strtod(v.c_str(), &end);
+      j[key(k)] = v.empty() || *end ? nlohmann::json(v) : nlohmann::json(d);  // a non-number is refused by name
+    }
+  if (a.has("allow-origin")) j["allow_origins"] = a.all("allow-origin");
+  return j;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -74,27 +97,14 @@ int main(int argc, char** argv) {
         throw InvalidArgument("--config " + path + ": " + e.what());
       }
     }
-    if (a.has("port")) cfg.port = int(a.number("port", 8080, 0, 65535));
-    if (a.has("bind")) cfg.bind = a.get("bind");
-    if (a.has("data")) cfg.data_dir = a.get("data");
-    if (a.has("web-root")) cfg.web_root = a.get("web-root");
-    if (a.has("backend")) cfg.backend = a.get("backend");
-    if (a.has("token")) cfg.token = a.get("token");
-    for (const auto& o : a.all("allow-origin")) cfg.allowed_origins.push_back(o);
-    if (a.has("max-sessions")) cfg.max_sessions = int(a.number("max-sessions", 16, 1, 10000));
-    if (a.has("max-in-flight")) cfg.max_in_flight = int(a.number("max-in-flight", 2, 1, 64));
-    for (const char* k : {"gpu-memory-budget", "memory-budget"})
-      if (a.has(k)) cfg.memory_budget_bytes = std::uint64_t(a.number(k, 8192, 1, 1 << 24)) << 20;
-    if (a.has("jpeg")) {
-      cfg.jpeg = a.get("jpeg");
-      if (cfg.jpeg != "auto" && cfg.jpeg != "cpu" && cfg.jpeg != "gpu")
-        throw InvalidArgument("--jpeg must be auto, cpu or gpu");
+    // Flags override the file; one parser checks both.
+    try {
+      server::apply_config(cfg, flags_as_config(a), "");
+    } catch (const ProtocolError& e) {
+      std::string flag = e.field().substr(e.field().find('.') + 1);
+      std::replace(flag.begin(), flag.end(), '_', '-');
+      throw InvalidArgument("--" + flag + ": " + e.message());
     }
-    if (a.has("encode-threads")) cfg.encode_threads = int(a.number("encode-threads", 0, 0, 256));
-    if (a.has("max-requests-per-s")) cfg.max_requests_per_s = int(a.number("max-requests-per-s", 400, 1, 100000));
-    if (a.has("idle-timeout")) cfg.idle_timeout_s = a.number("idle-timeout", 900, 1, 1e7);
-    // Sessions start from the document: sent to each as its first set_scene request.
-    if (a.has("scene")) cfg.demo_scene = server::start_scene_request(nlohmann::json::parse(cli::read_text(a.get("scene"))));
     server::Server srv(cfg);
     // SIGTERM and SIGINT: stop accepting, close sessions with 1001, exit.
     sigset_t set;

@@ -12,15 +12,14 @@ namespace cutaway {
 Image resize_bilinear(Image src, int width, int height) {
   if (src.width == width && src.height == height) return src;  // moved, not copied
   Image dst(width, height);
-  const double sx = double(src.width) / width, sy = double(src.height) / height;
   for (int y = 0; y < height; ++y) {
-    const double fy = std::clamp((y + 0.5) * sy - 0.5, 0.0, double(src.height - 1));
-    const int y0 = int(fy), y1 = std::min(y0 + 1, src.height - 1);
-    const double wy = fy - y0;
+    int y0, y1;
+    double wy;
+    bilinear_taps(y, src.height, height, y0, y1, wy);
     for (int x = 0; x < width; ++x) {
-      const double fx = std::clamp((x + 0.5) * sx - 0.5, 0.0, double(src.width - 1));
-      const int x0 = int(fx), x1 = std::min(x0 + 1, src.width - 1);
-      const double wx = fx - x0;
+      int x0, x1;
+      double wx;
+      bilinear_taps(x, src.width, width, x0, x1, wx);
       const std::uint8_t *a = src.pixel(x0, y0), *b = src.pixel(x1, y0), *c = src.pixel(x0, y1),
                          *d = src.pixel(x1, y1);
       std::uint8_t* o = dst.pixel(x, y);

@@ -5,7 +5,21 @@
 #include <cstdint>
 #include <vector>
 
+#include "kernels/core/hd.hpp"
+
 namespace cutaway {
+
+// One axis of bilinear resampling of n samples onto m (pixel centres aligned, clamped at the
+// edges): destination index i reads source indices i0 and i1 with weight w on i1. Shared by
+// resize_bilinear and the device's upscaling before JPEG encoding.
+template <class R>
+CUTAWAY_HD void bilinear_taps(int i, int n, int m, int& i0, int& i1, R& w) {
+  R f = (R(i) + R(0.5)) * (R(n) / R(m)) - R(0.5);
+  f = f < R(0) ? R(0) : (f > R(n - 1) ? R(n - 1) : f);
+  i0 = int(f);
+  i1 = i0 + 1 < n ? i0 + 1 : n - 1;
+  w = f - R(i0);
+}
 
 // An 8-bit RGBA image, rows top to bottom.
 struct Image {

@@ -27,6 +27,9 @@ struct ScenePart {
   bool visible = true;
   double opacity = 1;  // scales the extinction, in [0, 10]
   std::optional<TransferFunction> transfer_function;  // replaces the scene's for this part
+
+  // Where the part is drawn: x -> rotation (x - pivot) + pivot + offset (rest frame to patient).
+  Affine<double> motion() const { return {rotation, pivot + offset - rotation * pivot}; }
 };
 
 inline constexpr int kMaxParts = 256, kMaxPartPlanes = 32, kMaxTables = 8;

@@ -38,12 +38,6 @@ class WorkQueue {
     }
     wake_.notify_one();
   }
-  unsigned size() const { return unsigned(workers_.size()); }
-  // Tasks queued and not yet started.
-  std::size_t pending() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return tasks_.size();
-  }
 
  private:
   void loop() {
@@ -60,7 +54,7 @@ class WorkQueue {
     }
   }
 
-  mutable std::mutex mutex_;
+  std::mutex mutex_;
   std::condition_variable wake_;
   std::deque<std::function<void()>> tasks_;
   bool stop_ = false;

@@ -295,10 +295,10 @@ __global__ void to_rgb_kernel(const uchar4* src, int sw, int sh, unsigned char* 
     const uchar4 p = src[std::size_t(y) * sw + x];
     v = make_float4(p.x, p.y, p.z, 0);
   } else {
-    const float fx = fminf(fmaxf((x + 0.5f) * float(sw) / dw - 0.5f, 0.f), float(sw - 1));
-    const float fy = fminf(fmaxf((y + 0.5f) * float(sh) / dh - 0.5f, 0.f), float(sh - 1));
-    const int x0 = int(fx), y0 = int(fy), x1 = min(x0 + 1, sw - 1), y1 = min(y0 + 1, sh - 1);
-    const float wx = fx - x0, wy = fy - y0;
+    int x0, x1, y0, y1;
+    float wx, wy;
+    bilinear_taps(x, sw, dw, x0, x1, wx);
+    bilinear_taps(y, sh, dh, y0, y1, wy);
     const uchar4 a = src[std::size_t(y0) * sw + x0], b = src[std::size_t(y0) * sw + x1],
                  c = src[std::size_t(y1) * sw + x0], d = src[std::size_t(y1) * sw + x1];
     auto mix = [&](float pa, float pb, float pc, float pd) {
@@ -429,8 +429,7 @@ class CudaRenderer final : public Renderer {
       if (j->ok()) jpeg_ = std::move(j);
     }
     if (!jpeg_) return false;
-    jpeg_quality_ = quality;
-    render_impl(s, stats, nullptr, nullptr, jpeg);
+    render_impl(s, stats, nullptr, nullptr, jpeg, quality);
     return true;
   }
 
@@ -535,7 +534,8 @@ class CudaRenderer final : public Renderer {
 
   // Renders into the device image, then either reads it back (img, fimg) or encodes it on the
   // device and reads back the JPEG only (jpeg).
-  void render_impl(const Scene& in, FrameStats* stats, Image* img, ImageF* fimg, std::vector<std::uint8_t>* jpeg) {
+  void render_impl(const Scene& in, FrameStats* stats, Image* img, ImageF* fimg, std::vector<std::uint8_t>* jpeg,
+                   int jpeg_quality = 0) {
     // Only the reference renderer changes the scene; the others render it as given, uncopied.
     Scene ref;
     if (reference_) ref = reference_scene(in);
@@ -581,7 +581,7 @@ class CudaRenderer final : public Renderer {
       const dim3 block(32, 8), grid((s.width + 31) / 32, (s.height + 7) / 8);
       to_rgb_kernel<<<grid, block, 0, stream_.get()>>>(d_img, w, h, d_rgb, s.width, s.height);
       CUDA_CHECK_LAUNCH();
-      jpeg_->encode(d_rgb, s.width, s.height, jpeg_quality_, stream_.get());
+      jpeg_->encode(d_rgb, s.width, s.height, jpeg_quality, stream_.get());
       CUDA_CHECK(cudaEventRecord(encoded_.get(), stream_.get()));
       CUDA_CHECK(cudaMemcpyAsync(&samples, samples_.ptr.get(), sizeof samples, cudaMemcpyDeviceToHost, stream_.get()));
       jpeg_->retrieve(jpeg, stream_.get());  // synchronises the stream
@@ -635,7 +635,6 @@ class CudaRenderer final : public Renderer {
   UniqueEvent start_, stop_, encoded_;
   std::unique_ptr<DeviceJpeg> jpeg_;
   bool jpeg_tried_ = false;
-  int jpeg_quality_ = 90;
   DeviceBuffer<unsigned char> rgb_;
   std::shared_ptr<DeviceVolume> volume_;
   std::uint64_t volume_id_ = 0;

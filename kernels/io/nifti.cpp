@@ -29,7 +29,8 @@ struct GzFile {
   GzFile(const GzFile&) = delete;
   GzFile& operator=(const GzFile&) = delete;
   // Reads up to n bytes; returns how many were read. BadData on a corrupt stream.
-  std::uint64_t read(const std::string& path, void* dst, std::uint64_t n) {
+  // `progress`: report to ReadProgress (the voxels' read, not the header's or the tail's).
+  std::uint64_t read(const std::string& path, void* dst, std::uint64_t n, bool progress = false) {
     std::uint64_t got = 0;
     auto* p = static_cast<char*>(dst);
     while (got < n) {
@@ -42,7 +43,7 @@ struct GzFile {
       }
       if (r == 0) break;
       got += std::uint64_t(r);
-      if (n > (1u << 20)) ReadProgress::streamed(got, n);
+      if (progress) ReadProgress::streamed(got, n);
     }
     return got;
   }
@@ -260,7 +261,7 @@ VolumePtr read_nifti(const std::string& path, const ReadOptions& opts) {
     if (offset > 0) {
       if (gzseek(f.f, z_off_t(offset), SEEK_SET) < 0) fail(Kind::Truncated, data_path, "file ends before vox_offset");
     }
-    const std::uint64_t n = f.read(data_path, buf.data(), bytes);
+    const std::uint64_t n = f.read(data_path, buf.data(), bytes, true);
     if (n < bytes)
       fail(Kind::Truncated, data_path, "voxel data holds " + std::to_string(n) + " bytes, needs " + std::to_string(bytes));
     // Read on to the end of the stream so that gzip's CRC check sees every byte (corruption that

@@ -171,7 +171,7 @@ std::array<Vec3d, 8> parts_extent(const Volume& volume, const Volume* labels, co
   const Affine<double> i2p = g.index_to_patient();
   for (const ScenePart& p : parts) {
     if (!p.visible) continue;
-    const Affine<double> rigid{p.rotation, p.pivot + p.offset - p.rotation * p.pivot};
+    const Affine<double> rigid = p.motion();
     std::vector<Vec3d> pts;
     const ConvexPolyhedron shape = shape_of(g, p.region);
     for (const auto& f : shape.faces()) pts.insert(pts.end(), f.begin(), f.end());
@@ -210,7 +210,7 @@ bool same_constraints(const std::vector<PartConstraint>& a, const std::vector<Pa
 }  // namespace
 
 ExplodedView::ExplodedView(VolumePtr volume, VolumePtr labels, const CutSpec& cut)
-    : volume_(std::move(volume)), labels_(std::move(labels)) {
+    : volume_(std::move(volume)), labels_(std::move(labels)), cut_(cut) {
   if (!volume_) throw InvalidArgument("exploded view: no volume");
   parts_ = cut_parts(*volume_, labels_.get(), cut);
   bodies_ = layout_bodies(*volume_, labels_.get(), parts_);

@@ -91,10 +91,12 @@ class ExplodedView {
   std::vector<ScenePart>& parts() { return parts_; }
   bool animating(double now_s) const { return now_s < start_s_ + animation_s_; }
   std::uint64_t solves() const { return solves_; }
+  const CutSpec& cut() const { return cut_; }
   const LayoutResult& layout() const { return result_; }
 
  private:
   VolumePtr volume_, labels_;
+  CutSpec cut_;
   std::vector<ScenePart> parts_;
   std::vector<LayoutBody> bodies_;
   ExplodeSpec spec_;

@@ -297,11 +297,6 @@ struct Hasher {
   }
 };
 
-// x -> rotation (x - pivot) + pivot + offset.
-Affine<double> rigid_of(const ScenePart& p) {
-  return {p.rotation, p.pivot + p.offset - p.rotation * p.pivot};
-}
-
 Affine<double> compose(const Affine<double>& a, const Affine<double>& b) {  // a after b
   return {a.linear * b.linear, a.linear * b.offset + a.offset};
 }
@@ -482,7 +477,7 @@ CompiledParts<R> compile_parts(const Scene& s) {
       Vec3d llo, lhi;
       if (slot_of[i] >= 0) label_box(slot_sets[std::size_t(slot_of[i])], llo, lhi);
       const Drawn d{&p, ghost};
-      draw(p.region, slot_of[i], llo, lhi, ghost ? Affine<double>{} : rigid_of(p), table_index(tables, table_of(s, d)),
+      draw(p.region, slot_of[i], llo, lhi, ghost ? Affine<double>{} : p.motion(), table_index(tables, table_of(s, d)),
            ghost ? s.context_opacity : p.opacity);
     }
     if (draws_label_context(s)) {

@@ -34,10 +34,7 @@ Pick pick_part(const Scene& s, double x, double y) {
   std::vector<Moved> moved(s.parts.size());
   for (std::size_t i = 0; i < s.parts.size(); ++i) {
     const ScenePart& p = s.parts[i];
-    const Mat3d rt = transpose(p.rotation);
-    // rest = R^T (x - pivot - offset) + pivot
-    moved[i] = {{rt, p.pivot - rt * (p.pivot + p.offset)},
-                p.transfer_function ? &*p.transfer_function : &s.transfer_function, p.opacity};
+    moved[i] = {inverse(p.motion()), p.transfer_function ? &*p.transfer_function : &s.transfer_function, p.opacity};
   }
   std::shared_ptr<const std::vector<std::uint16_t>> labels;
   if (s.labels) labels = label_voxels(*s.labels);
@@ -48,9 +45,9 @@ Pick pick_part(const Scene& s, double x, double y) {
   for (std::size_t i = 0; i < s.parts.size(); ++i) {
     const ScenePart& p = s.parts[i];
     if (!p.visible) continue;
+    const Affine<double> motion = p.motion();
     for (const Vec3d& c : corners) {
-      const Vec3d m = p.rotation * (c - p.pivot) + p.pivot + p.offset;
-      const double t = dot(m - ray.origin, ray.dir);
+      const double t = dot(motion.apply(c) - ray.origin, ray.dir);
       t0 = std::min(t0, t);
       t1 = std::max(t1, t);
     }

@@ -538,9 +538,11 @@ void Server::Impl::deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameH
 
 std::string Server::Impl::metrics_text() {
   std::string m;
-  auto line = [&](const char* name, const char* help, double v) {
-    m += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " counter\n" + name + " " + std::to_string(v) + "\n";
+  auto sample = [&](const char* type, const char* name, const char* help, double v) {
+    m += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " " + type + "\n" + name + " " + std::to_string(v) + "\n";
   };
+  auto line = [&](const char* name, const char* help, double v) { sample("counter", name, help, v); };
+  auto gauge = [&](const char* name, const char* help, double v) { sample("gauge", name, help, v); };
   line("cutaway_sessions_opened_total", "WebSocket sessions accepted", double(metrics.sessions_opened));
   line("cutaway_sessions_refused_total", "sessions refused (full or draining)", double(metrics.sessions_refused));
   line("cutaway_frames_total", "frames sent", double(metrics.frames));
@@ -553,9 +555,6 @@ std::string Server::Impl::metrics_text() {
        double(metrics.frames_stale));
   line("cutaway_jpeg_gpu_total", "frames encoded on the GPU (nvJPEG)", double(metrics.gpu_encodes));
   line("cutaway_jpeg_cpu_total", "frames encoded on the CPU (libjpeg-turbo)", double(metrics.cpu_encodes));
-  auto gauge = [&](const char* name, const char* help, double v) {
-    m += std::string("# HELP ") + name + " " + help + "\n# TYPE " + name + " gauge\n" + name + " " + std::to_string(v) + "\n";
-  };
   gauge("cutaway_sessions", "sessions open now", double(session_count()));
   gauge("cutaway_volume_bytes", "bytes of the volumes loaded now (each has one GPU copy of this size)",
         double(catalog->resident_bytes()));

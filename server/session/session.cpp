@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "kernels/core/derived_cache.hpp"
 #include "kernels/core/error.hpp"
 #include "kernels/render/pick.hpp"
 
@@ -38,8 +39,14 @@ json histogram(const Volume& v, int bins) {
   return {{"bins", h}, {"lo", v.min_value()}, {"hi", v.max_value()}, {"stride", stride}};
 }
 
+// Once per volume while any session shows it (every open and restore of it shares it).
+std::shared_ptr<const json> histogram_of(const Volume& v) {
+  static DerivedCache<const json> cache;
+  return cache.get(v.id(), [&] { return std::make_shared<const json>(histogram(v, 128)); });
+}
+
 // What a client needs to know of the volume it shows (open_volume's and set_scene's ack).
-json volume_info(const Volume& v) {
+json volume_info(const Volume& v, const json& hist) {
   const auto& d = v.dims();
   const auto c = v.geometry().corners();
   Vec3d lo = c[0], hi = c[0];
@@ -50,7 +57,7 @@ json volume_info(const Volume& v) {
           {"units", v.units()},
           {"extent", {hi.x - lo.x, hi.y - lo.y, hi.z - lo.z}},
           {"center", {0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), 0.5 * (lo.z + hi.z)}},
-          {"histogram", histogram(v, 128)}};
+          {"histogram", hist}};
 }
 
 }  // namespace
@@ -126,17 +133,14 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           changes = false;
         } else if constexpr (std::is_same_v<T, api::OpenVolume>) {
           open(b.name, b.labels);
-          result = volume_info(*scene_.volume);
+          histogram_ = histogram_of(*scene_.volume);
+          result = volume_info(*scene_.volume, *histogram_);
         } else if constexpr (std::is_same_v<T, api::SetCamera>) {
           need_volume();
           scene_.camera = camera_from_json(b.camera, scene_.volume->geometry(), aspect(), "camera.camera");
-          // With parts, an orbit frames them where the layout puts them (as in a scene document).
-          if (view_ && b.camera.contains("orbit")) {
-            const json& o = b.camera["orbit"];
-            const Camera& c = scene_.camera;
-            scene_.camera = orbit_camera(parts_extent(*scene_.volume, scene_.labels.get(), view_->parts_at(1e300)),
-                                         o.value("azimuth", 0.0), o.value("elevation", 0.0), aspect(), c.projection, c.fov_y_deg);
-          }
+          // With a cut, an orbit frames the parts where the layout puts them (as in a scene document).
+          if (view_)
+            scene_.camera = frame_parts(b.camera, scene_.camera, *scene_.volume, scene_.labels.get(), view_->parts_at(1e300), aspect());
         } else if constexpr (std::is_same_v<T, api::Orbit>) {
           need_volume();
           Camera& c = scene_.camera;
@@ -178,7 +182,6 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
             view_.reset();
           } else {
             auto v = std::make_unique<ExplodedView>(scene_.volume, scene_.labels, *b.cut);
-            cut_ = *b.cut;
             v->set_layout(layout_, scene_.camera.position, double(now_us) * 1e-6);
             view_ = std::move(v);
             result = {{"parts", view_->parts().size()}};
@@ -194,12 +197,7 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           need_volume();
           if (!view_) throw ProtocolError("layout", "no cut (send cut first)");
           ExplodeSpec ex = b.layout;
-          if (b.select_label > 0) {
-            ex.selected = part_with_label(view_->parts(), b.select_label);
-            if (ex.selected < 0) throw ProtocolError("layout.layout.select.label", "no part holds that label");
-          }
-          if (ex.selected >= int(view_->parts().size()))
-            throw ProtocolError("layout.layout.select.part", "there are " + std::to_string(view_->parts().size()) + " parts");
+          resolve_selection(ex, b.select_label, view_->parts(), "layout.layout");
           if (b.animation_s) view_->set_animation(*b.animation_s);
           view_->set_layout(ex, scene_.camera.position, double(now_us) * 1e-6);
           layout_ = ex;
@@ -223,33 +221,36 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           const SceneDocument& d = b.document;
           VolumePtr v = catalog_->open(d.volume);
           VolumePtr l = d.labels.empty() ? nullptr : catalog_->open(d.labels);
-          Scene s = make_scene(d, v, l);
-          scene_ = s;
-          scene_.parts.clear();
-          volume_name_ = d.volume;
-          labels_name_ = d.labels;
-          view_.reset();
-          explicit_parts_.clear();
-          layout_ = ExplodeSpec{};
+          // A cut stays live (later cut, layout and parts requests work on it as after `cut`): the
+          // session's view cuts and lays out, make_scene does the rest, so nothing runs twice.
+          SceneDocument rest = d;
+          rest.cut.reset();
+          if (d.cut) rest.parts = nullptr;  // looks of cut parts, applied below
+          Scene s = make_scene(rest, v, l);
+          std::unique_ptr<ExplodedView> view;
+          ExplodeSpec ex;
           if (d.cut) {
-            // A cut stays live: later cut, layout and parts requests work on it as after `cut`.
-            auto view = std::make_unique<ExplodedView>(v, l, *d.cut);
-            cut_ = *d.cut;
-            ExplodeSpec ex = d.layout;
-            if (d.select_label > 0) ex.selected = part_with_label(view->parts(), d.select_label);
+            view = std::make_unique<ExplodedView>(v, l, *d.cut);
+            ex = d.layout;
+            resolve_selection(ex, d.select_label, view->parts(), "set_scene.scene.layout");
+            if (!d.parts.is_null()) apply_part_looks(d.parts, "set_scene.scene.parts", view->parts(), *v);
             view->set_animation(0);  // restored where it was, not animated there
             view->set_layout(ex, s.camera.position, double(now_us) * 1e-6);
-            if (!d.parts.is_null()) apply_part_looks(d.parts, "set_scene.scene.parts", view->parts(), *v);
-            layout_ = ex;
-            view_ = std::move(view);
-          } else {
-            explicit_parts_ = s.parts;
+            s.camera = frame_parts(d.camera, s.camera, *v, l.get(), view->parts_at(1e300), double(s.width) / s.height);
           }
-          width_ = s.width;
-          height_ = s.height;
+          explicit_parts_ = std::move(s.parts);
+          s.parts.clear();
+          scene_ = std::move(s);
+          volume_name_ = d.volume;
+          labels_name_ = d.labels;
+          view_ = std::move(view);
+          layout_ = ex;
+          width_ = scene_.width;
+          height_ = scene_.height;
           dpr_ = 1;
-          still_ = s.quality;
-          result = volume_info(*v);
+          still_ = scene_.quality;
+          histogram_ = histogram_of(*v);
+          result = volume_info(*v, *histogram_);
         } else if constexpr (std::is_same_v<T, api::FrameAck>) {
           if (b.frame > sent_) throw ProtocolError("frame_ack.frame", "frame " + std::to_string(b.frame) + " was never sent");
           acked_ = std::max<std::uint64_t>(acked_, b.frame);
@@ -288,7 +289,7 @@ json Session::scene_document(std::uint64_t now_us) {
   const std::vector<ScenePart> parts = std::move(s.parts);
   s.parts.clear();
   json doc = cutaway::to_json(s, volume_name_, labels_name_);
-  doc["cut"] = cutaway::to_json(cut_);
+  doc["cut"] = cutaway::to_json(view_->cut());
   doc["layout"] = layout_to_json(layout_);
   json looks = json::array();
   for (std::size_t i = 0; i < parts.size(); ++i) {

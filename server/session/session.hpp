@@ -63,9 +63,9 @@ class Session {
   SessionLimits limits_;
   Scene scene_;  // volume, transfer function, camera, labels, context; parts come from view_
   std::string volume_name_, labels_name_;
+  std::shared_ptr<const nlohmann::json> histogram_;  // the volume's, shared with other sessions
   std::unique_ptr<ExplodedView> view_;
   ExplodeSpec layout_;
-  CutSpec cut_;  // the live cut's (with view_)
   int select_label_ = -1;
   std::vector<ScenePart> explicit_parts_;  // set_scene with explicit parts (no cut)
   Quality interactive_ = quality_preset("interactive"), still_ = quality_preset("standard");

@@ -204,10 +204,8 @@ async function refreshScene(): Promise<void> {
 
 function takeScene(scene: any): void {
   app.parts = partsOfScene(scene);
-  cutState = scene?.cut ?? null;
   const sel = scene?.layout?.select?.part;
-  app.selected = typeof sel === "number" ? sel : -1;
-  $("selected").textContent = app.selected >= 0 ? app.parts[app.selected]?.name ?? `part ${app.selected}` : "none";
+  showSelected(typeof sel === "number" ? sel : -1);
   if (typeof scene?.layout?.factor === "number") {
     $<HTMLInputElement>("explode").value = String(scene.layout.factor);
     $("explode-out").textContent = scene.layout.factor.toFixed(2);
@@ -372,9 +370,13 @@ async function pickAt(x: number, y: number): Promise<void> {
   }
 }
 
-async function select(part: number): Promise<void> {
+function showSelected(part: number): void {
   app.selected = part;
   $("selected").textContent = part >= 0 ? app.parts[part]?.name ?? `part ${part}` : "none";
+}
+
+async function select(part: number): Promise<void> {
+  showSelected(part);
   renderPartList();
   if (app.parts.length) await sendLayout();
 }
@@ -383,23 +385,17 @@ async function cutAlongLine(a: [number, number], b: [number, number], r: DOMRect
   const s = await api.request("get_scene");
   const plane = planeFromLine(s.scene.camera, r.width, r.height, a, b);
   if (!plane) return;
-  const cut = currentCut();
+  const cut = s.scene.cut ?? {}; // the live cut, if any: the new plane cuts its parts again
   cut.planes = [...(cut.planes ?? []), { point: [plane.point.x, plane.point.y, plane.point.z], normal: [plane.normal.x, plane.normal.y, plane.normal.z] }].slice(-12);
   await applyCut(cut);
 }
 
 // ---- controls ---------------------------------------------------------------------------
 
-let cutState: any = null; // the last cut sent (the server's get_scene gives explicit parts)
-function currentCut(): any {
-  return cutState ? JSON.parse(JSON.stringify(cutState)) : {};
-}
 async function applyCut(cut: any): Promise<void> {
   const r = await change("cut", { cut });
   if (r) {
-    cutState = cut;
-    app.selected = -1;
-    $("selected").textContent = "none";
+    showSelected(-1);
     await sendLayout();
     await refreshScene();
   }
@@ -451,13 +447,9 @@ $("apply-window").addEventListener("click", () => void change("window", { width:
 $("open").addEventListener("click", async () => {
   const name = $<HTMLSelectElement>("volume").value, labels = $<HTMLSelectElement>("labels").value;
   const r = await change("open_volume", labels ? { name, labels } : { name });
-  if (r) {
-    cutState = null;
-    takeVolumeInfo(r);
-  }
+  if (r) takeVolumeInfo(r);
 });
 $("cut-none").addEventListener("click", async () => {
-  cutState = null;
   await change("cut", { cut: null });
   await refreshScene();
 });
@@ -499,7 +491,6 @@ $("restore").addEventListener("change", async () => {
   if (!file) return;
   try {
     const scene = JSON.parse(await file.text());
-    cutState = scene.cut ?? null;
     takeVolumeInfo(await change("set_scene", { scene }));
     sendSize();
     await refreshScene();
