@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 # Runs on the GPU machine (the device tool): builds for sm_90, runs every test with the GPU, then
 # the benchmarks. Real data travels in .devdata/ (copied from the Debian packages here) and is put
-# where the tests expect it. Results land in $OUT.
+# where the tests expect it. Results land in $OUT. TARGETS (space-separated) builds only those.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-/tmp/out}
@@ -15,7 +15,7 @@ nvidia-smi --query-gpu=name,driver_version,clocks.sm,clocks.mem --format=csv | t
 stage=${1:-all}
 cmake -S . -B build-gpu -DCMAKE_BUILD_TYPE=Release -DCMAKE_CUDA_ARCHITECTURES=90 >"$OUT/configure.log" 2>&1 || { tail -40 "$OUT/configure.log"; exit 1; }
 grep Cutaway "$OUT/configure.log"
-cmake --build build-gpu -j16 >"$OUT/build.log" 2>&1 || { grep -E "error|Error" "$OUT/build.log" | head -40; exit 1; }
+cmake --build build-gpu -j16 ${TARGETS:+--target $TARGETS} >"$OUT/build.log" 2>&1 || { grep -E "error|Error" "$OUT/build.log" | head -40; exit 1; }
 echo "build ok"
 if [ "$stage" = all ] || [ "$stage" = test ]; then
   (cd build-gpu && CUTAWAY_REQUIRE_DATA=1 ./tests/cutaway_tests --gtest_brief=1 2>&1 | tee "$OUT/tests.txt" | tail -40)

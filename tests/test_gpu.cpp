@@ -4,8 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <map>
+#include <thread>
 #include <tuple>
 
 #include "kernels/core/error.hpp"
@@ -27,6 +29,15 @@ namespace {
     std::string why;                                                   \
     if (!cuda_available(&why)) GTEST_SKIP() << "GPU test skipped: " << why; \
   } while (0)
+
+// The device JPEG encoder, or why there is none.
+std::string jpeg_encoder() {
+#if defined(CUTAWAY_HAVE_CUDA)
+  return cuda_jpeg_encoder();
+#else
+  return "none: built without CUDA";
+#endif
+}
 
 VolumePtr volume_for(const std::string& name) {
   static std::map<std::string, VolumePtr> cache;
@@ -188,9 +199,11 @@ TEST(CudaJpeg, DeviceEncodedFramesDecodeToTheRenderedImage) {
   s.camera = orbit_camera(s.volume->geometry(), 30, 20, double(s.width) / s.height);
   std::vector<std::uint8_t> jpeg;
   if (!r->render_jpeg(s, 90, &jpeg)) {
-    if (std::getenv("CUTAWAY_REQUIRE_NVJPEG")) FAIL() << "CUTAWAY_REQUIRE_NVJPEG is set, but render_jpeg is unavailable";
-    GTEST_SKIP() << "GPU JPEG test skipped: this build has no nvJPEG";
+    if (std::getenv("CUTAWAY_REQUIRE_NVJPEG"))
+      FAIL() << "CUTAWAY_REQUIRE_NVJPEG is set, but render_jpeg is unavailable: " << jpeg_encoder();
+    GTEST_SKIP() << "GPU JPEG test skipped: " << jpeg_encoder();
   }
+  std::printf("device JPEG encoder: %s\n", jpeg_encoder().c_str());
   for (const char* quality : {"standard", "interactive"}) {
     s.quality = quality_preset(quality);
     FrameStats st;
@@ -208,6 +221,42 @@ TEST(CudaJpeg, DeviceEncodedFramesDecodeToTheRenderedImage) {
     EXPECT_GT(gpu_db, cpu_db - 2) << quality << ": libjpeg-turbo " << cpu_db << " dB";
   }
   EXPECT_THROW(r->render_jpeg(s, 0, &jpeg), InvalidArgument);
+}
+
+// Renderers on several threads at once (as the server's render threads) share one nvJPEG library:
+// every frame still decodes to its own renderer's image.
+TEST(CudaJpeg, RenderersOnSeveralThreadsEncodeTheirOwnFrames) {
+  REQUIRE_GPU();
+  {
+    auto probe = make_renderer("cuda");
+    std::vector<std::uint8_t> jpeg;
+    Scene s;
+    s.volume = volume_for("phantom:32");
+    s.transfer_function = make_preset("CT-Bone", s.volume->min_value(), s.volume->max_value());
+    s.width = s.height = 16;
+    if (!probe->render_jpeg(s, 90, &jpeg)) GTEST_SKIP() << "GPU JPEG test skipped: " << jpeg_encoder();
+  }
+  const VolumePtr v = volume_for("phantom:96");
+  std::vector<double> worst(4, 1e9);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t)
+    threads.emplace_back([&, t] {
+      auto r = make_renderer("cuda");
+      Scene s;
+      s.volume = v;
+      s.transfer_function = make_preset("CT-Bone", v->min_value(), v->max_value());
+      s.width = 256;
+      s.height = 192;
+      std::vector<std::uint8_t> jpeg;
+      for (int k = 0; k < 8; ++k) {
+        s.camera = orbit_camera(v->geometry(), 40.0 * t + 5.0 * k, 15, double(s.width) / s.height);
+        if (!r->render_jpeg(s, 90, &jpeg)) return;
+        const Image gpu = decode_jpeg(jpeg);
+        worst[std::size_t(t)] = std::min(worst[std::size_t(t)], compare(gpu, r->render(s)).psnr_db);
+      }
+    });
+  for (auto& th : threads) th.join();
+  for (int t = 0; t < 4; ++t) EXPECT_GT(worst[std::size_t(t)], 35) << "thread " << t;
 }
 
 }  // namespace

@@ -355,5 +355,35 @@ TEST(Server, EightSessionsAtOnceAndAGracefulShutdown) {
   srv.reset();
 }
 
+// Several render threads: each session's frames still come in order, each reflects a command
+// no older than its predecessor's, and every session ends on its last command.
+TEST(Server, FramesStayInOrderWithSeveralRenderThreads) {
+  ServerConfig cfg;
+  cfg.render_threads = 3;
+  cfg.max_sessions = 4;
+  Running srv(cfg);
+  std::vector<std::unique_ptr<Client>> clients;
+  for (int i = 0; i < 4; ++i) {
+    clients.push_back(std::make_unique<Client>(srv.port()));
+    clients.back()->send({{"id", 1}, {"type", "size"}, {"width", 32}, {"height", 32}});
+    clients.back()->send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
+  }
+  for (int step = 0; step < 10; ++step)
+    for (auto& c : clients) c->send({{"id", 10 + step}, {"type", "orbit"}, {"azimuth", 5}});
+  for (auto& c : clients) {
+    std::uint64_t frame = 0;
+    std::int64_t command = -1;
+    api::FrameHeader h;
+    do {
+      h = header_of(c->frame());
+      EXPECT_GT(h.frame, frame);
+      EXPECT_GE(h.last_command, command);
+      frame = h.frame;
+      command = h.last_command;
+      c->send({{"id", 1000 + std::int64_t(frame)}, {"type", "frame_ack"}, {"frame", frame}});
+    } while (h.last_command != 19);
+  }
+}
+
 }  // namespace
 }  // namespace cutaway::server

@@ -40,7 +40,7 @@ TEST(ServerConfig, EverySettingAppliesAndRelativePathsAreTheFiles) {
                     {"backend", "cpu"}, {"token", "t"}, {"allow_origins", {"http://a", "http://b"}},
                     {"max_sessions", 3}, {"max_in_flight", 4}, {"max_requests_per_s", 50},
                     {"gpu_memory_budget", 512}, {"idle_timeout", 60}, {"scene", "scene.json"}, {"jpeg", "cpu"},
-                    {"encode_threads", 2}},
+                    {"encode_threads", 2}, {"render_threads", 3}, {"io_threads", 4}},
                dir.string());
   EXPECT_EQ(cfg.port, 9001);
   EXPECT_EQ(cfg.bind, "0.0.0.0");
@@ -56,6 +56,8 @@ TEST(ServerConfig, EverySettingAppliesAndRelativePathsAreTheFiles) {
   EXPECT_EQ(cfg.idle_timeout_s, 60);
   EXPECT_EQ(cfg.jpeg, "cpu");
   EXPECT_EQ(cfg.encode_threads, 2);
+  EXPECT_EQ(cfg.render_threads, 3);
+  EXPECT_EQ(cfg.io_threads, 4);
   const json start = json::parse(cfg.demo_scene);
   EXPECT_EQ(start["type"], "set_scene");
   EXPECT_EQ(start["scene"]["volume"], "phantom:32");

@@ -4,6 +4,8 @@
 // command-to-frame latency (from the frame headers: client round trip, the server's share, the
 // network's rest; no clock sync needed), render and encode time, fps, frame-gap jitter, bytes,
 // errors and coalesced commands, per session and overall. Exits 3 when an SLO is missed.
+// A command's latency runs from its send to the first frame that reflects it (a frame shows
+// every command up to its last_command), so a command coalesced with later ones counts too.
 
 #include <utility>  // before Asio (Boost 1.74)
 
@@ -52,8 +54,9 @@ const char* kUsage = R"(cutaway-load: scripted sessions against a running cutawa
   --json FILE            write {"overall": {...}, "sessions": [...]} (with --capacity: every step)
   --slo-p99-ms MS        exit 3 when the overall p99 command-to-frame latency is above MS
   --min-fps F            exit 3 when a session's delivered fps is below F
-  --capacity             double the session count from --from (default 1) up to --sessions while
-                         the SLOs hold, then bisect; print the largest count that met them
+  --capacity             after an uncounted warm-up round, double the session count from --from
+                         (default 1) up to --sessions while the SLOs hold, then bisect; print the
+                         largest count that met them
 )";
 
 double ms_between(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
@@ -68,6 +71,7 @@ struct Options {
 struct SessionStats {
   std::vector<double> latency, network, server, render, encode, gaps;
   std::uint64_t frames = 0, bytes = 0, errors = 0, commands = 0, acked_commands = 0;
+  std::uint64_t unanswered = 0;  // commands no frame had reflected when the session ended
   std::set<std::int64_t> shown;  // commands a frame reflected
   double active_s = 0;
   std::string first_error;
@@ -172,12 +176,19 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
     stats.server.push_back(server);
     stats.render.push_back(double(h.render_end_us - h.render_start_us) * 1e-3);
     stats.encode.push_back(double(h.encode_end_us - h.render_end_us) * 1e-3);
-    auto it = sent_.find(h.last_command);
-    if (it != sent_.end() && stats.shown.insert(h.last_command).second) {
+    // Every command up to the frame's last is answered by this frame: one that was coalesced with
+    // later ones waited until now too. Network time is known only for the last (its receipt is
+    // in the header).
+    const auto end = sent_.upper_bound(h.last_command);
+    for (auto it = sent_.begin(); it != end; ++it) {
       const double l = ms_between(it->second, now);
       stats.latency.push_back(l);
-      stats.network.push_back(std::max(0.0, l - server));
+      if (it->first == h.last_command) {
+        stats.shown.insert(h.last_command);
+        stats.network.push_back(std::max(0.0, l - server));
+      }
     }
+    sent_.erase(sent_.begin(), end);
   }
 
   void begin_driving() {
@@ -216,6 +227,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
     const auto now = Clock::now();
     if (ms_between(start_, now) >= (o_.warmup_s + o_.duration_s) * 1000) {
       stats.active_s = ms_between(measure_from_, now) * 1e-3;
+      stats.unanswered = sent_.size();
       closing_ = true;
       done_ = true;
       send({{"id", 5}, {"type", "close"}});
@@ -261,6 +273,7 @@ json summary(const SessionStats& s) {
   const double t = std::max(1e-9, s.active_s);
   return {{"frames", s.frames}, {"errors", s.errors}, {"fps", double(s.frames) / t}, {"bytes_per_s", double(s.bytes) / t},
           {"commands", s.commands}, {"coalesced", s.commands - std::min<std::uint64_t>(s.commands, s.shown.size())},
+          {"unanswered", s.unanswered},
           {"latency_ms", {{"p50", cli::percentile(s.latency, 0.5)}, {"p95", cli::percentile(s.latency, 0.95)}, {"p99", cli::percentile(s.latency, 0.99)}}},
           {"network_ms_p50", cli::percentile(s.network, 0.5)}, {"server_ms_p50", cli::percentile(s.server, 0.5)},
           {"render_ms_p50", cli::percentile(s.render, 0.5)}, {"encode_ms_p50", cli::percentile(s.encode, 0.5)},
@@ -307,6 +320,7 @@ json run(const Options& o, int n, double ramp_s) {
                                                   &SessionStats::render, &SessionStats::encode, &SessionStats::gaps})
       (all.*v).insert((all.*v).end(), (st.*v).begin(), (st.*v).end());
     all.frames += st.frames, all.bytes += st.bytes, all.errors += st.errors, all.commands += st.commands;
+    all.unanswered += st.unanswered;
     all.active_s = std::max(all.active_s, st.active_s);
     if (all.first_error.empty()) all.first_error = st.first_error;
   }
@@ -382,8 +396,16 @@ int main(int argc, char** argv) {
         steps.push_back(r);
         return meets(r);
       };
-      // Double until the SLOs fail, then bisect to within an eighth.
+      // A first round, not counted, loads the volume and starts the server's renderers, so that
+      // the first measured step is not a cold start.
       const int from = int(a.number("from", 1, 1, sessions));
+      {
+        Options w = o;
+        w.duration_s = 2;
+        std::printf("== warm-up: %d session(s), not counted\n", std::min(from, 4));
+        run(w, std::min(from, 4), 0.2);
+      }
+      // Double until the SLOs fail, then bisect to within an eighth.
       best = 0;
       for (int n = from; n <= sessions; n = n * 2 > sessions && n < sessions ? sessions : n * 2) {
         if (!step(n)) {

@@ -38,6 +38,8 @@ const char* kUsage = R"(cutaway-server: serve volumes to browser and scripted cl
                          its size); an open past it is refused (--memory-budget: the same)
   --jpeg auto|cpu|gpu    where frames are encoded (auto: nvJPEG on the GPU where built, else CPU)
   --encode-threads N     CPU JPEG threads (default min(4, cores))
+  --render-threads N     threads rendering sessions at once (default 4 with cuda, 1 with cpu)
+  --io-threads N         threads running the network loop (default 2)
   --log-format text|json  log lines as text (default) or JSON objects
   --log-level L          trace, debug, info (default), warn, error
   --max-requests-per-s N  commands a session may send per second (default 400; frame_ack is free)
@@ -58,7 +60,7 @@ nlohmann::json flags_as_config(const cli::Args& a) {
   for (const char* k : {"bind", "data", "web-root", "backend", "token", "jpeg", "scene"})
     if (a.has(k)) j[key(k)] = a.get(k);
   for (const char* k : {"port", "max-sessions", "max-in-flight", "gpu-memory-budget", "memory-budget", "idle-timeout",
-                        "encode-threads", "max-requests-per-s"})
+                        "encode-threads", "render-threads", "io-threads", "max-requests-per-s"})
     if (a.has(k)) {
       const std::string v = a.get(k);
       char* end = nullptr;
@@ -76,7 +78,7 @@ int main(int argc, char** argv) {
     const cli::Args a(argc, argv, {"help"},
                       {"port", "bind", "data", "web-root", "backend", "token", "allow-origin", "max-sessions",
                        "max-in-flight", "scene", "config", "gpu-memory-budget", "memory-budget", "idle-timeout", "jpeg",
-                       "encode-threads", "log-format", "log-level", "max-requests-per-s"});
+                       "encode-threads", "render-threads", "io-threads", "log-format", "log-level", "max-requests-per-s"});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;

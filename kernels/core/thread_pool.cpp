@@ -2,11 +2,17 @@
 // Copyright 2026 The Cutaway Authors
 #include "kernels/core/thread_pool.hpp"
 
+#include "kernels/core/thread_name.hpp"
+
 namespace cutaway {
 
 ThreadPool::ThreadPool(unsigned threads) {
   if (threads == 0) threads = std::max(1u, std::thread::hardware_concurrency());
-  for (unsigned i = 1; i < threads; ++i) workers_.emplace_back([this] { worker_loop(); });
+  for (unsigned i = 1; i < threads; ++i)
+    workers_.emplace_back([this] {
+      set_thread_name("cw-pool");
+      worker_loop();
+    });
 }
 
 ThreadPool::~ThreadPool() {

@@ -6,8 +6,11 @@
 #include <deque>
 #include <functional>
 #include <mutex>
+#include <string>
 #include <thread>
 #include <vector>
+
+#include "kernels/core/thread_name.hpp"
 
 namespace cutaway {
 
@@ -16,9 +19,14 @@ namespace cutaway {
 // boundaries: catch inside).
 class WorkQueue {
  public:
-  explicit WorkQueue(unsigned threads) {
+  // Threads are named name0, name1, ... where a name is given.
+  explicit WorkQueue(unsigned threads, const std::string& name = {}) {
     if (threads == 0) threads = 1;
-    for (unsigned i = 0; i < threads; ++i) workers_.emplace_back([this] { loop(); });
+    for (unsigned i = 0; i < threads; ++i)
+      workers_.emplace_back([this, name, i] {
+        if (!name.empty()) set_thread_name(name + std::to_string(i));
+        loop();
+      });
   }
   ~WorkQueue() {
     {

@@ -7,6 +7,8 @@
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
+#include <memory>
+#include <mutex>
 #include <type_traits>
 #include <vector>
 
@@ -320,14 +322,87 @@ __global__ void to_rgb_kernel(const uchar4* src, int sw, int sh, unsigned char* 
       throw ::cutaway::Error(std::string(#expr) + " failed: nvJPEG status " + std::to_string(int(cutaway_st_))); \
   } while (0)
 
-// Baseline JPEG on the device (nvJPEG), one encoder per renderer (its stream). Creation fails
-// softly: where nvJPEG cannot start, ok() is false and frames are encoded on the CPU.
+// nvJPEG's library handle, one per process and shared by every encoder (the library allows
+// that; encoder states are per thread). Its memory comes stream-ordered where the library takes
+// such allocators: device memory from CUDA's pool (cudaMallocAsync / cudaFreeAsync on the
+// encoder's stream), since the default allocator's cudaFree waits for the whole device, and one
+// session's encode would stall every other's frame. Else the default allocators.
+class JpegLibrary {
+ public:
+  // The process's library, made on first use; null where nvJPEG cannot start.
+  static std::shared_ptr<JpegLibrary> get() {
+    std::lock_guard<std::mutex> lock(mutex());
+    if (auto p = current().lock()) return p;
+    auto p = std::shared_ptr<JpegLibrary>(new JpegLibrary());
+    if (!p->handle_) return nullptr;
+    current() = p;
+    return p;
+  }
+  ~JpegLibrary() {
+    if (handle_) nvjpegDestroy(handle_);
+  }
+  JpegLibrary(const JpegLibrary&) = delete;
+  JpegLibrary& operator=(const JpegLibrary&) = delete;
+  nvjpegHandle_t handle() const { return handle_; }
+  // How the last library was made (or why it was not).
+  static std::string how() {
+    std::lock_guard<std::mutex> lock(mutex());
+    return how_text();
+  }
+
+ private:
+  JpegLibrary() {
+    nvjpegDevAllocatorV2_t dev{};
+    dev.dev_malloc = [](void*, void** ptr, std::size_t size, cudaStream_t s) {
+      return cudaMallocAsync(ptr, size, s) == cudaSuccess ? 0 : 1;
+    };
+    dev.dev_free = [](void*, void* ptr, std::size_t, cudaStream_t s) { return cudaFreeAsync(ptr, s) == cudaSuccess ? 0 : 1; };
+    nvjpegPinnedAllocatorV2_t pinned{};
+    pinned.pinned_malloc = [](void*, void** ptr, std::size_t size, cudaStream_t) {
+      return cudaHostAlloc(ptr, size, cudaHostAllocDefault) == cudaSuccess ? 0 : 1;
+    };
+    pinned.pinned_free = [](void*, void* ptr, std::size_t, cudaStream_t) { return cudaFreeHost(ptr) == cudaSuccess ? 0 : 1; };
+    nvjpegHandle_t h = nullptr;
+    const nvjpegStatus_t v2 = nvjpegCreateExV2(NVJPEG_BACKEND_DEFAULT, &dev, &pinned, 0, &h);
+    if (v2 == NVJPEG_STATUS_SUCCESS) {
+      handle_ = h;
+      how_text() = "nvJPEG, stream-ordered device memory";
+      return;
+    }
+    const nvjpegStatus_t simple = nvjpegCreateSimple(&h);
+    if (simple == NVJPEG_STATUS_SUCCESS) {
+      handle_ = h;
+      how_text() = "nvJPEG, default allocators (stream-ordered ones refused: status ";
+      how_text() += std::to_string(int(v2));
+    } else {
+      how_text() = "none: nvJPEG did not start (status ";
+      how_text() += std::to_string(int(simple));
+    }
+    how_text() += ")";
+  }
+  static std::mutex& mutex() {
+    static std::mutex m;
+    return m;
+  }
+  static std::weak_ptr<JpegLibrary>& current() {
+    static std::weak_ptr<JpegLibrary> c;
+    return c;
+  }
+  static std::string& how_text() {
+    static std::string t = "not started";
+    return t;
+  }
+  nvjpegHandle_t handle_ = nullptr;
+};
+
+// Baseline JPEG on the device (nvJPEG), one encoder state per renderer (its stream) over the
+// shared library. Creation fails softly: where nvJPEG cannot start, ok() is false and frames are
+// encoded on the CPU.
 class DeviceJpeg {
  public:
-  explicit DeviceJpeg(cudaStream_t s) {
-    nvjpegHandle_t h = nullptr;
-    if (nvjpegCreateSimple(&h) != NVJPEG_STATUS_SUCCESS) return;
-    handle_.reset(h);
+  explicit DeviceJpeg(cudaStream_t s) : library_(JpegLibrary::get()) {
+    if (!library_) return;
+    nvjpegHandle_t h = library_->handle();
     nvjpegEncoderState_t st = nullptr;
     if (nvjpegEncoderStateCreate(h, &st, s) != NVJPEG_STATUS_SUCCESS) return;
     state_.reset(st);
@@ -348,30 +423,27 @@ class DeviceJpeg {
     nvjpegImage_t img{};
     img.channel[0] = const_cast<unsigned char*>(rgb);
     img.pitch[0] = std::size_t(w) * 3;
-    NVJPEG_CHECK(nvjpegEncodeImage(handle_.get(), state_.get(), params_.get(), &img, NVJPEG_INPUT_RGBI, w, h, s));
+    NVJPEG_CHECK(nvjpegEncodeImage(library_->handle(), state_.get(), params_.get(), &img, NVJPEG_INPUT_RGBI, w, h, s));
   }
   // Waits for the encode and copies the bitstream out.
   void retrieve(std::vector<std::uint8_t>* out, cudaStream_t s) {
     std::size_t n = 0;
-    NVJPEG_CHECK(nvjpegEncodeRetrieveBitstream(handle_.get(), state_.get(), nullptr, &n, s));
+    NVJPEG_CHECK(nvjpegEncodeRetrieveBitstream(library_->handle(), state_.get(), nullptr, &n, s));
     out->resize(n);
-    NVJPEG_CHECK(nvjpegEncodeRetrieveBitstream(handle_.get(), state_.get(), out->data(), &n, s));
+    NVJPEG_CHECK(nvjpegEncodeRetrieveBitstream(library_->handle(), state_.get(), out->data(), &n, s));
     CUDA_CHECK(cudaStreamSynchronize(s));
     out->resize(n);
   }
 
  private:
-  struct HandleDestroy {
-    void operator()(std::remove_pointer_t<nvjpegHandle_t>* h) const { nvjpegDestroy(h); }
-  };
   struct StateDestroy {
     void operator()(std::remove_pointer_t<nvjpegEncoderState_t>* p) const { nvjpegEncoderStateDestroy(p); }
   };
   struct ParamsDestroy {
     void operator()(std::remove_pointer_t<nvjpegEncoderParams_t>* p) const { nvjpegEncoderParamsDestroy(p); }
   };
-  // Declared so that the handle outlives the state and parameters made from it.
-  std::unique_ptr<std::remove_pointer_t<nvjpegHandle_t>, HandleDestroy> handle_;
+  // Declared first so that the library outlives the state and parameters made from it.
+  std::shared_ptr<JpegLibrary> library_;
   std::unique_ptr<std::remove_pointer_t<nvjpegEncoderState_t>, StateDestroy> state_;
   std::unique_ptr<std::remove_pointer_t<nvjpegEncoderParams_t>, ParamsDestroy> params_;
   int quality_ = -1;
@@ -421,13 +493,14 @@ class CudaRenderer final : public Renderer {
     return img;
   }
 
+  void prepare(const Volume* v) override {
+    make_encoder();
+    if (v) bind_volume(*v);
+  }
+
   bool render_jpeg(const Scene& s, int quality, std::vector<std::uint8_t>* jpeg, FrameStats* stats) override {
     if (quality < 1 || quality > 100) throw InvalidArgument("jpeg quality must be in [1, 100]");
-    if (!jpeg_tried_) {
-      jpeg_tried_ = true;
-      auto j = std::make_unique<DeviceJpeg>(stream_.get());
-      if (j->ok()) jpeg_ = std::move(j);
-    }
+    make_encoder();
     if (!jpeg_) return false;
     render_impl(s, stats, nullptr, nullptr, jpeg, quality);
     return true;
@@ -440,6 +513,13 @@ class CudaRenderer final : public Renderer {
   }
 
  private:
+  void make_encoder() {
+    if (jpeg_tried_) return;
+    jpeg_tried_ = true;
+    auto j = std::make_unique<DeviceJpeg>(stream_.get());
+    if (j->ok()) jpeg_ = std::move(j);
+  }
+
   void bind_volume(const Volume& v) {
     if (volume_ && volume_id_ == v.id()) return;
     const std::uint64_t before = device_volumes().builds();
@@ -699,6 +779,14 @@ ImageF cuda_render_reference(const Scene& scene) {
 }
 
 std::uint64_t cuda_volume_uploads() { return g_uploads; }
+
+std::string cuda_jpeg_encoder() {
+#if CUTAWAY_HAVE_NVJPEG
+  return JpegLibrary::how();
+#else
+  return "none: built without nvJPEG";
+#endif
+}
 
 bool cuda_memory_info(std::uint64_t* used, std::uint64_t* total) {
   std::size_t free_b = 0, total_b = 0;

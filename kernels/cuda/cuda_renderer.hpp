@@ -31,6 +31,10 @@ bool cuda_memory_info(std::uint64_t* used, std::uint64_t* total);
 // Device copies made so far in this process (tests check that sharing works).
 std::uint64_t cuda_volume_uploads();
 
+// The device JPEG encoder as last made ("nvJPEG, stream-ordered device memory", ...), or why
+// there is none.
+std::string cuda_jpeg_encoder();
+
 struct TextureRate {
   double samples_per_s = 0;
   double ms = 0;  // median kernel time

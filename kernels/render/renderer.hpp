@@ -45,6 +45,10 @@ class Renderer {
                            FrameStats* /*stats*/ = nullptr) {
     return false;
   }
+  // Makes now what a first frame would otherwise make (on CUDA: the JPEG encoder, and the
+  // volume's device copy where one is given), so that work happens on the caller's thread, not
+  // in a frame. Optional: rendering makes whatever is missing.
+  virtual void prepare(const Volume* /*volume*/) {}
 };
 
 // Device memory of GPU 0 in bytes (used by every process, and total); false without a device.

@@ -50,7 +50,7 @@ void apply_config(ServerConfig& cfg, const nlohmann::json& doc, const std::strin
   jc::only_keys(doc, "config",
                 {"port", "bind", "data", "web_root", "backend", "token", "allow_origins", "max_sessions",
                  "max_in_flight", "max_requests_per_s", "gpu_memory_budget", "memory_budget", "idle_timeout",
-                 "scene", "jpeg", "encode_threads"});
+                 "scene", "jpeg", "encode_threads", "render_threads", "io_threads"});
   auto num = [&](const char* k, double lo, double hi) { return jc::number(doc[k], std::string("config.") + k, lo, hi); };
   auto str = [&](const char* k) { return jc::string(doc[k], std::string("config.") + k); };
   for (auto it = doc.begin(); it != doc.end(); ++it) {
@@ -81,6 +81,8 @@ void apply_config(ServerConfig& cfg, const nlohmann::json& doc, const std::strin
       if (cfg.jpeg != "auto" && cfg.jpeg != "cpu" && cfg.jpeg != "gpu")
         throw ProtocolError("config.jpeg", "must be one of auto, cpu, gpu");
     } else if (k == "encode_threads") cfg.encode_threads = int(num(key, 0, 256));
+    else if (k == "render_threads") cfg.render_threads = int(num(key, 0, 64));
+    else if (k == "io_threads") cfg.io_threads = int(num(key, 0, 64));
   }
 }
 

@@ -14,9 +14,12 @@
 #include <map>
 #include <mutex>
 #include <spdlog/spdlog.h>
+#include <sstream>
 #include <thread>
+#include <unistd.h>
 
 #include "kernels/core/error.hpp"
+#include "kernels/core/thread_name.hpp"
 #include "kernels/core/work_queue.hpp"
 #include "kernels/render/renderer.hpp"
 #include "protocol/messages.hpp"
@@ -36,6 +39,40 @@ namespace {
 std::uint64_t now_us() {
   return std::uint64_t(
       std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count());
+}
+
+// CPU seconds (user + system) of this process's threads by name, from /proc/self/task (Linux; empty
+// elsewhere): whether the render, network or JPEG threads are the ones that are saturated.
+std::string thread_cpu_text() {
+  std::map<std::string, double> by_name;
+  std::error_code ec;
+  const double tick = 1.0 / double(sysconf(_SC_CLK_TCK));
+  for (const auto& task : std::filesystem::directory_iterator("/proc/self/task", ec)) {
+    std::ifstream comm(task.path() / "comm"), stat(task.path() / "stat");
+    std::string name, line;
+    if (!std::getline(comm, name) || !std::getline(stat, line)) continue;
+    // Fields after the ")" that ends the name: state is field 3; utime and stime are 14 and 15.
+    const std::size_t close = line.rfind(')');
+    if (close == std::string::npos) continue;
+    std::istringstream rest(line.substr(close + 1));
+    std::string field;
+    double utime = 0, stime = 0;
+    for (int f = 3; f <= 15 && rest >> field; ++f) {
+      if (f == 14) utime = std::strtod(field.c_str(), nullptr);
+      if (f == 15) stime = std::strtod(field.c_str(), nullptr);
+    }
+    by_name[name] += (utime + stime) * tick;
+  }
+  if (by_name.empty()) return {};
+  std::string m =
+      "# HELP cutaway_thread_cpu_seconds_total CPU time of the server's threads by name\n"
+      "# TYPE cutaway_thread_cpu_seconds_total counter\n";
+  for (const auto& [name, secs] : by_name) {
+    std::string label;
+    for (char c : name) label += c == '"' || c == '\\' ? '_' : c;
+    m += "cutaway_thread_cpu_seconds_total{thread=\"" + label + "\"} " + std::to_string(secs) + "\n";
+  }
+  return m;
 }
 
 // A Prometheus histogram of milliseconds with fixed buckets (lock-free).
@@ -71,6 +108,7 @@ struct Metrics {
   // Frames encoded after a newer one of the same session had gone out (never sent: latest wins).
   std::atomic<std::uint64_t> frames_stale{0};
   std::atomic<std::uint64_t> gpu_encodes{0}, cpu_encodes{0};
+  std::atomic<std::uint64_t> render_busy_us{0};  // wall time the render threads spent on frames
 };
 
 class WsConnection;
@@ -79,11 +117,21 @@ class WsConnection;
 struct SessionSlot {
   std::mutex mutex;  // guards session
   Session session;
-  std::unique_ptr<Renderer> renderer;  // used by the render thread only
+  // Made and prepared by the session's volume loads (off the render threads: its JPEG encoder, the
+  // volume's device copy) or else by its first frame. renderer_mutex is held by whoever uses it:
+  // a render thread for a frame, or a loader preparing it.
+  std::mutex renderer_mutex;
+  std::unique_ptr<Renderer> renderer;
   std::weak_ptr<WsConnection> connection;
   std::mutex send_mutex;  // orders frames: one finished after a newer one was sent is dropped
   std::uint64_t last_sent_frame = 0;
+  bool rendering = false;  // a render thread has it (guarded by Server::Impl::sessions_mutex)
   SessionSlot(std::shared_ptr<Catalog> c, SessionLimits l) : session(std::move(c), l) {}
+  // With renderer_mutex held.
+  Renderer& renderer_for(const std::string& backend) {
+    if (!renderer) renderer = make_renderer(backend);
+    return *renderer;
+  }
 };
 
 }  // namespace
@@ -91,7 +139,7 @@ struct SessionSlot {
 struct Server::Impl {
   ServerConfig cfg;
   net::io_context ioc;
-  tcp::acceptor acceptor{ioc};
+  tcp::acceptor acceptor{net::make_strand(ioc)};  // its handlers and stop() on one strand
   std::shared_ptr<Catalog> catalog;
   Metrics metrics;
   std::atomic<bool> draining{false};
@@ -103,11 +151,12 @@ struct Server::Impl {
   mutable std::condition_variable port_cv;
   int bound_port = -1;
 
-  // Sessions, visited round-robin by the render thread: one heavy session cannot starve others.
+  // Sessions, visited round-robin by the render threads: one heavy session cannot starve others,
+  // and a session is rendered by one thread at a time (its frames stay in order).
   std::mutex sessions_mutex;
   std::condition_variable render_cv;
   std::vector<std::shared_ptr<SessionSlot>> sessions;
-  std::thread render_thread;
+  std::vector<std::thread> render_threads, io_threads;
   bool render_stop = false;
   // CPU JPEG encoding, off the render thread: frame N encodes while N+1 renders.
   std::unique_ptr<WorkQueue> encoders;
@@ -117,6 +166,7 @@ struct Server::Impl {
 
   void accept();
   void render_loop();
+  void render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64_t t);
   void deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h, const std::vector<std::uint8_t>& jpeg);
   void wake() { render_cv.notify_one(); }
   std::size_t session_count() {
@@ -260,6 +310,7 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
     }
     std::thread([self = shared_from_this(), r = std::move(r), names, t, catalog = srv_.catalog, &srv = srv_]() mutable {
       std::vector<VolumePtr> keep;  // held until applied: the catalog cannot evict them meanwhile
+      VolumePtr volume;               // names[0], where it opened
       for (const std::string& n : names)
         if (!n.empty()) try {
             double sent = 0;
@@ -269,9 +320,18 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
               sent = f;
               self->send(std::make_shared<std::string>(api::event("progress", {{"id", r.id}, {"name", n}, {"fraction", f}}).dump()), false);
             }));
+            if (&n == &names[0]) volume = keep.back();
           } catch (const std::exception&) {
             // Applying the request reports the error.
           }
+      // The session's renderer, its JPEG encoder and the volume's device copy are made here, not
+      // in a render thread's frame (where the sessions behind it would wait for them).
+      if (volume) try {
+          std::lock_guard<std::mutex> rl(self->slot_->renderer_mutex);
+          self->slot_->renderer_for(srv.cfg.backend).prepare(volume.get());
+        } catch (const std::exception& e) {
+          spdlog::warn("preparing a renderer: {}", e.what());  // the first frame tries again and reports
+        }
       net::post(self->ws_.get_executor(), [self, r = std::move(r), keep, t] {
         nlohmann::json reply;
         {
@@ -458,11 +518,12 @@ void Server::Impl::render_loop() {
   std::size_t next = 0;
   std::unique_lock<std::mutex> lock(sessions_mutex);
   while (!render_stop) {
-    // Round-robin: the next session with a frame due gets the renderer.
+    // Round-robin: the next session with a frame due that no other thread renders.
     std::shared_ptr<SessionSlot> slot;
     const std::uint64_t t = now_us();
     for (std::size_t k = 0; k < sessions.size() && !slot; ++k) {
       auto& s = sessions[(next + k) % sessions.size()];
+      if (s->rendering) continue;
       std::lock_guard<std::mutex> sl(s->mutex);
       if (s->session.frame_due(t)) {
         slot = s;
@@ -474,44 +535,52 @@ void Server::Impl::render_loop() {
       render_cv.wait_for(lock, std::chrono::milliseconds(5));
       continue;
     }
+    slot->rendering = true;
     lock.unlock();
-    FrameJob job;
-    {
-      std::lock_guard<std::mutex> sl(slot->mutex);
-      job = slot->session.take_frame(t);
-    }
-    try {
-      if (!slot->renderer) slot->renderer = make_renderer(cfg.backend);
-      job.header.render_start_us = now_us();
-      FrameStats st;
-      std::vector<std::uint8_t> jpeg;
-      if (cfg.jpeg != "cpu" && slot->renderer->render_jpeg(job.scene, job.header.jpeg_quality, &jpeg, &st)) {
-        // Rendered and encoded on the device: only the JPEG came back.
-        job.header.encode_end_us = now_us();
-        job.header.render_end_us =
-            std::max(job.header.render_start_us, job.header.encode_end_us - std::uint64_t(st.encode_ms * 1000));
-        ++metrics.gpu_encodes;
-        deliver(slot, job.header, jpeg);
-      } else {
-        auto img = std::make_shared<Image>(slot->renderer->render(job.scene, &st));
-        job.header.render_end_us = now_us();
-        encoders->submit([this, slot, header = job.header, img]() mutable {
-          try {
-            const std::vector<std::uint8_t> bytes = encode_jpeg(*img, header.jpeg_quality);
-            header.encode_end_us = now_us();
-            ++metrics.cpu_encodes;
-            deliver(slot, header, bytes);
-          } catch (const std::exception& e) {
-            if (auto c = slot->connection.lock())
-              c->send(std::make_shared<std::string>(api::error_reply(-1, "frame", e.what(), "encode").dump()), false);
-          }
-        });
-      }
-    } catch (const std::exception& e) {
-      if (auto c = slot->connection.lock())
-        c->send(std::make_shared<std::string>(api::error_reply(-1, "frame", e.what(), "render").dump()), false);
-    }
+    render_one(slot, t);
+    metrics.render_busy_us += now_us() - t;
     lock.lock();
+    slot->rendering = false;
+  }
+}
+
+void Server::Impl::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64_t t) {
+  FrameJob job;
+  {
+    std::lock_guard<std::mutex> sl(slot->mutex);
+    job = slot->session.take_frame(t);
+  }
+  try {
+    std::lock_guard<std::mutex> rl(slot->renderer_mutex);
+    Renderer& renderer = slot->renderer_for(cfg.backend);
+    job.header.render_start_us = now_us();
+    FrameStats st;
+    std::vector<std::uint8_t> jpeg;
+    if (cfg.jpeg != "cpu" && renderer.render_jpeg(job.scene, job.header.jpeg_quality, &jpeg, &st)) {
+      // Rendered and encoded on the device: only the JPEG came back.
+      job.header.encode_end_us = now_us();
+      job.header.render_end_us =
+          std::max(job.header.render_start_us, job.header.encode_end_us - std::uint64_t(st.encode_ms * 1000));
+      ++metrics.gpu_encodes;
+      deliver(slot, job.header, jpeg);
+    } else {
+      auto img = std::make_shared<Image>(renderer.render(job.scene, &st));
+      job.header.render_end_us = now_us();
+      encoders->submit([this, slot, header = job.header, img]() mutable {
+        try {
+          const std::vector<std::uint8_t> bytes = encode_jpeg(*img, header.jpeg_quality);
+          header.encode_end_us = now_us();
+          ++metrics.cpu_encodes;
+          deliver(slot, header, bytes);
+        } catch (const std::exception& e) {
+          if (auto c = slot->connection.lock())
+            c->send(std::make_shared<std::string>(api::error_reply(-1, "frame", e.what(), "encode").dump()), false);
+        }
+      });
+    }
+  } catch (const std::exception& e) {
+    if (auto c = slot->connection.lock())
+      c->send(std::make_shared<std::string>(api::error_reply(-1, "frame", e.what(), "render").dump()), false);
   }
 }
 
@@ -555,10 +624,14 @@ std::string Server::Impl::metrics_text() {
        double(metrics.frames_stale));
   line("cutaway_jpeg_gpu_total", "frames encoded on the GPU (nvJPEG)", double(metrics.gpu_encodes));
   line("cutaway_jpeg_cpu_total", "frames encoded on the CPU (libjpeg-turbo)", double(metrics.cpu_encodes));
+  line("cutaway_render_busy_seconds_total",
+       "wall time the render threads spent taking, rendering and sending frames (over elapsed time and threads: their load)",
+       double(metrics.render_busy_us) * 1e-6);
   gauge("cutaway_sessions", "sessions open now", double(session_count()));
   gauge("cutaway_volume_bytes", "bytes of the volumes loaded now (each has one GPU copy of this size)",
         double(catalog->resident_bytes()));
   gauge("cutaway_volume_budget_bytes", "the volume memory budget", double(cfg.memory_budget_bytes));
+  m += thread_cpu_text();
   std::uint64_t used = 0, total = 0;
   if (gpu_memory(&used, &total)) {
     gauge("cutaway_gpu_memory_used_bytes", "device memory in use on GPU 0 (all processes)", double(used));
@@ -587,10 +660,24 @@ void Server::run() {
   s.port_cv.notify_all();
   spdlog::info("cutaway-server listening on http://{}:{}/ (API at /ws)", s.cfg.bind, s.bound_port);
   const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-  s.encoders = std::make_unique<WorkQueue>(s.cfg.encode_threads > 0 ? unsigned(s.cfg.encode_threads) : std::min(4u, hw));
-  s.render_thread = std::thread([&s] { s.render_loop(); });
+  const unsigned encode_threads = s.cfg.encode_threads > 0 ? unsigned(s.cfg.encode_threads) : std::min(4u, hw);
+  s.encoders = std::make_unique<WorkQueue>(encode_threads, "cw-jpeg");
+  const int renderers = s.cfg.render_threads > 0 ? s.cfg.render_threads : s.cfg.backend != "cpu" && cuda_available() ? 4 : 1;
+  for (int i = 0; i < renderers; ++i)
+    s.render_threads.emplace_back([&s, i] {
+      set_thread_name("cw-render" + std::to_string(i));
+      s.render_loop();
+    });
+  const int io = s.cfg.io_threads > 0 ? s.cfg.io_threads : 2;
+  spdlog::info("{} render thread(s), {} network thread(s), {} CPU JPEG thread(s)", renderers, io, encode_threads);
   s.accept();
+  for (int i = 1; i < io; ++i)
+    s.io_threads.emplace_back([&s, i] {
+      set_thread_name("cw-io" + std::to_string(i));
+      s.ioc.run();
+    });
   s.ioc.run();
+  for (auto& t : s.io_threads) t.join();
   {
     std::unique_lock<std::mutex> lock(s.loaders_mutex);
     s.loaders_cv.wait(lock, [&s] { return s.loaders == 0; });
@@ -600,14 +687,14 @@ void Server::run() {
     s.render_stop = true;
   }
   s.render_cv.notify_all();
-  if (s.render_thread.joinable()) s.render_thread.join();
+  for (auto& t : s.render_threads) t.join();
   s.encoders.reset();  // finishes the frames queued for encoding
 }
 
 void Server::stop() {
   Impl& s = *impl_;
   if (s.draining.exchange(true)) return;
-  net::post(s.ioc, [&s] {
+  net::post(s.acceptor.get_executor(), [&s] {
     beast::error_code ec;
     s.acceptor.close(ec);
     std::vector<std::shared_ptr<SessionSlot>> open;

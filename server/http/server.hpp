@@ -32,6 +32,13 @@ struct ServerConfig {
   std::string jpeg = "auto";      // auto: on the GPU (nvJPEG) where the backend can, else cpu;
                                   // cpu: libjpeg-turbo on the encode threads; gpu: as auto
   int encode_threads = 0;         // CPU JPEG threads; 0: min(4, hardware threads)
+  // Threads that render, each one session at a time (its own renderer and CUDA stream), so one
+  // frame's host work overlaps another's kernels; 0: 4 with the CUDA backend, 1 with the CPU one
+  // (whose renderer already uses every core).
+  int render_threads = 0;
+  // Threads running the network loop (WebSocket reads and writes, requests); 0: 2. Each
+  // connection's handlers run one at a time on its strand whatever the count.
+  int io_threads = 0;
 };
 
 class Server {
