@@ -12,6 +12,7 @@ endif()
 
 option(CUTAWAY_WITH_CUDA "Build the CUDA backend when a CUDA toolkit is found" ON)
 option(CUTAWAY_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(CUTAWAY_WITH_GDCM "Read DICOM series through GDCM when it is found" ON)
 set(CUTAWAY_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined or thread")
 
 set(CUTAWAY_HAVE_CUDA OFF)

@@ -14,6 +14,20 @@ add_library(cutaway_io STATIC
   io/io_util.cpp io/nifti.cpp io/nrrd.cpp io/metaimage.cpp io/dat.cpp io/phantom.cpp)
 add_library(cutaway::io ALIAS cutaway_io)
 target_link_libraries(cutaway_io PUBLIC cutaway::core PRIVATE ZLIB::ZLIB)
+# DICOM through GDCM, optional (the GPU machine's image has none): without it, DICOM is off and
+# says so. Debian's GDCM config also needs libgdcm-tools (its targets name the tools).
+if(CUTAWAY_WITH_GDCM)
+  find_package(GDCM CONFIG QUIET)
+endif()
+if(GDCM_FOUND AND TARGET gdcmMSFF)
+  target_sources(cutaway_io PRIVATE io/dicom.cpp)
+  target_link_libraries(cutaway_io PRIVATE gdcmMSFF)
+  target_compile_definitions(cutaway_io PUBLIC CUTAWAY_HAVE_GDCM=1)
+  message(STATUS "Cutaway: DICOM ON (GDCM ${GDCM_VERSION})")
+else()
+  target_sources(cutaway_io PRIVATE io/dicom_off.cpp)
+  message(STATUS "Cutaway: DICOM OFF (GDCM not found: install libgdcm-dev and libgdcm-tools)")
+endif()
 target_compile_options(cutaway_io PRIVATE -Wall -Wextra)
 
 add_library(cutaway_frame STATIC render/frame_setup.cpp render/pick.cpp)

@@ -5,12 +5,16 @@ set -euo pipefail
 mode=${1:-build}
 pkgs=(cmake g++ make pkg-config libboost-dev nlohmann-json3-dev libspdlog-dev libjpeg62-turbo-dev zlib1g-dev
       libgtest-dev googletest)
+# DICOM series through GDCM (optional in CMake; its Debian config file also wants the tools).
+pkgs+=(libgdcm-dev libgdcm-tools)
 # Real data for the demo and the tests (never downloaded from elsewhere).
 pkgs+=(mricron-data)
 # The web client builds with Node.js (20 where CI has it; Debian's nodejs otherwise).
 command -v node >/dev/null && command -v npm >/dev/null || pkgs+=(nodejs npm)
 if [ "$mode" = test ]; then
   pkgs+=(insighttoolkit5-examples python3-nibabel python3-pydicom python3-numpy)
+  # DICOM test series: a full MR series made from mricron's ch2.nii.gz (niftitodicom).
+  pkgs+=(vtk-dicom-tools)
   # Browser tests drive Debian's Chromium (never a downloaded one); the protocol's JSON Schema
   # is checked with python3-jsonschema; the Python client runs on python3-websockets.
   pkgs+=(chromium python3-jsonschema python3-websockets)

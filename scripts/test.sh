@@ -6,6 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/deps.sh test
 export CUTAWAY_REQUIRE_DATA=1
+export CUTAWAY_REQUIRE_DICOM=1  # the DICOM tests fail, not skip, without GDCM or their fixtures
 echo "== build (default configuration)"
 scripts/build.sh
 echo "== web client: build and unit tests"

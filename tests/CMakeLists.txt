@@ -11,6 +11,18 @@ endif()
 include(GoogleTest)
 gtest_discover_tests(cutaway_tests DISCOVERY_TIMEOUT 60)
 
+# DICOM (GDCM) against series made from Debian's packaged files by make_dicom_fixtures.py.
+set(CUTAWAY_DICOM_FIXTURES ${CMAKE_CURRENT_BINARY_DIR}/dicom-fixtures)
+add_executable(cutaway_dicom_tests test_dicom.cpp)
+target_link_libraries(cutaway_dicom_tests PRIVATE cutaway::io cutaway::render cutaway::session GTest::gtest GTest::gtest_main)
+target_compile_definitions(cutaway_dicom_tests PRIVATE CUTAWAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                       CUTAWAY_DICOM_FIXTURES="${CUTAWAY_DICOM_FIXTURES}")
+if(EXISTS /usr/bin/python3)
+  add_test(NAME DicomFixtures COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/make_dicom_fixtures.py ${CUTAWAY_DICOM_FIXTURES})
+  set_tests_properties(DicomFixtures PROPERTIES FIXTURES_SETUP dicom_fixtures TIMEOUT 120)
+endif()
+gtest_discover_tests(cutaway_dicom_tests DISCOVERY_TIMEOUT 60 PROPERTIES FIXTURES_REQUIRED dicom_fixtures)
+
 # The protocol's JSON Schema against PROTOCOL.md's examples (Debian's python3-jsonschema).
 if(EXISTS /usr/bin/python3)
   add_test(NAME ProtocolSchema COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_protocol_schema.py)

@@ -23,6 +23,9 @@ inline bool file_exists(const std::string& p) {
   return ::stat(p.c_str(), &st) == 0;
 }
 
+// python3-pydicom's DICOM test series.
+inline constexpr const char* kPydicomData = "/usr/lib/python3/dist-packages/pydicom/data/test_files/dicomdirtests";
+
 // Real data comes from Debian packages. The test command installs them and sets
 // CUTAWAY_REQUIRE_DATA=1, so a missing file fails there; elsewhere the test skips, saying which
 // package brings the file.

@@ -8,6 +8,7 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
+#include "kernels/io/dicom.hpp"
 #include "kernels/io/volume_io.hpp"
 #include "kernels/render/renderer.hpp"
 #include "protocol/scene_json.hpp"
@@ -20,7 +21,10 @@ namespace {
 
 const char* kUsage = R"(cutaway-render: render one frame of a volume to PNG or JPEG
 
-  --volume FILE          .nii .nii.gz .hdr .nrrd .nhdr .mha .mhd .dat, or phantom:N
+  --volume FILE          .nii .nii.gz .hdr .nrrd .nhdr .mha .mhd .dat, a DICOM folder (or DICOMDIR,
+                         .dcm), or phantom:N
+  --series UID           the DICOM series to open where the folder holds several
+  --list-series          list the DICOM series under --volume and exit
   --phantom N            the procedural CT phantom, N^3 voxels (default 256 if no volume)
   --scene FILE           a scene document (protocol/SCENE.md); flags below override it
   --preset NAME          transfer function preset (CT-AAA, CT-Bone, CT-Cardiac, CT-Lung, CT-Muscle,
@@ -52,8 +56,8 @@ const char* kUsage = R"(cutaway-render: render one frame of a volume to PNG or J
 
 int main(int argc, char** argv) {
   try {
-    const cli::Args a(argc, argv, {"help", "print-scene"},
-                      {"volume", "phantom", "scene", "preset", "window", "quality", "step", "shading", "size",
+    const cli::Args a(argc, argv, {"help", "print-scene", "list-series"},
+                      {"volume", "series", "phantom", "scene", "preset", "window", "quality", "step", "shading", "size",
                        "backend", "azimuth", "elevation", "projection", "out", "jpeg-quality", "labels", "slabs", "plane",
                        "explode", "select", "hide", "context"});
     if (a.has("help")) {
@@ -71,6 +75,13 @@ int main(int argc, char** argv) {
       doc = scene_document_from_json(j);
     }
     if (a.has("volume")) doc.volume = a.get("volume");
+    if (a.has("list-series")) {
+      for (const DicomSeriesInfo& s : list_dicom_series(doc.volume))
+        std::printf("%s  %s  %d slice(s) of %dx%d  %s\n", s.uid.c_str(), s.modality.c_str(), s.slices, s.columns, s.rows,
+                    s.description.c_str());
+      return 0;
+    }
+    if (a.has("series")) doc.volume += "?series=" + a.get("series");
     if (a.has("phantom")) doc.volume = "phantom:" + a.get("phantom");
     a.size("size", doc.width, doc.height);
     if (a.has("quality")) doc.quality = quality_from_json(nlohmann::json{{"preset", a.get("quality")}});

@@ -5,7 +5,10 @@
 #include <cstdio>
 #include <vector>
 
+#include <filesystem>
+
 #include "kernels/core/thread_pool.hpp"
+#include "kernels/io/dicom.hpp"
 #include "kernels/io/io_util.hpp"
 
 namespace cutaway {
@@ -112,9 +115,12 @@ VolumePtr read_by_extension(const std::string& path, const ReadOptions& opts) {
   if (io::ends_with(l, ".nrrd") || io::ends_with(l, ".nhdr")) return read_nrrd(path, opts);
   if (io::ends_with(l, ".mha") || io::ends_with(l, ".mhd")) return read_metaimage(path, opts);
   if (io::ends_with(l, ".dat")) return read_dat(path, opts);
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec) || io::ends_with(l, ".dcm") || io::base_name(l) == "dicomdir")
+    return read_dicom(path, opts);
   io::file_size(path);
   io::fail(VolumeError::Kind::Unsupported, path,
-           "unknown volume format (known: .nii, .nii.gz, .hdr, .nrrd, .nhdr, .mha, .mhd, .dat)");
+           "unknown volume format (known: .nii, .nii.gz, .hdr, .nrrd, .nhdr, .mha, .mhd, .dat, DICOM folders and .dcm)");
 }
 }  // namespace
 
@@ -145,6 +151,11 @@ VolumePtr open_volume(const std::string& spec, const ReadOptions& opts) {
     for (int v : n)
       if (v < 1 || v > 2048) throw InvalidArgument("volume '" + spec + "': phantom sizes must be in [1, 2048]");
     return make_phantom(n[0], n[1], n[2]);
+  }
+  if (const std::size_t q = spec.find("?series="); q != std::string::npos) {
+    ReadOptions o = opts;
+    o.dicom_series = spec.substr(q + 8);
+    return read_volume(spec.substr(0, q), o);
   }
   return read_volume(spec, opts);
 }

@@ -14,6 +14,10 @@ struct ReadOptions {
   // Largest voxel buffer a header may ask for; guards against hostile headers and decompression
   // bombs (a .nii.gz of a few KiB can claim terabytes).
   std::uint64_t max_bytes = std::uint64_t(16) << 30;
+  // DICOM: the series to read where a folder holds several (SeriesInstanceUID), and how far a
+  // slice gap may stray from the series' median gap (a fraction of it; at least 0.005 mm).
+  std::string dicom_series;
+  double dicom_spacing_tolerance = 0.01;
 };
 
 // While one lives, volume reads on the constructing thread report their progress to `sink`:
@@ -39,7 +43,8 @@ class ReadProgress {
 };
 
 // Reads a volume by its file name: .nii, .nii.gz, .hdr (NIfTI-1/-2), .nrrd, .nhdr, .mha, .mhd,
-// .dat (text descriptor of a raw file). Throws VolumeError naming the file and the problem.
+// .dat (text descriptor of a raw file); a folder, a DICOMDIR or a .dcm file is a DICOM series
+// (read_dicom). Throws VolumeError naming the file and the problem.
 // Geometry is converted to LPS patient space.
 VolumePtr read_volume(const std::string& path, const ReadOptions& opts = {});
 
@@ -58,7 +63,8 @@ VolumePtr make_phantom(int nx, int ny, int nz);
 namespace cutaway {
 
 // Opens a volume named by `spec`: "phantom:N" (N^3) or "phantom:NXxNYxNZ" for the phantom, each
-// size in [1, 2048]; anything else is a file path for read_volume.
+// size in [1, 2048]; anything else is a path for read_volume, where "PATH?series=UID" picks a
+// DICOM series (it overrides opts.dicom_series).
 VolumePtr open_volume(const std::string& spec, const ReadOptions& opts = {});
 
 }  // namespace cutaway

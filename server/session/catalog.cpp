@@ -4,9 +4,12 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <fstream>
 #include <future>
+#include <map>
 
 #include "kernels/core/error.hpp"
+#include "kernels/io/dicom.hpp"
 #include "kernels/io/volume_io.hpp"
 
 namespace cutaway::server {
@@ -16,11 +19,18 @@ namespace fs = std::filesystem;
 namespace {
 
 bool known_format(const std::string& n) {
-  for (const char* e : {".nii", ".nii.gz", ".hdr", ".nrrd", ".nhdr", ".mha", ".mhd", ".dat"}) {
+  for (const char* e : {".nii", ".nii.gz", ".hdr", ".nrrd", ".nhdr", ".mha", ".mhd", ".dat", ".dcm"}) {
     const std::string ext(e);
     if (n.size() > ext.size() && n.compare(n.size() - ext.size(), ext.size(), ext) == 0) return true;
   }
   return false;
+}
+
+// A DICOM Part 10 file: "DICM" after the 128-byte preamble.
+bool is_dicom_file(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  char magic[4] = {};
+  return f.seekg(128) && f.read(magic, 4) && std::string(magic, 4) == "DICM";
 }
 
 }  // namespace
@@ -38,7 +48,10 @@ std::string Catalog::resolve(const std::string& name) const {
   if (name.rfind("phantom:", 0) == 0) return name;
   if (dir_.empty()) throw InvalidArgument("open_volume.name: this server has no data directory (only phantom:N)");
   if (name.empty() || name.find('\0') != std::string::npos) throw InvalidArgument("open_volume.name: empty or not text");
-  const fs::path p = fs::path(name);
+  // "FOLDER?series=UID": one series of a DICOM folder.
+  const std::size_t q = name.find("?series=");
+  const std::string series = q == std::string::npos ? std::string() : name.substr(q);
+  const fs::path p = fs::path(q == std::string::npos ? name : name.substr(0, q));
   if (p.is_absolute()) throw InvalidArgument("open_volume.name: must be relative to the data directory");
   std::error_code ec;
   const fs::path full = fs::weakly_canonical(fs::path(dir_) / p, ec);
@@ -46,12 +59,15 @@ std::string Catalog::resolve(const std::string& name) const {
   // Inside the data directory after resolving "..", links and all.
   if (ec || s.compare(0, dir_.size(), dir_) != 0 || (s.size() > dir_.size() && s[dir_.size()] != '/'))
     throw InvalidArgument("open_volume.name: '" + name + "' is outside the data directory");
-  if (!known_format(s)) throw InvalidArgument("open_volume.name: '" + name + "' is not a volume format this server reads");
-  return s;
+  if (!known_format(s) && !fs::is_directory(full, ec) && fs::path(s).filename() != "DICOMDIR")
+    throw InvalidArgument("open_volume.name: '" + name + "' is not a volume format this server reads");
+  return s + series;
 }
 
 std::vector<VolumeEntry> Catalog::list() const {
   std::vector<VolumeEntry> out;
+  std::map<std::string, std::uint64_t> dicom;  // folders holding DICOM files, their bytes
+  auto ends_with_dcm = [](const std::string& n) { return n.size() > 4 && n.compare(n.size() - 4, 4, ".dcm") == 0; };
   if (!dir_.empty()) {
     std::error_code ec;
     for (fs::recursive_directory_iterator it(dir_, fs::directory_options::skip_permission_denied, ec), end; it != end;
@@ -59,8 +75,21 @@ std::vector<VolumeEntry> Catalog::list() const {
       if (ec) break;
       if (!it->is_regular_file(ec)) continue;
       const std::string rel = fs::relative(it->path(), dir_, ec).string();
-      if (known_format(rel) && rel.find(".img") == std::string::npos)
+      if (known_format(rel) && rel.find(".img") == std::string::npos && !ends_with_dcm(rel))
         out.push_back({rel, std::uint64_t(it->file_size(ec))});
+      else if (is_dicom_file(it->path()))
+        dicom[fs::relative(it->path().parent_path(), dir_, ec).string()] += std::uint64_t(it->file_size(ec));
+    }
+  }
+  // A folder of DICOM files is one entry per series it holds (where this build reads DICOM).
+  for (const auto& [folder, bytes] : dicom) {
+    if (!dicom_supported()) break;
+    try {
+      const std::vector<DicomSeriesInfo> series = list_dicom_series((fs::path(dir_) / folder).string());
+      for (const DicomSeriesInfo& info : series)
+        out.push_back({series.size() == 1 ? folder : folder + "?series=" + info.uid, bytes / series.size()});
+    } catch (const VolumeError&) {
+      // Files that make no series are not offered.
     }
   }
   std::sort(out.begin(), out.end(), [](const VolumeEntry& a, const VolumeEntry& b) { return a.name < b.name; });

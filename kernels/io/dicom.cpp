@@ -1,0 +1,453 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+// DICOM series through GDCM (which decodes every transfer syntax it knows: JPEG baseline,
+// extended and lossless, JPEG-LS, JPEG 2000, RLE). A folder may hold several series: files are
+// grouped by SeriesInstanceUID, slices sorted along the slice normal, and a series becomes a
+// volume only when it is one: the same rows, columns, pixel spacing and orientation in every
+// slice, no two slices at one position, offsets along the normal (no gantry tilt), and a regular
+// spacing within the tolerance. Irregular series are refused, not resampled: a renderer that
+// invents slices would show anatomy the scanner never saw. DICOM's patient space is LPS, which
+// is Cutaway's. Nothing here logs, and no error names a patient attribute.
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <map>
+#include <optional>
+#include <set>
+
+#include <gdcmDirectory.h>
+#include <gdcmImage.h>
+#include <gdcmImageReader.h>
+#include <gdcmMediaStorage.h>
+#include <gdcmReader.h>
+#include <gdcmSequenceOfItems.h>
+#include <gdcmStringFilter.h>
+#include <gdcmTrace.h>
+
+#include "kernels/io/dicom.hpp"
+#include "kernels/io/io_util.hpp"
+
+namespace cutaway {
+
+namespace {
+
+using io::fail;
+using Kind = VolumeError::Kind;
+namespace fs = std::filesystem;
+
+// One image plane: a slice file, or one frame of an enhanced multi-frame file.
+struct Plane {
+  std::string file;
+  int frame = 0;
+  std::string series, modality, description;
+  Vec3d position{0, 0, 0};
+  double iop[6] = {1, 0, 0, 0, 1, 0};
+  double row_spacing = 1, col_spacing = 1;  // PixelSpacing: between rows, between columns
+  double thickness = 0;
+  int rows = 0, cols = 0;
+  bool has_position = false, has_orientation = false;
+  // Rescale for enhanced frames (per frame); single-frame files take theirs from the image.
+  bool has_rescale = false;
+  double slope = 1, intercept = 0;
+};
+
+std::string value_text(const gdcm::DataElement& de) {
+  const gdcm::ByteValue* bv = de.GetByteValue();
+  if (!bv) return {};
+  std::string s(bv->GetPointer(), bv->GetLength());
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\0')) s.pop_back();
+  std::size_t b = 0;
+  while (b < s.size() && s[b] == ' ') ++b;
+  return s.substr(b);
+}
+
+// A text element of a (nested) data set, "" where absent.
+std::string text_of(const gdcm::DataSet& ds, gdcm::Tag t) {
+  return ds.FindDataElement(t) ? value_text(ds.GetDataElement(t)) : std::string();
+}
+
+// Backslash-separated decimal numbers; empty where absent or not numbers.
+std::vector<double> numbers_of(const gdcm::DataSet& ds, gdcm::Tag t) {
+  std::vector<double> v;
+  const std::string s = text_of(ds, t);
+  std::size_t i = 0;
+  while (i <= s.size() && !s.empty()) {
+    const std::size_t j = std::min(s.find('\\', i), s.size());
+    const std::string part = s.substr(i, j - i);
+    char* end = nullptr;
+    const double d = std::strtod(part.c_str(), &end);
+    if (part.empty() || end == part.c_str() || !std::isfinite(d)) return {};
+    v.push_back(d);
+    i = j + 1;
+  }
+  return v;
+}
+
+// A sequence element's items (held: GDCM may parse them into a new object), or null.
+gdcm::SmartPointer<gdcm::SequenceOfItems> sequence(const gdcm::DataSet& ds, gdcm::Tag seq) {
+  if (!ds.FindDataElement(seq)) return nullptr;
+  return ds.GetDataElement(seq).GetValueAsSQ();
+}
+
+// A copy of the first item's data set of a sequence element, if there is one.
+std::optional<gdcm::DataSet> first_item(const gdcm::DataSet& ds, gdcm::Tag seq) {
+  const gdcm::SmartPointer<gdcm::SequenceOfItems> sq = sequence(ds, seq);
+  if (!sq || sq->GetNumberOfItems() < 1) return std::nullopt;
+  return sq->GetItem(1).GetNestedDataSet();
+}
+
+const gdcm::Tag kSeriesUid(0x0020, 0x000e), kModality(0x0008, 0x0060), kSeriesDescription(0x0008, 0x103e),
+    kPosition(0x0020, 0x0032), kOrientation(0x0020, 0x0037), kPixelSpacing(0x0028, 0x0030),
+    kThickness(0x0018, 0x0050), kFrames(0x0028, 0x0008), kRows(0x0028, 0x0010), kCols(0x0028, 0x0011),
+    kSlope(0x0028, 0x1053), kIntercept(0x0028, 0x1052), kPerFrame(0x5200, 0x9230), kShared(0x5200, 0x9229),
+    kPlanePosition(0x0020, 0x9113), kPlaneOrientation(0x0020, 0x9116), kPixelMeasures(0x0028, 0x9110),
+    kValueTransform(0x0028, 0x9145), kPixelData(0x7fe0, 0x0010);
+
+// A functional group of an enhanced frame: its own, else the shared one.
+std::optional<gdcm::DataSet> frame_group(const gdcm::DataSet& per_frame, const std::optional<gdcm::DataSet>& shared,
+                                         gdcm::Tag seq) {
+  if (auto d = first_item(per_frame, seq)) return d;
+  return shared ? first_item(*shared, seq) : std::nullopt;
+}
+
+void read_geometry(const gdcm::DataSet& ds, Plane& p) {
+  const std::vector<double> pos = numbers_of(ds, kPosition), iop = numbers_of(ds, kOrientation);
+  if (pos.size() == 3) {
+    p.position = {pos[0], pos[1], pos[2]};
+    p.has_position = true;
+  }
+  if (iop.size() == 6) {
+    std::copy(iop.begin(), iop.end(), p.iop);
+    p.has_orientation = true;
+  }
+  const std::vector<double> ps = numbers_of(ds, kPixelSpacing);
+  if (ps.size() == 2 && ps[0] > 0 && ps[1] > 0) {
+    p.row_spacing = ps[0];
+    p.col_spacing = ps[1];
+  }
+  const std::vector<double> th = numbers_of(ds, kThickness);
+  if (th.size() == 1 && th[0] > 0) p.thickness = th[0];
+}
+
+int whole(const std::string& s) {
+  char* end = nullptr;
+  const long v = std::strtol(s.c_str(), &end, 10);
+  return end == s.c_str() || v < 0 || v > (1 << 20) ? 0 : int(v);
+}
+
+// The planes of one file (several for an enhanced multi-frame image); empty if the file is not a
+// DICOM image (a DICOMDIR, a report, anything else).
+std::vector<Plane> planes_of(const std::string& file) {
+  gdcm::Reader r;
+  r.SetFileName(file.c_str());
+  if (!r.ReadUpToTag(kPixelData)) return {};
+  const gdcm::File& f = r.GetFile();
+  gdcm::MediaStorage ms;
+  ms.SetFromFile(f);
+  if (ms == gdcm::MediaStorage::MediaStorageDirectoryStorage) return {};
+  const gdcm::DataSet& ds = f.GetDataSet();
+  gdcm::StringFilter sf;
+  sf.SetFile(f);
+  Plane base;
+  base.file = file;
+  base.series = text_of(ds, kSeriesUid);
+  base.modality = text_of(ds, kModality);
+  base.description = text_of(ds, kSeriesDescription);
+  base.rows = whole(sf.ToString(kRows));
+  base.cols = whole(sf.ToString(kCols));
+  if (base.series.empty() || base.rows <= 0 || base.cols <= 0) return {};
+  const int frames = std::max(1, whole(text_of(ds, kFrames)));
+  read_geometry(ds, base);
+  if (frames == 1 || !ds.FindDataElement(kPerFrame)) {
+    if (frames > 1) {
+      // Legacy multi-frame without functional groups: frames share the file's plane, and only a
+      // single such file can make a volume (its spacing from the slice thickness).
+      std::vector<Plane> out(std::size_t(frames), base);
+      for (int k = 0; k < frames; ++k) out[std::size_t(k)].frame = k;
+      return out;
+    }
+    return {base};
+  }
+  const gdcm::SmartPointer<gdcm::SequenceOfItems> per = sequence(ds, kPerFrame);
+  const std::optional<gdcm::DataSet> shared = first_item(ds, kShared);
+  if (!per || int(per->GetNumberOfItems()) != frames) return {base};  // refused later: no per-frame planes
+  std::vector<Plane> out;
+  for (int k = 0; k < frames; ++k) {
+    const gdcm::DataSet& item = per->GetItem(gdcm::SequenceOfItems::SizeType(k + 1)).GetNestedDataSet();
+    Plane p = base;
+    p.frame = k;
+    p.has_position = p.has_orientation = false;
+    if (const auto d = frame_group(item, shared, kPlanePosition)) read_geometry(*d, p);
+    if (const auto d = frame_group(item, shared, kPlaneOrientation)) read_geometry(*d, p);
+    if (const auto d = frame_group(item, shared, kPixelMeasures)) read_geometry(*d, p);
+    if (const auto d = frame_group(item, shared, kValueTransform)) {
+      const std::vector<double> s = numbers_of(*d, kSlope), i = numbers_of(*d, kIntercept);
+      if (s.size() == 1 && i.size() == 1) {
+        p.has_rescale = true;
+        p.slope = s[0];
+        p.intercept = i[0];
+      }
+    }
+    out.push_back(p);
+  }
+  return out;
+}
+
+std::vector<std::string> files_under(const std::string& path) {
+  // GDCM's own messages go to stderr and may quote header values (patient attributes among
+  // them): silenced. Every problem reaches the caller as a VolumeError instead.
+  static const bool quiet = [] {
+    gdcm::Trace::DebugOff();
+    gdcm::Trace::WarningOff();
+    gdcm::Trace::ErrorOff();
+    return true;
+  }();
+  (void)quiet;
+  std::error_code ec;
+  if (fs::is_regular_file(path, ec)) {
+    // A DICOMDIR stands for its folder; any other file for itself.
+    if (io::lower(io::base_name(path)) == "dicomdir") return files_under(io::directory_of(path));
+    return {path};
+  }
+  if (!fs::is_directory(path, ec)) fail(Kind::NotFound, path, "no such file or folder");
+  gdcm::Directory d;
+  d.Load(path, true);
+  std::vector<std::string> files = d.GetFilenames();
+  std::sort(files.begin(), files.end());
+  return files;
+}
+
+struct SeriesGroup {
+  std::vector<Plane> planes;
+};
+
+std::map<std::string, SeriesGroup> group_series(const std::string& path) {
+  const std::vector<std::string> files = files_under(path);
+  std::map<std::string, SeriesGroup> groups;
+  for (std::size_t i = 0; i < files.size(); ++i) {
+    for (Plane& p : planes_of(files[i])) groups[p.series].planes.push_back(std::move(p));
+    ReadProgress::file_read(i + 1, 2 * files.size());  // headers: the first half
+  }
+  if (groups.empty()) fail(Kind::BadData, path, "no DICOM images found");
+  return groups;
+}
+
+DicomSeriesInfo info_of(const std::string& uid, const SeriesGroup& g) {
+  std::set<std::string> files;
+  for (const Plane& p : g.planes) files.insert(p.file);
+  const Plane& p = g.planes.front();
+  return {uid, p.modality, p.description, int(g.planes.size()), int(files.size()), p.cols, p.rows};
+}
+
+std::string describe_choices(const std::map<std::string, SeriesGroup>& groups) {
+  std::string s;
+  for (const auto& [uid, g] : groups) {
+    const DicomSeriesInfo i = info_of(uid, g);
+    s += "\n  " + uid + " (" + (i.modality.empty() ? "?" : i.modality) + ", " + std::to_string(i.slices) + " slice(s))";
+  }
+  return s;
+}
+
+Vec3d vec(const double* v) { return {v[0], v[1], v[2]}; }
+
+// Sorted planes, their volume geometry; VolumeError where they do not make one volume.
+VolumeGeometry check_and_sort(const std::string& path, std::vector<Plane>& planes, const ReadOptions& opts) {
+  const Plane& p0 = planes.front();
+  if (!p0.has_orientation || !p0.has_position)
+    fail(Kind::BadHeader, path, "slices without ImagePositionPatient / ImageOrientationPatient: no patient geometry");
+  Vec3d r = vec(p0.iop), c = vec(p0.iop + 3);
+  if (std::abs(length(r) - 1) > 1e-3 || std::abs(length(c) - 1) > 1e-3 || std::abs(dot(r, c)) > 1e-3)
+    fail(Kind::BadHeader, path, "ImageOrientationPatient is not two perpendicular unit vectors");
+  r = r / length(r);
+  c = c / length(c);
+  const Vec3d n = cross(r, c) / length(cross(r, c));
+  for (const Plane& p : planes) {
+    if (!p.has_orientation || !p.has_position) fail(Kind::BadHeader, path, "a slice has no position or orientation");
+    if (p.rows != p0.rows || p.cols != p0.cols)
+      fail(Kind::BadData, path, "slices of different sizes (" + std::to_string(p0.cols) + "x" + std::to_string(p0.rows) +
+                                    " and " + std::to_string(p.cols) + "x" + std::to_string(p.rows) + "): not one volume");
+    for (int k = 0; k < 6; ++k)
+      if (std::abs(p.iop[k] - p0.iop[k]) > 1e-4)
+        fail(Kind::BadData, path,
+             "slices do not share one orientation (radial or multi-planar acquisitions are not a volume)");
+    if (std::abs(p.row_spacing - p0.row_spacing) > 1e-4 * p0.row_spacing ||
+        std::abs(p.col_spacing - p0.col_spacing) > 1e-4 * p0.col_spacing)
+      fail(Kind::BadData, path, "slices with different pixel spacings: not one volume");
+  }
+  std::stable_sort(planes.begin(), planes.end(),
+                   [&](const Plane& a, const Plane& b) { return dot(a.position, n) < dot(b.position, n); });
+  VolumeGeometry g;
+  g.dims = {p0.cols, p0.rows, std::int64_t(planes.size())};
+  g.spacing = {p0.col_spacing, p0.row_spacing, p0.thickness > 0 ? p0.thickness : 1.0};
+  g.origin = planes.front().position;
+  g.direction = Mat3d::from_columns(r, c, n);
+  if (planes.size() == 1) return g;
+  std::vector<double> gaps;
+  for (std::size_t i = 0; i + 1 < planes.size(); ++i) {
+    const Vec3d o = planes[i + 1].position - planes[i].position;
+    const double along = dot(o, n);
+    if (along < 1e-3)
+      fail(Kind::BadData, path,
+           "two slices at one position (" + std::to_string(dot(planes[i].position, n)) + " mm along the normal): duplicates");
+    gaps.push_back(along);
+  }
+  std::vector<double> sorted = gaps;
+  std::nth_element(sorted.begin(), sorted.begin() + std::ptrdiff_t(sorted.size() / 2), sorted.end());
+  const double median = sorted[sorted.size() / 2];
+  const double tol = std::max(0.005, opts.dicom_spacing_tolerance * median);
+  for (std::size_t i = 0; i < gaps.size(); ++i) {
+    if (std::abs(gaps[i] - median) > tol)
+      fail(Kind::BadData, path,
+           "irregular slice spacing: slices " + std::to_string(i + 1) + " and " + std::to_string(i + 2) + " are " +
+               std::to_string(gaps[i]) + " mm apart, the series' spacing is " + std::to_string(median) +
+               " mm (tolerance " + std::to_string(tol) + " mm); irregular series are refused, not resampled");
+    const Vec3d o = planes[i + 1].position - planes[i].position;
+    const double lateral = length(o - n * dot(o, n));
+    if (lateral > tol)
+      fail(Kind::BadData, path,
+           "slice offsets are not along the slice normal (" + std::to_string(lateral) +
+               " mm sideways): a gantry tilt or a sheared series, refused");
+  }
+  g.spacing[2] = (dot(planes.back().position, n) - dot(planes.front().position, n)) / double(planes.size() - 1);
+  return g;
+}
+
+// Stored values of one plane as int32, MONOCHROME1 turned to MONOCHROME2.
+struct DecodedFile {
+  std::vector<char> buffer;
+  gdcm::PixelFormat format;
+  bool monochrome1 = false;
+  double slope = 1, intercept = 0;
+  int frames = 1;
+};
+
+DecodedFile decode_file(const std::string& file) {
+  gdcm::ImageReader ir;
+  ir.SetFileName(file.c_str());
+  if (!ir.Read()) fail(Kind::BadData, file, "GDCM could not read the image");
+  const gdcm::Image& img = ir.GetImage();
+  DecodedFile d;
+  d.format = img.GetPixelFormat();
+  if (d.format.GetSamplesPerPixel() != 1) fail(Kind::Unsupported, file, "colour images are not volumes");
+  const auto pi = img.GetPhotometricInterpretation();
+  if (pi != gdcm::PhotometricInterpretation::MONOCHROME1 && pi != gdcm::PhotometricInterpretation::MONOCHROME2)
+    fail(Kind::Unsupported, file, std::string("photometric interpretation ") + pi.GetString() + " is not a grey scale");
+  d.monochrome1 = pi == gdcm::PhotometricInterpretation::MONOCHROME1;
+  d.slope = img.GetSlope();
+  d.intercept = img.GetIntercept();
+  d.frames = img.GetNumberOfDimensions() > 2 ? int(img.GetDimension(2)) : 1;
+  d.buffer.resize(img.GetBufferLength());
+  if (!img.GetBuffer(d.buffer.data())) fail(Kind::BadData, file, "the pixel data could not be decoded");
+  return d;
+}
+
+std::int32_t stored_value(const DecodedFile& d, std::size_t i) {
+  const char* b = d.buffer.data();
+  switch (d.format.GetScalarType()) {
+    case gdcm::PixelFormat::UINT8: return std::int32_t(reinterpret_cast<const std::uint8_t*>(b)[i]);
+    case gdcm::PixelFormat::INT8: return std::int32_t(reinterpret_cast<const std::int8_t*>(b)[i]);
+    case gdcm::PixelFormat::UINT16: {
+      std::uint16_t v;
+      std::memcpy(&v, b + 2 * i, 2);
+      return v;
+    }
+    case gdcm::PixelFormat::INT16: {
+      std::int16_t v;
+      std::memcpy(&v, b + 2 * i, 2);
+      return v;
+    }
+    case gdcm::PixelFormat::UINT32: {
+      std::uint32_t v;
+      std::memcpy(&v, b + 4 * i, 4);
+      return std::int32_t(std::min<std::uint32_t>(v, 0x7fffffffu));
+    }
+    case gdcm::PixelFormat::INT32: {
+      std::int32_t v;
+      std::memcpy(&v, b + 4 * i, 4);
+      return v;
+    }
+    default: return 0;
+  }
+}
+
+}  // namespace
+
+bool dicom_supported() { return true; }
+
+std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path) {
+  std::vector<DicomSeriesInfo> out;
+  for (const auto& [uid, g] : group_series(path)) out.push_back(info_of(uid, g));
+  return out;
+}
+
+VolumePtr read_dicom(const std::string& path, const ReadOptions& opts) {
+  std::map<std::string, SeriesGroup> groups = group_series(path);
+  SeriesGroup* chosen = nullptr;
+  if (!opts.dicom_series.empty()) {
+    auto it = groups.find(opts.dicom_series);
+    if (it == groups.end())
+      fail(Kind::NotFound, path, "no series " + opts.dicom_series + " here; the series are:" + describe_choices(groups));
+    chosen = &it->second;
+  } else if (groups.size() == 1) {
+    chosen = &groups.begin()->second;
+  } else {
+    fail(Kind::BadData, path,
+         std::to_string(groups.size()) + " series here; choose one (--series UID, or NAME?series=UID):" +
+             describe_choices(groups));
+  }
+  std::vector<Plane>& planes = chosen->planes;
+  const VolumeGeometry g = check_and_sort(path, planes, opts);
+  validate(g);
+  io::checked_bytes(path, g.dims, 4, opts);  // the staging buffer of stored values
+  const std::size_t plane_voxels = std::size_t(g.dims[0]) * std::size_t(g.dims[1]);
+  // Stored values per plane, then one rescale for all when every plane shares it (integer
+  // volumes stay integer), else float.
+  std::vector<std::int32_t> stored(plane_voxels * planes.size());
+  std::vector<double> slopes(planes.size()), intercepts(planes.size());
+  std::map<std::string, std::vector<std::size_t>> by_file;
+  for (std::size_t k = 0; k < planes.size(); ++k) by_file[planes[k].file].push_back(k);
+  std::size_t done = 0;
+  for (const auto& [file, ks] : by_file) {
+    const DecodedFile d = decode_file(file);
+    const std::size_t bytes = std::size_t(d.format.GetPixelSize());
+    if (bytes == 0 || d.buffer.size() < plane_voxels * bytes * std::size_t(d.frames))
+      fail(Kind::Truncated, file, "less pixel data than rows x columns x frames");
+    const std::uint16_t bits = d.format.GetBitsStored();
+    const std::int32_t mono1_max =
+        d.format.GetPixelRepresentation() ? 0 : std::int32_t((std::uint64_t(1) << std::min<int>(bits, 31)) - 1);
+    for (std::size_t k : ks) {
+      const Plane& p = planes[k];
+      if (p.frame >= d.frames) fail(Kind::Truncated, file, "fewer frames than the header lists");
+      std::int32_t* dst = stored.data() + k * plane_voxels;
+      const std::size_t first = std::size_t(p.frame) * plane_voxels;
+      for (std::size_t i = 0; i < plane_voxels; ++i) {
+        const std::int32_t v = stored_value(d, first + i);
+        // MONOCHROME1 shows low values bright; turned so that high is bright as everywhere else.
+        dst[i] = d.monochrome1 ? (mono1_max ? mono1_max - v : -v) : v;
+      }
+      slopes[k] = p.has_rescale ? p.slope : d.slope;
+      intercepts[k] = p.has_rescale ? p.intercept : d.intercept;
+      if (!(slopes[k] != 0) || !std::isfinite(slopes[k]) || !std::isfinite(intercepts[k]))
+        fail(Kind::BadHeader, file, "rescale slope must be finite and non-zero");
+    }
+    done += ks.size();
+    ReadProgress::file_read(planes.size() + done, 2 * planes.size());
+  }
+  const std::string name = io::base_name(path);
+  const std::string units = planes.front().modality == "CT" ? "HU" : "";
+  const bool one_rescale = std::all_of(slopes.begin(), slopes.end(), [&](double s) { return s == slopes[0]; }) &&
+                           std::all_of(intercepts.begin(), intercepts.end(), [&](double i) { return i == intercepts[0]; });
+  if (one_rescale)
+    return io::decode_raw(path, reinterpret_cast<const std::byte*>(stored.data()), stored.size() * 4, io::RawType::I32,
+                          false, g, slopes[0], intercepts[0], name, units);
+  auto data = Volume::allocate(g, ScalarType::F32);
+  float* out = reinterpret_cast<float*>(data.get());
+  for (std::size_t k = 0; k < planes.size(); ++k)
+    for (std::size_t i = 0; i < plane_voxels; ++i)
+      out[k * plane_voxels + i] = float(slopes[k] * double(stored[k * plane_voxels + i]) + intercepts[k]);
+  return Volume::create(g, ScalarType::F32, std::move(data), name, units);
+}
+
+}  // namespace cutaway

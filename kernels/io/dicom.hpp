@@ -1,0 +1,35 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#pragma once
+
+// DICOM series (through GDCM, an optional dependency: without it these report that DICOM is off).
+
+#include <string>
+#include <vector>
+
+#include "kernels/io/volume_io.hpp"
+
+namespace cutaway {
+
+// True when this build reads DICOM (GDCM was found at configure time).
+bool dicom_supported();
+
+// What a viewer needs to tell series apart; no patient attribute.
+struct DicomSeriesInfo {
+  std::string uid, modality, description;
+  int slices = 0, files = 0, columns = 0, rows = 0;
+};
+
+// The image series under a folder (recursively; a DICOMDIR stands for its folder) or in one file.
+std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path);
+
+// One series as a volume in LPS patient space: the only series under `path`, or
+// opts.dicom_series. Slices are sorted along their normal; the series must be one volume (one
+// size, pixel spacing and orientation; no duplicate positions; offsets along the normal; regular
+// spacing within opts.dicom_spacing_tolerance of the median gap), else VolumeError says which
+// rule failed. Rescale slope and intercept per slice (CT in HU), signed and unsigned pixels,
+// MONOCHROME1 (inverted so that high values are bright), enhanced multi-frame images (per-frame
+// planes and rescales) and single slices (spacing from the slice thickness).
+VolumePtr read_dicom(const std::string& path, const ReadOptions& opts = {});
+
+}  // namespace cutaway
