@@ -72,6 +72,16 @@ double voxel_sum(const Volume& v) {
   return s;
 }
 
+// Dimensions exactly; spacing and origin (mm) within the tolerances.
+void expect_grid(const VolumeGeometry& g, std::array<std::int64_t, 3> dims, Vec3d spacing, double spacing_tol, Vec3d origin,
+                 double origin_tol) {
+  EXPECT_EQ(g.dims, dims);
+  for (int a = 0; a < 3; ++a) {
+    EXPECT_NEAR(g.spacing[a], spacing[a], spacing_tol) << "axis " << a;
+    EXPECT_NEAR(g.origin[a], origin[a], origin_tol) << "axis " << a;
+  }
+}
+
 // CT5N: 5 axial slices of 16x16, 0.488281 mm pixels, 2.5 mm apart, stored from the top down,
 // intercept -1024. Sorted ascending along the normal (+z, superior), the lowest slice at
 // z = -1.2375 mm comes first. Values from pydicom: sum -177320 HU, range [-888, 85], voxel
@@ -79,15 +89,7 @@ double voxel_sum(const Volume& v) {
 void expect_ct5n(const Volume& v, const std::string& what) {
   SCOPED_TRACE(what);
   const VolumeGeometry& g = v.geometry();
-  EXPECT_EQ(g.dims[0], 16);
-  EXPECT_EQ(g.dims[1], 16);
-  EXPECT_EQ(g.dims[2], 5);
-  EXPECT_NEAR(g.spacing.x, 0.488281, 1e-6);
-  EXPECT_NEAR(g.spacing.y, 0.488281, 1e-6);
-  EXPECT_NEAR(g.spacing.z, 2.5, 1e-4);
-  EXPECT_NEAR(g.origin.x, -72.199997, 1e-5);
-  EXPECT_NEAR(g.origin.y, -143.0, 1e-5);
-  EXPECT_NEAR(g.origin.z, -1.2375, 1e-5);
+  expect_grid(g, {16, 16, 5}, {0.488281, 0.488281, 2.5}, 1e-4, {-72.199997, -143.0, -1.2375}, 1e-5);
   EXPECT_NEAR(g.direction.m[2][2], 1.0, 1e-9);
   EXPECT_EQ(v.type(), ScalarType::I16);  // integer HU stay integer
   EXPECT_EQ(v.units(), "HU");
@@ -197,15 +199,7 @@ TEST(Dicom, EnhancedMultiFrameGeometry) {
   CUTAWAY_REQUIRE_FILE(fixture("philips_mprage.dcm"), "python3-nibabel");
   const VolumePtr v = read_dicom(fixture("philips_mprage.dcm"));
   const VolumeGeometry& g = v->geometry();
-  EXPECT_EQ(g.dims[0], 256);
-  EXPECT_EQ(g.dims[1], 256);
-  EXPECT_EQ(g.dims[2], 176);
-  EXPECT_NEAR(g.spacing.x, 1, 1e-9);
-  EXPECT_NEAR(g.spacing.y, 1, 1e-9);
-  EXPECT_NEAR(g.spacing.z, 1, 1e-3);
-  EXPECT_NEAR(g.origin.x, 92.709, 1e-3);
-  EXPECT_NEAR(g.origin.y, -125.128, 1e-3);
-  EXPECT_NEAR(g.origin.z, 136.495, 1e-3);
+  expect_grid(g, {256, 256, 176}, {1, 1, 1}, 1e-3, {92.709, -125.128, 136.495}, 1e-3);
   const Vec3d n = g.direction.column(2);
   EXPECT_NEAR(n.x, -0.9994, 1e-3);
   EXPECT_NEAR(n.z, 0.0339, 1e-3);

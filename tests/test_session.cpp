@@ -4,6 +4,9 @@
 // frame after idle, bad input that changes nothing, data-directory confinement.
 
 #include <gtest/gtest.h>
+
+#include <array>
+#include <cmath>
 #include <atomic>
 #include <thread>
 
@@ -125,6 +128,29 @@ TEST(Session, CameraMovesAreExact) {
   EXPECT_NEAR(length(c2.position - c2.focal_point), d0 / 2, 1e-9 * d0);
   f.send({{"id", 8}, {"type", "pan"}, {"dx", 0.5}});
   EXPECT_NEAR(length(f.s.scene().camera.position - c2.position), length(f.s.scene().camera.focal_point - c2.focal_point), 1e-9);
+}
+
+// Camera moves report the view's axes in patient space (LPS): from the front (the start view) the
+// screen's right is the patient's left (+x), up is superior (+z) and the view looks posterior
+// (+y); after an orbit of 90 degrees (camera at the patient's left, looking right) the screen's
+// right is posterior (+y) and its left anterior, as in a left lateral view.
+TEST(Session, CameraMovesReportTheViewAxes) {
+  Fixture f;
+  const json open = f.send({{"id", 1}, {"type", "open_volume"}, {"name", "phantom:32"}});
+  auto near = [](const json& v, std::array<double, 3> want) {
+    for (int a = 0; a < 3; ++a)
+      if (std::abs(v[a].get<double>() - want[a]) > 1e-9) return false;
+    return true;
+  };
+  const json& v0 = open["result"]["view"];
+  EXPECT_TRUE(near(v0["right"], {1, 0, 0})) << v0;
+  EXPECT_TRUE(near(v0["up"], {0, 0, 1})) << v0;
+  EXPECT_TRUE(near(v0["forward"], {0, 1, 0})) << v0;
+  const json v1 = f.send({{"id", 2}, {"type", "orbit"}, {"azimuth", 90}})["result"]["view"];
+  EXPECT_TRUE(near(v1["right"], {0, 1, 0})) << v1;
+  EXPECT_TRUE(near(v1["forward"], {-1, 0, 0})) << v1;
+  // Requests that do not move the camera say nothing of it.
+  EXPECT_FALSE(f.send({{"id", 3}, {"type", "window"}, {"width", 400}, {"level", 40}})["result"].contains("view"));
 }
 
 TEST(Session, CutsLayoutAndPartsAnimateAndSaveRestore) {

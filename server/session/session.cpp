@@ -45,6 +45,15 @@ std::shared_ptr<const json> histogram_of(const Volume& v) {
   return cache.get(v.id(), [&] { return std::make_shared<const json>(histogram(v, 128)); });
 }
 
+// The screen's right, up and into-the-screen directions in patient space (LPS unit vectors).
+json view_axes(const Camera& c) {
+  const Vec3d forward = normalize(c.focal_point - c.position);
+  const Vec3d right = normalize(cross(forward, c.view_up));
+  const Vec3d up = cross(right, forward);
+  auto v = [](const Vec3d& d) { return json{d.x, d.y, d.z}; };
+  return {{"right", v(right)}, {"up", v(up)}, {"forward", v(forward)}};
+}
+
 // What a client needs to know of the volume it shows (open_volume's and set_scene's ack).
 json volume_info(const Volume& v, const json& hist) {
   const auto& d = v.dims();
@@ -273,6 +282,12 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
         }
       },
       r.body);
+  // Requests that move the camera say where the view now faces, so that clients can label the
+  // patient's directions (L/R, A/P, S/I) on the screen's edges.
+  if (scene_.volume && (std::holds_alternative<api::Orbit>(r.body) || std::holds_alternative<api::Pan>(r.body) ||
+                        std::holds_alternative<api::Zoom>(r.body) || std::holds_alternative<api::SetCamera>(r.body) ||
+                        std::holds_alternative<api::OpenVolume>(r.body) || std::holds_alternative<api::SetScene>(r.body)))
+    result["view"] = view_axes(scene_.camera);
   if (changes) {
     ++version_;
     still_rendered_ = false;

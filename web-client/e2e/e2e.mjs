@@ -106,6 +106,11 @@ try {
   const demo = await canvasInfo(page);
   check(demo.lit > 0.05, `the demo scene is shown (${(demo.lit * 100).toFixed(1)} % of the view lit)`);
   check(await page.evaluate(() => window.__cutaway.parts.length) === 8, "the demo's 8 parts are listed");
+  const orientation = () =>
+    page.evaluate(() => ["top", "bottom", "left", "right"].map((e) => document.getElementById(`orient-${e}`).textContent));
+  const o1 = await orientation();
+  check(o1.every((t) => /^[LRAPSI]{1,3}$/.test(t)) && o1[0].startsWith("S") && o1[1].startsWith("I"),
+    `patient orientation on the view's edges, head up (top bottom left right: ${o1.join(" ")})`);
 
   // Drag to rotate.
   const box = await page.locator("#view").boundingBox();
@@ -117,6 +122,9 @@ try {
   await settle(page);
   const dragged = await canvasInfo(page);
   check(difference(demo, dragged) > 0.02, `a drag changes the image (mean difference ${difference(demo, dragged).toFixed(3)})`);
+  const o2 = await orientation();
+  check(o2.join(" ") !== o1.join(" ") && o2.every((t) => /^[LRAPSI]{1,3}$/.test(t)),
+    `the orientation labels follow the camera (${o1.join(" ")} -> ${o2.join(" ")})`);
   await page.screenshot({ path: path.join(out, "2-dragged.png") });
 
   // Explode: at 0 the parts are together, at 1 they separate (the laid-out offsets grow).

@@ -5,8 +5,8 @@
 import { FrameHeader, Json, Requests, ServerError, frameJpeg, parseFrameHeader, PROTOCOL_VERSION } from "./protocol.js";
 import {
   Coalescer, FrameStats, LabelEntry, OpacityPoints, addPoint, backoffMs, clamp, dragToOrbit, dragToPan, dragToZoom,
-  filterParts, formatBytesPerSecond, histogramBars, movePoint, partsOfScene, pinchToZoom, planeFromLine, removePoint,
-  wheelToZoom,
+  filterParts, formatBytesPerSecond, histogramBars, movePoint, orientationLabels, partsOfScene, pinchToZoom, planeFromLine,
+  removePoint, wheelToZoom,
 } from "./state.js";
 
 const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
@@ -101,6 +101,7 @@ async function onOpen(): Promise<void> {
 
 function onText(text: string): void {
   const r = api.handle(text);
+  if (r.type === "ack" && r.result?.view) showOrientation(r.result.view);
   if (r.type === "event") {
     const p = $<HTMLProgressElement>("load-progress");
     if (r.event === "loading") {
@@ -227,6 +228,12 @@ function windowed(points: number[][], w: { width: number; level: number } | null
   const lo = pts[0][0], hi = pts[pts.length - 1][0];
   const span = Math.max(1e-12, hi - lo);
   return pts.map(([v, a]) => [w.level - w.width / 2 + ((v - lo) / span) * w.width, a] as [number, number]);
+}
+
+// Patient-orientation letters on the view's edges, following the camera.
+function showOrientation(view: { right: number[]; up: number[] }): void {
+  const l = orientationLabels(view);
+  for (const edge of ["left", "right", "top", "bottom"] as const) $(`orient-${edge}`).textContent = l[edge];
 }
 
 function takeVolumeInfo(result: any): void {

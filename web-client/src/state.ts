@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 // Copyright 2026 The Cutaway Authors
 // The client's pure logic: pointer gestures to camera requests, reconnect backoff, the scene
-// kept for restore, label search, transfer-function points, and the statistics of the overlay.
+// kept for restore, label search, transfer-function points, the statistics of the overlay, and
+// the patient-orientation labels.
 
 export interface Vec3 {
   x: number;
@@ -190,4 +191,31 @@ function normalize(a: Vec3): Vec3 {
 }
 export function clamp(v: number, lo: number, hi: number): number {
   return Math.min(hi, Math.max(lo, v));
+}
+
+// The patient direction a screen direction points to, as radiologists label a view's edges:
+// LPS components (+x left, +y posterior, +z superior) by size, each that is at least 0.3 of the
+// whole named (L/R, P/A, S/I), so an oblique view reads "LA" or "SIR".
+export function orientationLetters(d: number[]): string {
+  const names: [string, string][] = [["L", "R"], ["P", "A"], ["S", "I"]];
+  const len = Math.hypot(d[0], d[1], d[2]);
+  if (!(len > 0)) return "";
+  return [0, 1, 2]
+    .map((a) => ({ a, v: d[a] / len }))
+    .filter((c) => Math.abs(c.v) >= 0.3)
+    .sort((p, q) => Math.abs(q.v) - Math.abs(p.v))
+    .map((c) => names[c.a][c.v > 0 ? 0 : 1])
+    .join("");
+}
+
+// The four edge labels of a view whose screen right and up are given in patient space (the
+// "view" of a camera request's reply).
+export function orientationLabels(view: { right: number[]; up: number[] }): { left: string; right: string; top: string; bottom: string } {
+  const neg = (v: number[]) => v.map((x) => -x);
+  return {
+    right: orientationLetters(view.right),
+    left: orientationLetters(neg(view.right)),
+    top: orientationLetters(view.up),
+    bottom: orientationLetters(neg(view.up)),
+  };
 }

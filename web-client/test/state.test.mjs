@@ -4,7 +4,7 @@ import { test } from "node:test";
 import assert from "node:assert/strict";
 import {
   dragToOrbit, dragToPan, wheelToZoom, pinchToZoom, backoffMs, Coalescer, filterParts, partsOfScene, movePoint,
-  addPoint, removePoint, histogramBars, FrameStats, planeFromLine,
+  addPoint, removePoint, histogramBars, FrameStats, planeFromLine, orientationLetters, orientationLabels,
 } from "../public/js/state.js";
 
 test("a drag of half the view's height turns 180 degrees, against the pointer", () => {
@@ -83,4 +83,14 @@ test("a vertical line through the middle of a front view cuts the sagittal plane
   assert.ok(Math.abs(Math.abs(o.normal.x) - 1) < 1e-9);
   assert.ok(Math.abs(o.point.x - 50) < 1e-9 || Math.abs(o.point.x + 50) < 1e-9, JSON.stringify(o)); // half-way to the edge
   assert.equal(planeFromLine(cam, 400, 400, [10, 10], [11, 11]), null); // too short to say
+});
+
+test("orientation letters: LPS directions by size, oblique ones in two or three letters", () => {
+  // The anterior view: the screen's right is the patient's left, up is superior.
+  assert.deepEqual(orientationLabels({ right: [1, 0, 0], up: [0, 0, 1] }), { right: "L", left: "R", top: "S", bottom: "I" });
+  // From the patient's left (after an orbit of 90 degrees, a left lateral view): anterior on the left.
+  assert.deepEqual(orientationLabels({ right: [0, 1, 0], up: [0, 0, 1] }), { right: "P", left: "A", top: "S", bottom: "I" });
+  assert.equal(orientationLetters([0.7, -0.7, 0.1]), "LA"); // 45 degrees; the small z left out
+  assert.equal(orientationLetters([0.5, 0.4, -0.77]), "ILP");
+  assert.equal(orientationLetters([0, 0, 0]), "");
 });
