@@ -16,7 +16,8 @@ const std::vector<std::string>& request_types() {
   static const std::vector<std::string> t = {"hello",   "list_volumes", "open_volume", "camera",     "orbit",
                                              "pan",     "zoom",         "transfer_function", "window", "cut",
                                              "parts",   "layout",       "quality",     "size",       "still",
-                                             "get_scene", "set_scene",  "frame_ack",   "close",      "pick"};
+                                             "get_scene", "set_scene",  "frame_ack",   "close",      "pick",
+                                             "pacs_search"};
   return t;
 }
 
@@ -67,6 +68,25 @@ Body parse_body(const std::string& type, const json& j) {
     if (j.contains("dx")) p.dx = number(j["dx"], f + ".dx", -100, 100);
     if (j.contains("dy")) p.dy = number(j["dy"], f + ".dy", -100, 100);
     return p;
+  }
+  if (type == "pacs_search") {
+    keys({"level", "patient_id", "date", "modality", "study"});
+    PacsSearch q;
+    auto text = [&](const char* k, std::size_t max, const char* allowed) {
+      if (!j.contains(k)) return std::string();
+      const std::string v = string(j[k], f + "." + k);
+      if (v.size() > max || (allowed && v.find_first_not_of(allowed) != std::string::npos))
+        bad(f + "." + k, std::string("at most ") + std::to_string(max) + " characters" + (allowed ? std::string(" of ") + allowed : ""));
+      return v;
+    };
+    if (j.contains("level")) q.level = string(j["level"], f + ".level");
+    if (q.level != "studies" && q.level != "series") bad(f + ".level", "must be studies or series");
+    q.patient_id = text("patient_id", 64, nullptr);
+    q.date = text("date", 17, "0123456789-");
+    q.modality = text("modality", 16, "ABCDEFGHIJKLMNOPQRSTUVWXYZ");
+    q.study = text("study", 64, "0123456789.");
+    if (q.level == "series" && q.study.empty()) bad(f + ".study", "required for level series");
+    return q;
   }
   if (type == "pick") {
     keys({"x", "y"});
@@ -213,6 +233,11 @@ json to_json(const Request& r) {
           j["factor"] = b.factor;
         } else if constexpr (std::is_same_v<T, Pick>) {
           j["x"] = b.x, j["y"] = b.y;
+        } else if constexpr (std::is_same_v<T, PacsSearch>) {
+          j["level"] = b.level;
+          for (const auto& [k, v] : {std::pair<const char*, const std::string*>{"patient_id", &b.patient_id},
+                                     {"date", &b.date}, {"modality", &b.modality}, {"study", &b.study}})
+            if (!v->empty()) j[k] = *v;
         } else if constexpr (std::is_same_v<T, SetTransferFunction>) {
           j["transfer_function"] = b.transfer_function;
         } else if constexpr (std::is_same_v<T, SetWindow>) {

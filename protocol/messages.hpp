@@ -86,9 +86,15 @@ struct Pick {
   double x = 0.5, y = 0.5;
 };
 
+// A PACS search: studies (by patient ID, date or range, modality) or the series of a study.
+struct PacsSearch {
+  std::string level = "studies";  // studies | series
+  std::string patient_id, date, modality, study;
+};
+
 using Body = std::variant<Hello, ListVolumes, OpenVolume, SetCamera, Orbit, Pan, Zoom, SetTransferFunction, SetWindow,
                           SetCut, SetParts, SetLayout, SetQuality, SetSize, RequestStill, GetScene, SetScene, FrameAck,
-                          Close, Pick>;
+                          Close, Pick, PacsSearch>;
 
 struct Request {
   std::int64_t id = 0;

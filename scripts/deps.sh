@@ -13,8 +13,9 @@ pkgs+=(mricron-data)
 command -v node >/dev/null && command -v npm >/dev/null || pkgs+=(nodejs npm)
 if [ "$mode" = test ]; then
   pkgs+=(insighttoolkit5-examples python3-nibabel python3-pydicom python3-numpy)
-  # DICOM test series: a full MR series made from mricron's ch2.nii.gz (niftitodicom).
-  pkgs+=(vtk-dicom-tools)
+  # DICOM test series: a full MR series made from mricron's ch2.nii.gz (niftitodicom); a real
+  # PACS for the DICOMweb tests (Orthanc and its plugin, started on loopback by the test).
+  pkgs+=(vtk-dicom-tools orthanc orthanc-dicomweb)
   # Browser tests drive Debian's Chromium (never a downloaded one); the protocol's JSON Schema
   # is checked with python3-jsonschema; the Python client runs on python3-websockets.
   pkgs+=(chromium python3-jsonschema python3-websockets)

@@ -37,6 +37,7 @@ std::vector<json> examples() {
       {{"id", 18}, {"type", "frame_ack"}, {"frame", 41}},
       {{"id", 19}, {"type", "close"}},
       {{"id", 20}, {"type", "pick"}, {"x", 0.25}, {"y", 0.5}},
+      {{"id", 21}, {"type", "pacs_search"}, {"level", "series"}, {"study", "1.2.840.1"}},
   };
 }
 
@@ -96,6 +97,10 @@ TEST(Messages, BadInputNamesTheFieldAndKeepsTheId) {
       {"[1,2]", -1, "message"},
       {"\"text\"", -1, "message"},
       {R"({"type":"hello","version":1})", -1, "id"},
+      {R"({"id":7,"type":"pacs_search","level":"series"})", 7, "pacs_search.study"},
+      {R"({"id":7,"type":"pacs_search","level":"patients"})", 7, "pacs_search.level"},
+      {R"({"id":7,"type":"pacs_search","study":"1.2/../x"})", 7, "pacs_search.study"},
+      {R"({"id":7,"type":"pacs_search","date":"yesterday"})", 7, "pacs_search.date"},
       {R"({"id":-4,"type":"hello","version":1})", -1, "id"},
       {R"({"id":1.5,"type":"hello","version":1})", -1, "id"},
       {R"({"id":"7","type":"hello","version":1})", -1, "id"},

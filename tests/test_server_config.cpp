@@ -40,7 +40,9 @@ TEST(ServerConfig, EverySettingAppliesAndRelativePathsAreTheFiles) {
                     {"backend", "cpu"}, {"token", "t"}, {"allow_origins", {"http://a", "http://b"}},
                     {"max_sessions", 3}, {"max_in_flight", 4}, {"max_requests_per_s", 50},
                     {"gpu_memory_budget", 512}, {"idle_timeout", 60}, {"scene", "scene.json"}, {"jpeg", "cpu"},
-                    {"encode_threads", 2}, {"render_threads", 3}, {"io_threads", 4}},
+                    {"encode_threads", 2}, {"render_threads", 3}, {"io_threads", 4},
+                    {"pacs_url", "http://127.0.0.1:8042/dicom-web"}, {"pacs_user", "u"}, {"pacs_password", "p"},
+                    {"pacs_token", "t"}, {"pacs_cache", "cache"}, {"pacs_cache_mb", 64}},
                dir.string());
   EXPECT_EQ(cfg.port, 9001);
   EXPECT_EQ(cfg.bind, "0.0.0.0");
@@ -58,6 +60,12 @@ TEST(ServerConfig, EverySettingAppliesAndRelativePathsAreTheFiles) {
   EXPECT_EQ(cfg.encode_threads, 2);
   EXPECT_EQ(cfg.render_threads, 3);
   EXPECT_EQ(cfg.io_threads, 4);
+  EXPECT_EQ(cfg.pacs_url, "http://127.0.0.1:8042/dicom-web");
+  EXPECT_EQ(cfg.pacs_user, "u");
+  EXPECT_EQ(cfg.pacs_password, "p");
+  EXPECT_EQ(cfg.pacs_token, "t");
+  EXPECT_EQ(cfg.pacs_cache_dir, (dir / "cache").string());
+  EXPECT_EQ(cfg.pacs_cache_bytes, std::uint64_t(64) << 20);
   const json start = json::parse(cfg.demo_scene);
   EXPECT_EQ(start["type"], "set_scene");
   EXPECT_EQ(start["scene"]["volume"], "phantom:32");

@@ -40,6 +40,12 @@ const char* kUsage = R"(cutaway-server: serve volumes to browser and scripted cl
   --encode-threads N     CPU JPEG threads (default min(4, cores))
   --render-threads N     threads rendering sessions at once (default 4 with cuda, 1 with cpu)
   --io-threads N         threads running the network loop (default 2)
+  --pacs URL             a PACS's DICOMweb root (http://HOST:PORT/dicom-web): pacs_search requests
+                         and pacs:STUDY/SERIES volumes; credentials from the config file
+                         (pacs_user, pacs_password or pacs_token) or the environment
+                         (CUTAWAY_PACS_USER, CUTAWAY_PACS_PASSWORD, CUTAWAY_PACS_TOKEN), never flags
+  --pacs-cache DIR       where fetched series are kept (default <temp>/cutaway-pacs)
+  --pacs-cache-mb N      its bound, MiB (default 4096; the oldest series go first)
   --log-format text|json  log lines as text (default) or JSON objects
   --log-level L          trace, debug, info (default), warn, error
   --max-requests-per-s N  commands a session may send per second (default 400; frame_ack is free)
@@ -57,10 +63,10 @@ nlohmann::json flags_as_config(const cli::Args& a) {
     return k;
   };
   nlohmann::json j = nlohmann::json::object();
-  for (const char* k : {"bind", "data", "web-root", "backend", "token", "jpeg", "scene"})
+  for (const char* k : {"bind", "data", "web-root", "backend", "token", "jpeg", "scene", "pacs-cache"})
     if (a.has(k)) j[key(k)] = a.get(k);
   for (const char* k : {"port", "max-sessions", "max-in-flight", "gpu-memory-budget", "memory-budget", "idle-timeout",
-                        "encode-threads", "render-threads", "io-threads", "max-requests-per-s"})
+                        "encode-threads", "render-threads", "io-threads", "max-requests-per-s", "pacs-cache-mb"})
     if (a.has(k)) {
       const std::string v = a.get(k);
       char* end = nullptr;
@@ -78,7 +84,8 @@ int main(int argc, char** argv) {
     const cli::Args a(argc, argv, {"help"},
                       {"port", "bind", "data", "web-root", "backend", "token", "allow-origin", "max-sessions",
                        "max-in-flight", "scene", "config", "gpu-memory-budget", "memory-budget", "idle-timeout", "jpeg",
-                       "encode-threads", "render-threads", "io-threads", "log-format", "log-level", "max-requests-per-s"});
+                       "encode-threads", "render-threads", "io-threads", "log-format", "log-level", "max-requests-per-s",
+                       "pacs", "pacs-cache", "pacs-cache-mb"});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;
@@ -107,6 +114,11 @@ int main(int argc, char** argv) {
       std::replace(flag.begin(), flag.end(), '_', '-');
       throw InvalidArgument("--" + flag + ": " + e.message());
     }
+    if (a.has("pacs")) cfg.pacs_url = a.get("pacs");
+    // PACS credentials from the environment where the config file gave none.
+    for (auto [var, field] : {std::pair<const char*, std::string*>{"CUTAWAY_PACS_USER", &cfg.pacs_user},
+                              {"CUTAWAY_PACS_PASSWORD", &cfg.pacs_password}, {"CUTAWAY_PACS_TOKEN", &cfg.pacs_token}})
+      if (const char* v = std::getenv(var); v && field->empty()) *field = v;
     server::Server srv(cfg);
     // SIGTERM and SIGINT: stop accepting, close sessions with 1001, exit.
     sigset_t set;

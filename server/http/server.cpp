@@ -24,6 +24,7 @@
 #include "kernels/render/renderer.hpp"
 #include "protocol/messages.hpp"
 #include "server/encode/encode.hpp"
+#include "server/pacs/dicomweb.hpp"
 #include "server/session/session.hpp"
 
 namespace cutaway::server {
@@ -162,7 +163,20 @@ struct Server::Impl {
   std::unique_ptr<WorkQueue> encoders;
 
   explicit Impl(ServerConfig c)
-      : cfg(std::move(c)), catalog(std::make_shared<Catalog>(cfg.data_dir, cfg.memory_budget_bytes)) {}
+      : cfg(std::move(c)), catalog(std::make_shared<Catalog>(cfg.data_dir, cfg.memory_budget_bytes)) {
+    if (!cfg.pacs_url.empty()) {
+      pacs::DicomWebConfig p;
+      p.url = cfg.pacs_url;
+      p.user = cfg.pacs_user;
+      p.password = cfg.pacs_password;
+      p.token = cfg.pacs_token;
+      p.cache_dir = cfg.pacs_cache_dir.empty() ? (std::filesystem::temp_directory_path() / "cutaway-pacs").string()
+                                               : cfg.pacs_cache_dir;
+      p.cache_bytes = cfg.pacs_cache_bytes;
+      catalog->set_pacs(pacs::make_dicomweb(p));
+      spdlog::info("PACS: DICOMweb at {} (cache {}, {} MiB)", p.url, p.cache_dir, p.cache_bytes >> 20);
+    }
+  }
 
   void accept();
   void render_loop();
@@ -286,6 +300,11 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
           load_then_apply(std::move(r), t);  // reads resume when it is applied: order is kept
           return;
         }
+        if (std::holds_alternative<api::PacsSearch>(r.body)) {
+          search_pacs(std::move(r));  // answered when the PACS has; other requests go on
+          read();
+          return;
+        }
         std::lock_guard<std::mutex> lock(slot_->mutex);
         reply = slot_->session.handle(r, t);
       } catch (const api::RequestError& e) {
@@ -341,6 +360,24 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
         self->send(std::make_shared<std::string>(api::event("loaded", {{"id", r.id}}).dump()), false);
         self->answer(reply);
       });
+      {
+        std::lock_guard<std::mutex> lock(srv.loaders_mutex);
+        --srv.loaders;
+      }
+      srv.loaders_cv.notify_all();
+    }).detach();
+  }
+
+  // A PACS search on a thread of its own, outside every lock (the PACS may be slow).
+  void search_pacs(api::Request r) {
+    {
+      std::lock_guard<std::mutex> lock(srv_.loaders_mutex);
+      ++srv_.loaders;
+    }
+    std::thread([self = shared_from_this(), r = std::move(r), catalog = srv_.catalog, &srv = srv_] {
+      const nlohmann::json reply = answer_pacs_search(*catalog, r);
+      if (reply["type"] == "error") ++srv.metrics.request_errors;
+      self->send(std::make_shared<std::string>(reply.dump()), false);
       {
         std::lock_guard<std::mutex> lock(srv.loaders_mutex);
         --srv.loaders;

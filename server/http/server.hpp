@@ -39,6 +39,11 @@ struct ServerConfig {
   // Threads running the network loop (WebSocket reads and writes, requests); 0: 2. Each
   // connection's handlers run one at a time on its strand whatever the count.
   int io_threads = 0;
+  // A PACS over DICOMweb ("pacs:STUDY/SERIES" volume names, pacs_search requests); empty: none.
+  // Credentials come from the config file or the environment, never from flags.
+  std::string pacs_url, pacs_user, pacs_password, pacs_token;
+  std::string pacs_cache_dir;                               // empty: <temp>/cutaway-pacs
+  std::uint64_t pacs_cache_bytes = std::uint64_t(4) << 30;  // fetched series kept on disk
 };
 
 class Server {

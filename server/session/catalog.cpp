@@ -46,6 +46,16 @@ Catalog::Catalog(std::string data_dir, std::uint64_t budget_bytes) : dir_(std::m
 
 std::string Catalog::resolve(const std::string& name) const {
   if (name.rfind("phantom:", 0) == 0) return name;
+  if (name.rfind("pacs:", 0) == 0) {
+    if (!pacs_) throw InvalidArgument("open_volume.name: this server has no PACS (start it with --pacs URL)");
+    const std::size_t slash = name.find('/');
+    auto uid = [](const std::string& u) {
+      return !u.empty() && u.size() <= 64 && u.find_first_not_of("0123456789.") == std::string::npos;
+    };
+    if (slash == std::string::npos || !uid(name.substr(5, slash - 5)) || !uid(name.substr(slash + 1)))
+      throw InvalidArgument("open_volume.name: write pacs:STUDY_UID/SERIES_UID (DICOM UIDs: digits and dots)");
+    return name;
+  }
   if (dir_.empty()) throw InvalidArgument("open_volume.name: this server has no data directory (only phantom:N)");
   if (name.empty() || name.find('\0') != std::string::npos) throw InvalidArgument("open_volume.name: empty or not text");
   // "FOLDER?series=UID": one series of a DICOM folder.
@@ -125,9 +135,21 @@ VolumePtr Catalog::open(const std::string& name, const std::function<void(double
   };
   VolumePtr v;
   try {
-    const bool gz = path.size() > 3 && path.compare(path.size() - 3, 3, ".gz") == 0;
-    ReadProgress scope(progress, gz);
-    v = open_volume(path);  // outside the lock: other sessions keep going
+    if (path.rfind("pacs:", 0) == 0) {
+      // Fetched into the cache (80 % of the progress), then read as a DICOM folder.
+      const std::size_t slash = path.find('/');
+      const std::string dir = pacs_->fetch(path.substr(5, slash - 5), path.substr(slash + 1), [&](double f) {
+        if (progress) progress(0.8 * f);
+      });
+      ReadProgress scope([&](double f) {
+        if (progress) progress(0.8 + 0.2 * f);
+      }, false);
+      v = read_volume(dir);
+    } else {
+      const bool gz = path.size() > 3 && path.compare(path.size() - 3, 3, ".gz") == 0;
+      ReadProgress scope(progress, gz);
+      v = open_volume(path);  // outside the lock: other sessions keep going
+    }
   } catch (...) {
     give_up(std::current_exception());
   }

@@ -11,11 +11,13 @@
 #include <future>
 #include <list>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <string>
 #include <vector>
 
 #include "kernels/core/volume.hpp"
+#include "server/session/pacs_source.hpp"
 
 namespace cutaway::server {
 
@@ -41,8 +43,14 @@ class Catalog {
   // Bytes of the volumes loaded now (held by a session or kept under the budget).
   std::uint64_t resident_bytes() const;
 
-  // The path a name resolves to, or throws InvalidArgument ("phantom:N" resolves to itself).
+  // The path a name resolves to, or throws InvalidArgument ("phantom:N" and "pacs:STUDY/SERIES"
+  // resolve to themselves).
   std::string resolve(const std::string& name) const;
+
+  // The PACS that "pacs:STUDY_UID/SERIES_UID" names are fetched from (none: such names are
+  // refused). Set before sessions start.
+  void set_pacs(std::shared_ptr<PacsSource> pacs) { pacs_ = std::move(pacs); }
+  PacsSource* pacs() const { return pacs_.get(); }
 
  private:
   std::string dir_;
@@ -51,6 +59,7 @@ class Catalog {
   std::list<std::pair<std::string, VolumePtr>> recent_;  // most recent first
   std::map<std::string, std::shared_future<VolumePtr>> loading_;  // files being read now
   std::uint64_t loads_ = 0;
+  std::shared_ptr<PacsSource> pacs_;
 };
 
 }  // namespace cutaway::server

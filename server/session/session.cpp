@@ -71,6 +71,22 @@ json volume_info(const Volume& v, const json& hist) {
 
 }  // namespace
 
+json pacs_search(const Catalog& catalog, const api::PacsSearch& q) {
+  PacsSource* pacs = catalog.pacs();
+  if (!pacs) throw ProtocolError("pacs_search", "this server has no PACS (start it with --pacs URL)");
+  json list = json::array();
+  if (q.level == "series") {
+    for (const PacsSeries& s : pacs->series(q.study))
+      list.push_back({{"uid", s.uid}, {"modality", s.modality}, {"description", s.description}, {"instances", s.instances},
+                      {"name", "pacs:" + q.study + "/" + s.uid}});
+    return {{"series", list}};
+  }
+  for (const PacsStudy& s : pacs->studies({q.patient_id, q.date, q.modality}))
+    list.push_back({{"uid", s.uid}, {"date", s.date}, {"description", s.description}, {"modalities", s.modalities},
+                    {"series", s.series}});
+  return {{"studies", list}};
+}
+
 Session::Session(std::shared_ptr<Catalog> catalog, SessionLimits limits)
     : catalog_(std::move(catalog)), limits_(limits) {}
 
@@ -98,6 +114,22 @@ json Session::handle(const api::Request& r, std::uint64_t now_us) {
     return api::error_reply(r.id, r.type, e.what());
   } catch (const VolumeError& e) {
     return api::error_reply(r.id, r.type, e.what(), "volume");
+  } catch (const PacsError& e) {
+    return api::error_reply(r.id, r.type, e.what(), "pacs");
+  } catch (const std::exception& e) {
+    return api::error_reply(r.id, r.type, e.what(), "internal");
+  }
+}
+
+json answer_pacs_search(const Catalog& catalog, const api::Request& r) {
+  try {
+    return api::ack(r.id, pacs_search(catalog, std::get<api::PacsSearch>(r.body)));
+  } catch (const ProtocolError& e) {
+    return api::error_reply(r.id, e.field(), e.message());
+  } catch (const InvalidArgument& e) {
+    return api::error_reply(r.id, r.type, e.what());
+  } catch (const PacsError& e) {
+    return api::error_reply(r.id, r.type, e.what(), "pacs");
   } catch (const std::exception& e) {
     return api::error_reply(r.id, r.type, e.what(), "internal");
   }
@@ -266,6 +298,9 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           changes = false;
         } else if constexpr (std::is_same_v<T, api::Close>) {
           closed_ = true;
+          changes = false;
+        } else if constexpr (std::is_same_v<T, api::PacsSearch>) {
+          result = pacs_search(*catalog_, b);
           changes = false;
         } else if constexpr (std::is_same_v<T, api::Pick>) {
           need_volume();

@@ -33,6 +33,13 @@ struct FrameJob {
   api::FrameHeader header;  // frame, last_command, received_us, flags, quality fields
 };
 
+// A pacs_search request's ack result: {"studies": [...]} or {"series": [...]} from the catalog's
+// PACS (ProtocolError where it has none, Error where the PACS fails). Slow (the network): the
+// server runs it outside every session lock.
+nlohmann::json pacs_search(const Catalog& catalog, const api::PacsSearch& q);
+// The whole reply to a pacs_search request: its ack, or its error ("pacs" where the PACS failed).
+nlohmann::json answer_pacs_search(const Catalog& catalog, const api::Request& r);
+
 class Session {
  public:
   explicit Session(std::shared_ptr<Catalog> catalog, SessionLimits limits = {});

@@ -171,7 +171,7 @@ class Client:
         msg = json.dumps({"id": rid, "type": type, **fields})
         fut = self._run(self._send(rid, msg))
         result = asyncio.run_coroutine_threadsafe(asyncio.wait_for(fut, self.timeout), self._loop).result(self.timeout + 1)
-        if type not in ("hello", "list_volumes", "get_scene", "frame_ack", "pick", "close", "still"):
+        if type not in ("hello", "list_volumes", "get_scene", "frame_ack", "pick", "close", "still", "pacs_search"):
             self._last_change = rid
         return result
 
@@ -182,6 +182,17 @@ class Client:
 
     def open_volume(self, name: str, labels: Optional[str] = None) -> Dict[str, Any]:
         return self.request("open_volume", name=name, **({"labels": labels} if labels else {}))
+
+    def search_studies(self, patient_id: str = "", date: str = "", modality: str = "") -> List[Dict[str, Any]]:
+        """Studies in the server's PACS: [{"uid", "date", "description", "modalities", "series"}].
+        date is YYYYMMDD or YYYYMMDD-YYYYMMDD; empty filters match anything."""
+        q = {k: v for k, v in (("patient_id", patient_id), ("date", date), ("modality", modality)) if v}
+        return self.request("pacs_search", level="studies", **q)["studies"]
+
+    def search_series(self, study: str) -> List[Dict[str, Any]]:
+        """A study's series: [{"uid", "modality", "description", "instances", "name"}]; open_volume(name)
+        fetches one (cached by the server) and shows it."""
+        return self.request("pacs_search", level="series", study=study)["series"]
 
     def camera(self, **camera: Any) -> None:
         """Absolute camera: camera(orbit={"azimuth": 30, "elevation": 10}) or position=, focal_point=, ..."""

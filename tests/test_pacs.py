@@ -1,0 +1,162 @@
+#!/usr/bin/env python3
+# SPDX-License-Identifier: Apache-2.0
+"""A real PACS: Debian's Orthanc with its DICOMweb plugin, started on loopback with basic
+authentication, holding pydicom's CT5N (patient 98890234, "Doe^Peter") and CT2 studies. Then
+cutaway-server with the PACS in its config file and the Python client: search studies by patient
+ID and by date, list a study's series, open one (progress events, then the ack), see a frame of
+it, open it from a second session (one fetch, one resident copy), and a server with the wrong
+password gets a clear "pacs" error. No patient name or ID may appear in the server's log.
+Usage: test_pacs.py SERVER. Exit 77 (skip) where Orthanc or its plugin is missing, unless
+CUTAWAY_REQUIRE_DICOM=1."""
+import json
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+import base64
+
+root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(root, "protocol", "python"))
+ORTHANC = "/usr/sbin/Orthanc"
+PLUGIN = "/usr/share/orthanc/plugins/libOrthancDicomWeb.so"
+PYDICOM = "/usr/lib/python3/dist-packages/pydicom/data/test_files/dicomdirtests"
+CT5N = os.path.join(PYDICOM, "98892001", "CT5N")
+CT2 = os.path.join(PYDICOM, "77654033", "CT2")
+required = os.environ.get("CUTAWAY_REQUIRE_DICOM") == "1"
+
+
+def skip(why):
+    print(f"PACS test skipped: {why}")
+    sys.exit(1 if required else 77)
+
+
+if not (os.path.exists(ORTHANC) and os.path.exists(PLUGIN)):
+    skip("apt-get install orthanc orthanc-dicomweb")
+if not os.path.isdir(CT5N):
+    skip("apt-get install python3-pydicom")
+try:
+    from cutaway_client import Client, CutawayError
+except ImportError as e:
+    skip(f"{e} (apt-get install python3-websockets)")
+
+failures = 0
+
+
+def check(cond, what):
+    global failures
+    print(("ok   " if cond else "FAIL ") + what)
+    failures += 0 if cond else 1
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_server(tmp, name, password):
+    port = free_port()
+    cfg = os.path.join(tmp, name + ".json")
+    with open(cfg, "w") as f:
+        json.dump({"port": port, "backend": "cpu", "pacs_url": pacs_url, "pacs_user": "cutaway",
+                   "pacs_password": password, "pacs_cache": os.path.join(tmp, name + "-cache")}, f)
+    log = open(os.path.join(tmp, name + ".log"), "w")
+    p = subprocess.Popen([sys.argv[1], "--config", cfg], stdout=log, stderr=subprocess.STDOUT)
+    for _ in range(100):
+        try:
+            socket.create_connection(("127.0.0.1", port), 0.2).close()
+            break
+        except OSError:
+            time.sleep(0.1)
+    return p, port
+
+
+tmp = tempfile.mkdtemp(prefix="cutaway-pacs-")
+orthanc_port = free_port()
+with open(os.path.join(tmp, "orthanc.json"), "w") as f:
+    json.dump({"Name": "cutaway-test", "StorageDirectory": os.path.join(tmp, "db"), "IndexDirectory": os.path.join(tmp, "db"),
+               "HttpPort": orthanc_port, "DicomPort": 0, "RemoteAccessAllowed": False, "AuthenticationEnabled": True,
+               "RegisteredUsers": {"cutaway": "s3cret"}, "Plugins": [PLUGIN],
+               "DicomWeb": {"Enable": True, "Root": "/dicom-web/"}}, f)
+orthanc = subprocess.Popen([ORTHANC, os.path.join(tmp, "orthanc.json")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+auth = "Basic " + base64.b64encode(b"cutaway:s3cret").decode()
+servers = []
+try:
+    for _ in range(100):
+        try:
+            urllib.request.urlopen(urllib.request.Request(f"http://127.0.0.1:{orthanc_port}/system", headers={"Authorization": auth}), timeout=1)
+            break
+        except OSError:
+            time.sleep(0.1)
+    for folder in (CT5N, CT2):
+        for name in sorted(os.listdir(folder)):
+            with open(os.path.join(folder, name), "rb") as f:
+                urllib.request.urlopen(urllib.request.Request(f"http://127.0.0.1:{orthanc_port}/instances", data=f.read(),
+                                                              headers={"Authorization": auth}, method="POST"))
+    pacs_url = f"http://127.0.0.1:{orthanc_port}/dicom-web"
+    server, port = start_server(tmp, "good", "s3cret")
+    servers.append(server)
+    url = f"ws://127.0.0.1:{port}"
+    with Client(url) as a, Client(url) as b:
+        studies = a.search_studies(patient_id="98890234")
+        check(len(studies) == 1 and studies[0]["uid"] == "1.3.6.1.4.1.5962.1.1.0.0.0.1194734704.16302.0.1",
+              f"studies by patient ID: CT5N's ({studies})")
+        check(all(set(s) == {"uid", "date", "description", "modalities", "series"} for s in studies),
+              "a study carries no patient attribute")
+        everything = a.search_studies()
+        check(len(everything) == 2, f"no filter: both studies ({len(everything)})")
+        check(len(a.search_studies(date=studies[0]["date"] + "-" + studies[0]["date"])) >= 1, "studies by a date range")
+        check(a.search_studies(patient_id="no-such-patient") == [], "an unknown patient: no studies")
+        series = a.search_series(studies[0]["uid"])
+        check(len(series) == 1 and series[0]["modality"] == "CT" and series[0]["instances"] == 5,
+              f"the study's series: one CT of 5 instances ({series})")
+        name = series[0]["name"]
+        a.events.clear()
+        info = a.open_volume(name)
+        check(info["dims"] == [16, 16, 5] and info["units"] == "HU", f"open {name}: 16x16x5 in HU")
+        fractions = [e["body"]["fraction"] for e in a.events if e.get("event") == "progress"]
+        check(fractions and fractions == sorted(fractions) and fractions[-1] == 1.0, f"progress while fetching ({fractions})")
+        a.size(64, 64)
+        frame = a.still()
+        check(frame.header.width == 64, "a frame of the fetched series")
+        check(b.open_volume(name)["dims"] == [16, 16, 5], "a second session opens the same series")
+        cache = os.path.join(tmp, "good-cache")
+        entries = [d for d in os.listdir(cache)]
+        check(entries == [series[0]["uid"]], f"one cached series folder, no partial left ({entries})")
+        metrics = urllib.request.urlopen(f"http://127.0.0.1:{port}/metrics").read().decode()
+        m = re.search(r"^cutaway_volume_bytes (\S+)", metrics, re.M)
+        check(m and float(m.group(1)) == 16 * 16 * 5 * 2, f"one resident copy ({m and m.group(1)} bytes)")
+        try:
+            a.request("pacs_search", level="series", study="1.2.3")
+            check(True, "an unknown study: no series")
+        except CutawayError as e:
+            check(e.code in ("pacs",), f"an unknown study: {e.code}")
+        try:
+            a.open_volume("pacs:1.2/../../etc")
+            check(False, "a name that is not UIDs is refused")
+        except CutawayError as e:
+            check(e.code == "invalid", f"a name that is not UIDs is refused ({e.code})")
+    bad, bad_port = start_server(tmp, "bad", "wrong")
+    servers.append(bad)
+    with Client(f"ws://127.0.0.1:{bad_port}") as c:
+        try:
+            c.search_studies()
+            check(False, "wrong credentials are refused")
+        except CutawayError as e:
+            check(e.code == "pacs" and "credentials" in e.message, f"wrong credentials: {e.code}: {e.message}")
+finally:
+    for s in servers:
+        s.terminate()
+        s.wait(10)
+    orthanc.terminate()
+    orthanc.wait(10)
+logs = "".join(open(os.path.join(tmp, n)).read() for n in os.listdir(tmp) if n.endswith(".log"))
+check("98890234" not in logs and "Doe" not in logs, "no patient ID or name in the server logs")
+shutil.rmtree(tmp, ignore_errors=True)
+print("PACS test: " + ("all checks passed" if failures == 0 else f"{failures} failed"))
+sys.exit(1 if failures else 0)
