@@ -63,7 +63,8 @@ def start_server(tmp, name, password):
     port = free_port()
     cfg = os.path.join(tmp, name + ".json")
     with open(cfg, "w") as f:
-        json.dump({"port": port, "backend": "cpu", "pacs_url": pacs_url, "pacs_user": "cutaway",
+        json.dump({"port": port, "backend": "cpu", "web_root": os.path.join(root, "web-client", "public"),
+                   "pacs_url": pacs_url, "pacs_user": "cutaway",
                    "pacs_password": password, "pacs_cache": os.path.join(tmp, name + "-cache")}, f)
     log = open(os.path.join(tmp, name + ".log"), "w")
     p = subprocess.Popen([sys.argv[1], "--config", cfg], stdout=log, stderr=subprocess.STDOUT)
@@ -141,6 +142,17 @@ try:
             check(False, "a name that is not UIDs is refused")
         except CutawayError as e:
             check(e.code == "invalid", f"a name that is not UIDs is refused ({e.code})")
+    # The web client's study browser against the same server, where Node and Chromium are here.
+    node = shutil.which("node")
+    e2e = os.path.join(root, "web-client", "e2e", "pacs.mjs")
+    if node and os.path.exists("/usr/bin/chromium") and os.path.isdir(os.path.join(root, "web-client", "node_modules")):
+        shot = os.path.join(os.environ.get("CUTAWAY_E2E_OUT", tmp), "pacs-browser.png")
+        os.makedirs(os.path.dirname(shot), exist_ok=True)
+        r = subprocess.run([node, e2e, f"http://127.0.0.1:{port}/", "98890234", shot], capture_output=True, text=True, timeout=120)
+        print(r.stdout.strip() + ("\n" + r.stderr.strip()[-800:] if r.returncode else ""))
+        check(r.returncode == 0, "the web client's study browser opens the series")
+    else:
+        print("web client study browser not tested here: needs node, /usr/bin/chromium and web-client/node_modules")
     bad, bad_port = start_server(tmp, "bad", "wrong")
     servers.append(bad)
     with Client(f"ws://127.0.0.1:{bad_port}") as c:

@@ -2,6 +2,8 @@
 // Copyright 2026 The Cutaway Authors
 #include "server/session/session.hpp"
 
+#include "kernels/io/dicom.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -87,6 +89,13 @@ json pacs_search(const Catalog& catalog, const api::PacsSearch& q) {
   return {{"studies", list}};
 }
 
+json Session::capabilities() const {
+  json c = {"jpeg", "parts", "labels", "layout", "still", "flow_control", "pick", "histogram", "dicom"};
+  if (!dicom_supported()) c.erase(c.size() - 1);
+  if (catalog_->pacs()) c.push_back("pacs");
+  return c;
+}
+
 Session::Session(std::shared_ptr<Catalog> catalog, SessionLimits limits)
     : catalog_(std::move(catalog)), limits_(limits) {}
 
@@ -164,7 +173,7 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           if (b.version != api::kProtocolVersion)
             throw ProtocolError("hello.version", "this server speaks version " + std::to_string(api::kProtocolVersion));
           result = {{"version", api::kProtocolVersion},
-                    {"capabilities", {"jpeg", "parts", "labels", "layout", "still", "flow_control", "pick", "histogram"}},
+                    {"capabilities", capabilities()},
                     {"max_in_flight", limits_.max_in_flight}};
           changes = false;
         } else if constexpr (std::is_same_v<T, api::ListVolumes>) {

@@ -47,6 +47,8 @@ class Session {
   // One text message in, its reply out. Never throws; a rejected request changes nothing.
   nlohmann::json handle_text(std::string_view text, std::uint64_t now_us);
   nlohmann::json handle(const api::Request& r, std::uint64_t now_us);
+  // What hello's ack lists: "dicom" where this build reads DICOM, "pacs" where a PACS is set.
+  nlohmann::json capabilities() const;
 
   bool frame_due(std::uint64_t now_us) const;
   // The next frame (call when frame_due): its number follows the last, its scene has every

@@ -85,7 +85,7 @@ async function onOpen(): Promise<void> {
     if (attempt > 0) app.reconnects++;
     attempt = 0;
     setConn("connected");
-    void hello;
+    $("pacs").hidden = !(hello.capabilities ?? []).includes("pacs");
     sendSize();
     await listVolumes();
     if (restoring) {
@@ -199,7 +199,8 @@ async function refreshScene(): Promise<void> {
     }
     takeScene(r.scene);
   } catch (e) {
-    if (e instanceof ServerError) toast(e.message);
+    // Before any volume is open (a server without a start scene) there is no scene to keep.
+    if (e instanceof ServerError && !e.message.includes("no volume open")) toast(e.message);
   }
 }
 
@@ -455,6 +456,46 @@ $("open").addEventListener("click", async () => {
   const name = $<HTMLSelectElement>("volume").value, labels = $<HTMLSelectElement>("labels").value;
   const r = await change("open_volume", labels ? { name, labels } : { name });
   if (r) takeVolumeInfo(r);
+});
+// The PACS study browser: search, pick a study, open one of its series (fetched by the server,
+// with progress in the volume box).
+function listButton(list: HTMLElement, text: string, onClick: () => void): void {
+  const li = document.createElement("li"), b = document.createElement("button");
+  b.type = "button";
+  b.textContent = text;
+  b.addEventListener("click", onClick);
+  li.appendChild(b);
+  list.appendChild(li);
+}
+$("pacs-search").addEventListener("click", async () => {
+  const studies = $("pacs-studies"), series = $("pacs-series");
+  studies.innerHTML = series.innerHTML = "";
+  const q: Record<string, Json> = { level: "studies" };
+  const patient = $<HTMLInputElement>("pacs-patient").value.trim(), date = $<HTMLInputElement>("pacs-date").value.trim();
+  const modality = $<HTMLInputElement>("pacs-modality").value.trim().toUpperCase();
+  if (patient) q.patient_id = patient;
+  if (date) q.date = date;
+  if (modality) q.modality = modality;
+  try {
+    const r = await api.request("pacs_search", q);
+    if (!r.studies.length) studies.textContent = "no studies";
+    for (const st of r.studies)
+      listButton(studies, `${st.date || "?"} · ${st.modalities || "?"} · ${st.description || "(no description)"} · ${st.series} series`, async () => {
+        series.innerHTML = "";
+        try {
+          const sr = await api.request("pacs_search", { level: "series", study: st.uid });
+          for (const se of sr.series)
+            listButton(series, `${se.modality} · ${se.description || "(no description)"} · ${se.instances} images`, async () => {
+              const v = await change("open_volume", { name: se.name });
+              if (v) takeVolumeInfo(v);
+            });
+        } catch (e) {
+          toast(`series: ${(e as Error).message}`);
+        }
+      });
+  } catch (e) {
+    toast(`PACS: ${(e as Error).message}`);
+  }
 });
 $("cut-none").addEventListener("click", async () => {
   await change("cut", { cut: null });
