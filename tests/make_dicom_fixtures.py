@@ -5,7 +5,8 @@
 
 From python3-pydicom's CT5N (5 CT slices, 2.5 mm, intercept -1024, stored descending): the series
 itself, and copies that break one rule each (a slice moved within and beyond the spacing
-tolerance, a duplicate, a gantry tilt), a MONOCHROME1 copy, one slice with its own rescale, a
+tolerance, a duplicate, a gantry tilt, a slice without its position, a file cut short), a
+MONOCHROME1 copy, one slice with its own rescale, a
 single slice, a folder holding two series (CT5N and CT2), and compressed copies made with
 libgdcm-tools' gdcmconv (JPEG lossless, JPEG-LS, JPEG 2000, RLE). From mricron-data's ch2.nii.gz:
 a full MR series made with vtk-dicom-tools' niftitodicom. From python3-nibabel: the enhanced
@@ -85,6 +86,15 @@ def main():
     s[0].RescaleSlope = 2
     write_series(out, "ct5n_rescale", s)
     write_series(out, "ct5n_single", slices(CT5N)[1:2])
+    s = slices(CT5N)
+    del s[2].ImagePositionPatient
+    write_series(out, "ct5n_noposition", s)
+    folder = write_series(out, "ct5n_truncated", slices(CT5N))
+    victim = os.path.join(folder, "slice002.dcm")
+    with open(victim, "rb") as f:
+        data = f.read()
+    with open(victim, "wb") as f:
+        f.write(data[: len(data) - 200])  # the pixel data cut short
     two = os.path.join(out, "two_series")
     shutil.copytree(CT5N, os.path.join(two, "a"))
     shutil.copytree(CT2, os.path.join(two, "b"))

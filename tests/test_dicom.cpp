@@ -136,6 +136,11 @@ TEST(Dicom, WhatIsNotOneVolumeIsRefused) {
   REQUIRE_DICOM();
   EXPECT_NE(error_text(fixture("ct5n_duplicate")).find("duplicates"), std::string::npos);
   EXPECT_NE(error_text(fixture("ct5n_tilt")).find("gantry tilt"), std::string::npos);
+  EXPECT_EQ(error_kind(fixture("ct5n_noposition")), VolumeError::Kind::BadHeader);
+  EXPECT_NE(error_text(fixture("ct5n_noposition")).find("no position"), std::string::npos);
+  // A file cut short: an error naming it, no volume.
+  const std::string cut = error_text(fixture("ct5n_truncated"));
+  EXPECT_NE(cut.find("slice002.dcm"), std::string::npos) << cut;
   // pydicom's CT2: a gap of 202.5 mm among 1.25 mm steps.
   const std::string ct2 = std::string(test::kPydicomData) + "/77654033/CT2";
   CUTAWAY_REQUIRE_FILE(ct2, "python3-pydicom");

@@ -8,22 +8,22 @@ it, open it from a second session (one fetch, one resident copy), and a server w
 password gets a clear "pacs" error. No patient name or ID may appear in the server's log.
 Usage: test_pacs.py SERVER. Exit 77 (skip) where Orthanc or its plugin is missing, unless
 CUTAWAY_REQUIRE_DICOM=1."""
+import http.server
 import json
 import os
 import re
 import shutil
-import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import urllib.request
-import base64
 
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(root, "protocol", "python"))
-ORTHANC = "/usr/sbin/Orthanc"
-PLUGIN = "/usr/share/orthanc/plugins/libOrthancDicomWeb.so"
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import orthanc_fixture as ofx
 PYDICOM = "/usr/lib/python3/dist-packages/pydicom/data/test_files/dicomdirtests"
 CT5N = os.path.join(PYDICOM, "98892001", "CT5N")
 CT2 = os.path.join(PYDICOM, "77654033", "CT2")
@@ -35,7 +35,7 @@ def skip(why):
     sys.exit(1 if required else 77)
 
 
-if not (os.path.exists(ORTHANC) and os.path.exists(PLUGIN)):
+if not ofx.available():
     skip("apt-get install orthanc orthanc-dicomweb")
 if not os.path.isdir(CT5N):
     skip("apt-get install python3-pydicom")
@@ -53,54 +53,52 @@ def check(cond, what):
     failures += 0 if cond else 1
 
 
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def start_server(name, password, **extra):
+    return ofx.start_server(sys.argv[1], tmp, name, {"web_root": os.path.join(root, "web-client", "public"),
+                                                     "pacs_url": pacs_url, "pacs_user": ofx.USER, "pacs_password": password,
+                                                     "pacs_cache": os.path.join(tmp, name + "-cache"), **extra})
 
 
-def start_server(tmp, name, password):
-    port = free_port()
-    cfg = os.path.join(tmp, name + ".json")
-    with open(cfg, "w") as f:
-        json.dump({"port": port, "backend": "cpu", "web_root": os.path.join(root, "web-client", "public"),
-                   "pacs_url": pacs_url, "pacs_user": "cutaway",
-                   "pacs_password": password, "pacs_cache": os.path.join(tmp, name + "-cache")}, f)
-    log = open(os.path.join(tmp, name + ".log"), "w")
-    p = subprocess.Popen([sys.argv[1], "--config", cfg], stdout=log, stderr=subprocess.STDOUT)
-    for _ in range(100):
-        try:
-            socket.create_connection(("127.0.0.1", port), 0.2).close()
-            break
-        except OSError:
-            time.sleep(0.1)
-    return p, port
+class FakePacs(http.server.BaseHTTPRequestHandler):
+    """/slow: never answers in time; /missing: 404; /ok: one study, one series of one instance whose
+    retrieval is a broken multipart body."""
+
+    def log_message(self, *args):
+        pass
+
+    def do_GET(self):
+        path = self.path.split("?")[0]
+        if path.startswith("/slow"):
+            time.sleep(3)
+        if path.startswith("/missing") or path.startswith("/slow"):
+            self.send_response(404)
+            self.end_headers()
+            return
+        if path.endswith("/instances"):
+            body, ctype = json.dumps([{"00080018": {"vr": "UI", "Value": ["1.2.3.4.5"]}}]).encode(), "application/dicom+json"
+        elif "/instances/" in path:
+            body, ctype = b"--XX\r\nContent-Type: application/dicom\r\nContent-Length: 999\r\n\r\nDICM", 'multipart/related; type="application/dicom"; boundary=XX'
+        else:
+            body, ctype = b"[]", "application/dicom+json"
+        self.send_response(200)
+        self.send_header("Content-Type", ctype)
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
+
+
+def serve_fake(port):
+    http.server.ThreadingHTTPServer(("127.0.0.1", port), FakePacs).serve_forever()
 
 
 tmp = tempfile.mkdtemp(prefix="cutaway-pacs-")
-orthanc_port = free_port()
-with open(os.path.join(tmp, "orthanc.json"), "w") as f:
-    json.dump({"Name": "cutaway-test", "StorageDirectory": os.path.join(tmp, "db"), "IndexDirectory": os.path.join(tmp, "db"),
-               "HttpPort": orthanc_port, "DicomPort": 0, "RemoteAccessAllowed": False, "AuthenticationEnabled": True,
-               "RegisteredUsers": {"cutaway": "s3cret"}, "Plugins": [PLUGIN],
-               "DicomWeb": {"Enable": True, "Root": "/dicom-web/"}}, f)
-orthanc = subprocess.Popen([ORTHANC, os.path.join(tmp, "orthanc.json")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-auth = "Basic " + base64.b64encode(b"cutaway:s3cret").decode()
 servers = []
+orthanc = ofx.Orthanc(tmp)
 try:
-    for _ in range(100):
-        try:
-            urllib.request.urlopen(urllib.request.Request(f"http://127.0.0.1:{orthanc_port}/system", headers={"Authorization": auth}), timeout=1)
-            break
-        except OSError:
-            time.sleep(0.1)
-    for folder in (CT5N, CT2):
-        for name in sorted(os.listdir(folder)):
-            with open(os.path.join(folder, name), "rb") as f:
-                urllib.request.urlopen(urllib.request.Request(f"http://127.0.0.1:{orthanc_port}/instances", data=f.read(),
-                                                              headers={"Authorization": auth}, method="POST"))
-    pacs_url = f"http://127.0.0.1:{orthanc_port}/dicom-web"
-    server, port = start_server(tmp, "good", "s3cret")
+    orthanc.upload(CT5N)
+    orthanc.upload(CT2)
+    pacs_url = orthanc.dicomweb
+    server, port = start_server("good", ofx.PASSWORD)
     servers.append(server)
     url = f"ws://127.0.0.1:{port}"
     with Client(url) as a, Client(url) as b:
@@ -153,7 +151,7 @@ try:
         check(r.returncode == 0, "the web client's study browser opens the series")
     else:
         print("web client study browser not tested here: needs node, /usr/bin/chromium and web-client/node_modules")
-    bad, bad_port = start_server(tmp, "bad", "wrong")
+    bad, bad_port = start_server("bad", "wrong")
     servers.append(bad)
     with Client(f"ws://127.0.0.1:{bad_port}") as c:
         try:
@@ -161,12 +159,39 @@ try:
             check(False, "wrong credentials are refused")
         except CutawayError as e:
             check(e.code == "pacs" and "credentials" in e.message, f"wrong credentials: {e.code}: {e.message}")
+    # PACSs that misbehave, played by a fake DICOMweb server: down, slow, 404, malformed multipart.
+    # Each is a clear "pacs" error, the server keeps serving, and no partial series is kept.
+    fake_port = ofx.free_port()
+    fake = threading.Thread(target=serve_fake, args=(fake_port,), daemon=True)
+    fake.start()
+    ofx.wait_port(fake_port)
+    study, series_uid = "1.2.3", "1.2.3.4"
+    cases = [("down", f"http://127.0.0.1:{ofx.free_port()}/dicom-web", "search", "Connection refused"),
+             ("slow", f"http://127.0.0.1:{fake_port}/slow", "search", "timed out"),
+             ("missing", f"http://127.0.0.1:{fake_port}/missing", "search", "HTTP 404"),
+             ("malformed", f"http://127.0.0.1:{fake_port}/ok", "open", "multipart")]
+    for name, url_, what, expect in cases:
+        pacs_url = url_
+        srv, sport = start_server("fake-" + name, "x", pacs_timeout=1)
+        servers.append(srv)
+        with Client(f"ws://127.0.0.1:{sport}") as c:
+            try:
+                if what == "search":
+                    c.search_studies()
+                else:
+                    c.open_volume(f"pacs:{study}/{series_uid}")
+                check(False, f"a PACS that is {name}: refused")
+            except CutawayError as e:
+                check(e.code == "pacs" and expect.lower() in e.message.lower(), f"a PACS that is {name}: {e.code}: {e.message}")
+            check(c.open_volume("phantom:16")["dims"] == [16, 16, 16], f"after the {name} PACS the session goes on")
+        cache = os.path.join(tmp, "fake-" + name + "-cache")
+        left = os.listdir(cache) if os.path.isdir(cache) else []
+        check(left == [], f"no partial series kept after the {name} PACS ({left})")
 finally:
     for s in servers:
         s.terminate()
         s.wait(10)
-    orthanc.terminate()
-    orthanc.wait(10)
+    orthanc.stop()
 logs = "".join(open(os.path.join(tmp, n)).read() for n in os.listdir(tmp) if n.endswith(".log"))
 check("98890234" not in logs and "Doe" not in logs, "no patient ID or name in the server logs")
 shutil.rmtree(tmp, ignore_errors=True)

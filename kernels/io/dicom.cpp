@@ -13,6 +13,8 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <map>
 #include <optional>
 #include <set>
@@ -323,6 +325,33 @@ struct DecodedFile {
   int frames = 1;
 };
 
+// Whether a native little-endian file holds a pixel data element of `bytes` (or one more, the
+// even padding) whole.
+bool pixel_data_complete(const std::string& file, std::size_t bytes) {
+  std::ifstream f(file, std::ios::binary);
+  const std::string data((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  const std::string tag("\xe0\x7f\x10\x00", 4);
+  auto u32 = [&](std::size_t at) {
+    std::uint32_t v = 0;
+    std::memcpy(&v, data.data() + at, 4);
+    return v;
+  };
+  bool seen = false;
+  for (std::size_t at = data.find(tag, 132); at != std::string::npos; at = data.find(tag, at + 1)) {
+    for (std::size_t header : {std::size_t(12), std::size_t(8)}) {  // explicit OB/OW, implicit
+      if (at + header > data.size()) continue;
+      if (header == 12 && (data.compare(at + 4, 2, "OW") != 0 && data.compare(at + 4, 2, "OB") != 0)) continue;
+      const std::uint32_t len = u32(at + header - 4);
+      if (len != bytes && len != bytes + 1) continue;
+      seen = true;
+      if (data.size() - (at + header) >= bytes) return true;
+    }
+  }
+  // A length stating the image's size was found but the file ends early: cut short. None at all
+  // (a layout this check does not know): left to GDCM.
+  return !seen;
+}
+
 DecodedFile decode_file(const std::string& file) {
   gdcm::ImageReader ir;
   ir.SetFileName(file.c_str());
@@ -339,6 +368,13 @@ DecodedFile decode_file(const std::string& file) {
   d.intercept = img.GetIntercept();
   d.frames = img.GetNumberOfDimensions() > 2 ? int(img.GetDimension(2)) : 1;
   d.buffer.resize(img.GetBufferLength());
+  // Native (uncompressed) pixel data must all be in the file: GDCM reads a file cut short without
+  // complaint. The pixel data element is found by its tag and a length field that states the
+  // image's size (so bytes inside other values cannot pass for it), and its value must be whole.
+  // Encapsulated data is checked by its codec.
+  if (!ir.GetFile().GetHeader().GetDataSetTransferSyntax().IsEncapsulated() &&
+      !pixel_data_complete(file, d.buffer.size()))
+    fail(Kind::Truncated, file, "pixel data cut short (the file ends before its " + std::to_string(d.buffer.size()) + " bytes)");
   if (!img.GetBuffer(d.buffer.data())) fail(Kind::BadData, file, "the pixel data could not be decoded");
   return d;
 }

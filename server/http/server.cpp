@@ -173,6 +173,7 @@ struct Server::Impl {
       p.cache_dir = cfg.pacs_cache_dir.empty() ? (std::filesystem::temp_directory_path() / "cutaway-pacs").string()
                                                : cfg.pacs_cache_dir;
       p.cache_bytes = cfg.pacs_cache_bytes;
+      p.timeout_s = cfg.pacs_timeout_s;
       catalog->set_pacs(pacs::make_dicomweb(p));
       spdlog::info("PACS: DICOMweb at {} (cache {}, {} MiB)", p.url, p.cache_dir, p.cache_bytes >> 20);
     }

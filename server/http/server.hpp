@@ -44,6 +44,7 @@ struct ServerConfig {
   std::string pacs_url, pacs_user, pacs_password, pacs_token;
   std::string pacs_cache_dir;                               // empty: <temp>/cutaway-pacs
   std::uint64_t pacs_cache_bytes = std::uint64_t(4) << 30;  // fetched series kept on disk
+  double pacs_timeout_s = 60;                               // per HTTP exchange with the PACS
 };
 
 class Server {

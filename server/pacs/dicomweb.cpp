@@ -170,8 +170,17 @@ class DicomWebClient final : public PacsSource {
     try {
       for (std::size_t k = 0; k < sops.size(); ++k) {
         std::string content_type;
-        const std::string body = get(base + "/instances/" + sops[k], "multipart/related; type=\"application/dicom\"", &content_type);
-        const std::vector<Part> parts = parse_multipart(body, multipart_boundary(content_type));
+        // transfer-syntax=*: as stored, decoded here (GDCM), not transcoded by the PACS.
+        const std::string body =
+            get(base + "/instances/" + sops[k], "multipart/related; type=\"application/dicom\"; transfer-syntax=*", &content_type);
+        std::vector<Part> parts;
+        try {
+          parts = parse_multipart(body, multipart_boundary(content_type));
+        } catch (const PacsError&) {
+          throw;
+        } catch (const Error& e) {
+          throw PacsError(std::string("the PACS sent a malformed multipart answer: ") + e.what());
+        }
         if (parts.empty()) throw PacsError("the PACS sent no DICOM part for instance " + sops[k]);
         std::ofstream f(partial / (sops[k] + ".dcm"), std::ios::binary);
         f.write(parts[0].body.data(), std::streamsize(parts[0].body.size()));
@@ -235,9 +244,17 @@ class DicomWebClient final : public PacsSource {
     beast::error_code ec;
     const auto endpoints = resolver.resolve(host_, port_, ec);
     if (ec) throw PacsError("PACS " + host_ + ": " + ec.message());
+    // Beast's timeouts hold for asynchronous operations only: each step is one, run to its end.
+    auto run = [&](const char* step) {
+      ioc.restart();
+      ioc.run();
+      if (ec == beast::error::timeout)
+        throw PacsError("PACS " + host_ + ":" + port_ + ": " + step + " timed out after " + std::to_string(int(cfg_.timeout_s)) + " s");
+      if (ec) throw PacsError("PACS " + host_ + ":" + port_ + ": " + step + ": " + ec.message());
+    };
     stream.expires_after(timeout);
-    stream.connect(endpoints, ec);
-    if (ec) throw PacsError("PACS " + host_ + ":" + port_ + ": " + ec.message());
+    stream.async_connect(endpoints, [&](beast::error_code e, const tcp::endpoint&) { ec = e; });
+    run("connecting");
     http::request<http::empty_body> req{http::verb::get, prefix_ + path, 11};
     req.set(http::field::host, host_);
     req.set(http::field::accept, accept);
@@ -245,14 +262,14 @@ class DicomWebClient final : public PacsSource {
     if (!cfg_.token.empty()) req.set(http::field::authorization, "Bearer " + cfg_.token);
     else if (!cfg_.user.empty()) req.set(http::field::authorization, "Basic " + base64(cfg_.user + ":" + cfg_.password));
     stream.expires_after(timeout);
-    http::write(stream, req, ec);
-    if (ec) throw PacsError("PACS: sending the request: " + ec.message());
+    http::async_write(stream, req, [&](beast::error_code e, std::size_t) { ec = e; });
+    run("sending the request");
     beast::flat_buffer buffer;
     http::response_parser<http::string_body> parser;
     parser.body_limit(std::uint64_t(2) << 30);
     stream.expires_after(timeout);
-    http::read(stream, buffer, parser, ec);
-    if (ec) throw PacsError("PACS: reading the answer: " + ec.message());
+    http::async_read(stream, buffer, parser, [&](beast::error_code e, std::size_t) { ec = e; });
+    run("reading the answer");
     stream.socket().shutdown(tcp::socket::shutdown_both, ec);
     auto& res = parser.get();
     const unsigned status = res.result_int();
