@@ -86,6 +86,11 @@ def main():
     s[0].RescaleSlope = 2
     write_series(out, "ct5n_rescale", s)
     write_series(out, "ct5n_single", slices(CT5N)[1:2])
+    # Unsigned pixels: CT5N's stored values are all positive, so the same bytes read as uint16.
+    s = slices(CT5N)
+    for d in s:
+        d.PixelRepresentation = 0
+    write_series(out, "ct5n_unsigned", s)
     s = slices(CT5N)
     del s[2].ImagePositionPatient
     write_series(out, "ct5n_noposition", s)

@@ -108,6 +108,24 @@ TEST(Dicom, CT5NSortedAlongTheNormalInHU) {
   expect_ct5n(*open_volume(fixture("ct5n")), "open_volume");
 }
 
+// pydicom's DICOMDIR stands for its folder: the series under it are listed, and CT5N among them
+// opens by its UID. Unsigned pixels of the same values read the same.
+TEST(Dicom, ADicomdirAndUnsignedPixels) {
+  REQUIRE_DICOM();
+  const std::string dicomdir = std::string(test::kPydicomData) + "/DICOMDIR";
+  CUTAWAY_REQUIRE_FILE(dicomdir, "python3-pydicom");
+  const std::vector<DicomSeriesInfo> all = list_dicom_series(dicomdir);
+  EXPECT_GT(all.size(), 5u);
+  std::string ct5n;
+  for (const DicomSeriesInfo& s : all)
+    if (s.modality == "CT" && s.slices == 5) ct5n = s.uid;
+  ASSERT_FALSE(ct5n.empty());
+  ReadOptions o;
+  o.dicom_series = ct5n;
+  expect_ct5n(*read_dicom(dicomdir, o), "through the DICOMDIR");
+  expect_ct5n(*read_dicom(fixture("ct5n_unsigned")), "unsigned pixels");
+}
+
 TEST(Dicom, CompressedCopiesDecodeToTheSameVoxels) {
   REQUIRE_DICOM();
   for (const char* c : {"jpeg", "jpegls", "j2k", "rle"}) {

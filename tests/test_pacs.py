@@ -140,6 +140,24 @@ try:
             check(False, "a name that is not UIDs is refused")
         except CutawayError as e:
             check(e.code == "invalid", f"a name that is not UIDs is refused ({e.code})")
+    # The cache's bound: with 1 MiB, fetching the 15 MB MR series made from ch2.nii.gz lets CT5N's
+    # older folder go; the series just fetched stays.
+    if shutil.which("niftitodicom") and os.path.exists("/usr/share/mricron/templates/ch2.nii.gz"):
+        ch2 = os.path.join(tmp, "ch2_dicom")
+        subprocess.run(["niftitodicom", "-s", "-o", ch2, "/usr/share/mricron/templates/ch2.nii.gz"], check=True)
+        orthanc.upload(ch2)
+        small, small_port = start_server("small", ofx.PASSWORD, pacs_cache_mb=1)
+        servers.append(small)
+        with Client(f"ws://127.0.0.1:{small_port}") as c:
+            c.open_volume(name)
+            mr = [st for st in c.search_studies(modality="MR")]
+            check(len(mr) == 1, f"studies by modality: the MR one ({len(mr)})")
+            mr_series = c.search_series(mr[0]["uid"])[0]
+            check(c.open_volume(mr_series["name"])["dims"] == [181, 217, 181], "the 181-slice MR series opens from the PACS")
+        left = sorted(os.listdir(os.path.join(tmp, "small-cache")))
+        check(left == [mr_series["uid"]], f"the cache keeps within its bound, the newest series stays ({len(left)} folder(s))")
+    else:
+        check(False, "niftitodicom and mricron-data are needed for the cache-bound check")
     # The web client's study browser against the same server, where Node and Chromium are here.
     node = shutil.which("node")
     e2e = os.path.join(root, "web-client", "e2e", "pacs.mjs")

@@ -141,7 +141,40 @@ int whole(const std::string& s) {
 
 // The planes of one file (several for an enhanced multi-frame image); empty if the file is not a
 // DICOM image (a DICOMDIR, a report, anything else).
+// A DICOM Part 10 image file: "DICM" after the 128-byte preamble, and a file meta group whose
+// media storage class is not a directory. Others are not handed to GDCM, whose reader (Debian's
+// build keeps its assertions) aborts the process on some of them (pydicom's DICOMDIR-nooffset).
+bool part10_image(const std::string& file) {
+  std::ifstream f(file, std::ios::binary);
+  std::string meta(4096, '\0');
+  f.read(meta.data(), std::streamsize(meta.size()));
+  meta.resize(std::size_t(f.gcount()));
+  if (meta.size() < 144 || meta.compare(128, 4, "DICM") != 0) return false;
+  // Group 0002 is explicit VR little endian: tag, VR, then a 2-byte length, or for OB, OW, UN,
+  // SQ, UT 2 reserved bytes and a 4-byte one.
+  for (std::size_t at = 132; at + 8 <= meta.size();) {
+    const auto byte = [&](std::size_t i) { return std::uint32_t(static_cast<unsigned char>(meta[i])); };
+    if (byte(at) != 2 || byte(at + 1) != 0) break;  // past the meta group
+    const std::uint32_t element = byte(at + 2) | byte(at + 3) << 8;
+    const std::string vr = meta.substr(at + 4, 2);
+    std::size_t len, value;
+    if (vr == "OB" || vr == "OW" || vr == "UN" || vr == "SQ" || vr == "UT") {
+      if (at + 12 > meta.size()) return false;
+      len = byte(at + 8) | byte(at + 9) << 8 | byte(at + 10) << 16 | byte(at + 11) << 24;
+      value = at + 12;
+    } else {
+      len = byte(at + 6) | byte(at + 7) << 8;
+      value = at + 8;
+    }
+    if (value + len > meta.size()) return false;
+    if (element == 0x0002 && meta.compare(value, 20, "1.2.840.10008.1.3.10") == 0) return false;  // a DICOMDIR
+    at = value + len;
+  }
+  return true;
+}
+
 std::vector<Plane> planes_of(const std::string& file) {
+  if (!part10_image(file)) return {};
   gdcm::Reader r;
   r.SetFileName(file.c_str());
   if (!r.ReadUpToTag(kPixelData)) return {};
