@@ -10,6 +10,7 @@ import { mkdirSync } from "node:fs";
 import { createServer } from "node:net";
 import path from "node:path";
 import { fileURLToPath } from "node:url";
+import { canvasInfo } from "./view.mjs";
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const root = path.resolve(here, "../..");
@@ -54,23 +55,6 @@ function check(cond, what) {
 }
 
 // A digest of the canvas's pixels, and the share of non-black pixels (what the view shows).
-async function canvasInfo(page) {
-  return page.evaluate(() => {
-    const c = document.getElementById("view");
-    const t = document.createElement("canvas");
-    t.width = 160;
-    t.height = Math.round((160 * c.height) / c.width);
-    const g = t.getContext("2d");
-    g.drawImage(c, 0, 0, t.width, t.height);
-    const d = g.getImageData(0, 0, t.width, t.height).data;
-    let lit = 0, hash = 0;
-    for (let i = 0; i < d.length; i += 4) {
-      if (d[i] + d[i + 1] + d[i + 2] > 60) lit++;
-      hash = (hash * 31 + (d[i] >> 3) + (d[i + 1] >> 3) * 7 + (d[i + 2] >> 3) * 13) >>> 0;
-    }
-    return { lit: lit / (d.length / 4), hash, pixels: Array.from(d) };
-  });
-}
 function difference(a, b) {
   let s = 0;
   for (let i = 0; i < a.pixels.length; i += 4) s += Math.abs(a.pixels[i] - b.pixels[i]) + Math.abs(a.pixels[i + 1] - b.pixels[i + 1]);

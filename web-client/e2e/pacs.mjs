@@ -4,6 +4,7 @@
 // pick the study, open its series; the volume shows. Usage: node e2e/pacs.mjs URL PATIENT_ID
 // [SCREENSHOT]. Exit 0 when every check passes.
 import { chromium } from "playwright-core";
+import { canvasInfo } from "./view.mjs";
 
 const [url, patient, shot] = process.argv.slice(2);
 let failures = 0;
@@ -33,18 +34,7 @@ try {
   // CT5N spans -888 to 85 HU: lung and soft tissue, which CT-Lung shows.
   await page.selectOption("#preset", "CT-Lung");
   await page.waitForTimeout(1500);
-  const lit = await page.evaluate(() => {
-    const c = document.getElementById("view");
-    const g = document.createElement("canvas");
-    g.width = c.width;
-    g.height = c.height;
-    const x = g.getContext("2d");
-    x.drawImage(c, 0, 0);
-    const d = x.getImageData(0, 0, g.width, g.height).data;
-    let n = 0;
-    for (let i = 0; i < d.length; i += 4) if (d[i] + d[i + 1] + d[i + 2] > 30) n++;
-    return n / (d.length / 4);
-  });
+  const { lit } = await canvasInfo(page);
   check(lit > 0.01, `the fetched series is drawn (${(lit * 100).toFixed(1)} % of the view lit)`);
   if (shot) await page.screenshot({ path: shot });
 } finally {

@@ -1,0 +1,21 @@
+// SPDX-License-Identifier: Apache-2.0
+// What the browser tests read of the view: a 160-pixel-wide copy of the canvas, the fraction of
+// it lit, a hash, and its pixels.
+
+export async function canvasInfo(page) {
+  return page.evaluate(() => {
+    const c = document.getElementById("view");
+    const t = document.createElement("canvas");
+    t.width = 160;
+    t.height = Math.round((160 * c.height) / c.width);
+    const g = t.getContext("2d");
+    g.drawImage(c, 0, 0, t.width, t.height);
+    const d = g.getImageData(0, 0, t.width, t.height).data;
+    let lit = 0, hash = 0;
+    for (let i = 0; i < d.length; i += 4) {
+      if (d[i] + d[i + 1] + d[i + 2] > 60) lit++;
+      hash = (hash * 31 + (d[i] >> 3) + (d[i + 1] >> 3) * 7 + (d[i + 2] >> 3) * 13) >>> 0;
+    }
+    return { lit: lit / (d.length / 4), hash, pixels: Array.from(d) };
+  });
+}
