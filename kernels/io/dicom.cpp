@@ -18,6 +18,7 @@
 #include <map>
 #include <optional>
 #include <set>
+#include <sstream>
 
 #include <gdcmDirectory.h>
 #include <gdcmImage.h>
@@ -32,6 +33,37 @@
 #include "kernels/io/io_util.hpp"
 
 namespace cutaway {
+
+// Others are not handed to GDCM, whose reader (Debian's build keeps its assertions) aborts the
+// process on some of them (pydicom's DICOMDIR-nooffset).
+bool is_dicom_image_file(const std::string& file) {
+  std::ifstream f(file, std::ios::binary);
+  std::string meta(4096, '\0');
+  f.read(meta.data(), std::streamsize(meta.size()));
+  meta.resize(std::size_t(f.gcount()));
+  if (meta.size() < 144 || meta.compare(128, 4, "DICM") != 0) return false;
+  // Group 0002 is explicit VR little endian: tag, VR, then a 2-byte length, or for OB, OW, UN,
+  // SQ, UT 2 reserved bytes and a 4-byte one.
+  for (std::size_t at = 132; at + 8 <= meta.size();) {
+    const auto byte = [&](std::size_t i) { return std::uint32_t(static_cast<unsigned char>(meta[i])); };
+    if (byte(at) != 2 || byte(at + 1) != 0) break;  // past the meta group
+    const std::uint32_t element = byte(at + 2) | byte(at + 3) << 8;
+    const std::string vr = meta.substr(at + 4, 2);
+    std::size_t len, value;
+    if (vr == "OB" || vr == "OW" || vr == "UN" || vr == "SQ" || vr == "UT") {
+      if (at + 12 > meta.size()) return false;
+      len = byte(at + 8) | byte(at + 9) << 8 | byte(at + 10) << 16 | byte(at + 11) << 24;
+      value = at + 12;
+    } else {
+      len = byte(at + 6) | byte(at + 7) << 8;
+      value = at + 8;
+    }
+    if (value + len > meta.size()) return false;
+    if (element == 0x0002 && meta.compare(value, 20, "1.2.840.10008.1.3.10") == 0) return false;  // a DICOMDIR
+    at = value + len;
+  }
+  return true;
+}
 
 namespace {
 
@@ -141,40 +173,8 @@ int whole(const std::string& s) {
 
 // The planes of one file (several for an enhanced multi-frame image); empty if the file is not a
 // DICOM image (a DICOMDIR, a report, anything else).
-// A DICOM Part 10 image file: "DICM" after the 128-byte preamble, and a file meta group whose
-// media storage class is not a directory. Others are not handed to GDCM, whose reader (Debian's
-// build keeps its assertions) aborts the process on some of them (pydicom's DICOMDIR-nooffset).
-bool part10_image(const std::string& file) {
-  std::ifstream f(file, std::ios::binary);
-  std::string meta(4096, '\0');
-  f.read(meta.data(), std::streamsize(meta.size()));
-  meta.resize(std::size_t(f.gcount()));
-  if (meta.size() < 144 || meta.compare(128, 4, "DICM") != 0) return false;
-  // Group 0002 is explicit VR little endian: tag, VR, then a 2-byte length, or for OB, OW, UN,
-  // SQ, UT 2 reserved bytes and a 4-byte one.
-  for (std::size_t at = 132; at + 8 <= meta.size();) {
-    const auto byte = [&](std::size_t i) { return std::uint32_t(static_cast<unsigned char>(meta[i])); };
-    if (byte(at) != 2 || byte(at + 1) != 0) break;  // past the meta group
-    const std::uint32_t element = byte(at + 2) | byte(at + 3) << 8;
-    const std::string vr = meta.substr(at + 4, 2);
-    std::size_t len, value;
-    if (vr == "OB" || vr == "OW" || vr == "UN" || vr == "SQ" || vr == "UT") {
-      if (at + 12 > meta.size()) return false;
-      len = byte(at + 8) | byte(at + 9) << 8 | byte(at + 10) << 16 | byte(at + 11) << 24;
-      value = at + 12;
-    } else {
-      len = byte(at + 6) | byte(at + 7) << 8;
-      value = at + 8;
-    }
-    if (value + len > meta.size()) return false;
-    if (element == 0x0002 && meta.compare(value, 20, "1.2.840.10008.1.3.10") == 0) return false;  // a DICOMDIR
-    at = value + len;
-  }
-  return true;
-}
-
 std::vector<Plane> planes_of(const std::string& file) {
-  if (!part10_image(file)) return {};
+  if (!is_dicom_image_file(file)) return {};
   gdcm::Reader r;
   r.SetFileName(file.c_str());
   if (!r.ReadUpToTag(kPixelData)) return {};
@@ -358,11 +358,9 @@ struct DecodedFile {
   int frames = 1;
 };
 
-// Whether a native little-endian file holds a pixel data element of `bytes` (or one more, the
-// even padding) whole.
-bool pixel_data_complete(const std::string& file, std::size_t bytes) {
-  std::ifstream f(file, std::ios::binary);
-  const std::string data((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+// Whether a native little-endian file's bytes hold a pixel data element of `bytes` (or one more,
+// the even padding) whole.
+bool pixel_data_complete(const std::string& data, std::size_t bytes) {
   const std::string tag("\xe0\x7f\x10\x00", 4);
   auto u32 = [&](std::size_t at) {
     std::uint32_t v = 0;
@@ -386,8 +384,13 @@ bool pixel_data_complete(const std::string& file, std::size_t bytes) {
 }
 
 DecodedFile decode_file(const std::string& file) {
+  // Read once: GDCM decodes from memory, and the completeness check below looks at the same bytes.
+  std::ifstream f(file, std::ios::binary);
+  if (!f) fail(Kind::NotFound, file, "cannot open");
+  const std::string data((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  std::istringstream stream(data);
   gdcm::ImageReader ir;
-  ir.SetFileName(file.c_str());
+  ir.SetStream(stream);
   if (!ir.Read()) fail(Kind::BadData, file, "GDCM could not read the image");
   const gdcm::Image& img = ir.GetImage();
   DecodedFile d;
@@ -406,7 +409,7 @@ DecodedFile decode_file(const std::string& file) {
   // image's size (so bytes inside other values cannot pass for it), and its value must be whole.
   // Encapsulated data is checked by its codec.
   if (!ir.GetFile().GetHeader().GetDataSetTransferSyntax().IsEncapsulated() &&
-      !pixel_data_complete(file, d.buffer.size()))
+      !pixel_data_complete(data, d.buffer.size()))
     fail(Kind::Truncated, file, "pixel data cut short (the file ends before its " + std::to_string(d.buffer.size()) + " bytes)");
   if (!img.GetBuffer(d.buffer.data())) fail(Kind::BadData, file, "the pixel data could not be decoded");
   return d;

@@ -20,6 +20,11 @@ struct DicomSeriesInfo {
   int slices = 0, files = 0, columns = 0, rows = 0;
 };
 
+// A DICOM Part 10 file that may hold an image: "DICM" after the preamble and a file meta group
+// that is whole and names no directory (DICOMDIR). Only such files are handed to GDCM. False
+// without GDCM.
+bool is_dicom_image_file(const std::string& path);
+
 // The image series under a folder (recursively; a DICOMDIR stands for its folder) or in one file.
 std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path);
 

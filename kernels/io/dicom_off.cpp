@@ -13,6 +13,8 @@ const char* kOff = "DICOM is off in this build (GDCM was not found when it was c
 
 bool dicom_supported() { return false; }
 
+bool is_dicom_image_file(const std::string&) { return false; }
+
 std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path) {
   io::fail(VolumeError::Kind::Unsupported, path, kOff);
 }

@@ -144,10 +144,26 @@ struct Server::Impl {
   std::shared_ptr<Catalog> catalog;
   Metrics metrics;
   std::atomic<bool> draining{false};
-  // Volume loads in flight (threads of their own); run() waits for them before returning.
+  // Volume loads and PACS searches in flight (threads of their own); run() waits for them.
   std::mutex loaders_mutex;
   std::condition_variable loaders_cv;
   int loaders = 0;
+  // Runs `task` on a thread of its own, counted in `loaders` while it runs. The task must not throw.
+  template <class F>
+  void spawn(F&& task) {
+    {
+      std::lock_guard<std::mutex> lock(loaders_mutex);
+      ++loaders;
+    }
+    std::thread([this, task = std::forward<F>(task)]() mutable {
+      task();
+      {
+        std::lock_guard<std::mutex> lock(loaders_mutex);
+        --loaders;
+      }
+      loaders_cv.notify_all();
+    }).detach();
+  }
   mutable std::mutex port_mutex;
   mutable std::condition_variable port_cv;
   int bound_port = -1;
@@ -324,11 +340,7 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
     if (const auto* o = std::get_if<api::OpenVolume>(&r.body)) names = {o->name, o->labels};
     else if (const auto* s = std::get_if<api::SetScene>(&r.body)) names = {s->document.volume, s->document.labels};
     send(std::make_shared<std::string>(api::event("loading", {{"id", r.id}, {"name", names[0]}}).dump()), false);
-    {
-      std::lock_guard<std::mutex> lock(srv_.loaders_mutex);
-      ++srv_.loaders;
-    }
-    std::thread([self = shared_from_this(), r = std::move(r), names, t, catalog = srv_.catalog, &srv = srv_]() mutable {
+    srv_.spawn([self = shared_from_this(), r = std::move(r), names, t, catalog = srv_.catalog, &srv = srv_]() mutable {
       std::vector<VolumePtr> keep;  // held until applied: the catalog cannot evict them meanwhile
       VolumePtr volume;               // names[0], where it opened
       for (const std::string& n : names)
@@ -361,30 +373,16 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
         self->send(std::make_shared<std::string>(api::event("loaded", {{"id", r.id}}).dump()), false);
         self->answer(reply);
       });
-      {
-        std::lock_guard<std::mutex> lock(srv.loaders_mutex);
-        --srv.loaders;
-      }
-      srv.loaders_cv.notify_all();
-    }).detach();
+    });
   }
 
   // A PACS search on a thread of its own, outside every lock (the PACS may be slow).
   void search_pacs(api::Request r) {
-    {
-      std::lock_guard<std::mutex> lock(srv_.loaders_mutex);
-      ++srv_.loaders;
-    }
-    std::thread([self = shared_from_this(), r = std::move(r), catalog = srv_.catalog, &srv = srv_] {
+    srv_.spawn([self = shared_from_this(), r = std::move(r), catalog = srv_.catalog, &srv = srv_] {
       const nlohmann::json reply = answer_pacs_search(*catalog, r);
       if (reply["type"] == "error") ++srv.metrics.request_errors;
       self->send(std::make_shared<std::string>(reply.dump()), false);
-      {
-        std::lock_guard<std::mutex> lock(srv.loaders_mutex);
-        --srv.loaders;
-      }
-      srv.loaders_cv.notify_all();
-    }).detach();
+    });
   }
 
   void answer(const nlohmann::json& reply) {

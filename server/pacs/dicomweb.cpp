@@ -29,11 +29,8 @@ namespace fs = std::filesystem;
 using tcp = net::ip::tcp;
 using nlohmann::json;
 
-// UIDs are digits and dots, at most 64 characters (PS3.5 9.1); anything else is refused before
-// it reaches a URL or a path.
 void check_uid(const std::string& uid, const char* what) {
-  if (uid.empty() || uid.size() > 64 || uid.find_first_not_of("0123456789.") != std::string::npos)
-    throw InvalidArgument(std::string(what) + ": not a DICOM UID (digits and dots, at most 64)");
+  if (!is_dicom_uid(uid)) throw InvalidArgument(std::string(what) + ": not a DICOM UID (digits and dots, at most 64)");
 }
 
 std::string url_encode(const std::string& s) {

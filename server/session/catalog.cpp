@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <filesystem>
-#include <fstream>
 #include <future>
 #include <map>
 
@@ -19,18 +18,17 @@ namespace fs = std::filesystem;
 namespace {
 
 bool known_format(const std::string& n) {
-  for (const char* e : {".nii", ".nii.gz", ".hdr", ".nrrd", ".nhdr", ".mha", ".mhd", ".dat", ".dcm"}) {
+  for (const char* e : {".nii", ".nii.gz", ".hdr", ".nrrd", ".nhdr", ".mha", ".mhd", ".dat"}) {
     const std::string ext(e);
     if (n.size() > ext.size() && n.compare(n.size() - ext.size(), ext.size(), ext) == 0) return true;
   }
   return false;
 }
 
-// A DICOM Part 10 file: "DICM" after the 128-byte preamble.
-bool is_dicom_file(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  char magic[4] = {};
-  return f.seekg(128) && f.read(magic, 4) && std::string(magic, 4) == "DICM";
+// What read_volume takes as DICOM: a folder, a DICOMDIR, a .dcm file.
+bool dicom_name(const fs::path& p) {
+  std::error_code ec;
+  return fs::is_directory(p, ec) || p.extension() == ".dcm" || p.filename() == "DICOMDIR";
 }
 
 }  // namespace
@@ -49,10 +47,7 @@ std::string Catalog::resolve(const std::string& name) const {
   if (name.rfind("pacs:", 0) == 0) {
     if (!pacs_) throw InvalidArgument("open_volume.name: this server has no PACS (start it with --pacs URL)");
     const std::size_t slash = name.find('/');
-    auto uid = [](const std::string& u) {
-      return !u.empty() && u.size() <= 64 && u.find_first_not_of("0123456789.") == std::string::npos;
-    };
-    if (slash == std::string::npos || !uid(name.substr(5, slash - 5)) || !uid(name.substr(slash + 1)))
+    if (slash == std::string::npos || !is_dicom_uid(name.substr(5, slash - 5)) || !is_dicom_uid(name.substr(slash + 1)))
       throw InvalidArgument("open_volume.name: write pacs:STUDY_UID/SERIES_UID (DICOM UIDs: digits and dots)");
     return name;
   }
@@ -69,7 +64,7 @@ std::string Catalog::resolve(const std::string& name) const {
   // Inside the data directory after resolving "..", links and all.
   if (ec || s.compare(0, dir_.size(), dir_) != 0 || (s.size() > dir_.size() && s[dir_.size()] != '/'))
     throw InvalidArgument("open_volume.name: '" + name + "' is outside the data directory");
-  if (!known_format(s) && !fs::is_directory(full, ec) && fs::path(s).filename() != "DICOMDIR")
+  if (!known_format(s) && !dicom_name(full))
     throw InvalidArgument("open_volume.name: '" + name + "' is not a volume format this server reads");
   return s + series;
 }
@@ -77,7 +72,6 @@ std::string Catalog::resolve(const std::string& name) const {
 std::vector<VolumeEntry> Catalog::list() const {
   std::vector<VolumeEntry> out;
   std::map<std::string, std::uint64_t> dicom;  // folders holding DICOM files, their bytes
-  auto ends_with_dcm = [](const std::string& n) { return n.size() > 4 && n.compare(n.size() - 4, 4, ".dcm") == 0; };
   if (!dir_.empty()) {
     std::error_code ec;
     for (fs::recursive_directory_iterator it(dir_, fs::directory_options::skip_permission_denied, ec), end; it != end;
@@ -85,15 +79,14 @@ std::vector<VolumeEntry> Catalog::list() const {
       if (ec) break;
       if (!it->is_regular_file(ec)) continue;
       const std::string rel = fs::relative(it->path(), dir_, ec).string();
-      if (known_format(rel) && rel.find(".img") == std::string::npos && !ends_with_dcm(rel))
+      if (known_format(rel) && rel.find(".img") == std::string::npos)
         out.push_back({rel, std::uint64_t(it->file_size(ec))});
-      else if (is_dicom_file(it->path()))
+      else if (dicom_supported() && is_dicom_image_file(it->path().string()))
         dicom[fs::relative(it->path().parent_path(), dir_, ec).string()] += std::uint64_t(it->file_size(ec));
     }
   }
   // A folder of DICOM files is one entry per series it holds (where this build reads DICOM).
   for (const auto& [folder, bytes] : dicom) {
-    if (!dicom_supported()) break;
     try {
       const std::vector<DicomSeriesInfo> series = list_dicom_series((fs::path(dir_) / folder).string());
       for (const DicomSeriesInfo& info : series)

@@ -13,6 +13,12 @@
 
 namespace cutaway::server {
 
+// A DICOM UID: digits and dots, at most 64 characters (PS3.5 9.1). Names and requests are checked
+// with it before a UID reaches a URL or a path.
+inline bool is_dicom_uid(const std::string& u) {
+  return !u.empty() && u.size() <= 64 && u.find_first_not_of("0123456789.") == std::string::npos;
+}
+
 // The PACS failed: unreachable, refused the credentials, answered what is not DICOMweb.
 class PacsError : public Error {
  public:

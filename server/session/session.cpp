@@ -107,16 +107,14 @@ json Session::handle_text(std::string_view text, std::uint64_t now_us) {
   }
 }
 
-json Session::handle(const api::Request& r, std::uint64_t now_us) {
+namespace {
+
+// The reply to request r: an ack of what `result` returns, or the error reply its exception
+// maps to (the field for protocol errors; "volume", "pacs" or "internal" codes).
+template <class F>
+json reply_to(const api::Request& r, F&& result) {
   try {
-    const std::uint64_t before = version_;
-    json result = apply(r, now_us);
-    // Frames report the last request that changed what they show (not acks or queries).
-    if (version_ != before) {
-      last_command_ = r.id;
-      last_received_us_ = now_us;
-    }
-    return api::ack(r.id, std::move(result));
+    return api::ack(r.id, result());
   } catch (const ProtocolError& e) {
     return api::error_reply(r.id, e.field(), e.message());
   } catch (const InvalidArgument& e) {
@@ -130,18 +128,23 @@ json Session::handle(const api::Request& r, std::uint64_t now_us) {
   }
 }
 
+}  // namespace
+
+json Session::handle(const api::Request& r, std::uint64_t now_us) {
+  return reply_to(r, [&] {
+    const std::uint64_t before = version_;
+    json result = apply(r, now_us);
+    // Frames report the last request that changed what they show (not acks or queries).
+    if (version_ != before) {
+      last_command_ = r.id;
+      last_received_us_ = now_us;
+    }
+    return result;
+  });
+}
+
 json answer_pacs_search(const Catalog& catalog, const api::Request& r) {
-  try {
-    return api::ack(r.id, pacs_search(catalog, std::get<api::PacsSearch>(r.body)));
-  } catch (const ProtocolError& e) {
-    return api::error_reply(r.id, e.field(), e.message());
-  } catch (const InvalidArgument& e) {
-    return api::error_reply(r.id, r.type, e.what());
-  } catch (const PacsError& e) {
-    return api::error_reply(r.id, r.type, e.what(), "pacs");
-  } catch (const std::exception& e) {
-    return api::error_reply(r.id, r.type, e.what(), "internal");
-  }
+  return reply_to(r, [&] { return pacs_search(catalog, std::get<api::PacsSearch>(r.body)); });
 }
 
 void Session::open(const std::string& name, const std::string& labels) {
