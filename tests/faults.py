@@ -3,7 +3,8 @@
 """Faults against the real server (CPU backend), each while a victim session is being served
 (it must keep getting acks for its camera moves and frames): 1000 connections at once; clients
 that vanish mid-load and mid-frame (the TCP connection reset, no close handshake); a client that
-sends and never reads; SIGTERM while a volume loads. Afterwards the server's sessions, connections
+sends and never reads; a file that shrinks, and one that is removed, while it loads; SIGTERM while
+a volume loads. Afterwards the server's sessions, connections
 and descriptors are back where they were. Usage: faults.py SERVER. Exit 77 (skip) without
 python3-websockets unless CUTAWAY_REQUIRE_DATA is set."""
 import asyncio
@@ -161,6 +162,62 @@ async def vanish_mid_frame(port):
     return "5 clients reset their connection while a 1024x1024 frame rendered"
 
 
+def big_nifti(path, nz):
+    """A 1024 x 1024 x nz u8 NIfTI-1 (sparse: made at once, read as fast as memory)."""
+    hdr = bytearray(352)
+    struct.pack_into("<i", hdr, 0, 348)
+    struct.pack_into("<8h", hdr, 40, 3, 1024, 1024, nz, 1, 1, 1, 1)
+    struct.pack_into("<hh", hdr, 70, 2, 8)
+    struct.pack_into("<8f", hdr, 76, 1, 1, 1, 1, 1, 1, 1, 1)
+    struct.pack_into("<fff", hdr, 108, 352, 1, 0)
+    hdr[344:348] = b"n+1\0"
+    with open(path, "wb") as f:
+        f.write(hdr)
+        f.truncate(352 + 1024 * 1024 * nz)
+
+
+async def load_and_change(port, name, change):
+    """Opens `name`, applies `change` to its file at the first progress event; returns the reply."""
+    async with websockets.connect(f"ws://127.0.0.1:{port}/ws", max_size=None) as ws:
+        await ws.send(json.dumps({"id": 1, "type": "open_volume", "name": name}))
+        changed = False
+        while True:
+            m = await asyncio.wait_for(ws.recv(), 60)
+            if isinstance(m, bytes):
+                continue
+            j = json.loads(m)
+            if j.get("type") == "event" and j.get("event") == "progress" and not changed:
+                change(os.path.join(data, name))
+                changed = j["body"]["fraction"]
+            elif j.get("id") == 1:
+                again = None
+                if j.get("type") == "ack":
+                    await ws.send(json.dumps({"id": 2, "type": "open_volume", "name": name}))
+                    while again is None or again.get("id") != 2:
+                        m = await asyncio.wait_for(ws.recv(), 60)
+                        again = {} if isinstance(m, bytes) else json.loads(m)
+                return j, changed, again
+
+
+async def shrinks_mid_load(port):
+    big_nifti(os.path.join(data, "shrinks.nii"), 512)
+    j, at, _ = await load_and_change(port, "shrinks.nii", lambda p: os.truncate(p, 64 << 20))
+    text = j.get("message", "")
+    check(at is not False and j.get("type") == "error" and j.get("code") == "volume" and "shrinks.nii" in text
+          and "shrank while it was read" in text,
+          f"a file that shrinks while it loads: a 'volume' error naming it (cut at {at}: {j})")
+    return f"a 512 MiB file cut to 64 MiB at {at:.0%} of its load"
+
+
+async def removed_mid_load(port):
+    big_nifti(os.path.join(data, "removed.nii"), 256)
+    j, at, again = await load_and_change(port, "removed.nii", os.unlink)
+    check(at is not False and j.get("type") == "ack" and again and again.get("code") == "volume"
+          and "file not found" in again.get("message", ""),
+          f"a file removed while it loads: read whole (the open descriptor keeps it), then not found ({j}, {again})")
+    return f"a 256 MiB file removed at {at:.0%} of its load"
+
+
 slow = []
 
 
@@ -175,13 +232,17 @@ async def never_reads(port):
 
 
 tmp = tempfile.mkdtemp(prefix="cutaway-faults-")
-proc, port = start_server(SERVER, ["--backend", "cpu", "--data", DATA, "--max-sessions", "16", "--max-connections-per-ip", "0",
+data = os.path.join(tmp, "data")  # a copy, so that files can change under the server
+os.makedirs(data)
+shutil.copy(os.path.join(DATA, "ch2better.nii.gz"), data)
+proc, port = start_server(SERVER, ["--backend", "cpu", "--data", data, "--max-sessions", "16", "--max-connections-per-ip", "0",
                                    "--drain-seconds", "3", "--idle-timeout", "60"], os.path.join(tmp, "server.log"))
 try:
     if check(port is not None, "the server starts"):
         base_fds = fds(proc.pid)
         for fault, what in ((thousand, "1000 connections"), (vanish_mid_load, "vanishing mid-load"),
-                            (vanish_mid_frame, "vanishing mid-frame"), (never_reads, "a client that never reads")):
+                            (vanish_mid_frame, "vanishing mid-frame"), (shrinks_mid_load, "a file shrinking while it loads"),
+                            (removed_mid_load, "a file removed while it loads"), (never_reads, "a client that never reads")):
             asyncio.run(with_victim(port, fault, what))
         for s in slow:
             reset(s)

@@ -6,10 +6,12 @@
 #include <gtest/gtest.h>
 
 #include <thread>
+#include <unistd.h>
 #include <zlib.h>
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -463,6 +465,96 @@ TEST(ReadProgress, IncreasingFractionsEndingAtOne) {
   read_volume(path);  // no scope: nothing reported
   std::thread([&] { read_volume(path); }).join();
   EXPECT_EQ(seen.size(), n);
+}
+
+}  // namespace
+}  // namespace cutaway
+
+namespace cutaway {
+namespace {
+
+// Files that change while they are read (the reader's own progress reports are the moment: the
+// first MiB is in, the rest is not). A file that shrinks is refused with a Truncated error naming
+// it; one removed meanwhile is read whole and right (its descriptor keeps it, as with any POSIX
+// reader); one replaced by a rename is the file that was opened, never a mixture.
+struct Changing {
+  std::string name;    // the file read_volume opens
+  std::string data;    // the file that holds the voxels (the same, or a detached one)
+  bool compressed;
+};
+
+std::vector<Changing> changing_files(const TempDir& t, std::vector<std::uint8_t>& voxels) {
+  constexpr int kX = 256, kY = 256, kZ = 96;  // 6 MiB of u8, six progress reports
+  voxels.resize(std::size_t(kX) * kY * kZ);
+  std::uint32_t s = 12345;  // incompressible, so that the gzip file is as long as the voxels
+  for (auto& v : voxels) v = std::uint8_t((s = s * 1664525u + 1013904223u) >> 24);
+  const std::size_t n = voxels.size();
+  const std::vector<char> nii = nifti1({kX, kY, kZ}, 2, 8, voxels.data(), n);
+  spit(t.file("a.nii"), nii.data(), nii.size());
+  spit_gz(t.file("a.nii.gz"), nii.data(), nii.size());
+  std::string nrrd = "NRRD0004\ntype: unsigned char\ndimension: 3\nsizes: 256 256 96\nencoding: raw\n\n";
+  nrrd.append(reinterpret_cast<const char*>(voxels.data()), n);
+  spit(t.file("a.nrrd"), nrrd);
+  spit(t.file("a.raw"), voxels.data(), n);
+  spit(t.file("a.mhd"), "ObjectType = Image\nNDims = 3\nDimSize = 256 256 96\nElementType = MET_UCHAR\nElementDataFile = a.raw\n");
+  spit(t.file("a.dat"), "ObjectFileName: a.raw\nResolution: 256 256 96\nSliceThickness: 1 1 1\nFormat: UCHAR\n");
+  return {{t.file("a.nii"), t.file("a.nii"), false},   {t.file("a.nii.gz"), t.file("a.nii.gz"), true},
+          {t.file("a.nrrd"), t.file("a.nrrd"), false}, {t.file("a.mhd"), t.file("a.raw"), false},
+          {t.file("a.dat"), t.file("a.raw"), false}};
+}
+
+TEST(FilesChangingWhileRead, AFileThatShrinksIsRefusedNamingIt) {
+  TempDir t;
+  std::vector<std::uint8_t> voxels;
+  for (const Changing& c : changing_files(t, voxels)) {
+    SCOPED_TRACE(c.name);
+    const std::vector<char> whole = slurp(c.data);
+    bool cut = false;
+    try {
+      ReadProgress p([&](double) {
+        if (!cut) cut = ::truncate(c.data.c_str(), off_t(whole.size() / 2)) == 0;
+      }, c.compressed);
+      read_volume(c.name);
+      ADD_FAILURE() << "read without error although the file shrank to half";
+    } catch (const VolumeError& e) {
+      EXPECT_EQ(e.kind(), Kind::Truncated) << e.what();
+      EXPECT_NE(std::string(e.what()).find(io_base(c.data)), std::string::npos) << e.what();
+      if (!c.compressed) EXPECT_NE(std::string(e.what()).find("shrank while it was read"), std::string::npos) << e.what();
+    }
+    EXPECT_TRUE(cut) << "the file was cut while it was read";
+    spit(c.data, whole.data(), whole.size());  // whole again for the next format
+  }
+}
+
+TEST(FilesChangingWhileRead, AFileRemovedOrReplacedMeanwhileIsReadAsOpened) {
+  TempDir t;
+  std::vector<std::uint8_t> voxels;
+  for (const Changing& c : changing_files(t, voxels)) {
+    SCOPED_TRACE(c.name);
+    const std::vector<char> whole = slurp(c.data);
+    for (const bool replace : {false, true}) {
+      bool done = false;
+      VolumePtr v;
+      {
+        ReadProgress p([&](double) {
+          if (done) return;
+          done = true;
+          if (!replace) {
+            done = ::unlink(c.data.c_str()) == 0;
+          } else {  // another file of the same size (zeros) renamed over it
+            const std::vector<char> zeros(whole.size(), 0);
+            spit(c.data + ".new", zeros.data(), zeros.size());
+            done = ::rename((c.data + ".new").c_str(), c.data.c_str()) == 0;
+          }
+        }, c.compressed);
+        v = read_volume(c.name);
+      }
+      EXPECT_TRUE(done);
+      ASSERT_EQ(v->bytes(), voxels.size());
+      EXPECT_EQ(std::memcmp(v->data(), voxels.data(), voxels.size()), 0) << (replace ? "replaced" : "removed");
+      spit(c.data, whole.data(), whole.size());
+    }
+  }
 }
 
 }  // namespace

@@ -328,6 +328,48 @@ TEST(Catalog, AVolumeLargerThanTheBudgetIsRefusedBeforeItIsRead) {
   fs::remove_all(dir);
 }
 
+// A kept volume is the file's only while the file is as it was read: a data file replaced
+// (renamed over), rewritten (a later modification time) or removed since is read again on the
+// next open (removed: not found), while a session holding the old copy keeps it; an unchanged
+// file is not read again.
+TEST(Catalog, AKeptVolumeWhoseFilesChangedIsReadAgain) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("cutaway-catalog-stale-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const auto raw = [&](char value, const fs::path& p) { std::ofstream(p, std::ios::binary) << std::string(64, value); };
+  std::ofstream(dir / "a.mhd") << "ObjectType = Image\nNDims = 3\nDimSize = 4 4 4\nElementType = MET_UCHAR\nElementDataFile = a.raw\n";
+  raw(1, dir / "a.raw");
+  Catalog c(dir.string());
+  const VolumePtr v1 = c.open("a.mhd");
+  EXPECT_EQ(v1->value(3, 3, 3), 1);
+  EXPECT_EQ(c.open("a.mhd").get(), v1.get());
+  EXPECT_EQ(c.loads(), 1u);
+
+  raw(2, dir / "a.raw.new");
+  fs::rename(dir / "a.raw.new", dir / "a.raw");  // replaced
+  const VolumePtr v2 = c.open("a.mhd");
+  EXPECT_EQ(c.loads(), 2u);
+  EXPECT_EQ(v2->value(3, 3, 3), 2);
+  EXPECT_EQ(v1->value(3, 3, 3), 1);  // the holder's copy is untouched
+
+  raw(3, dir / "a.raw");  // rewritten in place, same size; its time set later, as a later write's
+  fs::last_write_time(dir / "a.raw", fs::last_write_time(dir / "a.raw") + std::chrono::seconds(2));
+  EXPECT_EQ(c.open("a.mhd")->value(0, 0, 0), 3);
+  EXPECT_EQ(c.loads(), 3u);
+  EXPECT_EQ(c.open("a.mhd")->value(0, 0, 0), 3);
+  EXPECT_EQ(c.loads(), 3u);  // unchanged since: not read again
+
+  fs::remove(dir / "a.raw");
+  try {
+    c.open("a.mhd");
+    ADD_FAILURE() << "a volume whose data file was removed still opened";
+  } catch (const VolumeError& e) {
+    EXPECT_EQ(e.kind(), VolumeError::Kind::NotFound) << e.what();
+  }
+  EXPECT_EQ(v2->value(3, 3, 3), 2);
+  fs::remove_all(dir);
+}
+
 TEST(Catalog, NamesResolveOnlyInsideTheDataDirectory) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::temp_directory_path() / "cutaway-catalog-test";

@@ -35,7 +35,7 @@ VolumePtr read_dat(const std::string& path, const ReadOptions& opts) {
       fail(Kind::BadHeader, path, "neither a text .dat descriptor nor a binary .dat volume (size does not match)");
     VolumeGeometry g;
     g.dims = dims;
-    const std::vector<std::byte> data = io::read_range(path, 6, bytes);
+    const std::vector<std::byte> data = io::read_range(path, 6, bytes, io::Report::Voxels);
     return io::decode_raw(path, data.data(), data.size(), io::RawType::U16, false, g, 1, 0, io::base_name(path), "");
   }
   std::map<std::string, std::string> f;
@@ -80,7 +80,7 @@ VolumePtr read_dat(const std::string& path, const ReadOptions& opts) {
   if (raw_size != bytes)
     fail(raw_size < bytes ? Kind::Truncated : Kind::BadHeader, raw,
          "holds " + std::to_string(raw_size) + " bytes; the descriptor " + io::base_name(path) + " implies " + std::to_string(bytes));
-  const std::vector<std::byte> data = io::read_range(raw, 0, bytes);
+  const std::vector<std::byte> data = io::read_range(raw, 0, bytes, io::Report::Voxels);
   return io::decode_raw(path, data.data(), data.size(), type, false, g, 1, 0, io::base_name(path), "");
 }
 

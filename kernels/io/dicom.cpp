@@ -524,6 +524,7 @@ DecodedFile decode_file(const std::string& file) {
   std::ifstream f(file, std::ios::binary);
   if (!f) fail(Kind::NotFound, file, "cannot open");
   const std::string data((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  if (auto s = stamp_file(file)) ReadSources::opened(std::move(*s));
   std::istringstream stream(data);
   gdcm::ImageReader ir;
   ir.SetStream(stream);
@@ -591,6 +592,8 @@ std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path) {
 }
 
 VolumePtr read_dicom(const std::string& path, const ReadOptions& opts) {
+  // The folder's stamp too: a file added to the series changes it.
+  if (auto s = stamp_file(path)) ReadSources::opened(std::move(*s));
   std::map<std::string, SeriesGroup> groups = group_series(path);
   SeriesGroup* chosen = nullptr;
   if (!opts.dicom_series.empty()) {

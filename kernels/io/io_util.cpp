@@ -12,7 +12,10 @@
 #include <fstream>
 #include <limits>
 #include <sstream>
+#include <cerrno>
+#include <fcntl.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include "kernels/core/thread_pool.hpp"
 
@@ -39,13 +42,38 @@ std::uint64_t file_size(const std::string& path) {
   return std::uint64_t(st.st_size);
 }
 
+FileStamp stamp_of(const std::string& path, const struct stat& st) {
+  return {path, std::uint64_t(st.st_dev), std::uint64_t(st.st_ino), std::uint64_t(st.st_size),
+          std::int64_t(st.st_mtim.tv_sec) * 1000000000 + st.st_mtim.tv_nsec};
+}
+
 namespace {
 thread_local ReadProgress* t_progress = nullptr;
+thread_local ReadSources* t_sources = nullptr;
 }  // namespace
 
 }  // namespace cutaway::io
 
 namespace cutaway {
+
+std::optional<FileStamp> stamp_file(const std::string& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0 || !(S_ISREG(st.st_mode) || S_ISDIR(st.st_mode))) return std::nullopt;
+  return io::stamp_of(path, st);
+}
+
+ReadSources::ReadSources() : outer_(io::t_sources) { io::t_sources = this; }
+ReadSources::~ReadSources() { io::t_sources = outer_; }
+void ReadSources::opened(FileStamp stamp) {
+  ReadSources* r = io::t_sources;
+  if (!r) return;
+  for (FileStamp& f : r->files_)
+    if (f.path == stamp.path) {
+      f = std::move(stamp);
+      return;
+    }
+  r->files_.push_back(std::move(stamp));
+}
 
 ReadProgress::ReadProgress(std::function<void(double)> sink, bool compressed)
     : sink_(std::move(sink)), read_weight_(compressed ? 0.3 : 1.0), outer_(io::t_progress) {
@@ -74,23 +102,44 @@ void ReadProgress::streamed(std::uint64_t done, std::uint64_t total) {
 
 namespace cutaway::io {
 
-std::vector<std::byte> read_range(const std::string& path, std::uint64_t offset, std::uint64_t n) {
-  const std::uint64_t size = file_size(path);
+std::vector<std::byte> read_range(const std::string& path, std::uint64_t offset, std::uint64_t n, Report report) {
+  // The size checked is the open file's (fstat), so a file renamed over between a stat and the
+  // open cannot pass the check with another file's size; a file that shrinks while it is read
+  // ends the read early and is refused; one removed meanwhile is read whole (its descriptor keeps
+  // it), as any POSIX reader would.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
+    if (errno == ENOENT) fail(VolumeError::Kind::NotFound, path, "file not found");
+    fail(VolumeError::Kind::Io, path, std::string("cannot open (") + std::strerror(errno) + ")");
+  }
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) fail(VolumeError::Kind::Io, path, std::string("cannot stat (") + std::strerror(errno) + ")");
+  if (!S_ISREG(st.st_mode)) fail(VolumeError::Kind::Io, path, "not a regular file");
+  const std::uint64_t size = std::uint64_t(st.st_size);
+  ReadSources::opened(stamp_of(path, st));
   if (offset > size || n > size - offset)
     fail(VolumeError::Kind::Truncated, path,
          "file holds " + std::to_string(size) + " bytes, needs " + std::to_string(offset + n));
-  std::ifstream f(path, std::ios::binary);
-  if (!f) fail(VolumeError::Kind::Io, path, "cannot open");
   std::vector<std::byte> buf(n);
-  f.seekg(std::streamoff(offset));
   // In pieces, so that a large read reports its progress.
   constexpr std::uint64_t kChunk = std::uint64_t(1) << 20;
   for (std::uint64_t done = 0; done < n;) {
     const std::uint64_t take = std::min(kChunk, n - done);
-    f.read(reinterpret_cast<char*>(buf.data() + done), std::streamsize(take));
-    if (std::uint64_t(f.gcount()) != take) fail(VolumeError::Kind::Truncated, path, "short read");
-    done += take;
-    ReadProgress::file_read(done, n);
+    const ssize_t r = ::pread(fd, buf.data() + done, std::size_t(take), off_t(offset + done));
+    if (r < 0) {
+      if (errno == EINTR) continue;
+      fail(VolumeError::Kind::Io, path, std::string("read failed (") + std::strerror(errno) + ")");
+    }
+    if (r == 0)
+      fail(VolumeError::Kind::Truncated, path,
+           "the file shrank while it was read: it ended after " + std::to_string(offset + done) + " of " +
+               std::to_string(offset + n) + " bytes");
+    done += std::uint64_t(r);
+    if (report == Report::Voxels) ReadProgress::file_read(done, n);
   }
   return buf;
 }
@@ -365,10 +414,10 @@ std::vector<std::byte> read_payload(const std::string& path, std::uint64_t offse
       if (expected > size) fail(VolumeError::Kind::Truncated, path, "file holds " + std::to_string(size) + " bytes, needs " + std::to_string(expected));
       offset = size - expected;
     }
-    return read_range(path, offset, expected);
+    return read_range(path, offset, expected, Report::Voxels);
   }
   if (offset > size) fail(VolumeError::Kind::Truncated, path, "file ends before its voxel data");
-  const std::vector<std::byte> src = read_range(path, offset, size - offset);
+  const std::vector<std::byte> src = read_range(path, offset, size - offset, Report::Voxels);
   if (enc == Encoding::Gzip) return inflate_exact(path, src.data(), src.size(), expected);
   const std::string text(reinterpret_cast<const char*>(src.data()), src.size());
   std::vector<std::byte> out(expected);

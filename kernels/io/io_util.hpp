@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include <sys/stat.h>
+
 #include "kernels/core/error.hpp"
 #include "kernels/core/volume.hpp"
 #include "kernels/io/volume_io.hpp"
@@ -21,8 +23,14 @@ std::size_t raw_size(RawType t);
 [[noreturn]] void fail(VolumeError::Kind k, const std::string& path, const std::string& what);
 
 std::uint64_t file_size(const std::string& path);  // NotFound if missing
-// Reads [offset, offset + n) of a file; Truncated if the file is shorter.
-std::vector<std::byte> read_range(const std::string& path, std::uint64_t offset, std::uint64_t n);
+// The stamp of an open file (fstat's), for ReadSources.
+FileStamp stamp_of(const std::string& path, const struct stat& st);
+// Reads [offset, offset + n) of a file; Truncated if the file is shorter, or shrinks while it is
+// read. Report::Voxels: the read is of the volume's data and goes to ReadProgress (a header's read
+// must not, or its few bytes would report the whole read done).
+enum class Report { No, Voxels };
+std::vector<std::byte> read_range(const std::string& path, std::uint64_t offset, std::uint64_t n,
+                                  Report report = Report::No);
 // Inflates a zlib or gzip stream into exactly `expected` bytes; Truncated or BadData otherwise.
 std::vector<std::byte> inflate_exact(const std::string& path, const std::byte* src, std::size_t n,
                                      std::uint64_t expected);

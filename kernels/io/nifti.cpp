@@ -4,6 +4,9 @@
 // standard: sform when sform_code > 0, else qform when qform_code > 0, else pixdim alone; the
 // result is converted from NIfTI's RAS to LPS.
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
 #include <zlib.h>
 
 #include <algorithm>
@@ -22,7 +25,15 @@ using Kind = VolumeError::Kind;
 
 struct GzFile {
   gzFile f = nullptr;
-  explicit GzFile(const std::string& path) : f(gzopen(path.c_str(), "rb")) {}
+  // Opened as a descriptor first, so that the stamp recorded is of the file read.
+  explicit GzFile(const std::string& path) {
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return;
+    struct stat st {};
+    if (::fstat(fd, &st) == 0 && S_ISREG(st.st_mode)) ReadSources::opened(io::stamp_of(path, st));
+    f = gzdopen(fd, "rb");
+    if (!f) ::close(fd);
+  }
   ~GzFile() {
     if (f) gzclose(f);
   }
@@ -39,6 +50,10 @@ struct GzFile {
       if (r < 0) {
         int err = 0;
         const char* msg = gzerror(f, &err);
+        // Z_BUF_ERROR: the stream stopped before its end (a cut-off file, or one that shrank
+        // while it was read); anything else is corrupt data.
+        if (err == Z_BUF_ERROR)
+          fail(Kind::Truncated, path, std::string("compressed data ends early (") + (msg ? msg : "zlib") + ")");
         fail(Kind::BadData, path, std::string("corrupt compressed data (") + (msg ? msg : "zlib") + ")");
       }
       if (r == 0) break;
@@ -246,10 +261,11 @@ VolumePtr read_nifti(const std::string& path, const ReadOptions& opts) {
       fail(Kind::BadHeader, path, "vox_offset " + std::to_string(h.vox_offset) + " is before the end of the header");
     offset = std::uint64_t(h.vox_offset);
   }
+  bool gz = false;
   {
     // An uncompressed file must hold the voxels before we allocate for them.
     const std::vector<std::byte> magic = io::read_range(data_path, 0, std::min<std::uint64_t>(2, io::file_size(data_path)));
-    const bool gz = magic.size() == 2 && magic[0] == std::byte(0x1f) && magic[1] == std::byte(0x8b);
+    gz = magic.size() == 2 && magic[0] == std::byte(0x1f) && magic[1] == std::byte(0x8b);
     const std::uint64_t size = io::file_size(data_path);
     if (!gz && (offset > size || bytes > size - offset))
       fail(Kind::Truncated, data_path, "file holds " + std::to_string(size) + " bytes, needs " + std::to_string(offset + bytes));
@@ -263,7 +279,9 @@ VolumePtr read_nifti(const std::string& path, const ReadOptions& opts) {
     }
     const std::uint64_t n = f.read(data_path, buf.data(), bytes, true);
     if (n < bytes)
-      fail(Kind::Truncated, data_path, "voxel data holds " + std::to_string(n) + " bytes, needs " + std::to_string(bytes));
+      fail(Kind::Truncated, data_path,
+           std::string(gz ? "" : "the file shrank while it was read: ") + "voxel data holds " + std::to_string(n) +
+               " bytes, needs " + std::to_string(bytes));
     // Read on to the end of the stream so that gzip's CRC check sees every byte (corruption that
     // still inflates is caught there). Trailing bytes after the voxels are allowed.
     char tail[4096];

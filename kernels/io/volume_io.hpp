@@ -4,7 +4,9 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "kernels/core/volume.hpp"
 
@@ -40,6 +42,36 @@ class ReadProgress {
   double read_weight_;
   double last_ = 0;
   ReadProgress* outer_;
+};
+
+// A file as it was when read: its device, inode, size and modification time. A cache compares
+// the stamps of the files a volume came from with theirs now to tell whether its copy is still
+// the files' (a file replaced, rewritten or removed since is not).
+struct FileStamp {
+  std::string path;
+  std::uint64_t device = 0, inode = 0, size = 0;
+  std::int64_t mtime_ns = 0;
+  bool operator==(const FileStamp&) const = default;
+};
+// The file's (or folder's) stamp now; nothing where it is gone. A folder's stamp changes when a
+// file is added to it, removed or renamed.
+std::optional<FileStamp> stamp_file(const std::string& path);
+
+// While one lives, the files that volume reads on the constructing thread take their data from
+// are recorded, once each, with their stamps as opened.
+class ReadSources {
+ public:
+  ReadSources();
+  ~ReadSources();
+  ReadSources(const ReadSources&) = delete;
+  ReadSources& operator=(const ReadSources&) = delete;
+  const std::vector<FileStamp>& files() const { return files_; }
+  // Called by the readers for each file they read from.
+  static void opened(FileStamp stamp);
+
+ private:
+  std::vector<FileStamp> files_;
+  ReadSources* outer_;
 };
 
 // Reads a volume by its file name: .nii, .nii.gz, .hdr (NIfTI-1/-2), .nrrd, .nhdr, .mha, .mhd,

@@ -424,34 +424,37 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
     else if (const auto* s = std::get_if<api::SetScene>(&r.body)) names = {s->document.volume, s->document.labels};
     send(std::make_shared<std::string>(api::event("loading", {{"id", r.id}, {"name", names[0]}}).dump()), false);
     srv_.spawn([self = shared_from_this(), r = std::move(r), names, t, catalog = srv_.catalog, &srv = srv_]() mutable {
-      std::vector<VolumePtr> keep;  // held until applied: the catalog cannot evict them meanwhile
-      VolumePtr volume;               // names[0], where it opened
-      for (const std::string& n : names)
-        if (!n.empty()) try {
-            double sent = 0;
-            keep.push_back(catalog->open(n, [&](double f) {
-              // At most one event per 5 % (and the last).
-              if (f < sent + 0.05 && f < 1) return;
-              sent = f;
-              self->send(std::make_shared<std::string>(api::event("progress", {{"id", r.id}, {"name", n}, {"fraction", f}}).dump()), false);
-            }));
-            if (&n == &names[0]) volume = keep.back();
-          } catch (const std::exception&) {
-            // Applying the request reports the error.
-          }
+      // Held until applied (the catalog cannot evict them meanwhile) and applied as read: the
+      // session takes these, not the catalog's (which may have read them again since).
+      std::map<std::string, VolumePtr> loaded;
+      std::exception_ptr failed;  // the first read's error: the reply, without a second read
+      for (const std::string& n : names) {
+        if (n.empty() || failed || loaded.count(n)) continue;
+        try {
+          double sent = 0;
+          loaded[n] = catalog->open(n, [&](double f) {
+            // At most one event per 5 % (and the last).
+            if (f < sent + 0.05 && f < 1) return;
+            sent = f;
+            self->send(std::make_shared<std::string>(api::event("progress", {{"id", r.id}, {"name", n}, {"fraction", f}}).dump()), false);
+          });
+        } catch (const std::exception&) {
+          failed = std::current_exception();
+        }
+      }
       // The session's renderer, its JPEG encoder and the volume's device copy are made here, not
       // in a render thread's frame (where the sessions behind it would wait for them).
-      if (volume) try {
+      if (auto it = loaded.find(names[0]); it != loaded.end() && !failed) try {
           std::lock_guard<std::mutex> rl(self->slot_->renderer_mutex);
-          self->slot_->renderer_for(srv.cfg.backend).prepare(volume.get());
+          self->slot_->renderer_for(srv.cfg.backend).prepare(it->second.get());
         } catch (const std::exception& e) {
           spdlog::warn("preparing a renderer: {}", e.what());  // the first frame tries again and reports
         }
-      net::post(self->ws_.get_executor(), [self, r = std::move(r), keep, t] {
+      net::post(self->ws_.get_executor(), [self, r = std::move(r), loaded = std::move(loaded), failed, t] {
         nlohmann::json reply;
         {
           std::lock_guard<std::mutex> lock(self->slot_->mutex);
-          reply = self->slot_->session.handle(r, t);
+          reply = self->slot_->session.handle_loaded(r, t, loaded, failed);
         }
         self->send(std::make_shared<std::string>(api::event("loaded", {{"id", r.id}}).dump()), false);
         self->answer(reply);

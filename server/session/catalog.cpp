@@ -105,9 +105,15 @@ VolumePtr Catalog::open(const std::string& name, const std::function<void(double
   {
     std::unique_lock<std::mutex> lock(mutex_);
     for (auto it = recent_.begin(); it != recent_.end(); ++it)
-      if (it->first == path) {
+      if (it->path == path) {
+        const bool current = std::all_of(it->sources.begin(), it->sources.end(),
+                                         [](const FileStamp& f) { return stamp_file(f.path) == f; });
+        if (!current) {  // read again below; sessions holding the old copy keep it
+          recent_.erase(it);
+          break;
+        }
         recent_.splice(recent_.begin(), recent_, it);
-        return recent_.front().second;
+        return recent_.front().volume;
       }
     // One load per file: a second open while the first reads waits for it (one resident copy).
     if (auto it = loading_.find(path); it != loading_.end()) {
@@ -131,6 +137,7 @@ VolumePtr Catalog::open(const std::string& name, const std::function<void(double
   ReadOptions limits;
   limits.max_bytes = std::min(limits.max_bytes, budget_);
   VolumePtr v;
+  ReadSources sources;
   try {
     if (path.rfind("pacs:", 0) == 0) {
       // Fetched into the cache (80 % of the progress), then read as a DICOM folder.
@@ -154,23 +161,23 @@ VolumePtr Catalog::open(const std::string& name, const std::function<void(double
   ++loads_;
   // Admission: what sessions hold (the catalog's own reference aside) plus this one.
   std::uint64_t held = v->bytes();
-  for (const auto& [p, vol] : recent_)
-    if (vol.use_count() > 1 && p != path) held += vol->bytes();
+  for (const Cached& c : recent_)
+    if (c.volume.use_count() > 1 && c.path != path) held += c.volume->bytes();
   if (held > budget_) {
     lock.unlock();
     give_up(std::make_exception_ptr(InvalidArgument(
         "open_volume.name: '" + name + "' (" + std::to_string(v->bytes() >> 20) + " MiB) would take the volumes in use to " +
         std::to_string(held >> 20) + " MiB, over this server's budget of " + std::to_string(budget_ >> 20) + " MiB")));
   }
-  recent_.emplace_front(path, v);
+  recent_.push_front({path, v, sources.files()});
   loading_.erase(path);
   // Evict the least recently used volumes no session holds while over the budget.
   std::uint64_t total = 0;
-  for (const auto& [p, vol] : recent_) total += vol->bytes();
+  for (const Cached& c : recent_) total += c.volume->bytes();
   for (auto it = std::prev(recent_.end()); total > budget_ && it != recent_.begin();) {
     auto prev = std::prev(it);
-    if (it->second.use_count() == 1) {
-      total -= it->second->bytes();
+    if (it->volume.use_count() == 1) {
+      total -= it->volume->bytes();
       recent_.erase(it);
     }
     it = prev;
@@ -188,7 +195,7 @@ std::uint64_t Catalog::loads() const {
 std::uint64_t Catalog::resident_bytes() const {
   std::lock_guard<std::mutex> lock(mutex_);
   std::uint64_t total = 0;
-  for (const auto& [p, vol] : recent_) total += vol->bytes();
+  for (const Cached& c : recent_) total += c.volume->bytes();
   return total;
 }
 

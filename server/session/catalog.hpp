@@ -5,6 +5,8 @@
 // The volumes a server offers: the files of its data directory and the phantom. A name resolves
 // only inside the data directory; a volume is loaded once and shared by every session while any
 // holds it, and kept (least recently used first out) under a memory budget after the last lets go.
+// A kept volume whose files have changed since (rewritten, replaced, removed; for a DICOM folder
+// also a file added) is read again on the next open; sessions holding the old copy keep it.
 
 #include <cstdint>
 #include <functional>
@@ -17,6 +19,7 @@
 #include <vector>
 
 #include "kernels/core/volume.hpp"
+#include "kernels/io/volume_io.hpp"
 #include "server/session/pacs_source.hpp"
 
 namespace cutaway::server {
@@ -56,7 +59,12 @@ class Catalog {
   std::string dir_;
   std::uint64_t budget_;
   mutable std::mutex mutex_;
-  std::list<std::pair<std::string, VolumePtr>> recent_;  // most recent first
+  struct Cached {
+    std::string path;
+    VolumePtr volume;
+    std::vector<FileStamp> sources;  // the files it was read from, as they were
+  };
+  std::list<Cached> recent_;  // most recent first
   std::map<std::string, std::shared_future<VolumePtr>> loading_;  // files being read now
   std::uint64_t loads_ = 0;
   std::shared_ptr<PacsSource> pacs_;

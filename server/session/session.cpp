@@ -143,13 +143,30 @@ json Session::handle(const api::Request& r, std::uint64_t now_us) {
   });
 }
 
+json Session::handle_loaded(const api::Request& r, std::uint64_t now_us, const std::map<std::string, VolumePtr>& loaded,
+                            std::exception_ptr load_error) {
+  if (load_error) return reply_to(r, [&]() -> json { std::rethrow_exception(load_error); });
+  struct Reset {
+    const std::map<std::string, VolumePtr>*& p;
+    ~Reset() { p = nullptr; }
+  } reset{preloaded_};
+  preloaded_ = &loaded;
+  return handle(r, now_us);
+}
+
+VolumePtr Session::volume(const std::string& name) {
+  if (preloaded_)
+    if (auto it = preloaded_->find(name); it != preloaded_->end()) return it->second;
+  return catalog_->open(name);
+}
+
 json answer_pacs_search(const Catalog& catalog, const api::Request& r) {
   return reply_to(r, [&] { return pacs_search(catalog, std::get<api::PacsSearch>(r.body)); });
 }
 
 void Session::open(const std::string& name, const std::string& labels) {
-  VolumePtr v = catalog_->open(name);
-  VolumePtr l = labels.empty() ? nullptr : catalog_->open(labels);
+  VolumePtr v = volume(name);
+  VolumePtr l = labels.empty() ? nullptr : volume(labels);
   if (l) check_aligned(v->geometry(), l->geometry(), 1e-3);
   Scene s;
   s.volume = v;
@@ -274,8 +291,8 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           changes = false;
         } else if constexpr (std::is_same_v<T, api::SetScene>) {
           const SceneDocument& d = b.document;
-          VolumePtr v = catalog_->open(d.volume);
-          VolumePtr l = d.labels.empty() ? nullptr : catalog_->open(d.labels);
+          VolumePtr v = volume(d.volume);
+          VolumePtr l = d.labels.empty() ? nullptr : volume(d.labels);
           // A cut stays live (later cut, layout and parts requests work on it as after `cut`): the
           // session's view cuts and lays out, make_scene does the rest, so nothing runs twice.
           SceneDocument rest = d;

@@ -9,6 +9,8 @@
 // it; the tests drive it directly.
 
 #include <cstdint>
+#include <exception>
+#include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -47,6 +49,12 @@ class Session {
   // One text message in, its reply out. Never throws; a rejected request changes nothing.
   nlohmann::json handle_text(std::string_view text, std::uint64_t now_us);
   nlohmann::json handle(const api::Request& r, std::uint64_t now_us);
+  // A request whose volumes were read beforehand (the server reads open_volume's and set_scene's
+  // off the connection's thread): `loaded` holds them by name and is used instead of the catalog;
+  // `load_error`, the first read's failure, is then the reply (a file is not read twice, and the
+  // error told is the read's).
+  nlohmann::json handle_loaded(const api::Request& r, std::uint64_t now_us, const std::map<std::string, VolumePtr>& loaded,
+                               std::exception_ptr load_error);
   // What hello's ack lists: "dicom" where this build reads DICOM, "pacs" where a PACS is set.
   nlohmann::json capabilities() const;
 
@@ -64,11 +72,13 @@ class Session {
  private:
   nlohmann::json apply(const api::Request& r, std::uint64_t now_us);
   void open(const std::string& name, const std::string& labels);
+  VolumePtr volume(const std::string& name);  // the preloaded one, else the catalog's
   Scene current_scene(std::uint64_t now_us);
   nlohmann::json scene_document(std::uint64_t now_us);
   double aspect() const { return double(width_) / double(height_); }
 
   std::shared_ptr<Catalog> catalog_;
+  const std::map<std::string, VolumePtr>* preloaded_ = nullptr;  // during handle_loaded
   SessionLimits limits_;
   Scene scene_;  // volume, transfer function, camera, labels, context; parts come from view_
   std::string volume_name_, labels_name_;
