@@ -4,6 +4,8 @@
 # (.devbin/stage, made here by deploy/container/stage.sh from a CUDA build) as the container runs
 # it, then capacity searches for docs/DEPLOY.md's capacity model. Results in $OUT.
 #   STAGES="tests smoke capacity" CONFIGS="1024x1024:standard 512x512:standard" bash scripts/device-deploy.sh
+# Stages: tests, smoke, capacity, sanitize (compute-sanitizer over the CUDA tests), sanitize-server
+# (over the server under load), soak, fuzz (long libFuzzer runs on the spare cores, beside the rest).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-/tmp/out}
@@ -17,9 +19,23 @@ stages=${STAGES:-tests smoke capacity}
 port=$((20080 + RANDOM % 1000))
 metrics() { (exec 3<>"/dev/tcp/127.0.0.1/$1"; printf 'GET %s HTTP/1.0\r\n\r\n' "${2:-/metrics}" >&3; cat <&3); }
 
+if [[ " $stages " == *" fuzz "* ]]; then
+  # Long fuzz runs on the CPU cores the other stages leave (FUZZ_CPUS), in the background while
+  # they run: .devfuzz holds the -DCUTAWAY_FUZZ=ON binaries (tests/fuzz/) and the corpora made here
+  # (FUZZ_CORPUS), the staged tree the libraries they need (GDCM's).
+  echo "== fuzz (background, CPUs ${FUZZ_CPUS:-6-15}): ${FUZZ_TARGETS:-nrrd dat}, ${FUZZ_RUNS:-10000000} runs each, ${FUZZ_JOBS:-10} jobs"
+  (FUZZ_MAX_LEN=${FUZZ_MAX_LEN:-65536} FUZZ_CORPUS=$PWD/${FUZZ_DIR:-.devfuzz}/corpus FUZZ_JOBS=${FUZZ_JOBS:-10} FUZZ_RUNS=${FUZZ_RUNS:-10000000} FUZZ_TARGETS="${FUZZ_TARGETS:-nrrd dat}" \
+    LD_LIBRARY_PATH=$T/lib taskset -c "${FUZZ_CPUS:-6-15}" bash tests/fuzz/run.sh "${FUZZ_DIR:-.devfuzz}" "${FUZZ_SECONDS:-250}" "$OUT/fuzz" \
+    >"$OUT/fuzz.txt" 2>&1; echo "fuzz exit $?" >>"$OUT/fuzz.txt") &
+  fuzz_pid=$!
+fi
+# The GPU stages keep to the cores the fuzzers leave.
+gpu_cpus=${GPU_CPUS:-0-5}
+[[ " $stages " == *" fuzz "* ]] || gpu_cpus=0-$(($(nproc) - 1))
+
 if [[ " $stages " == *" tests "* ]]; then
   echo "== GPU tests (CUDA, nvJPEG, server)"
-  LD_LIBRARY_PATH=$T/lib CUTAWAY_REQUIRE_DATA=1 CUTAWAY_REQUIRE_NVJPEG=1 timeout 300 .devbin/bin/cutaway_tests --gtest_brief=1 \
+  LD_LIBRARY_PATH=$T/lib CUTAWAY_REQUIRE_DATA=1 CUTAWAY_REQUIRE_NVJPEG=1 timeout 300 taskset -c "$gpu_cpus" .devbin/bin/cutaway_tests --gtest_brief=1 \
     --gtest_filter='*Cuda*:*Gpu*:*GPU*:Server*' 2>&1 | grep -v "^\[20" | tee "$OUT/tests.txt" | tail -15
 fi
 
@@ -70,10 +86,35 @@ if [[ " $stages " == *" sanitize "* ]]; then
   done
 fi
 
+if [[ " $stages " == *" sanitize-server "* ]]; then
+  # compute-sanitizer over the whole server (CUDA backend, render threads, nvJPEG) while
+  # cutaway-load drives 4 sessions; SIGTERM to the server itself (not the sanitizer) ends it.
+  CS=$(command -v compute-sanitizer || echo /usr/local/cuda/bin/compute-sanitizer)
+  for tool in ${SANITIZE_TOOLS:-memcheck racecheck}; do
+    sport=$((port + 500))
+    taskset -c "$gpu_cpus" timeout -s KILL "${SANITIZE_TIMEOUT:-200}" "$CS" --tool "$tool" --error-exitcode 9 "$T/bin/cutaway-server" \
+      --port "$sport" --backend cuda --max-connections-per-ip 0 --data /usr/share/mricron/templates >"$OUT/server-$tool.txt" 2>&1 &
+    spid=$!
+    for _ in $(seq 600); do (exec 3<>"/dev/tcp/127.0.0.1/$sport") 2>/dev/null && break; sleep 0.1; done
+    taskset -c "$gpu_cpus" "$T/bin/cutaway-load" --url "127.0.0.1:$sport" --sessions 4 --duration "${SANITIZE_LOAD_SECONDS:-20}" --rate 10 \
+      --size 512x512 --quality standard --volume ch2better.nii.gz --script orbit --json "$OUT/sanitize-$tool-load.json" \
+      >"$OUT/sanitize-$tool-load.txt" 2>&1
+    pkill -TERM -x cutaway-server; sleep 1; pkill -TERM -x cutaway-server
+    wait "$spid"; code=$?
+    echo "server under $tool: exit $code; $(grep -E "SUMMARY" "$OUT/server-$tool.txt" | tr '\n' ' ')"
+    grep -E "^all|frames" "$OUT/sanitize-$tool-load.txt" | head -3
+  done
+fi
+
 if [[ " $stages " == *" soak "* ]]; then
   echo "== soak: ${SOAK_SECONDS:-300} s, ${SOAK_SESSIONS:-32} sessions, 1024x1024 standard, CUDA"
-  (cd tests && python3 soak.py "$T/bin/cutaway-server" "$T/bin/cutaway-load" --backend cuda --seconds "${SOAK_SECONDS:-300}" \
+  (cd tests && taskset -c "$gpu_cpus" python3 soak.py "$T/bin/cutaway-server" "$T/bin/cutaway-load" --backend cuda --seconds "${SOAK_SECONDS:-300}" \
     --round 15 --sessions "${SOAK_SESSIONS:-32}" --size 1024x1024 --quality standard --volume ch2better.nii.gz \
     --data /usr/share/mricron/templates --json "$OUT/soak.json") >"$OUT/soak.txt" 2>&1
   tail -12 "$OUT/soak.txt"
+fi
+
+if [ -n "${fuzz_pid:-}" ]; then
+  wait "$fuzz_pid"
+  cat "$OUT/fuzz.txt"
 fi

@@ -246,8 +246,14 @@ try:
             asyncio.run(with_victim(port, fault, what))
         for s in slow:
             reset(s)
-        time.sleep(1.5)
-        sessions, conns = metric(port, "cutaway_sessions"), metric(port, "cutaway_connections")
+        # The server notices the resets and ends the sessions on its own threads: given up to 15 s
+        # (a loaded 2-core machine took more than 1.5 s).
+        deadline = time.monotonic() + 15
+        while True:
+            sessions, conns = metric(port, "cutaway_sessions"), metric(port, "cutaway_connections")
+            if (sessions == 0 and conns is not None and conns <= 1 and fds(proc.pid) <= base_fds + 2) or time.monotonic() > deadline:
+                break
+            time.sleep(0.2)
         check(sessions == 0 and conns is not None and conns <= 1, f"afterwards no session or connection is left ({sessions}, {conns})")
         check(fds(proc.pid) <= base_fds + 2, f"descriptors back where they were ({base_fds} -> {fds(proc.pid)})")
         check(http_get(port, "/healthz")[0] == 200, "the server still answers")

@@ -9,8 +9,14 @@
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
 #include <gtest/gtest.h>
+#include <sys/socket.h>
 #include <thread>
 
+#if defined(CUTAWAY_HAVE_CUDA)
+#include <cuda_runtime.h>
+#endif
+
+#include "kernels/render/renderer.hpp"
 #include "protocol/messages.hpp"
 #include "server/encode/encode.hpp"
 #include "server/http/server.hpp"
@@ -29,9 +35,9 @@ using nlohmann::json;
 struct Running {
   Server server;
   std::thread thread;
-  explicit Running(ServerConfig cfg) : server([&] {
+  explicit Running(ServerConfig cfg, const std::string& backend = "cpu") : server([&] {
     cfg.port = 0;
-    cfg.backend = "cpu";
+    cfg.backend = backend;
     return cfg;
   }()) {
     thread = std::thread([this] { server.run(); });
@@ -519,6 +525,99 @@ TEST(Server, FramesStayInOrderWithSeveralRenderThreads) {
       c->send({{"id", 1000 + std::int64_t(frame)}, {"type", "frame_ack"}, {"frame", frame}});
     } while (h.last_command != 19);
   }
+}
+
+
+// The GPU's memory really exhausted (as by another process on a shared card, not the server's
+// budget): a session whose volume does not fit gets a clear error for its frames, the session
+// already on the card keeps being served (on the same render thread, after the failure), and
+// once memory is free again the first session's next frame renders.
+#if defined(CUTAWAY_HAVE_CUDA)
+class GpuHog {  // takes every byte cudaMalloc gives, in smaller and smaller pieces
+ public:
+  GpuHog() {
+    for (std::size_t piece : {std::size_t(1) << 30, std::size_t(1) << 26, std::size_t(1) << 20}) {
+      for (;;) {
+        void* p = nullptr;
+        if (cudaMalloc(&p, piece) != cudaSuccess) {
+          (void)cudaGetLastError();
+          break;
+        }
+        held_.push_back(p);
+        bytes_ += piece;
+      }
+    }
+  }
+  ~GpuHog() { release(); }
+  GpuHog(const GpuHog&) = delete;
+  GpuHog& operator=(const GpuHog&) = delete;
+  void release() {
+    for (void* p : held_) cudaFree(p);
+    held_.clear();
+  }
+  std::size_t bytes() const { return bytes_; }
+
+ private:
+  std::vector<void*> held_;
+  std::size_t bytes_ = 0;
+};
+#endif
+
+TEST(ServerGpu, ExhaustedGpuMemoryFailsOnlyTheSessionThatNeedsMore) {
+#if !defined(CUTAWAY_HAVE_CUDA)
+  GTEST_SKIP() << "GPU test skipped: built without CUDA";
+#else
+  std::string why;
+  if (!cuda_available(&why)) GTEST_SKIP() << "GPU test skipped: " << why;
+  ServerConfig cfg;
+  cfg.render_threads = 1;  // both sessions' frames on one thread: one's failure must not be the other's
+  Running srv(cfg, "cuda");
+  const auto with_timeout = [](Client& c) {  // a missing frame fails the test instead of hanging it
+    timeval tv{20, 0};
+    ::setsockopt(c.ws.next_layer().native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  };
+  std::int64_t id = 100;
+  const auto orbit_frame = [&](Client& c) {  // an orbit, its ack and a frame that shows it
+    const std::int64_t rid = ++id;
+    c.send({{"id", rid}, {"type", "orbit"}, {"azimuth", 3}});
+    EXPECT_EQ(c.reply(rid)["type"], "ack");
+    for (;;) {
+      const api::FrameHeader h = header_of(c.frame());
+      c.send({{"id", ++id}, {"type", "frame_ack"}, {"frame", h.frame}});
+      if (h.last_command >= rid) return h;
+    }
+  };
+  Client a(srv.port());
+  with_timeout(a);
+  a.send({{"id", 1}, {"type", "size"}, {"width", 64}, {"height", 64}});
+  a.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:32"}});
+  ASSERT_EQ(a.reply(2)["type"], "ack");
+  orbit_frame(a);
+
+  GpuHog hog;
+  ASSERT_GT(hog.bytes(), std::size_t(1) << 30);
+  std::size_t free_bytes = 0, total = 0;
+  ASSERT_EQ(cudaMemGetInfo(&free_bytes, &total), cudaSuccess);
+  ASSERT_LT(free_bytes, std::size_t(64) << 20) << "the hog left room for the volume";
+
+  Client b(srv.port());
+  with_timeout(b);
+  b.send({{"id", 1}, {"type", "size"}, {"width", 64}, {"height", 64}});
+  b.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:320"}});  // 62.5 MiB of i16 on the card
+  EXPECT_EQ(b.reply(2)["type"], "ack");  // read on the CPU side
+  const json e = b.reply(-1);  // its first frame's error
+  EXPECT_EQ(e["type"], "error");
+  EXPECT_EQ(e["code"], "render");
+  EXPECT_NE(e.value("message", "").find("out of memory"), std::string::npos) << e.dump();
+  EXPECT_EQ(e.value("message", "").find('/'), std::string::npos) << "no build path in a client's text: " << e.dump();
+
+  for (int i = 0; i < 3; ++i) orbit_frame(a);  // still served, after b's failure on the same thread
+
+  hog.release();
+  const api::FrameHeader h = orbit_frame(b);  // memory back: b renders
+  EXPECT_EQ(h.width, 64);
+  orbit_frame(a);
+#endif
 }
 
 }  // namespace

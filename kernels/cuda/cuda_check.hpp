@@ -13,23 +13,37 @@
 
 namespace cutaway {
 
+// A failed CUDA call: the call, where (the source file's name, not the build's path: the text
+// reaches clients) and CUDA's error.
 class CudaError : public Error {
  public:
   CudaError(cudaError_t code, const char* expr, const char* file, int line)
-      : Error(std::string(file) + ":" + std::to_string(line) + ": " + expr + " failed: " +
+      : Error(std::string(base_name(file)) + ":" + std::to_string(line) + ": " + expr + " failed: " +
               cudaGetErrorName(code) + " (" + cudaGetErrorString(code) + ")"),
         code_(code) {}
   cudaError_t code() const { return code_; }
 
  private:
+  static const char* base_name(const char* f) {
+    const char* b = f;
+    for (const char* p = f; *p; ++p)
+      if (*p == '/') b = p + 1;
+    return b;
+  }
   cudaError_t code_;
 };
 
+// A failed runtime call also leaves its error as the thread's last error, which the next
+// CUDA_CHECK_LAUNCH on that thread would report as its own: a render thread serves many sessions,
+// so one session's failure (out of memory, say) would fail the next session's frame. It is taken
+// off here (a sticky error stays: cudaGetLastError does not clear those).
 #define CUDA_CHECK(expr)                                                       \
   do {                                                                         \
     const cudaError_t cutaway_err_ = (expr);                                   \
-    if (cutaway_err_ != cudaSuccess)                                           \
+    if (cutaway_err_ != cudaSuccess) {                                         \
+      (void)cudaGetLastError();                                                \
       throw ::cutaway::CudaError(cutaway_err_, #expr, __FILE__, __LINE__);     \
+    }                                                                          \
   } while (0)
 
 // After every kernel launch.

@@ -5,16 +5,28 @@
 # PROTOCOL.md's examples, the example scenes), after replaying the committed regression inputs
 # (tests/fuzz/regressions/TARGET/). Prints a table, writes JSON, keeps crashers in OUT.
 #   tests/fuzz/run.sh BUILD_DIR SECONDS [OUT_DIR]     (OUT_DIR default: out/fuzz; FUZZ_TARGETS="nrrd dicom" picks)
+# FUZZ_CORPUS=DIR keeps the corpora there. Long runs: FUZZ_JOBS=N runs N processes per target on one shared corpus, and FUZZ_RUNS=R stops
+# them after R executions in all (R/N each; SECONDS still bounds each). The readers' scratch files
+# FUZZ_MAX_LEN bounds an input (default 1 MiB; the long runs used 64 KiB). The readers' files
+# go to /dev/shm where it is writable (a disk's page faults made them 5 to 7 times slower).
 # Exit 1 when a regression input or a new input crashes a target.
 set -uo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/../.." && pwd)
-build=${1:?usage: run.sh BUILD_DIR SECONDS [OUT_DIR]}
+build=$(cd "${1:?usage: run.sh BUILD_DIR SECONDS [OUT_DIR]}" && pwd)
 seconds=${2:?usage: run.sh BUILD_DIR SECONDS [OUT_DIR]}
 out=${3:-$root/out/fuzz}
-mkdir -p "$out"
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
+out=$(mkdir -p "$out" && cd "$out" && pwd)
+jobs=${FUZZ_JOBS:-1}
+[ -w /dev/shm ] && export TMPDIR=${FUZZ_TMPDIR:-/dev/shm}
+# The corpora: a temporary folder, or FUZZ_CORPUS (kept, and grown by each run: a long run on
+# another machine can start from it).
+if [ -n "${FUZZ_CORPUS:-}" ]; then
+  work=$(mkdir -p "$FUZZ_CORPUS" && cd "$FUZZ_CORPUS" && pwd)
+else
+  work=$(mktemp -d)
+  trap 'rm -rf "$work"' EXIT
+fi
 seed() {  # seed TARGET FILE...: copies the files (at most 1 MiB each) into TARGET's corpus
   local t=$1; shift
   mkdir -p "$work/$t"
@@ -68,10 +80,22 @@ for t in ${FUZZ_TARGETS:-session scene frame_header multipart nifti niftigz nrrd
   # inside its own code (docs/RELIABILITY.md): the DICOM target runs in fork mode, going on past
   # them, and every input it kept is replayed below: one whose failure is not inside GDCM fails.
   extra=()
-  [ "$t" = dicom ] && extra=(-fork=1 -ignore_ooms=1 -ignore_crashes=1)
-  ASAN_OPTIONS=detect_leaks=1:allocator_may_return_null=0 UBSAN_OPTIONS=print_stacktrace=1 \
-    "$bin" "${extra[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=3072 -malloc_limit_mb=512 -max_len=1048576 \
-      -print_final_stats=1 -artifact_prefix="$out/crashes/$t/" "$work/$t" >"$out/$t.log" 2>&1 || { result="CRASH (see $out/crashes/$t)"; status=1; }
+  if [ "$t" = dicom ]; then
+    extra=(-fork="$jobs" -ignore_ooms=1 -ignore_crashes=1)
+  elif [ "$jobs" -gt 1 ]; then
+    extra=(-jobs="$jobs" -workers="$jobs")
+  fi
+  [ -n "${FUZZ_RUNS:-}" ] && extra+=(-runs=$((FUZZ_RUNS / jobs)))
+  rm -rf "$out/$t.jobs" && mkdir -p "$out/$t.jobs"
+  (cd "$out/$t.jobs" && ASAN_OPTIONS=detect_leaks=1:allocator_may_return_null=0 UBSAN_OPTIONS=print_stacktrace=1 \
+    "$bin" "${extra[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=3072 -malloc_limit_mb=512 -max_len="${FUZZ_MAX_LEN:-1048576}" \
+      -print_final_stats=1 -artifact_prefix="$out/crashes/$t/" "$work/$t" >"$out/$t.log" 2>&1) || { result="CRASH (see $out/crashes/$t)"; status=1; }
+  # With -jobs each process logs to fuzz-K.log in its folder: those are counted.
+  logs=("$out/$t.log")
+  ls "$out/$t.jobs"/fuzz-*.log >/dev/null 2>&1 && logs=("$out/$t.jobs"/fuzz-*.log)
+  if [ "$t" != dicom ] && grep -qE "ERROR: (libFuzzer|AddressSanitizer|UndefinedBehaviorSanitizer|LeakSanitizer)|runtime error:" "${logs[@]}"; then
+    result="CRASH (see $out/crashes/$t)"; status=1
+  fi
   if [ "$t" = dicom ]; then
     known=0
     for f in "$out/crashes/$t"/*; do
@@ -86,7 +110,7 @@ for t in ${FUZZ_TARGETS:-session scene frame_header multipart nifti niftigz nrrd
     [ "$known" -gt 0 ] && [ "$result" = ok ] && result="ok ($known inputs fail inside GDCM, known)"
   fi
   took=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
-  execs=$(grep -o 'stat::number_of_executed_units: [0-9]*' "$out/$t.log" | awk '{s += $2} END {print s + 0}')
+  execs=$(cat "${logs[@]}" | grep -o 'stat::number_of_executed_units: [0-9]*' | awk '{s += $2} END {print s + 0}')
   [ "$execs" -gt 0 ] || execs=$(grep -oE '^#[0-9]+' "$out/$t.log" | tail -1 | tr -d '#')
   corpus=$(ls "$work/$t" | wc -l)
   rate=$(awk -v e="${execs:-0}" -v t="$took" 'BEGIN { printf "%d", (t > 0 ? e / t : 0) }')
