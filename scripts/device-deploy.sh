@@ -93,7 +93,7 @@ if [[ " $stages " == *" sanitize-server "* ]]; then
   for tool in ${SANITIZE_TOOLS:-memcheck racecheck}; do
     sport=$((port + 500))
     taskset -c "$gpu_cpus" timeout -s KILL "${SANITIZE_TIMEOUT:-200}" "$CS" --tool "$tool" --error-exitcode 9 "$T/bin/cutaway-server" \
-      --port "$sport" --backend cuda --max-connections-per-ip 0 --data /usr/share/mricron/templates >"$OUT/server-$tool.txt" 2>&1 &
+      --port "$sport" --backend cuda --max-connections-per-ip 0 --drain-seconds 2 --data /usr/share/mricron/templates >"$OUT/server-$tool.txt" 2>&1 &
     spid=$!
     for _ in $(seq 600); do (exec 3<>"/dev/tcp/127.0.0.1/$sport") 2>/dev/null && break; sleep 0.1; done
     taskset -c "$gpu_cpus" "$T/bin/cutaway-load" --url "127.0.0.1:$sport" --sessions 4 --duration "${SANITIZE_LOAD_SECONDS:-20}" --rate 10 \
