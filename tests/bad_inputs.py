@@ -174,6 +174,8 @@ try:
     if check(port is not None, "the server starts on the data directory of corrupted files"):
         rows = asyncio.run(run_cases(port))
         check(http_status(port, "/healthz") == 200, f"after {len(rows)} bad inputs the server still answers /healthz")
+        named = [g for _, g in rows if tmp in g]
+        check(not named, f"no reply names the server's folders, only files relative to the data directory ({named[:2]})")
         if markdown:
             with open(markdown, "w") as f:
                 f.write("| # | input | reply |\n| ---: | --- | --- |\n")

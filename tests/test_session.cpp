@@ -370,6 +370,27 @@ TEST(Catalog, AKeptVolumeWhoseFilesChangedIsReadAgain) {
   fs::remove_all(dir);
 }
 
+// Error texts name files as clients name them (relative to the data directory), never by the
+// server's own folders.
+TEST(Session, ErrorsNameFilesRelativeToTheDataDirectory) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("cutaway-session-names-" + std::to_string(::getpid()));
+  fs::create_directories(dir / "sub");
+  std::ofstream(dir / "sub" / "broken.nii") << std::string(400, 'x');
+  std::ofstream(dir / "a.mhd") << "NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = gone.raw\n";
+  Session s(std::make_shared<Catalog>(dir.string()));
+  for (const char* name : {"sub/broken.nii", "a.mhd"}) {
+    const json e = s.handle_text(json{{"id", 1}, {"type", "open_volume"}, {"name", name}}.dump(), 1000);
+    ASSERT_EQ(e["type"], "error") << e.dump();
+    const std::string m = e["message"];
+    EXPECT_EQ(m.find(fs::canonical(dir).string()), std::string::npos) << m;
+    EXPECT_EQ(m.find(fs::temp_directory_path().string()), std::string::npos) << m;
+  }
+  const json e = s.handle_text(json{{"id", 2}, {"type", "open_volume"}, {"name", "a.mhd"}}.dump(), 2000);
+  EXPECT_EQ(e["message"].get<std::string>().rfind("a.mhd: gone.raw: file not found", 0), 0u) << e.dump();
+  fs::remove_all(dir);
+}
+
 TEST(Catalog, NamesResolveOnlyInsideTheDataDirectory) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::temp_directory_path() / "cutaway-catalog-test";

@@ -187,6 +187,13 @@ VolumePtr Catalog::open(const std::string& name, const std::function<void(double
   return v;
 }
 
+std::string Catalog::for_client(std::string text) const {
+  if (dir_.empty()) return text;
+  const std::string prefix = dir_ + "/";
+  for (std::size_t at = text.find(prefix); at != std::string::npos; at = text.find(prefix, at)) text.erase(at, prefix.size());
+  return text;
+}
+
 std::uint64_t Catalog::loads() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return loads_;

@@ -50,6 +50,10 @@ class Catalog {
   // resolve to themselves).
   std::string resolve(const std::string& name) const;
 
+  // `text` with the data directory's path taken off the names of files in it ("/srv/data/a/b.nii:
+  // ..." becomes "a/b.nii: ..."), for messages to clients.
+  std::string for_client(std::string text) const;
+
   // The PACS that "pacs:STUDY_UID/SERIES_UID" names are fetched from (none: such names are
   // refused). Set before sessions start.
   void set_pacs(std::shared_ptr<PacsSource> pacs) { pacs_ = std::move(pacs); }

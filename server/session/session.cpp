@@ -110,28 +110,30 @@ json Session::handle_text(std::string_view text, std::uint64_t now_us) {
 namespace {
 
 // The reply to request r: an ack of what `result` returns, or the error reply its exception
-// maps to (the field for protocol errors; "volume", "pacs" or "internal" codes).
+// maps to (the field for protocol errors; "volume", "pacs" or "internal" codes). Error texts name
+// files relative to the catalog's data directory: a client learns nothing of the server's folders.
 template <class F>
-json reply_to(const api::Request& r, F&& result) {
+json reply_to(const Catalog& catalog, const api::Request& r, F&& result) {
+  const auto text = [&](const char* what) { return catalog.for_client(what); };
   try {
     return api::ack(r.id, result());
   } catch (const ProtocolError& e) {
-    return api::error_reply(r.id, e.field(), e.message());
+    return api::error_reply(r.id, e.field(), catalog.for_client(e.message()));
   } catch (const InvalidArgument& e) {
-    return api::error_reply(r.id, r.type, e.what());
+    return api::error_reply(r.id, r.type, text(e.what()));
   } catch (const VolumeError& e) {
-    return api::error_reply(r.id, r.type, e.what(), "volume");
+    return api::error_reply(r.id, r.type, text(e.what()), "volume");
   } catch (const PacsError& e) {
-    return api::error_reply(r.id, r.type, e.what(), "pacs");
+    return api::error_reply(r.id, r.type, text(e.what()), "pacs");
   } catch (const std::exception& e) {
-    return api::error_reply(r.id, r.type, e.what(), "internal");
+    return api::error_reply(r.id, r.type, text(e.what()), "internal");
   }
 }
 
 }  // namespace
 
 json Session::handle(const api::Request& r, std::uint64_t now_us) {
-  return reply_to(r, [&] {
+  return reply_to(*catalog_, r, [&] {
     const std::uint64_t before = version_;
     json result = apply(r, now_us);
     // Frames report the last request that changed what they show (not acks or queries).
@@ -145,7 +147,7 @@ json Session::handle(const api::Request& r, std::uint64_t now_us) {
 
 json Session::handle_loaded(const api::Request& r, std::uint64_t now_us, const std::map<std::string, VolumePtr>& loaded,
                             std::exception_ptr load_error) {
-  if (load_error) return reply_to(r, [&]() -> json { std::rethrow_exception(load_error); });
+  if (load_error) return reply_to(*catalog_, r, [&]() -> json { std::rethrow_exception(load_error); });
   struct Reset {
     const std::map<std::string, VolumePtr>*& p;
     ~Reset() { p = nullptr; }
@@ -161,7 +163,7 @@ VolumePtr Session::volume(const std::string& name) {
 }
 
 json answer_pacs_search(const Catalog& catalog, const api::Request& r) {
-  return reply_to(r, [&] { return pacs_search(catalog, std::get<api::PacsSearch>(r.body)); });
+  return reply_to(catalog, r, [&] { return pacs_search(catalog, std::get<api::PacsSearch>(r.body)); });
 }
 
 void Session::open(const std::string& name, const std::string& labels) {
