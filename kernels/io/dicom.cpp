@@ -163,6 +163,9 @@ bool lengths_fit(const std::string& bytes) {
     if (element == 0x0010) ts = bytes.substr(value, std::size_t(len));
     at = value + std::size_t(len);
   }
+  // Nothing after the meta group: GDCM (3.0) asserts reading the data set's first tag at the end
+  // of the stream, which aborts the process (found by fuzz_dicom).
+  if (at >= n) return false;
   while (!ts.empty() && (ts.back() == '\0' || ts.back() == ' ')) ts.pop_back();
   if (ts == "1.2.840.10008.1.2.1.99") return true;  // deflated: GDCM's business
   // The transfer syntax says how the data set is encoded (none: implicit VR little endian), but
@@ -289,7 +292,8 @@ std::vector<Plane> planes_of(const std::string& file) {
     std::ifstream in(file, std::ios::binary);
     const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     if (!lengths_fit(bytes))
-      throw VolumeError(VolumeError::Kind::BadData, file, "an element's length runs past the end of the file (corrupt)");
+      throw VolumeError(VolumeError::Kind::BadData, file,
+                        "an element's length runs past the end of the file, or no data set follows the file meta information (corrupt)");
   }
   gdcm::Reader r;
   r.SetFileName(file.c_str());
