@@ -163,9 +163,10 @@ bool lengths_fit(const std::string& bytes) {
     if (element == 0x0010) ts = bytes.substr(value, std::size_t(len));
     at = value + std::size_t(len);
   }
-  // Nothing after the meta group: GDCM (3.0) asserts reading the data set's first tag at the end
-  // of the stream, which aborts the process (found by fuzz_dicom).
-  if (at >= n) return false;
+  // No whole element after the meta group (8 bytes: a tag and a length at least): GDCM (3.0)
+  // asserts reading the data set's first tag at the end of the stream, which aborts the process
+  // (found by fuzz_dicom).
+  if (n - at < 8) return false;
   while (!ts.empty() && (ts.back() == '\0' || ts.back() == ' ')) ts.pop_back();
   if (ts == "1.2.840.10008.1.2.1.99") return true;  // deflated: GDCM's business
   // The transfer syntax says how the data set is encoded (none: implicit VR little endian), but
