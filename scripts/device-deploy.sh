@@ -4,38 +4,55 @@
 # (.devbin/stage, made here by deploy/container/stage.sh from a CUDA build) as the container runs
 # it, then capacity searches for docs/DEPLOY.md's capacity model. Results in $OUT.
 #   STAGES="tests smoke capacity" CONFIGS="1024x1024:standard 512x512:standard" bash scripts/device-deploy.sh
-# Stages: tests, smoke, capacity, sanitize (compute-sanitizer over the CUDA tests), sanitize-server
+# Stages: build (here, then stage: .devbin need not travel), tests, smoke, capacity, sanitize (compute-sanitizer over the CUDA tests), sanitize-server
 # (over the server under load), soak, fuzz (long libFuzzer runs on the spare cores, beside the rest).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-/tmp/out}
 T=$PWD/.devbin/stage/opt/cutaway
-mkdir -p "$OUT" /usr/share/mricron/templates "$T/share/cutaway/data"
+mkdir -p "$OUT" /usr/share/mricron/templates "$T/share/cutaway/data" /usr/share/doc/insighttoolkit5-examples/examples/Data \
+  /usr/lib/python3/dist-packages/nibabel/tests/data
 cp .devdata/mricron/* /usr/share/mricron/templates/
+cp .devdata/itk/* /usr/share/doc/insighttoolkit5-examples/examples/Data/ 2>/dev/null
+cp .devdata/nibabel/* /usr/lib/python3/dist-packages/nibabel/tests/data/ 2>/dev/null
 cp .devdata/mricron/ch2better.nii.gz .devdata/mricron/aal.nii.gz "$T/share/cutaway/data/"
 [ -e /work/main ] || { mkdir -p /work && ln -s "$PWD" /work/main; }
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
 stages=${STAGES:-tests smoke capacity}
-port=$((20080 + RANDOM % 1000))
-metrics() { (exec 3<>"/dev/tcp/127.0.0.1/$1"; printf 'GET %s HTTP/1.0\r\n\r\n' "${2:-/metrics}" >&3; cat <&3); }
-
 if [[ " $stages " == *" fuzz "* ]]; then
   # Long fuzz runs on the CPU cores the other stages leave (FUZZ_CPUS), in the background while
-  # they run: .devfuzz holds the -DCUTAWAY_FUZZ=ON binaries (tests/fuzz/) and the corpora made here
-  # (FUZZ_CORPUS), the staged tree the libraries they need (GDCM's).
+  # they run, at the lowest priority (the build goes first): .devfuzz holds the -DCUTAWAY_FUZZ=ON
+  # binaries (tests/fuzz/), the corpora made here (FUZZ_CORPUS) and in lib/ the libraries they
+  # need that the image lacks (GDCM's).
   echo "== fuzz (background, CPUs ${FUZZ_CPUS:-6-15}): ${FUZZ_TARGETS:-nrrd dat}, ${FUZZ_RUNS:-10000000} runs each, ${FUZZ_JOBS:-10} jobs"
   (FUZZ_MAX_LEN=${FUZZ_MAX_LEN:-65536} FUZZ_CORPUS=$PWD/${FUZZ_DIR:-.devfuzz}/corpus FUZZ_JOBS=${FUZZ_JOBS:-10} FUZZ_RUNS=${FUZZ_RUNS:-10000000} FUZZ_TARGETS="${FUZZ_TARGETS:-nrrd dat}" \
-    LD_LIBRARY_PATH=$T/lib taskset -c "${FUZZ_CPUS:-6-15}" bash tests/fuzz/run.sh "${FUZZ_DIR:-.devfuzz}" "${FUZZ_SECONDS:-250}" "$OUT/fuzz" \
+    LD_LIBRARY_PATH=$PWD/${FUZZ_DIR:-.devfuzz}/lib:$T/lib taskset -c "${FUZZ_CPUS:-6-15}" nice -n 19 bash tests/fuzz/run.sh "${FUZZ_DIR:-.devfuzz}" "${FUZZ_SECONDS:-250}" "$OUT/fuzz" \
     >"$OUT/fuzz.txt" 2>&1; echo "fuzz exit $?" >>"$OUT/fuzz.txt") &
   fuzz_pid=$!
 fi
+if [[ " $stages " == *" build "* ]]; then
+  # Build here (sm_90, the image's compilers and libraries, nvJPEG), and stage the tree as the
+  # container holds it: .devbin then need not travel. The web client travels built
+  # (web-client/public/js: no npm here).
+  echo "== build (Release, sm_90) and stage"
+  start=$(date +%s)
+  cmake -S . -B build-dev -DCMAKE_BUILD_TYPE=Release -DCMAKE_CUDA_ARCHITECTURES=90 >"$OUT/configure.log" 2>&1 || { tail -30 "$OUT/configure.log"; exit 1; }
+  grep "Cutaway:" "$OUT/configure.log"
+  cmake --build build-dev -j"$(nproc)" >"$OUT/build.log" 2>&1 || { grep -E "error" "$OUT/build.log" | head -30; exit 1; }
+  deploy/container/stage.sh build-dev "$T" && mkdir -p .devbin/bin && cp build-dev/tests/cutaway_tests .devbin/bin/ || exit 1
+  cp .devdata/mricron/ch2better.nii.gz .devdata/mricron/aal.nii.gz "$T/share/cutaway/data/"
+  echo "built and staged in $(($(date +%s) - start)) s"
+fi
+port=$((20080 + RANDOM % 1000))
+metrics() { (exec 3<>"/dev/tcp/127.0.0.1/$1"; printf 'GET %s HTTP/1.0\r\n\r\n' "${2:-/metrics}" >&3; cat <&3); }
+
 # The GPU stages keep to the cores the fuzzers leave.
 gpu_cpus=${GPU_CPUS:-0-5}
 [[ " $stages " == *" fuzz "* ]] || gpu_cpus=0-$(($(nproc) - 1))
 
 if [[ " $stages " == *" tests "* ]]; then
   echo "== GPU tests (CUDA, nvJPEG, server)"
-  LD_LIBRARY_PATH=$T/lib CUTAWAY_REQUIRE_DATA=1 CUTAWAY_REQUIRE_NVJPEG=1 timeout 300 taskset -c "$gpu_cpus" .devbin/bin/cutaway_tests --gtest_brief=1 \
+  LD_LIBRARY_PATH=$T/lib CUTAWAY_REQUIRE_DATA=1 CUTAWAY_REQUIRE_NVJPEG=1 timeout "${TESTS_TIMEOUT:-300}" taskset -c "$gpu_cpus" .devbin/bin/cutaway_tests --gtest_brief=1 \
     --gtest_filter='*Cuda*:*Gpu*:*GPU*:Server*' 2>&1 | grep -v "^\[20" | tee "$OUT/tests.txt" | tail -15
 fi
 

@@ -12,6 +12,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <filesystem>
+#include <map>
 #include <set>
 
 #include "kernels/core/camera.hpp"
@@ -169,6 +171,41 @@ TEST(Dicom, WhatIsNotOneVolumeIsRefused) {
   // Not DICOM at all, and no such folder.
   EXPECT_EQ(error_kind(std::string(CUTAWAY_SOURCE_DIR) + "/docs"), VolumeError::Kind::BadData);
   EXPECT_EQ(error_kind(fixture("no-such-series")), VolumeError::Kind::NotFound);
+}
+
+// The inputs fuzz_dicom found that crash, abort or exhaust memory inside GDCM (or in this
+// reader): each is refused with a typed error naming its cause, before GDCM reads it or from what
+// GDCM read, in every build (the ASan build too), not only in the fuzz runs.
+TEST(Dicom, FilesThatBreakGdcmAreRefusedBeforeIt) {
+  REQUIRE_DICOM();
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::path(CUTAWAY_SOURCE_DIR) / "tests/fuzz/regressions/dicom";
+  const std::map<std::string, std::string> expect = {
+      {"gdcm-allocates-declared-length.dcm", "runs past the end of the file"},
+      {"gdcm-asserts-at-the-end-of-the-meta-group.dcm", "no data set follows the file meta information"},
+      {"gdcm-asserts-on-a-sequence-in-the-meta-group.dcm", "file meta information (group 0002) is malformed"},
+      {"gdcm-asserts-on-an-implicit-meta-element-past-the-end.dcm", "file meta information (group 0002) is malformed"},
+      {"gdcm-asserts-on-a-delimiter-with-a-length.dcm", "runs past the end of the file"},
+      {"gdcm-asserts-samples-per-pixel.dcm", "runs past the end of the file"},  // now refused before its pixel description is checked
+      {"gdcm-reads-an-unknown-vr-as-implicit.dcm", "runs past the end of the file"},
+      {"gdcm-rereads-big-endian-as-little-endian.dcm", "runs past the end of the file"},
+      {"gdcm-overreads-short-native-pixel-data.dcm", "the image needs"},
+      {"unknown-photometric-interpretation.dcm", "photometric interpretation (unknown)"},
+  };
+  std::set<std::string> seen;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const std::string name = entry.path().filename().string();
+    seen.insert(name);
+    const auto it = expect.find(name);
+    if (it == expect.end()) {
+      ADD_FAILURE() << name << ": a regression input this test does not know";
+      continue;
+    }
+    const std::string text = error_text(entry.path().string());
+    EXPECT_NE(text.find(it->second), std::string::npos) << name << ": " << text;
+    EXPECT_NE(text.find(name), std::string::npos) << "the error names the file: " << text;
+  }
+  EXPECT_EQ(seen.size(), expect.size());
 }
 
 TEST(Dicom, SeveralSeriesInAFolderMustBeChosen) {

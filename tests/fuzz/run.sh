@@ -66,19 +66,28 @@ printf 'multipart/related; type="application/dicom"; boundary=XyZ\n--XyZ\r\nCont
 printf '%-14s %12s %8s %10s %8s %s\n' target executions seconds "execs/s" corpus result
 json="["
 status=0
+# The innermost frame of a crash report that is neither the sanitizer's, libFuzzer's, the C
+# library's nor the C++ library's: "gdcm" when it is GDCM's, else the function's name.
+innermost() {
+  grep -E '^ +#[0-9]+ 0x[0-9a-f]+ in ' "$1" | sed -E 's/^ +#[0-9]+ 0x[0-9a-f]+ in //' |
+    grep -vE '^(__sanitizer|__asan|__lsan|__ubsan|__interceptor|__libc|__GI_|__pthread|__assert|__strlen|__mem|fuzzer::|std::|operator new|raise|abort|malloc|calloc|realloc|memcpy|memmove|memset|strlen) ?' |
+    head -1 | awk '{ print ($1 ~ /^gdcm::/ || $0 ~ /^(bool|void|std::istream&|unsigned|int|char) gdcm::/) ? "gdcm" : $1 }'
+}
 for t in ${FUZZ_TARGETS:-session scene frame_header multipart nifti niftigz nrrd metaimage dat dicom}; do
   bin="$build/tests/fuzz/fuzz_$t"
   [ -x "$bin" ] || { echo "fuzz: $bin is missing (build with -DCUTAWAY_FUZZ=ON)" >&2; status=1; continue; }
   result=ok
   reg="$root/tests/fuzz/regressions/$t"
   if [ -d "$reg" ] && [ -n "$(ls -A "$reg")" ]; then
-    "$bin" -runs=0 "$reg"/* >"$out/$t.regressions.log" 2>&1 || { result="regression crashed"; status=1; }
+    "$bin" -runs=0 -malloc_limit_mb=512 "$reg"/* >"$out/$t.regressions.log" 2>&1 || { result="regression crashed"; status=1; }
   fi
   mkdir -p "$work/$t" "$out/crashes/$t"
   start=$(date +%s.%N)
-  # GDCM allocates what some malformed headers declare, and asserts on some impossible values,
-  # inside its own code (docs/RELIABILITY.md): the DICOM target runs in fork mode, going on past
-  # them, and every input it kept is replayed below: one whose failure is not inside GDCM fails.
+  # GDCM allocates what some malformed headers declare, and some of its fallback readers and
+  # codecs assert or fault on crafted files (docs/RELIABILITY.md, known and open): the DICOM target
+  # runs in fork mode, going on past them, and every input it kept is replayed below. A failure
+  # whose innermost frame of real code is GDCM's counts as GDCM's (by kind: allocation, other);
+  # any other fails the run.
   extra=()
   if [ "$t" = dicom ]; then
     extra=(-fork="$jobs" -ignore_ooms=1 -ignore_crashes=1)
@@ -97,17 +106,18 @@ for t in ${FUZZ_TARGETS:-session scene frame_header multipart nifti niftigz nrrd
     result="CRASH (see $out/crashes/$t)"; status=1
   fi
   if [ "$t" = dicom ]; then
-    known=0
+    oom=0; fault=0
     for f in "$out/crashes/$t"/*; do
-      [ -f "$f" ] || continue
+      [ -f "$f" ] && [[ $f != *.replay ]] || continue
       "$bin" -malloc_limit_mb=512 -rss_limit_mb=3072 "$f" >"$f.replay" 2>&1
-      if grep -qE "#[0-9]+ .* in gdcm::" "$f.replay" && ! grep -qE "#[0-2] .* in cutaway::" "$f.replay"; then
-        known=$((known + 1))
+      if [ "$(innermost "$f.replay")" = gdcm ]; then
+        if grep -q "ERROR: libFuzzer: out-of-memory" "$f.replay"; then oom=$((oom + 1)); else fault=$((fault + 1)); fi
       else
         result="CRASH outside GDCM (see $f.replay)"; status=1
       fi
     done
-    [ "$known" -gt 0 ] && [ "$result" = ok ] && result="ok ($known inputs fail inside GDCM, known)"
+    [ $((oom + fault)) -gt 0 ] && [ "$result" = ok ] &&
+      result="ok (inside GDCM, known: $oom allocate past the limit, $fault assert or fault)"
   fi
   took=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
   execs=$(cat "${logs[@]}" | grep -o 'stat::number_of_executed_units: [0-9]*' | awk '{s += $2} END {print s + 0}')
