@@ -77,12 +77,16 @@ def start_server(binary, args, log_path, port=None, env=None, cwd=None):
 
 
 def stop_server(p):
-    """SIGTERM twice: the second ends the drain at once."""
-    if p.poll() is None:
+    """SIGTERM, and again until it exits: the second ends the drain at once. (Two sent back to back
+    can arrive as one, a pending signal being kept once, and a loaded machine leaves the server
+    the whole drain: a later one is sent until it goes.)"""
+    t0 = time.monotonic()
+    while p.poll() is None and time.monotonic() - t0 < 30:
         p.terminate()
-        time.sleep(0.05)
-        if p.poll() is None:
-            p.terminate()
+        try:
+            p.wait(0.25)
+        except subprocess.TimeoutExpired:
+            pass
     return p.wait(15)
 
 
