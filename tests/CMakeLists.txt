@@ -14,6 +14,10 @@ gtest_discover_tests(cutaway_tests DISCOVERY_TIMEOUT 60)
 # DICOM (GDCM) against series made from Debian's packaged files by make_dicom_fixtures.py.
 set(CUTAWAY_DICOM_FIXTURES ${CMAKE_CURRENT_BINARY_DIR}/dicom-fixtures)
 add_executable(cutaway_dicom_tests test_dicom.cpp)
+if(CUTAWAY_DICOM_READER)  # the DICOM reader process they start
+  add_dependencies(cutaway_tests cutaway-dicom-reader)
+  add_dependencies(cutaway_dicom_tests cutaway-dicom-reader)
+endif()
 target_link_libraries(cutaway_dicom_tests PRIVATE cutaway::io cutaway::render cutaway::session GTest::gtest GTest::gtest_main)
 target_compile_definitions(cutaway_dicom_tests PRIVATE CUTAWAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                        CUTAWAY_DICOM_FIXTURES="${CUTAWAY_DICOM_FIXTURES}")

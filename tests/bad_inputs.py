@@ -63,6 +63,11 @@ def make_files(d):
     dcm = bytearray(128) + b"DICM" + b"\x02\x00\x10\x00UI\x14\x001.2.840.10008.1.2.1\x00" + b"\x28\x00\x10\x00US\x02\x00\x04\x00" + \
         b"\xe0\x7f\x10\x00OW\x00\x00\xff\xff\xff\x7f"
     w("lying_length.dcm", bytes(dcm))
+    # Files on which GDCM aborts (an assertion) and faults (its RLE codec): its reader process ends,
+    # the server does not (tests/fuzz/known/dicom).
+    known = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fuzz", "known", "dicom")
+    w("gdcm_aborts.dcm", open(os.path.join(known, "gdcm-asserts-itemdelitem.dcm"), "rb").read())
+    w("gdcm_faults.dcm", open(os.path.join(known, "gdcm-rle-segv.dcm"), "rb").read())
     w("empty.nii", b"")
 
 
@@ -111,7 +116,7 @@ CASES = [
     "truncated.nii", "short_header.nii", "bad_magic.nii", "overflow_dims.nii", "unknown_type.nii", "nan_float.nii",
     "vox_offset_past_end.nii", "bomb.nii.gz", "corrupt.nii.gz", "bad_encoding.nrrd", "bad_type.nrrd",
     "short.nrrd", "ascii_overflow.nrrd", "two_dims.nrrd", "missing_raw.mhd", "bad_element.mha", "traversal.mhd", "bad.dat",
-    "bad_format.dat", "not_dicom.dcm", "lying_length.dcm", "empty.nii"]] + [
+    "bad_format.dat", "not_dicom.dcm", "lying_length.dcm", "gdcm_aborts.dcm", "gdcm_faults.dcm", "empty.nii"]] + [
     ("a labels map of another size", REQ(id=1, type="open_volume", name="phantom:16", labels="good.nii"), ("error", "invalid", "open_volume")),
     ("a file whose spacing is 0 (read as 1 mm, as NIfTI readers do)", REQ(id=1, type="open_volume", name="zero_spacing.nii"), ("ack",)),
     ("a binary message", b"\x00\x01\x02", ("error", "invalid", "message")),

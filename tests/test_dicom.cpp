@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -206,6 +207,77 @@ TEST(Dicom, FilesThatBreakGdcmAreRefusedBeforeIt) {
     EXPECT_NE(text.find(name), std::string::npos) << "the error names the file: " << text;
   }
   EXPECT_EQ(seen.size(), expect.size());
+}
+
+// GDCM runs in a child process: the files that still make it abort, fault or allocate gigabytes
+// (tests/fuzz/known/dicom, found by fuzz_dicom) are each that load's error, naming the file, and
+// this process goes on. The same series read through the child and in this process agree.
+TEST(Dicom, AFileThatStopsGdcmIsThatLoadsErrorNotTheProcesss) {
+  REQUIRE_DICOM();
+  ASSERT_FALSE(dicom_reader().empty()) << "cutaway-dicom-reader is built with the tests";
+  namespace fs = std::filesystem;
+  int files = 0;
+  for (const auto& entry : fs::directory_iterator(fs::path(CUTAWAY_SOURCE_DIR) / "tests/fuzz/known/dicom")) {
+    ++files;
+    const std::string name = entry.path().filename().string();
+    try {
+      read_dicom(entry.path().string());
+      ADD_FAILURE() << name << " was read";
+    } catch (const VolumeError& e) {
+      const std::string text = e.what();
+      EXPECT_NE(text.find(name), std::string::npos) << text;
+      EXPECT_TRUE(text.find("GDCM failed on this file") != std::string::npos || text.find("(corrupt") != std::string::npos ||
+                  text.find("more memory than") != std::string::npos || text.find("could not") != std::string::npos ||
+                  text.find("no DICOM images") != std::string::npos)
+          << name << ": " << text;
+    }
+  }
+  EXPECT_GE(files, 8);
+
+  // A real series, both ways: the same voxels, geometry, type and sources.
+  const auto read_both = [](const std::string& path) {
+    ReadSources child_sources;
+    const VolumePtr child = read_dicom(path);
+    set_dicom_isolation(false);
+    ReadSources here_sources;
+    const VolumePtr here = read_dicom(path);
+    set_dicom_isolation(true);
+    EXPECT_EQ(child->dims(), here->dims());
+    EXPECT_EQ(child->type(), here->type());
+    EXPECT_EQ(child->units(), here->units());
+    EXPECT_EQ(child->name(), here->name());
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_EQ(child->geometry().spacing[i], here->geometry().spacing[i]);
+      EXPECT_EQ(child->geometry().origin[i], here->geometry().origin[i]);
+      for (int j = 0; j < 3; ++j) EXPECT_EQ(child->geometry().direction.m[i][j], here->geometry().direction.m[i][j]);
+    }
+    ASSERT_EQ(child->bytes(), here->bytes());
+    EXPECT_EQ(std::memcmp(child->data(), here->data(), here->bytes()), 0);
+    EXPECT_EQ(child_sources.files(), here_sources.files());
+    EXPECT_EQ(child->min_value(), here->min_value());
+    EXPECT_EQ(child->max_value(), here->max_value());
+  };
+  read_both(fixture("ct5n"));
+  read_both(fixture("ct5n_mono1"));
+  // Listing too, and progress crosses over (a fraction, rising, ending at 1).
+  const auto listed = list_dicom_series(std::string(test::kPydicomData) + "/DICOMDIR");
+  set_dicom_isolation(false);
+  const auto here = list_dicom_series(std::string(test::kPydicomData) + "/DICOMDIR");
+  set_dicom_isolation(true);
+  ASSERT_EQ(listed.size(), here.size());
+  for (std::size_t i = 0; i < here.size(); ++i) {
+    EXPECT_EQ(listed[i].uid, here[i].uid);
+    EXPECT_EQ(listed[i].slices, here[i].slices);
+    EXPECT_EQ(listed[i].rows, here[i].rows);
+  }
+  std::vector<double> seen;
+  {
+    ReadProgress progress([&](double f) { seen.push_back(f); }, false);
+    read_dicom(fixture("ct5n"));
+  }
+  ASSERT_FALSE(seen.empty());
+  EXPECT_TRUE(std::is_sorted(seen.begin(), seen.end()));
+  EXPECT_DOUBLE_EQ(seen.back(), 1.0);
 }
 
 TEST(Dicom, SeveralSeriesInAFolderMustBeChosen) {

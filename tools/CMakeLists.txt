@@ -21,17 +21,27 @@ target_link_libraries(cutaway-latency PRIVATE cutaway_tool_common cutaway::proto
 add_executable(cutaway-load load_main.cpp)
 target_link_libraries(cutaway-load PRIVATE cutaway_tool_common cutaway::protocol Boost::headers Threads::Threads)
 
+# GDCM's process (kernels/io/dicom_child.hpp): every program that reads volumes starts it.
+if(CUTAWAY_DICOM_READER)
+  add_executable(cutaway-dicom-reader dicom_reader_main.cpp)
+  target_link_libraries(cutaway-dicom-reader PRIVATE cutaway::io)
+  add_dependencies(cutaway-server cutaway-dicom-reader)
+  add_dependencies(cutaway-render cutaway-dicom-reader)
+  add_dependencies(cutaway-bench cutaway-dicom-reader)
+  set(cutaway_dicom_reader cutaway-dicom-reader)
+endif()
+
 # `cmake --install` lays out what the container image holds (deploy/container/stage.sh adds the
 # web client, the demo data and the shared libraries): bin/, lib/ (found through the RUNPATH
 # $ORIGIN/../lib), share/cutaway/.
-set_target_properties(cutaway-server cutaway-render cutaway-load cutaway-latency PROPERTIES INSTALL_RPATH "$ORIGIN/../lib"
+set_target_properties(cutaway-server cutaway-render cutaway-load cutaway-latency ${cutaway_dicom_reader} PROPERTIES INSTALL_RPATH "$ORIGIN/../lib"
                       BUILD_WITH_INSTALL_RPATH ON)
 # DT_RPATH, not DT_RUNPATH: the loader searches it for the libraries' own dependencies too (GDCM's
 # codecs, libopenjp2, ...), which the image has only in lib/.
-foreach(t cutaway-server cutaway-render cutaway-load cutaway-latency)
+foreach(t cutaway-server cutaway-render cutaway-load cutaway-latency ${cutaway_dicom_reader})
   target_link_options(${t} PRIVATE "LINKER:--disable-new-dtags")
 endforeach()
-install(TARGETS cutaway-server cutaway-render cutaway-load cutaway-latency RUNTIME DESTINATION bin)
+install(TARGETS cutaway-server cutaway-render cutaway-load cutaway-latency ${cutaway_dicom_reader} RUNTIME DESTINATION bin)
 install(FILES ${PROJECT_SOURCE_DIR}/protocol/examples/demo_scene.json ${PROJECT_SOURCE_DIR}/deploy/container/cutaway.json
         DESTINATION share/cutaway)
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/web-client/public/ DESTINATION share/cutaway/web OPTIONAL

@@ -31,6 +31,7 @@
 #include <gdcmTrace.h>
 
 #include "kernels/io/dicom.hpp"
+#include "kernels/io/dicom_child.hpp"
 #include "kernels/io/io_util.hpp"
 
 namespace cutaway {
@@ -366,6 +367,7 @@ std::vector<Plane> planes_of(const std::string& file) {
     if (const std::string why = unfit(bytes); !why.empty())
       throw VolumeError(VolumeError::Kind::BadData, file, why + " (corrupt)");
   }
+  if (dicom_child::g_gdcm_reads) dicom_child::g_gdcm_reads(file);
   gdcm::Reader r;
   r.SetFileName(file.c_str());
   if (!r.ReadUpToTag(kPixelData)) return {};
@@ -601,6 +603,7 @@ DecodedFile decode_file(const std::string& file) {
   const std::string data((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
   if (auto s = stamp_file(file)) ReadSources::opened(std::move(*s));
   std::istringstream stream(data);
+  if (dicom_child::g_gdcm_reads) dicom_child::g_gdcm_reads(file);
   gdcm::ImageReader ir;
   ir.SetStream(stream);
   if (!ir.Read()) fail(Kind::BadData, file, "GDCM could not read the image");
@@ -669,13 +672,17 @@ std::int32_t stored_value(const DecodedFile& d, std::size_t i) {
 
 bool dicom_supported() { return true; }
 
-std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path) {
+namespace dicom_child {
+void (*g_gdcm_reads)(const std::string& file) = nullptr;
+}  // namespace dicom_child
+
+std::vector<DicomSeriesInfo> dicom_child::list_here(const std::string& path) {
   std::vector<DicomSeriesInfo> out;
   for (const auto& [uid, g] : group_series(path)) out.push_back(info_of(uid, g));
   return out;
 }
 
-VolumePtr read_dicom(const std::string& path, const ReadOptions& opts) {
+VolumePtr dicom_child::read_here(const std::string& path, const ReadOptions& opts) {
   // The folder's stamp too: a file added to the series changes it.
   if (auto s = stamp_file(path)) ReadSources::opened(std::move(*s));
   std::map<std::string, SeriesGroup> groups = group_series(path);

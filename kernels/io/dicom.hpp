@@ -35,6 +35,17 @@ std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path);
 // rule failed. Rescale slope and intercept per slice (CT in HU), signed and unsigned pixels,
 // MONOCHROME1 (inverted so that high values are bright), enhanced multi-frame images (per-frame
 // planes and rescales) and single slices (spacing from the slice thickness).
+//
+// GDCM runs in a child process (cutaway-dicom-reader, found beside the running program, or at
+// $CUTAWAY_DICOM_READER): a file that makes it abort, fault, hang or allocate past the limit is
+// this call's VolumeError naming that file, and the caller's process goes on. Where no reader
+// is found (or isolation is off) GDCM runs in this process.
 VolumePtr read_dicom(const std::string& path, const ReadOptions& opts = {});
+
+// Whether read_dicom and list_dicom_series use the child process (default on); the fuzzers turn
+// it off to find what the child would die of.
+void set_dicom_isolation(bool on);
+// The reader they start: its path, or empty where it runs in this process.
+std::string dicom_reader();
 
 }  // namespace cutaway

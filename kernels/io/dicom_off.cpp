@@ -21,4 +21,8 @@ std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path) {
 
 VolumePtr read_dicom(const std::string& path, const ReadOptions&) { io::fail(VolumeError::Kind::Unsupported, path, kOff); }
 
+void set_dicom_isolation(bool) {}
+
+std::string dicom_reader() { return ""; }
+
 }  // namespace cutaway

@@ -146,7 +146,11 @@ VolumePtr read_nrrd(const std::string& path, const ReadOptions& opts) {
   }
   if (f.count("line skip")) {
     const std::vector<double> ls = io::parse_numbers(path, "line skip", f["line skip"]);
-    if (ls.size() == 1 && ls[0] > 0) {
+    // At most as many lines as the 16 MiB looked at can hold (a count past int's range was
+    // converted: undefined behaviour, found by fuzz_nrrd).
+    if (ls.size() != 1 || !(ls[0] >= 0) || ls[0] > double(1 << 24) || ls[0] != std::floor(ls[0]))
+      fail(Kind::BadHeader, path, "bad 'line skip' (a count of lines, 0 to 16777216)");
+    if (ls[0] > 0) {
       const std::string text = io::read_head(data_path, std::size_t(1) << 24);
       std::size_t p = std::size_t(offset);
       for (int i = 0; i < int(ls[0]); ++i) {

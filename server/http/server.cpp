@@ -23,6 +23,7 @@
 #include "kernels/core/error.hpp"
 #include "kernels/core/thread_name.hpp"
 #include "kernels/core/work_queue.hpp"
+#include "kernels/io/dicom.hpp"
 #include "kernels/io/io_util.hpp"
 #include "kernels/render/renderer.hpp"
 #include "protocol/messages.hpp"
@@ -818,6 +819,13 @@ void Server::run() {
     });
   const int io = s.cfg.io_threads > 0 ? s.cfg.io_threads : 2;
   spdlog::info("{} render thread(s), {} network thread(s), {} CPU JPEG thread(s)", renderers, io, encode_threads);
+  if (dicom_supported()) {
+    const std::string reader = dicom_reader();
+    if (reader.empty())
+      spdlog::warn("DICOM: GDCM runs in this process (no cutaway-dicom-reader beside the server): a malformed file can stop it");
+    else
+      spdlog::info("DICOM: GDCM runs in its own process ({})", reader);
+  }
   s.accept();
   for (int i = 1; i < io; ++i)
     s.io_threads.emplace_back([&s, i] {

@@ -9,8 +9,15 @@
 #include <cstring>
 
 #include "kernels/core/error.hpp"
+#include "kernels/io/dicom.hpp"
 #include "kernels/io/volume_io.hpp"
 #include "tests/fuzz/fuzz_common.hpp"
+
+// GDCM in this process: what would stop the DICOM reader's child process is what is looked for.
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  cutaway::set_dicom_isolation(false);
+  return 0;
+}
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace cutaway;

@@ -1,0 +1,520 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+// read_dicom and list_dicom_series through the child process cutaway-dicom-reader
+// (dicom_child.hpp), and the child's side. The child writes messages to its standard output: a
+// type byte, a 64-bit length (host order: parent and child are one build on one machine), the
+// payload. 'F' names the file GDCM is about to read, 'P' a progress fraction, then one answer:
+// 'S' the series of a listing, 'V' a volume's header followed by 'D' its voxels, or 'E' the
+// reader's error.
+
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <memory>
+#include <new>
+
+#include "kernels/io/dicom_child.hpp"
+#include "kernels/io/io_util.hpp"
+
+extern char** environ;
+
+namespace cutaway {
+namespace {
+
+using Kind = VolumeError::Kind;
+
+std::atomic<bool> g_isolation{true};
+
+enum : char { kFile = 'F', kProgress = 'P', kSeries = 'S', kVolume = 'V', kData = 'D', kError = 'E' };
+
+// No answer for this long while GDCM reads one file: the child is stopped.
+constexpr int kStallSeconds = 300;
+// Any message but the voxels is small; a larger length is a broken child.
+constexpr std::uint64_t kMaxMessage = std::uint64_t(64) << 20;
+
+class Out {  // a payload being written
+ public:
+  void u64(std::uint64_t v) { bytes_.append(reinterpret_cast<const char*>(&v), 8); }
+  void f64(double v) { bytes_.append(reinterpret_cast<const char*>(&v), 8); }
+  void str(const std::string& s) {
+    u64(s.size());
+    bytes_ += s;
+  }
+  const std::string& bytes() const { return bytes_; }
+
+ private:
+  std::string bytes_;
+};
+
+class In {  // a payload being read
+ public:
+  explicit In(const std::string& b) : b_(b) {}
+  std::uint64_t u64() {
+    std::uint64_t v;
+    take(&v, 8);
+    return v;
+  }
+  double f64() {
+    double v;
+    take(&v, 8);
+    return v;
+  }
+  std::string str() {
+    const std::uint64_t n = u64();
+    if (n > b_.size() - at_) throw std::length_error("a message shorter than its contents");
+    std::string s = b_.substr(at_, std::size_t(n));
+    at_ += std::size_t(n);
+    return s;
+  }
+
+ private:
+  void take(void* p, std::size_t n) {
+    if (n > b_.size() - at_) throw std::length_error("a message shorter than its contents");
+    std::memcpy(p, b_.data() + at_, n);
+    at_ += n;
+  }
+  const std::string& b_;
+  std::size_t at_ = 0;
+};
+
+// ---- the child's side ----
+
+void write_all(const void* data, std::size_t n) {
+  const char* p = static_cast<const char*>(data);
+  while (n > 0) {
+    const ssize_t w = ::write(STDOUT_FILENO, p, n);
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) std::_Exit(3);  // the parent went: nobody to answer
+    p += w;
+    n -= std::size_t(w);
+  }
+}
+
+void send(char type, const void* data, std::size_t n) {
+  char head[9];
+  head[0] = type;
+  const std::uint64_t len = n;
+  std::memcpy(head + 1, &len, 8);
+  write_all(head, 9);
+  write_all(data, n);
+}
+
+void send(char type, const Out& o) { send(type, o.bytes().data(), o.bytes().size()); }
+
+void send_error(Kind kind, const std::string& path, const std::string& message) {
+  Out o;
+  o.u64(std::uint64_t(kind));
+  o.str(path);
+  o.str(message);
+  send(kError, o);
+}
+
+// The memory the child may take: what a volume of opts.max_bytes needs while it is assembled (its
+// stored values, 4 bytes a voxel, and the result), and room for GDCM. Sanitizers reserve far more
+// address space than they use: no limit under them.
+void limit_memory(std::uint64_t max_bytes) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  (void)max_bytes;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(memory_sanitizer)
+  (void)max_bytes;
+#else
+  const std::uint64_t limit = std::min<std::uint64_t>(max_bytes, std::uint64_t(1) << 40) * 3 + (std::uint64_t(1) << 30);
+  rlimit r{rlim_t(limit), rlim_t(limit)};
+  ::setrlimit(RLIMIT_AS, &r);
+#endif
+#else
+  const std::uint64_t limit = std::min<std::uint64_t>(max_bytes, std::uint64_t(1) << 40) * 3 + (std::uint64_t(1) << 30);
+  rlimit r{rlim_t(limit), rlim_t(limit)};
+  ::setrlimit(RLIMIT_AS, &r);
+#endif
+}
+
+std::string g_reading;  // the file GDCM reads now (the child is single-threaded)
+
+// ---- the parent's side ----
+
+std::string find_reader() {
+  if (const char* e = std::getenv("CUTAWAY_DICOM_READER")) {
+    const std::string s = e;
+    if (s == "off") return "";
+    return ::access(s.c_str(), X_OK) == 0 ? s : "";
+  }
+  std::error_code ec;
+  const std::filesystem::path self = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    const std::filesystem::path beside = self.parent_path() / "cutaway-dicom-reader";
+    if (::access(beside.c_str(), X_OK) == 0) return beside.string();
+  }
+#ifdef CUTAWAY_DICOM_READER_BUILT
+  if (::access(CUTAWAY_DICOM_READER_BUILT, X_OK) == 0) return CUTAWAY_DICOM_READER_BUILT;
+#endif
+  return "";
+}
+
+class Fd {
+ public:
+  explicit Fd(int fd = -1) : fd_(fd) {}
+  ~Fd() { reset(); }
+  Fd(const Fd&) = delete;
+  Fd& operator=(const Fd&) = delete;
+  int get() const { return fd_; }
+  void reset() {
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = -1;
+  }
+
+ private:
+  int fd_;
+};
+
+class SpawnActions {
+ public:
+  SpawnActions() { posix_spawn_file_actions_init(&a_); }
+  ~SpawnActions() { posix_spawn_file_actions_destroy(&a_); }
+  SpawnActions(const SpawnActions&) = delete;
+  SpawnActions& operator=(const SpawnActions&) = delete;
+  posix_spawn_file_actions_t* get() { return &a_; }
+
+ private:
+  posix_spawn_file_actions_t a_;
+};
+
+// The running child: stopped and reaped when it goes out of scope unless reaped before.
+class Child {
+ public:
+  Child(const std::string& exe, const std::vector<std::string>& args, const std::string& path) : path_(path) {
+    int fds[2];
+    if (::pipe2(fds, O_CLOEXEC) != 0)
+      io::fail(Kind::Io, path, std::string("cannot start the DICOM reader: ") + std::strerror(errno));
+    out_ = std::make_unique<Fd>(fds[0]);
+    Fd write_end(fds[1]);
+    SpawnActions fa;
+    posix_spawn_file_actions_adddup2(fa.get(), write_end.get(), STDOUT_FILENO);
+    posix_spawn_file_actions_addopen(fa.get(), STDIN_FILENO, "/dev/null", O_RDONLY, 0);
+    // GDCM's own messages (and a sanitizer's report) are no one's business: they may quote the
+    // file's values.
+    posix_spawn_file_actions_addopen(fa.get(), STDERR_FILENO, "/dev/null", O_WRONLY, 0);
+#if defined(__GLIBC__) && (__GLIBC__ > 2 || (__GLIBC__ == 2 && __GLIBC_MINOR__ >= 34))
+    posix_spawn_file_actions_addclosefrom_np(fa.get(), 3);  // the server's sockets stay with it
+#endif
+    std::vector<std::string> all{exe};
+    all.insert(all.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (auto& a : all) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    const int rc = ::posix_spawn(&pid_, exe.c_str(), fa.get(), nullptr, argv.data(), environ);
+    if (rc != 0) io::fail(Kind::Io, path, "cannot start the DICOM reader " + exe + ": " + std::strerror(rc));
+  }
+  ~Child() {
+    if (pid_ > 0) {
+      ::kill(pid_, SIGKILL);
+      reap();
+    }
+  }
+  Child(const Child&) = delete;
+  Child& operator=(const Child&) = delete;
+
+  // The next message's type and length; false at the end of the child's output.
+  bool next(char& type, std::uint64_t& len) {
+    char head[9];
+    const std::size_t got = read_up_to(head, 9);
+    if (got == 0) return false;
+    if (got < 9) died();  // it ended while writing
+    type = head[0];
+    std::memcpy(&len, head + 1, 8);
+    return true;
+  }
+  void payload(void* into, std::uint64_t len) {
+    if (read_up_to(static_cast<char*>(into), std::size_t(len)) < len) died();
+  }
+  std::string payload(std::uint64_t len) {
+    if (len > kMaxMessage) broken("a message of " + std::to_string(len) + " bytes");
+    std::string s(std::size_t(len), '\0');
+    payload(s.data(), len);
+    return s;
+  }
+
+  const std::string& file() const { return file_; }
+  void reading(std::string file) { file_ = std::move(file); }
+
+  // Waits for the child; once it answered, its exit status (a sanitizer's leak report, say) is
+  // not the load's.
+  void finish(bool answered) {
+    if (!answered) died();
+    reap();
+  }
+
+  // The child ended without an answer: why, as the load's error.
+  [[noreturn]] void died() {
+    const int status = reap();
+    if (WIFSIGNALED(status)) {
+      const char* name = ::strsignal(WTERMSIG(status));
+      io::fail(Kind::BadData, file_,
+               std::string("GDCM failed on this file (the DICOM reader ended: ") + (name ? name : "a signal") +
+                   "); it is malformed, or of a kind GDCM cannot read");
+    }
+    broken("it ended (status " + std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) + ") without an answer");
+  }
+
+  [[noreturn]] void broken(const std::string& what) {
+    io::fail(Kind::BadData, file_, "the DICOM reader's answer is broken: " + what);
+  }
+
+ private:
+  int reap() {
+    int status = 0;
+    if (pid_ <= 0) return status;
+    while (::waitpid(pid_, &status, 0) < 0 && errno == EINTR) {
+    }
+    pid_ = -1;
+    return status;
+  }
+
+  // Reads n bytes, fewer only where the child's output ends. A child silent for kStallSeconds
+  // is stopped.
+  std::size_t read_up_to(char* p, std::size_t n) {
+    std::size_t got = 0;
+    while (got < n) {
+      pollfd pfd{out_->get(), POLLIN, 0};
+      const int r = ::poll(&pfd, 1, kStallSeconds * 1000);
+      if (r < 0 && errno == EINTR) continue;
+      if (r == 0) {
+        ::kill(pid_, SIGKILL);
+        reap();
+        io::fail(Kind::BadData, file_,
+                 "GDCM made no progress on this file for " + std::to_string(kStallSeconds) + " s (the DICOM reader was stopped)");
+      }
+      const ssize_t k = ::read(out_->get(), p + got, n - got);
+      if (k < 0 && errno == EINTR) continue;
+      if (k < 0) io::fail(Kind::Io, path_, std::string("reading the DICOM reader's answer: ") + std::strerror(errno));
+      if (k == 0) break;
+      got += std::size_t(k);
+    }
+    return got;
+  }
+
+  std::string path_, file_;
+  std::unique_ptr<Fd> out_;
+  pid_t pid_ = -1;
+};
+
+// Runs the reader and hands each message but 'F' and 'P' to on_answer, which returns true once
+// the answer is whole. Throws the child's error ('E') as this process's.
+template <class F>
+void run_reader(const std::string& exe, const std::vector<std::string>& args, const std::string& path, F on_answer) {
+  Child child(exe, args, path);
+  child.reading(path);
+  bool answered = false;
+  char type;
+  std::uint64_t len;
+  while (!answered && child.next(type, len)) {
+    if (type == kFile) {
+      child.reading(child.payload(len));
+    } else if (type == kProgress) {
+      if (len != 8) child.broken("a progress message of " + std::to_string(len) + " bytes");
+      double f;
+      child.payload(&f, 8);
+      if (f >= 0 && f <= 1) ReadProgress::streamed(std::uint64_t(f * 1e6), 1000000);
+    } else if (type == kError) {
+      const std::string b = child.payload(len);
+      In in(b);
+      std::uint64_t kind = 0;
+      std::string file, message;
+      try {
+        kind = in.u64();
+        file = in.str();
+        message = in.str();
+      } catch (const std::length_error& e) {
+        child.broken(e.what());
+      }
+      if (kind > std::uint64_t(Kind::BadData)) child.broken("an unknown error kind");
+      child.finish(true);
+      throw VolumeError(Kind(kind), file, message);
+    } else {
+      try {
+        answered = on_answer(type, len, child);
+      } catch (const std::length_error& e) {
+        child.broken(e.what());
+      }
+    }
+  }
+  child.finish(answered);
+}
+
+}  // namespace
+
+void set_dicom_isolation(bool on) { g_isolation = on; }
+
+std::string dicom_reader() { return g_isolation ? find_reader() : ""; }
+
+std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path) {
+  const std::string exe = dicom_reader();
+  if (exe.empty()) return dicom_child::list_here(path);
+  std::vector<DicomSeriesInfo> out;
+  run_reader(exe, {"list", path}, path, [&](char type, std::uint64_t len, Child& child) {
+    if (type != kSeries) child.broken(std::string("an unexpected message '") + type + "'");
+    const std::string b = child.payload(len);
+    In in(b);
+    const std::uint64_t n = in.u64();
+    for (std::uint64_t i = 0; i < n; ++i) {
+      DicomSeriesInfo s;
+      s.uid = in.str();
+      s.modality = in.str();
+      s.description = in.str();
+      s.slices = int(in.u64());
+      s.files = int(in.u64());
+      s.columns = int(in.u64());
+      s.rows = int(in.u64());
+      out.push_back(std::move(s));
+    }
+    return true;
+  });
+  return out;
+}
+
+VolumePtr read_dicom(const std::string& path, const ReadOptions& opts) {
+  const std::string exe = dicom_reader();
+  if (exe.empty()) return dicom_child::read_here(path, opts);
+  char tolerance[40];
+  std::snprintf(tolerance, sizeof tolerance, "%.17g", opts.dicom_spacing_tolerance);
+  VolumeGeometry g;
+  ScalarType type = ScalarType::U8;
+  std::string name, units;
+  std::vector<FileStamp> stamps;
+  bool have_header = false;
+  VolumePtr volume;
+  run_reader(exe, {"read", path, opts.dicom_series, tolerance, std::to_string(opts.max_bytes)}, path,
+             [&](char t, std::uint64_t len, Child& child) {
+               if (t == kVolume && !have_header) {
+                 const std::string b = child.payload(len);
+                 In in(b);
+                 for (auto& d : g.dims) d = std::int64_t(in.u64());
+                 for (int i = 0; i < 3; ++i) g.spacing[i] = in.f64();
+                 for (int i = 0; i < 3; ++i) g.origin[i] = in.f64();
+                 for (int r = 0; r < 3; ++r)
+                   for (int c = 0; c < 3; ++c) g.direction.m[r][c] = in.f64();
+                 const std::uint64_t ty = in.u64();
+                 if (ty > std::uint64_t(ScalarType::F32)) child.broken("an unknown voxel type");
+                 type = ScalarType(ty);
+                 name = in.str();
+                 units = in.str();
+                 const std::uint64_t n = in.u64();
+                 for (std::uint64_t i = 0; i < n; ++i) {
+                   FileStamp s;
+                   s.path = in.str();
+                   s.device = in.u64();
+                   s.inode = in.u64();
+                   s.size = in.u64();
+                   s.mtime_ns = std::int64_t(in.u64());
+                   stamps.push_back(std::move(s));
+                 }
+                 try {
+                   validate(g);
+                 } catch (const std::exception& e) {
+                   child.broken(e.what());
+                 }
+                 have_header = true;
+                 return false;
+               }
+               if (t == kData && have_header) {
+                 const std::size_t bytes = std::size_t(g.voxel_count()) * scalar_size(type);
+                 if (len != bytes) child.broken("voxels of " + std::to_string(len) + " bytes for " + std::to_string(bytes));
+                 auto data = Volume::allocate(g, type);
+                 child.payload(data.get(), len);
+                 volume = Volume::create(g, type, std::move(data), name, units);
+                 return true;
+               }
+               child.broken(std::string("an unexpected message '") + t + "'");
+             });
+  for (auto& s : stamps) ReadSources::opened(std::move(s));
+  return volume;
+}
+
+int dicom_child::reader_main(int argc, char** argv) {
+  rlimit no_core{0, 0};  // GDCM's aborts leave no core files
+  ::setrlimit(RLIMIT_CORE, &no_core);
+  const std::string mode = argc > 1 ? argv[1] : "";
+  if (!((mode == "list" && argc == 3) || (mode == "read" && argc == 6))) {
+    std::fprintf(stderr,
+                 "cutaway-dicom-reader: reads DICOM for cutaway-server, which starts it\n"
+                 "  cutaway-dicom-reader list PATH\n"
+                 "  cutaway-dicom-reader read PATH SERIES TOLERANCE MAX_BYTES\n");
+    return 2;
+  }
+  const std::string path = argv[2];
+  g_reading = path;
+  g_gdcm_reads = [](const std::string& file) {
+    g_reading = file;
+    send(kFile, file.data(), file.size());
+  };
+  try {
+    if (mode == "list") {
+      const std::vector<DicomSeriesInfo> series = list_here(path);
+      Out o;
+      o.u64(series.size());
+      for (const auto& s : series) {
+        o.str(s.uid);
+        o.str(s.modality);
+        o.str(s.description);
+        o.u64(std::uint64_t(s.slices));
+        o.u64(std::uint64_t(s.files));
+        o.u64(std::uint64_t(s.columns));
+        o.u64(std::uint64_t(s.rows));
+      }
+      send(kSeries, o);
+      return 0;
+    }
+    ReadOptions opts;
+    opts.dicom_series = argv[3];
+    opts.dicom_spacing_tolerance = std::strtod(argv[4], nullptr);
+    opts.max_bytes = std::strtoull(argv[5], nullptr, 10);
+    limit_memory(opts.max_bytes);
+    ReadSources sources;
+    ReadProgress progress([](double f) { send(kProgress, &f, 8); }, false);
+    const VolumePtr v = read_here(path, opts);
+    Out o;
+    const VolumeGeometry& g = v->geometry();
+    for (auto d : g.dims) o.u64(std::uint64_t(d));
+    for (int i = 0; i < 3; ++i) o.f64(g.spacing[i]);
+    for (int i = 0; i < 3; ++i) o.f64(g.origin[i]);
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) o.f64(g.direction.m[r][c]);
+    o.u64(std::uint64_t(v->type()));
+    o.str(v->name());
+    o.str(v->units());
+    o.u64(sources.files().size());
+    for (const auto& s : sources.files()) {
+      o.str(s.path);
+      o.u64(s.device);
+      o.u64(s.inode);
+      o.u64(s.size);
+      o.u64(std::uint64_t(s.mtime_ns));
+    }
+    send(kVolume, o);
+    send(kData, v->data(), v->bytes());
+    return 0;
+  } catch (const VolumeError& e) {
+    // what() is "PATH: MESSAGE"; the message alone travels.
+    const std::string w = e.what(), prefix = e.path() + ": ";
+    send_error(e.kind(), e.path(), w.compare(0, prefix.size(), prefix) == 0 ? w.substr(prefix.size()) : w);
+  } catch (const std::bad_alloc&) {
+    send_error(Kind::TooLarge, g_reading, "reading it takes more memory than the DICOM reader may use (is it corrupt?)");
+  } catch (const std::exception& e) {
+    send_error(Kind::BadData, g_reading, e.what());
+  }
+  return 0;
+}
+
+}  // namespace cutaway
