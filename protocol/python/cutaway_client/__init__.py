@@ -380,9 +380,19 @@ class Client:
                 connection, f = self._frames.get(timeout=timeout if timeout is not None else self.timeout)
             except queue.Empty:
                 return
-            if connection == self._connection:  # a frame of a connection since replaced needs no ack
-                self.request("frame_ack", frame=f.header.frame)
+            self._ack(connection, f.header.frame)
             yield f
+
+    def _ack(self, connection: int, frame: int) -> None:
+        """Acknowledges a frame on the connection it came by, never on another: a frame of a
+        connection since replaced, or about to be (a move due), needs no ack, and its number means
+        nothing to the next server (request() would move first and send it there)."""
+        if connection != self._connection or self._due_to_move():
+            return
+        try:
+            self._request("frame_ack", frame=frame)
+        except ConnectionError:
+            pass  # its connection went: so did the need
 
     def still(self) -> Frame:
         """Asks for a full-quality frame and returns the first still frame that shows every request
