@@ -385,9 +385,13 @@ class Client:
 
     def _ack(self, connection: int, frame: int) -> None:
         """Acknowledges a frame on the connection it came by, never on another: a frame of a
-        connection since replaced, or about to be (a move due), needs no ack, and its number means
-        nothing to the next server (request() would move first and send it there)."""
-        if connection != self._connection or self._due_to_move():
+        connection since replaced needs no ack, and its number means nothing to the next server
+        (request() would move first and send it there). A move that is due happens here instead
+        of the ack (a draining server sends no more frames unacknowledged)."""
+        if connection != self._connection:
+            return
+        if self._due_to_move():
+            self._move()
             return
         try:
             self._request("frame_ack", frame=frame)
