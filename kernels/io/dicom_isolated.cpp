@@ -265,7 +265,12 @@ class Child {
                std::string("GDCM failed on this file (the DICOM reader ended: ") + (name ? name : "a signal") +
                    "); it is malformed, or of a kind GDCM cannot read");
     }
-    broken("it ended (status " + std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) + ") without an answer");
+    // Ended without an answer: GDCM failed there too (a sanitizer's report ends a faulting
+    // child with status 1 rather than the signal).
+    io::fail(Kind::BadData, file_,
+             "GDCM failed on this file (the DICOM reader ended with status " +
+                 std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) +
+                 " and no answer); it is malformed, or of a kind GDCM cannot read");
   }
 
   [[noreturn]] void broken(const std::string& what) {
