@@ -15,6 +15,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cstdio>
@@ -123,21 +124,21 @@ void send_error(Kind kind, const std::string& path, const std::string& message) 
 // The memory the child may take: what a volume of opts.max_bytes needs while it is assembled (its
 // stored values, 4 bytes a voxel, and the result), and room for GDCM. Sanitizers reserve far more
 // address space than they use: no limit under them.
-void limit_memory(std::uint64_t max_bytes) {
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-  (void)max_bytes;
+#define CUTAWAY_SANITIZED 1
 #elif defined(__has_feature)
 #if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(memory_sanitizer)
-  (void)max_bytes;
-#else
-  const std::uint64_t limit = std::min<std::uint64_t>(max_bytes, std::uint64_t(1) << 40) * 3 + (std::uint64_t(1) << 30);
-  rlimit r{rlim_t(limit), rlim_t(limit)};
-  ::setrlimit(RLIMIT_AS, &r);
+#define CUTAWAY_SANITIZED 1
 #endif
-#else
+#endif
+
+void limit_memory(std::uint64_t max_bytes) {
+#ifndef CUTAWAY_SANITIZED
   const std::uint64_t limit = std::min<std::uint64_t>(max_bytes, std::uint64_t(1) << 40) * 3 + (std::uint64_t(1) << 30);
   rlimit r{rlim_t(limit), rlim_t(limit)};
   ::setrlimit(RLIMIT_AS, &r);
+#else
+  (void)max_bytes;
 #endif
 }
 
