@@ -131,15 +131,17 @@ struct SwSampler {
   }
 };
 
+// 8 x 16 pixels per block: each warp is 8 x 4 pixels, squarer than 16 x 2, so its rays are more
+// alike in length (8 % faster than 16 x 8 on an H200: docs/PERFORMANCE.md, kernel variants).
 #ifndef CUTAWAY_BLOCK_X
-#define CUTAWAY_BLOCK_X 16
-#define CUTAWAY_BLOCK_Y 8
+#define CUTAWAY_BLOCK_X 8
+#define CUTAWAY_BLOCK_Y 16
 #endif
 constexpr int kBlockX = CUTAWAY_BLOCK_X, kBlockY = CUTAWAY_BLOCK_Y;
-// Blocks of 128 threads per SM the float kernels are built for: 8 caps them at 64 registers
-// (32 warps per SM) to keep enough fetches in flight.
+// Blocks of 128 threads per SM the float kernels are built for: 6 allows 80 registers (24 warps
+// per SM), which the batch of 8 fetches needs without spilling.
 #ifndef CUTAWAY_MIN_BLOCKS
-#define CUTAWAY_MIN_BLOCKS 8
+#define CUTAWAY_MIN_BLOCKS 6
 #endif
 constexpr int kMinBlocks = CUTAWAY_MIN_BLOCKS;
 

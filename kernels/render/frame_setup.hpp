@@ -16,7 +16,7 @@ namespace cutaway {
 
 // Per-brick value range over every voxel a trilinear sample inside the brick can touch.
 struct BrickGrid {
-  int shift = 3;  // 8^3 voxels
+  int shift = 4;  // 16^3 voxels
   int nx = 0, ny = 0, nz = 0;
   std::array<std::int64_t, 3> dims{};  // of the volume
   std::vector<float> lo, hi;

@@ -206,8 +206,9 @@ CUTAWAY_HD Vec3<R> shade(const FrameParams<R>& fp, const Sampler& s, const Mat3<
   return Vec3<R>{c.x * lit + spec, c.y * lit + spec, c.z * lit + spec};
 }
 
+// Segments per batch (see advance_ray): 8 fetches in flight per lane.
 #ifndef CUTAWAY_BATCH
-#define CUTAWAY_BATCH 4
+#define CUTAWAY_BATCH 8
 #endif
 inline constexpr int kBatch = CUTAWAY_BATCH;
 
@@ -383,10 +384,14 @@ CUTAWAY_HD bool begin_span(const FrameParams<R>& fp, RayState<R>& s, int g, R a,
 // partition of the ray (the volume box, parts that touch at a cut) is exact for piecewise-constant
 // media: a cut face is neither sampled twice nor skipped.
 //
-// Each iteration is a brick lookup (skipping the brick if it is empty) or one batch: the current
-// segment and the next kBatch - 1 while their midpoints stay in the brick and they start before
-// the occupied end. The batch's fetches are issued before any compositing (independent fetches in
-// flight hide memory latency), and every lane of a GPU warp runs the same batch code whatever its
+// Each iteration first looks up bricks while the current segment's midpoint has left the brick
+// last looked up, skipping every empty one (a lane that skips goes on to sample in the same
+// iteration, so the lanes of a GPU warp reach the batch together), then runs one batch: the
+// current segment and the next kBatch - 1 that start before the occupied end. A batch does not
+// stop at a brick's face: the samples it takes beyond it are the same the march would take there
+// (an empty brick's samples classify to zero extinction and change nothing), and full batches
+// keep a warp's lanes in step. The batch's fetches are issued before any compositing (independent
+// fetches in flight hide memory latency), and every lane runs the same batch code whatever its
 // position, with the segments it does not own predicated off.
 //
 // Runs at most `budget` iterations; true when the span is finished (s.T <= stop_transmittance:
@@ -403,8 +408,8 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
       ++s.j;
       continue;
     }
-    const R tm = R(0.5) * (s.sa + sb);
-    if (fp.occupancy && tm >= s.brick_end) {
+    R tm = R(0.5) * (s.sa + sb);
+    while (fp.occupancy && tm >= s.brick_end) {
       const Vec3<R> p = s.o + s.d * tm;
       const int bx = brick_of(p.x, fp.index_max.x, fp.brick_shift, fp.bricks_x);
       const int by = brick_of(p.y, fp.index_max.y, fp.brick_shift, fp.bricks_y);
@@ -417,18 +422,20 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
       // The segment whose midpoint found the brick belongs to it, even where rounding puts the
       // exit at or before that midpoint.
       s.brick_end = ex > tm ? ex : tm + R(0.5) * dt;
-      if (!(load_ro(fp.occupancy + (bx + fp.bricks_x * (by + fp.bricks_y * bz))) & s.mask)) {
-        // Every segment whose midpoint lies before the exit samples this empty brick: skip
-        // them all. The first segment at or past the exit has j >= (exit - base)/dt - 1/2.
-        if (s.brick_end >= s.u1) return true;
-        int jn = int(ceil((s.brick_end - s.base) * s.inv_dt - R(0.5)));
-        if (jn <= s.j) jn = s.j + 1;
-        s.j = jn;
-        const R next = s.base + R(jn) * dt;
-        s.sa = next > s.t0 ? next : s.t0;
-        if (s.sa >= s.u1) return true;
-        continue;
-      }
+      if (load_ro(fp.occupancy + (bx + fp.bricks_x * (by + fp.bricks_y * bz))) & s.mask) break;
+      // Every segment whose midpoint lies before the exit samples this empty brick: skip them
+      // all. The first segment at or past the exit has j >= (exit - base)/dt - 1/2; it starts
+      // after the span's start (j >= 1) and before its end, so it is not empty.
+      if (s.brick_end >= s.u1) return true;
+      int jn = int(ceil((s.brick_end - s.base) * s.inv_dt - R(0.5)));
+      if (jn <= s.j) jn = s.j + 1;
+      s.j = jn;
+      const R next = s.base + R(jn) * dt;
+      s.sa = next > s.t0 ? next : s.t0;
+      if (s.sa >= s.u1) return true;
+      sb = s.base + R(s.j + 1) * dt;
+      sb = sb < s.t1 ? sb : s.t1;
+      tm = R(0.5) * (s.sa + sb);
     }
     R v[kBatch], len[kBatch], mid[kBatch];
     bool ok[kBatch];
@@ -443,7 +450,7 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
         b = b < s.t1 ? b : s.t1;
       }
       mid[i] = R(0.5) * (a + b);
-      ok[i] = i == 0 || (ok[i - 1] && a < s.u1 && b > a && mid[i] < s.brick_end);
+      ok[i] = i == 0 || (ok[i - 1] && a < s.u1 && b > a);
       len[i] = b - a;
       v[i] = ok[i] ? sampler(s.o + s.d * mid[i]) : R(0);
     }
