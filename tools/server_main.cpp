@@ -89,11 +89,6 @@ nlohmann::json flags_as_config(const cli::Args& a) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  sigset_t set;
-  sigemptyset(&set);
-  sigaddset(&set, SIGTERM);
-  sigaddset(&set, SIGINT);
-  pthread_sigmask(SIG_BLOCK, &set, nullptr);
   try {
     const cli::Args a(argc, argv, {"help"},
                       {"port", "bind", "data", "web-root", "backend", "token", "allow-origin", "max-sessions",
@@ -137,9 +132,13 @@ int main(int argc, char** argv) {
     if (const char* v = std::getenv("CUTAWAY_TOKEN"); v && *v && cfg.token.empty()) cfg.token = v;
     server::Server srv(cfg);
     // SIGTERM and SIGINT: the first drains (sessions told to move, then closed with 1001), a
-    // second ends the drain at once. The signals are blocked in every thread (from main's start,
-    // so threads that libraries start inherit it) and taken here, which also works where the
-    // server is a container's PID 1 (blocked signals reach it).
+    // second ends the drain at once. The signals are blocked in every thread and taken here, which
+    // also works where the server is a container's PID 1 (blocked signals reach it).
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGTERM);
+    sigaddset(&set, SIGINT);
+    pthread_sigmask(SIG_BLOCK, &set, nullptr);
     std::thread signals([&] {
       for (int n = 0;; ++n) {
         int sig = 0;
