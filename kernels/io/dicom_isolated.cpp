@@ -260,18 +260,14 @@ class Child {
   // The child ended without an answer: why, as the load's error.
   [[noreturn]] void died() {
     const int status = reap();
-    if (WIFSIGNALED(status)) {
-      const char* name = ::strsignal(WTERMSIG(status));
-      io::fail(Kind::BadData, file_,
-               std::string("GDCM failed on this file (the DICOM reader ended: ") + (name ? name : "a signal") +
-                   "); it is malformed, or of a kind GDCM cannot read");
-    }
-    // Ended without an answer: GDCM failed there too (a sanitizer's report ends a faulting
-    // child with status 1 rather than the signal).
+    // A non-zero exit is GDCM's failure too: a sanitizer's report ends a faulting child with
+    // status 1 rather than the signal.
+    const char* name = WIFSIGNALED(status) ? ::strsignal(WTERMSIG(status)) : nullptr;
+    const std::string how = WIFSIGNALED(status) ? std::string(": ") + (name ? name : "a signal")
+                                                : " with status " + std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) +
+                                                      " and no answer";
     io::fail(Kind::BadData, file_,
-             "GDCM failed on this file (the DICOM reader ended with status " +
-                 std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) +
-                 " and no answer); it is malformed, or of a kind GDCM cannot read");
+             "GDCM failed on this file (the DICOM reader ended" + how + "); it is malformed, or of a kind GDCM cannot read");
   }
 
   [[noreturn]] void broken(const std::string& what) {

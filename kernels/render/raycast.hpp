@@ -372,10 +372,18 @@ CUTAWAY_HD bool begin_span(const FrameParams<R>& fp, RayState<R>& s, int g, R a,
   s.sa = s.base > a ? s.base : a;
   s.inv_d = Vec3<R>{s.d.x != R(0) ? R(1) / s.d.x : R(0), s.d.y != R(0) ? R(1) / s.d.y : R(0),
                     s.d.z != R(0) ? R(1) / s.d.z : R(0)};
-  // Without a skip structure the whole box counts as one occupied brick (so batching still applies).
+  // Without a skip structure the whole box counts as one occupied brick: advance_ray never looks
+  // one up.
   s.brick_end = fp.occupancy ? -big<R>() : big<R>();
   s.j = 0;
   return true;
+}
+
+// Where segment s.j + k ends: its grid line, clipped to the span's end.
+template <class R>
+CUTAWAY_HD_HOT R segment_end(const RayState<R>& s, R dt, int k) {
+  const R b = s.base + R(s.j + k) * dt;
+  return b < s.t1 ? b : s.t1;
 }
 
 // Front-to-back emission-absorption along the span. The sample grid is global: segment k spans
@@ -401,15 +409,14 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
   using std::ceil;
   const R dt = fp.step_mm;
   for (int it = 0; it < budget; ++it) {
-    R sb = s.base + R(s.j + 1) * dt;
-    sb = sb < s.t1 ? sb : s.t1;
+    R sb = segment_end(s, dt, 1);
     if (!(sb > s.sa)) {  // an empty first segment (it ends where the span starts)
       if (sb >= s.u1) return true;
       ++s.j;
       continue;
     }
     R tm = R(0.5) * (s.sa + sb);
-    while (fp.occupancy && tm >= s.brick_end) {
+    while (tm >= s.brick_end) {  // never without a skip structure (begin_span)
       const Vec3<R> p = s.o + s.d * tm;
       const int bx = brick_of(p.x, fp.index_max.x, fp.brick_shift, fp.bricks_x);
       const int by = brick_of(p.y, fp.index_max.y, fp.brick_shift, fp.bricks_y);
@@ -433,8 +440,7 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
       const R next = s.base + R(jn) * dt;
       s.sa = next > s.t0 ? next : s.t0;
       if (s.sa >= s.u1) return true;
-      sb = s.base + R(s.j + 1) * dt;
-      sb = sb < s.t1 ? sb : s.t1;
+      sb = segment_end(s, dt, 1);
       tm = R(0.5) * (s.sa + sb);
     }
     R v[kBatch], len[kBatch], mid[kBatch];
@@ -446,8 +452,7 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
     for (int i = 0; i < kBatch; ++i) {
       if (i > 0) {
         a = s.base + R(s.j + i) * dt;
-        b = s.base + R(s.j + i + 1) * dt;  // as the next iteration's start: no gap, no overlap
-        b = b < s.t1 ? b : s.t1;
+        b = segment_end(s, dt, i + 1);  // as the next iteration's start: no gap, no overlap
       }
       mid[i] = R(0.5) * (a + b);
       ok[i] = i == 0 || (ok[i - 1] && a < s.u1 && b > a);
