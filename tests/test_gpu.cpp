@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <map>
@@ -93,6 +94,37 @@ TEST(Cuda, ReferenceOnTheGpuMatchesTheCpuReference) {
     auto gpu = make_renderer("cuda-reference");
     EXPECT_GT(compare(gpu->render(s), cpu).psnr_db, 50) << "shading " << shading;
   }
+}
+
+// A far eye (RENDERING.md): a view from 1e8 mm is the near view's. Orthographic: the same rays.
+// Perspective: a cone narrowed to frame the focal plane as the orthographic view does, which from
+// that far is parallel to 1e-6, so it matches the near orthographic image. A MIP from 1e8 mm
+// once never ended.
+void expect_far_eyes_render_the_near_image(const std::string& backend) {
+  Scene s;
+  s.volume = volume_for("phantom:64");
+  s.width = s.height = 48;
+  auto r = make_renderer(backend);
+  for (const char* preset : {"CT-Bone", "MIP"}) {
+    s.transfer_function = make_preset(preset, s.volume->min_value(), s.volume->max_value());
+    s.camera = orbit_camera(s.volume->geometry(), 30, 10, 1.0, Projection::Orthographic);
+    const Image near = r->render(s);
+    const Vec3d f = normalize(s.camera.focal_point - s.camera.position);
+    s.camera.position = s.camera.focal_point - f * 1e8;
+    const ImageError ortho = compare(r->render(s), near);
+    EXPECT_GT(ortho.psnr_db, 60) << backend << " " << preset << " orthographic, max abs " << ortho.max_abs_err;
+    s.camera.projection = Projection::Perspective;
+    s.camera.fov_y_deg = 2 * std::atan(s.camera.parallel_scale / 1e8) * 180 / 3.14159265358979323846;
+    const ImageError persp = compare(r->render(s), near);
+    EXPECT_GT(persp.psnr_db, 40) << backend << " " << preset << " perspective, max abs " << persp.max_abs_err;
+  }
+}
+
+TEST(FarEye, CpuRendersTheNearImage) { expect_far_eyes_render_the_near_image("cpu"); }
+
+TEST(Cuda, FarEyesRenderTheNearImage) {
+  REQUIRE_GPU();
+  expect_far_eyes_render_the_near_image("cuda");
 }
 
 #if defined(CUTAWAY_HAVE_CUDA)

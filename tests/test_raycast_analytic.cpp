@@ -136,6 +136,33 @@ TEST(Analytic, CameraInsideTheVolumeAndNearClip) {
   EXPECT_EQ(trace<double>(s, 0, 0).alpha, 0.0);
 }
 
+// An eye up to 1e9 mm away (the camera's limit): distances that large leave a float no digits
+// for millimetre steps. The march must end (a float segment count once stopped growing there:
+// a MIP never finished) and give the near eye's answer, the rays starting before the scene.
+TEST(Analytic, FarEyesGiveTheNearEyesResult) {
+  const VolumePtr v = test::uniform_volume<std::uint8_t>({4, 4, 8}, 100);
+  const double want = expected_alpha(0.25, 8.0);
+  for (const double distance : {1e3, 1e6, 1e8, 9.9e8}) {
+    for (const Projection projection : {Projection::Orthographic, Projection::Perspective}) {
+      Scene s = single_ray(v, test::constant_tf(0.25), {1.5, 1.5, 3.5}, {0, 0, 1}, 0.5);
+      s.camera.position = Vec3d{1.5, 1.5, 3.5 - distance};
+      s.camera.projection = projection;
+      s.camera.fov_y_deg = 1e-4;
+      SCOPED_TRACE(testing::Message() << "eye " << distance << " mm away, "
+                                      << (projection == Projection::Orthographic ? "orthographic" : "perspective"));
+      EXPECT_NEAR(trace<float>(s, 0, 0).alpha, want, 1.0 / 255);
+      EXPECT_NEAR(trace<double>(s, 0, 0).alpha, want, 1e-9);
+      s.camera.near_clip = distance - 2;  // the near plane 2 mm into the box (its face is at z = -0.5): 6 mm left
+      EXPECT_NEAR(trace<float>(s, 0, 0).alpha, expected_alpha(0.25, 6.0), 1.0 / 255);
+      s.camera.near_clip = 0;
+      s.transfer_function = make_preset("MIP", v->min_value(), v->max_value());
+      const RayResult<float> mip = trace<float>(s, 0, 0);
+      EXPECT_GT(mip.samples, 0u);
+      EXPECT_NEAR(mip.color.x, trace<double>(s, 0, 0).color.x, 1e-4);
+    }
+  }
+}
+
 TEST(Analytic, OneVoxelAndOneByNByOneVolumes) {
   const VolumePtr one = test::uniform_volume<std::uint8_t>({1, 1, 1}, 7, {2, 2, 2});
   EXPECT_NEAR(trace<float>(single_ray(one, test::constant_tf(0.5), {0, 0, 0}, {0, 0, 1}, 0.5), 0, 0).alpha,

@@ -56,7 +56,10 @@ struct RayCamera {
   Vec3<R> eye, forward, right, up;
   R tan_x, tan_y;    // perspective: half-angle tangents
   R half_w, half_h;  // orthographic: half extents in mm
-  R near_clip;
+  R near_clip;       // along forward, from the plane the rays start on
+  // Perspective: rays start on the plane `shift` mm ahead of the eye (eye holds that plane's
+  // centre), not at the eye; 0 unless the eye is far from the scene (make_frame_params).
+  R shift;
   int orthographic;
 };
 

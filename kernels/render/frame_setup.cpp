@@ -211,15 +211,43 @@ FrameParams<R> make_frame_params(const Scene& s, int w, int h) {
   fp.camera.half_h = R(c.parallel_scale);
   fp.camera.half_w = R(c.parallel_scale * aspect);
   fp.camera.near_clip = R(c.near_clip);
+  fp.camera.shift = R(0);
   fp.camera.orthographic = c.projection == Projection::Orthographic;
 
   const VolumeGeometry& g = s.volume->geometry();
+  const double min_spacing = std::min({g.spacing.x, g.spacing.y, g.spacing.z});
+  const double step = s.quality.step_voxels * min_spacing;
+  // A far eye (up to 1e9 mm away): in float, distances along the ray that large have no digits
+  // left for steps of a millimetre, and a march from there samples nothing or never ends. The
+  // rays then start on a plane across the view just before the scene (computed here in double),
+  // which changes nothing else: orthographic rays keep their lines and, the shift being whole
+  // steps, their sample grid; perspective rays keep their lines and shift their grid's phase.
+  double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+  auto grow = [&](const Vec3d& q) {
+    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], q[a]), hi[a] = std::max(hi[a], q[a]);
+  };
+  const std::array<Vec3d, 8> corners = g.corners();
+  for (const Vec3d& q : corners) grow(q);
+  for (const ScenePart& p : s.parts) {
+    const Affine<double> m = p.motion();
+    for (const Vec3d& q : corners) grow(m.apply(q));
+  }
+  const Vec3d centre{0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.5 * (lo[2] + hi[2])};
+  const double radius = 0.5 * length(Vec3d{hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
+  const double ahead = dot(centre - c.position, f);
+  if (ahead > 16 * radius) {
+    double shift = ahead - 2 * radius;
+    if (c.projection == Projection::Orthographic) shift = std::floor(shift / step) * step;
+    fp.camera.eye = Vec3<R>(c.position + f * shift);
+    fp.camera.near_clip = R(std::max(0.0, c.near_clip - shift));
+    if (c.projection == Projection::Perspective) fp.camera.shift = R(shift);
+  }
+
   const Affine<double> p2i = g.patient_to_index();
   fp.patient_to_index = p2i.cast<R>();
   fp.box_hi = Vec3<R>(R(g.dims[0] - 0.5), R(g.dims[1] - 0.5), R(g.dims[2] - 0.5));
   fp.index_max = Vec3<R>(R(g.dims[0] - 1), R(g.dims[1] - 1), R(g.dims[2] - 1));
-  const double min_spacing = std::min({g.spacing.x, g.spacing.y, g.spacing.z});
-  fp.step_mm = R(s.quality.step_voxels * min_spacing);
+  fp.step_mm = R(step);
   fp.unit_mm = R(s.transfer_function.unit_distance_mm);
   fp.jitter = s.quality.jitter;
   fp.seed = s.frame_index;

@@ -45,9 +45,10 @@ CUTAWAY_HD Ray<R> make_ray(const RayCamera<R>& c, int px, int py, int width, int
     r.dir = c.forward;
     r.t_min = c.near_clip;
   } else {
-    const Vec3<R> d = c.forward + c.right * (u * c.tan_x) + c.up * (v * c.tan_y);
+    const Vec3<R> side = c.right * (u * c.tan_x) + c.up * (v * c.tan_y);
+    const Vec3<R> d = c.forward + side;
     const R len = length(d);
-    r.origin = c.eye;
+    r.origin = c.eye + side * c.shift;  // the eye itself while shift is 0
     r.dir = d / len;
     r.t_min = c.near_clip * len;  // the near plane is perpendicular to forward
   }
@@ -76,7 +77,8 @@ CUTAWAY_HD bool intersect_box(Vec3<R> o, Vec3<R> d, Vec3<R> lo, Vec3<R> hi, R& t
     t0 = ta > t0 ? ta : t0;
     t1 = tb < t1 ? tb : t1;
   }
-  return t0 <= t1;
+  // A ray no axis bounded (a direction of zeros or NaNs) misses: every march gets a finite span.
+  return t0 <= t1 && t1 < big<R>();
 }
 
 // 1 - exp(-x) for x >= 0, accurate for tiny x (no cancellation) and exactly 1 for huge x.
@@ -505,8 +507,10 @@ CUTAWAY_HD bool march_overlap(const FrameParams<R>& fp, const Sampler& sampler, 
   using std::floor;
   const R dt = fp.step_mm;
   R sa = a;
-  for (R k = floor((a - s.phase) / dt);; k += R(1)) {
-    R sb = s.phase + (k + R(1)) * dt;
+  // An integer count from the first segment: a float count stops growing past 2^24 segments.
+  const R base = s.phase + floor((a - s.phase) / dt) * dt;
+  for (int k = 1;; ++k) {
+    R sb = base + R(k) * dt;
     sb = sb < b ? sb : b;
     if (sb > sa) {
       const R tm = R(0.5) * (sa + sb);
@@ -646,8 +650,9 @@ CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Samp
     if (!group_interval(fp, s, g, a, b)) continue;
     set_group(fp, s, g);
     R sa = a;
-    for (R k = floor((a - s.phase) / dt);; k += R(1)) {
-      R sb = s.phase + (k + R(1)) * dt;
+    const R base = s.phase + floor((a - s.phase) / dt) * dt;  // as in march_overlap
+    for (int k = 1;; ++k) {
+      R sb = base + R(k) * dt;
       sb = sb < b ? sb : b;
       if (sb > sa) {
         const Vec3<R> p = s.o + s.d * (R(0.5) * (sa + sb));
