@@ -10,7 +10,11 @@
 #include <boost/beast.hpp>
 #include <gtest/gtest.h>
 #include <sys/socket.h>
+#include <unistd.h>
+#include <condition_variable>
+#include <mutex>
 #include <thread>
+#include <vector>
 
 #if defined(CUTAWAY_HAVE_CUDA)
 #include <cuda_runtime.h>
@@ -563,6 +567,44 @@ class GpuHog {  // takes every byte cudaMalloc gives, in smaller and smaller pie
 };
 #endif
 
+// A missing frame must fail a test, not hang it. Asio turns a receive timeout (SO_RCVTIMEO) into
+// an endless poll, so this shuts the watched sockets down after `limit`, which ends a blocked read
+// with an error. It holds duplicates of the descriptors: the sockets outlive their clients until
+// it stops, so it never shuts down a descriptor number the process has since reused.
+class ReadWatchdog {
+ public:
+  explicit ReadWatchdog(std::chrono::seconds limit)
+      : thread_([this, limit] {
+          std::unique_lock<std::mutex> lock(mutex_);
+          if (cv_.wait_for(lock, limit, [this] { return done_; })) return;
+          ADD_FAILURE() << "no reply or frame within " << limit.count() << " s: the sockets are shut down";
+          for (int fd : fds_) ::shutdown(fd, SHUT_RDWR);
+        }) {}
+  ~ReadWatchdog() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      done_ = true;
+    }
+    cv_.notify_all();
+    thread_.join();
+    for (int fd : fds_) ::close(fd);
+  }
+  ReadWatchdog(const ReadWatchdog&) = delete;
+  ReadWatchdog& operator=(const ReadWatchdog&) = delete;
+  void watch(int fd) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const int copy = ::dup(fd);
+    if (copy >= 0) fds_.push_back(copy);
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable cv_;
+  bool done_ = false;
+  std::vector<int> fds_;
+  std::thread thread_;  // last: starts once the members it uses exist
+};
+
 TEST(ServerGpu, ExhaustedGpuMemoryFailsOnlyTheSessionThatNeedsMore) {
 #if !defined(CUTAWAY_HAVE_CUDA)
   GTEST_SKIP() << "GPU test skipped: built without CUDA";
@@ -572,10 +614,8 @@ TEST(ServerGpu, ExhaustedGpuMemoryFailsOnlyTheSessionThatNeedsMore) {
   ServerConfig cfg;
   cfg.render_threads = 1;  // both sessions' frames on one thread: one's failure must not be the other's
   Running srv(cfg, "cuda");
-  const auto with_timeout = [](Client& c) {  // a missing frame fails the test instead of hanging it
-    timeval tv{20, 0};
-    ::setsockopt(c.ws.next_layer().native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-  };
+  ReadWatchdog watchdog(std::chrono::seconds(60));
+  const auto with_timeout = [&](Client& c) { watchdog.watch(c.ws.next_layer().native_handle()); };
   std::int64_t id = 100;
   const auto orbit_frame = [&](Client& c) {  // an orbit, its ack and a frame that shows it
     const std::int64_t rid = ++id;

@@ -79,6 +79,37 @@ TEST(Session, FlowControlHoldsFramesUntilAcknowledged) {
   EXPECT_EQ(f.s.take_frame(f.now).header.last_command, 3);
 }
 
+// A frame that failed to render never reaches the client, which cannot acknowledge it: it must
+// not hold the window. (On an H100 with its memory exhausted, a session's first frame and then
+// its still frame failed, and with both counted as owed it never rendered again.)
+TEST(Session, FailedFramesDoNotHoldTheFlowControlWindow) {
+  Fixture f;
+  f.open();
+  const std::uint64_t a = f.s.take_frame(f.now).header.frame;
+  f.send({{"id", 2}, {"type", "orbit"}, {"azimuth", 1}});
+  const std::uint64_t b = f.s.take_frame(f.now).header.frame;
+  EXPECT_FALSE(f.s.frame_due(f.now));
+  f.s.frame_failed(b);  // the second failed; the first is still owed an acknowledgement
+  EXPECT_EQ(f.s.in_flight(), 1);
+  f.s.frame_failed(b);  // told twice: counted once
+  f.s.frame_failed(99);  // never taken: ignored
+  EXPECT_EQ(f.s.in_flight(), 1);
+  f.send({{"id", 3}, {"type", "orbit"}, {"azimuth", 1}});
+  ASSERT_TRUE(f.s.frame_due(f.now));
+  const std::uint64_t c = f.s.take_frame(f.now).header.frame;
+  EXPECT_EQ(f.s.in_flight(), 2);  // a and c
+  f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", c}});  // cumulative: a too
+  EXPECT_EQ(f.s.in_flight(), 0);
+  // Every frame failing: the window never fills.
+  for (int i = 0; i < 200; ++i) {
+    f.send({{"id", 10 + i}, {"type", "orbit"}, {"azimuth", 1}});
+    ASSERT_TRUE(f.s.frame_due(f.now)) << "after " << i << " failures";
+    f.s.frame_failed(f.s.take_frame(f.now).header.frame);
+  }
+  EXPECT_EQ(f.s.in_flight(), 0);
+  (void)a;
+}
+
 TEST(Session, AStillFrameFollowsIdleInput) {
   Fixture f;
   f.open();

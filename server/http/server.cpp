@@ -252,6 +252,7 @@ struct Server::Impl {
   void drain_tick(std::chrono::steady_clock::time_point deadline);
   void render_loop();
   void render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64_t t);
+  void frame_failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t frame);  // Session::frame_failed, locked
   void deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h, const std::vector<std::uint8_t>& jpeg);
   void wake() { render_cv.notify_one(); }
   // Calls f on the connection of every session open now (a snapshot: f runs without the lock).
@@ -717,15 +718,22 @@ void Server::Impl::render_one(const std::shared_ptr<SessionSlot>& slot, std::uin
           ++metrics.cpu_encodes;
           deliver(slot, header, bytes);
         } catch (const std::exception& e) {
+          frame_failed(slot, header.frame);
           if (auto c = slot->connection.lock())
             c->send(std::make_shared<std::string>(api::error_reply(-1, "frame", e.what(), "encode").dump()), false);
         }
       });
     }
   } catch (const std::exception& e) {
+    frame_failed(slot, job.header.frame);
     if (auto c = slot->connection.lock())
       c->send(std::make_shared<std::string>(api::error_reply(-1, "frame", e.what(), "render").dump()), false);
   }
+}
+
+void Server::Impl::frame_failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t frame) {
+  std::lock_guard<std::mutex> sl(slot->mutex);
+  slot->session.frame_failed(frame);
 }
 
 // Sends a finished frame unless a newer frame of the session went out first. A dropped frame

@@ -328,6 +328,7 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
         } else if constexpr (std::is_same_v<T, api::FrameAck>) {
           if (b.frame > sent_) throw ProtocolError("frame_ack.frame", "frame " + std::to_string(b.frame) + " was never sent");
           acked_ = std::max<std::uint64_t>(acked_, b.frame);
+          failed_.erase(failed_.begin(), std::upper_bound(failed_.begin(), failed_.end(), acked_));
           changes = false;
         } else if constexpr (std::is_same_v<T, api::Close>) {
           closed_ = true;
@@ -403,6 +404,21 @@ bool Session::frame_due(std::uint64_t now_us) const {
   if (version_ != rendered_version_) return true;
   if (view_ && view_->animating(double(now_us) * 1e-6)) return true;
   return !still_rendered_ && double(now_us - std::min(now_us, last_input_us_)) * 1e-6 >= limits_.idle_s;
+}
+
+void Session::frame_failed(std::uint64_t frame) {
+  if (frame <= acked_ || frame > sent_) return;
+  const auto at = std::lower_bound(failed_.begin(), failed_.end(), frame);
+  if (at != failed_.end() && *at == frame) return;
+  failed_.insert(at, frame);
+  // Failures right after the acknowledged frames are as good as acknowledged: the list keeps only
+  // those behind a frame still owed an acknowledgement, and stays short (frames are taken only
+  // while fewer than max_in_flight are owed). A client that never acknowledges could still grow
+  // it one failure per request: past 64 the oldest count as acknowledged.
+  while (!failed_.empty() && (failed_.front() == acked_ + 1 || failed_.size() > 64)) {
+    acked_ = failed_.front();
+    failed_.erase(failed_.begin());
+  }
 }
 
 FrameJob Session::take_frame(std::uint64_t now_us) {

@@ -16,6 +16,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "kernels/parts/exploded.hpp"
 #include "protocol/messages.hpp"
@@ -63,9 +64,16 @@ class Session {
   // request so far applied.
   FrameJob take_frame(std::uint64_t now_us);
 
+  // Frame `frame` failed to render or encode (the client got an error instead): it never reaches
+  // the client, which cannot acknowledge it, so it stops counting against max_in_flight. Without
+  // this, max_in_flight failures in a row (a GPU out of memory for a moment) stalled the session
+  // for good.
+  void frame_failed(std::uint64_t frame);
+
   bool closed() const { return closed_; }
   bool has_volume() const { return bool(scene_.volume); }
-  int in_flight() const { return int(sent_ - acked_); }
+  // Frames taken and neither acknowledged nor failed.
+  int in_flight() const { return int(sent_ - acked_ - failed_.size()); }
   std::uint64_t frames() const { return sent_; }
   const Scene& scene() const { return scene_; }
 
@@ -97,6 +105,7 @@ class Session {
   std::int64_t last_command_ = -1;
   std::uint64_t last_input_us_ = 0, last_received_us_ = 0;
   std::uint64_t sent_ = 0, acked_ = 0;
+  std::vector<std::uint64_t> failed_;  // failed frames above acked_, ascending
 };
 
 }  // namespace cutaway::server
