@@ -330,6 +330,67 @@ TEST(Server, TokenOriginAndHttpEndpoints) {
   }
 }
 
+// A metric's value in a /metrics text, or -1.
+double metric_of(const std::string& text, const std::string& name) {
+  const std::size_t at = text.find("\n" + name + " ");
+  return at == std::string::npos ? -1 : std::stod(text.substr(at + name.size() + 2));
+}
+
+// Closed sessions' renderers are destroyed by the render threads (a CUDA renderer's cudaFree
+// waits for the whole device and must not hold a network thread), every one of them.
+TEST(Server, ClosedSessionsRenderersAreRetiredOnTheRenderThreads) {
+  Running srv({});
+  for (int i = 0; i < 3; ++i) {
+    Client c(srv.port());
+    c.send({{"id", 1}, {"type", "size"}, {"width", 32}, {"height", 32}});
+    c.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
+    ASSERT_EQ(c.reply(2)["type"], "ack");
+    c.frame();  // the session has a renderer
+    c.ws.close(websocket::close_code::normal);
+  }
+  double retired = -1;
+  for (int k = 0; k < 200 && retired < 3; ++k) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    retired = metric_of(http_get(srv.port(), "/metrics").body(), "cutaway_renderers_retired_total");
+  }
+  EXPECT_EQ(retired, 3);
+}
+
+// /healthz fails while a frame has been rendering for longer than render_timeout_s (a liveness
+// probe then restarts a server whose GPU stopped finishing frames), and recovers after it.
+TEST(Server, HealthFailsWhileAFrameRendersPastTheTimeout) {
+  ServerConfig cfg;
+  cfg.render_timeout_s = 0.05;
+  cfg.max_in_flight = 8;  // the frames are not acknowledged while /healthz is polled
+  Running srv(cfg);
+  Client c(srv.port());
+  c.send({{"id", 1}, {"type", "size"}, {"width", 32}, {"height", 32}});
+  c.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:128"}});
+  ASSERT_EQ(c.reply(2)["type"], "ack");
+  c.frame();
+  EXPECT_EQ(http_status(srv.port(), "/healthz"), 200);  // idle: nothing renders
+  // A frame of about half a second on two cores (high quality, 1024 x 1024, 64 M samples).
+  c.send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", "high"}}}, {"still", {{"preset", "high"}}}});
+  c.send({{"id", 4}, {"type", "size"}, {"width", 1024}, {"height", 1024}});
+  std::string body;
+  int status = 200;
+  const auto t0 = std::chrono::steady_clock::now();
+  while (status == 200 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(20)) {
+    const auto res = http_get(srv.port(), "/healthz");
+    status = res.result_int();
+    body = res.body();
+  }
+  EXPECT_EQ(status, 503);
+  EXPECT_NE(body.find("a frame has been rendering for"), std::string::npos) << body;
+  EXPECT_GT(metric_of(http_get(srv.port(), "/metrics").body(), "cutaway_render_oldest_seconds"), -1);
+  const auto t1 = std::chrono::steady_clock::now();
+  while (status != 200 && std::chrono::steady_clock::now() - t1 < std::chrono::seconds(120)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    status = http_status(srv.port(), "/healthz");
+  }
+  EXPECT_EQ(status, 200) << "the frame ended: healthy again";
+}
+
 TEST(Server, IdleSessionsAreClosed) {
   ServerConfig cfg;
   cfg.idle_timeout_s = 0.3;

@@ -51,6 +51,8 @@ const char* kUsage = R"(cutaway-server: serve volumes to browser and scripted cl
   --log-level L          trace, debug, info (default), warn, error
   --max-requests-per-s N  commands a session may send per second (default 400; frame_ack is free)
   --idle-timeout S       close sessions that send nothing for S seconds (default 900)
+  --render-timeout S     /healthz answers 503 while a frame has rendered for more than S seconds
+                         (default 120; 0: never), so a liveness probe restarts a stuck GPU
   --scene FILE           a scene document every new session starts with
   --drain-seconds S      on SIGTERM, keep serving open sessions for up to S seconds (default 20)
                          while /readyz answers 503 and clients move; a second SIGTERM ends it
@@ -75,7 +77,7 @@ nlohmann::json flags_as_config(const cli::Args& a) {
     if (a.has(k)) j[key(k)] = a.get(k);
   for (const char* k : {"port", "max-sessions", "max-in-flight", "gpu-memory-budget", "memory-budget", "idle-timeout",
                         "encode-threads", "render-threads", "io-threads", "max-requests-per-s", "pacs-cache-mb", "drain-seconds",
-                        "max-connections", "max-connections-per-ip", "handshake-timeout"})
+                        "max-connections", "max-connections-per-ip", "handshake-timeout", "render-timeout"})
     if (a.has(k)) {
       const std::string v = a.get(k);
       char* end = nullptr;
@@ -95,7 +97,7 @@ int main(int argc, char** argv) {
                        "max-in-flight", "scene", "config", "gpu-memory-budget", "memory-budget", "idle-timeout", "jpeg",
                        "encode-threads", "render-threads", "io-threads", "log-format", "log-level", "max-requests-per-s",
                        "pacs", "pacs-cache", "pacs-cache-mb", "drain-seconds", "instance",
-                       "max-connections", "max-connections-per-ip", "handshake-timeout"});
+                       "max-connections", "max-connections-per-ip", "handshake-timeout", "render-timeout"});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;

@@ -52,7 +52,7 @@ void apply_config(ServerConfig& cfg, const nlohmann::json& doc, const std::strin
                  "max_in_flight", "max_requests_per_s", "gpu_memory_budget", "memory_budget", "idle_timeout",
                  "scene", "jpeg", "encode_threads", "render_threads", "io_threads", "pacs_url", "pacs_user", "pacs_password",
                  "pacs_token", "pacs_cache", "pacs_cache_mb", "pacs_timeout", "drain_seconds", "instance", "max_connections",
-                 "max_connections_per_ip", "handshake_timeout"});
+                 "max_connections_per_ip", "handshake_timeout", "render_timeout"});
   auto num = [&](const char* k, double lo, double hi) { return jc::number(doc[k], std::string("config.") + k, lo, hi); };
   auto str = [&](const char* k) { return jc::string(doc[k], std::string("config.") + k); };
   for (auto it = doc.begin(); it != doc.end(); ++it) {
@@ -77,6 +77,7 @@ void apply_config(ServerConfig& cfg, const nlohmann::json& doc, const std::strin
     else if (k == "max_requests_per_s") cfg.max_requests_per_s = int(num(key, 1, 100000));
     else if (k == "gpu_memory_budget" || k == "memory_budget") cfg.memory_budget_bytes = std::uint64_t(num(key, 1, 1 << 24)) << 20;
     else if (k == "idle_timeout") cfg.idle_timeout_s = num(key, 1, 1e7);
+    else if (k == "render_timeout") cfg.render_timeout_s = num(key, 0, 1e7);
     else if (k == "scene") cfg.demo_scene = start_scene_request(read_json_file(path_in(base_dir, str(key)), "config.scene"));
     else if (k == "jpeg") {
       cfg.jpeg = str(key);

@@ -115,6 +115,19 @@ struct Metrics {
   std::atomic<std::uint64_t> gpu_encodes{0}, cpu_encodes{0};
   std::atomic<std::uint64_t> render_busy_us{0};  // wall time the render threads spent on frames
   std::atomic<std::uint64_t> connections_refused{0};  // over max_connections or the per-address cap
+  std::atomic<std::uint64_t> renderers_retired{0};    // closed sessions' renderers, destroyed on a render thread
+};
+
+// Renderers of closed sessions, destroyed on a render thread. A CUDA renderer's teardown frees
+// device memory, and cudaFree waits for the whole device: on a network thread (where a session's
+// last reference often drops) it would hold every connection of that thread for as long as the
+// GPU's longest frame runs, and for good behind a frame that never ends. Shared with the slots,
+// which can outlive the server's loop: once its render threads have stopped (`closed`), a
+// renderer is destroyed where its slot is.
+struct RetiredRenderers {
+  std::mutex mutex;
+  std::vector<std::unique_ptr<Renderer>> renderers;
+  bool closed = false;
 };
 
 // Compares a presented secret with the expected one in time that depends on their lengths only,
@@ -141,7 +154,16 @@ struct SessionSlot {
   std::mutex send_mutex;  // orders frames: one finished after a newer one was sent is dropped
   std::uint64_t last_sent_frame = 0;
   bool rendering = false;  // a render thread has it (guarded by Server::Impl::sessions_mutex)
-  SessionSlot(std::shared_ptr<Catalog> c, SessionLimits l) : session(std::move(c), l) {}
+  std::shared_ptr<RetiredRenderers> retired;  // where the renderer goes when the slot dies
+  SessionSlot(std::shared_ptr<Catalog> c, SessionLimits l, std::shared_ptr<RetiredRenderers> r)
+      : session(std::move(c), l), retired(std::move(r)) {}
+  ~SessionSlot() {
+    if (!renderer || !retired) return;
+    std::lock_guard<std::mutex> lock(retired->mutex);
+    if (!retired->closed) retired->renderers.push_back(std::move(renderer));
+  }
+  SessionSlot(const SessionSlot&) = delete;
+  SessionSlot& operator=(const SessionSlot&) = delete;
   // With renderer_mutex held.
   Renderer& renderer_for(const std::string& backend) {
     if (!renderer) renderer = make_renderer(backend);
@@ -222,6 +244,20 @@ struct Server::Impl {
   std::vector<std::shared_ptr<SessionSlot>> sessions;
   std::vector<std::thread> render_threads, io_threads;
   bool render_stop = false;
+  std::shared_ptr<RetiredRenderers> retired = std::make_shared<RetiredRenderers>();
+  // When each render thread's frame began (steady clock, us), 0 while it has none: /healthz fails
+  // once one is older than cfg.render_timeout_s (a GPU frame that never ends).
+  std::unique_ptr<std::atomic<std::uint64_t>[]> render_since;
+  int render_thread_count = 0;
+  double oldest_render_s() const {
+    const std::uint64_t now = now_us();
+    std::uint64_t oldest = 0;
+    for (int i = 0; i < render_thread_count; ++i) {
+      const std::uint64_t t = render_since[i].load();
+      if (t && now > t) oldest = std::max(oldest, now - t);
+    }
+    return double(oldest) * 1e-6;
+  }
   // CPU JPEG encoding, off the render thread: frame N encodes while N+1 renders.
   std::unique_ptr<WorkQueue> encoders;
 
@@ -250,7 +286,7 @@ struct Server::Impl {
   void accept();
   void stop();
   void drain_tick(std::chrono::steady_clock::time_point deadline);
-  void render_loop();
+  void render_loop(int index);
   void render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64_t t);
   void frame_failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t frame);  // Session::frame_failed, locked
   void deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h, const std::vector<std::uint8_t>& jpeg);
@@ -321,7 +357,7 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
     if (ec) return;
     SessionLimits limits;
     limits.max_in_flight = srv_.cfg.max_in_flight;
-    slot_ = std::make_shared<SessionSlot>(srv_.catalog, limits);
+    slot_ = std::make_shared<SessionSlot>(srv_.catalog, limits, srv_.retired);
     slot_->connection = shared_from_this();
     {
       std::lock_guard<std::mutex> lock(srv_.sessions_mutex);
@@ -593,7 +629,17 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     }
     if (req_.method() != http::verb::get && req_.method() != http::verb::head)
       return reply(http::status::method_not_allowed, "GET only\n", "text/plain");
-    if (path == "/healthz") return reply(http::status::ok, "ok\n", "text/plain");
+    if (path == "/healthz") {
+      // Failing while a frame has rendered for longer than --render-timeout: a liveness probe
+      // then restarts a server whose GPU stopped finishing frames.
+      const double oldest = srv_.oldest_render_s();
+      if (srv_.cfg.render_timeout_s > 0 && oldest > srv_.cfg.render_timeout_s)
+        return reply(http::status::service_unavailable,
+                     "a frame has been rendering for " + std::to_string(int(oldest)) + " s (--render-timeout " +
+                         std::to_string(int(srv_.cfg.render_timeout_s)) + " s)\n",
+                     "text/plain");
+      return reply(http::status::ok, "ok\n", "text/plain");
+    }
     if (path == "/readyz") {
       const bool ready = !srv_.draining && int(srv_.session_count()) < srv_.cfg.max_sessions;
       return reply(ready ? http::status::ok : http::status::service_unavailable, ready ? "ready\n" : "not ready\n",
@@ -659,10 +705,22 @@ void Server::Impl::accept() {
   });
 }
 
-void Server::Impl::render_loop() {
+void Server::Impl::render_loop(int index) {
   std::size_t next = 0;
   std::unique_lock<std::mutex> lock(sessions_mutex);
   while (!render_stop) {
+    std::vector<std::unique_ptr<Renderer>> dead;
+    {
+      std::lock_guard<std::mutex> rl(retired->mutex);
+      dead.swap(retired->renderers);
+    }
+    if (!dead.empty()) {  // destroyed outside every lock
+      lock.unlock();
+      metrics.renderers_retired += dead.size();
+      dead.clear();
+      lock.lock();
+      continue;
+    }
     // Round-robin: the next session with a frame due that no other thread renders.
     std::shared_ptr<SessionSlot> slot;
     const std::uint64_t t = now_us();
@@ -682,7 +740,9 @@ void Server::Impl::render_loop() {
     }
     slot->rendering = true;
     lock.unlock();
+    render_since[index] = std::max<std::uint64_t>(t, 1);
     render_one(slot, t);
+    render_since[index] = 0;
     metrics.render_busy_us += now_us() - t;
     lock.lock();
     slot->rendering = false;
@@ -780,6 +840,9 @@ std::string Server::Impl::metrics_text() {
        "wall time the render threads spent taking, rendering and sending frames (over elapsed time and threads: their load)",
        double(metrics.render_busy_us) * 1e-6);
   gauge("cutaway_sessions", "sessions open now", double(session_count()));
+  gauge("cutaway_render_oldest_seconds", "how long the longest frame rendering now has run (0: none)", oldest_render_s());
+  line("cutaway_renderers_retired_total", "closed sessions' renderers destroyed on a render thread",
+       double(metrics.renderers_retired));
   gauge("cutaway_sessions_max", "the session cap (--max-sessions); /readyz is 503 at it", double(cfg.max_sessions));
   gauge("cutaway_draining", "1 while draining (SIGTERM) or stopping", draining ? 1.0 : 0.0);
   gauge("cutaway_connections", "TCP connections open now (HTTP and WebSocket)", double(connection_count()));
@@ -820,10 +883,13 @@ void Server::run() {
   const unsigned encode_threads = s.cfg.encode_threads > 0 ? unsigned(s.cfg.encode_threads) : std::min(4u, hw);
   s.encoders = std::make_unique<WorkQueue>(encode_threads, "cw-jpeg");
   const int renderers = s.cfg.render_threads > 0 ? s.cfg.render_threads : s.cfg.backend != "cpu" && cuda_available() ? 4 : 1;
+  s.render_since = std::make_unique<std::atomic<std::uint64_t>[]>(std::size_t(renderers));
+  for (int i = 0; i < renderers; ++i) s.render_since[i] = 0;
+  s.render_thread_count = renderers;
   for (int i = 0; i < renderers; ++i)
     s.render_threads.emplace_back([&s, i] {
       set_thread_name("cw-render" + std::to_string(i));
-      s.render_loop();
+      s.render_loop(i);
     });
   const int io = s.cfg.io_threads > 0 ? s.cfg.io_threads : 2;
   spdlog::info("{} render thread(s), {} network thread(s), {} CPU JPEG thread(s)", renderers, io, encode_threads);
@@ -853,6 +919,13 @@ void Server::run() {
   s.render_cv.notify_all();
   for (auto& t : s.render_threads) t.join();
   s.encoders.reset();  // finishes the frames queued for encoding
+  std::vector<std::unique_ptr<Renderer>> dead;  // what the render threads left: destroyed here
+  {
+    std::lock_guard<std::mutex> lock(s.retired->mutex);
+    s.retired->closed = true;
+    dead.swap(s.retired->renderers);
+  }
+  s.metrics.renderers_retired += dead.size();
 }
 
 void Server::stop() {

@@ -25,6 +25,7 @@ struct ServerConfig {
   int max_in_flight = 2;
   int max_requests_per_s = 400;   // per session; beyond it requests are refused
   double idle_timeout_s = 900;    // a session with no request for this long is closed (1000)
+  double render_timeout_s = 120;  // /healthz fails while a frame has rendered longer (0: never)
   // Volume bytes loaded at once: every loaded volume has one device copy of the same size, so
   // this is the GPU memory budget for volumes (--gpu-memory-budget).
   std::uint64_t memory_budget_bytes = std::uint64_t(8) << 30;

@@ -66,7 +66,8 @@ spec:
               cpu: "16"
               memory: 64Gi
               nvidia.com/gpu: 1
-          # /healthz: 200 while the process runs; /readyz: 503 while full or draining.
+          # /healthz: 200 while the process runs and no frame has rendered for more than
+          # --render-timeout (120 s); /readyz: 503 while full or draining.
           startupProbe:
             httpGet:
               path: /healthz
