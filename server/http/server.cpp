@@ -8,6 +8,7 @@
 #include <boost/beast.hpp>
 #include <chrono>
 #include <condition_variable>
+#include <cstdio>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -633,11 +634,12 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
       // Failing while a frame has rendered for longer than --render-timeout: a liveness probe
       // then restarts a server whose GPU stopped finishing frames.
       const double oldest = srv_.oldest_render_s();
-      if (srv_.cfg.render_timeout_s > 0 && oldest > srv_.cfg.render_timeout_s)
-        return reply(http::status::service_unavailable,
-                     "a frame has been rendering for " + std::to_string(int(oldest)) + " s (--render-timeout " +
-                         std::to_string(int(srv_.cfg.render_timeout_s)) + " s)\n",
-                     "text/plain");
+      if (srv_.cfg.render_timeout_s > 0 && oldest > srv_.cfg.render_timeout_s) {
+        char text[128];
+        std::snprintf(text, sizeof text, "a frame has been rendering for %.1f s (--render-timeout %g s)\n", oldest,
+                      srv_.cfg.render_timeout_s);
+        return reply(http::status::service_unavailable, text, "text/plain");
+      }
       return reply(http::status::ok, "ok\n", "text/plain");
     }
     if (path == "/readyz") {
