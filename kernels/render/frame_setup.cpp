@@ -191,6 +191,49 @@ void internal_size(const Scene& s, int& w, int& h) {
   h = std::max(1, int(std::lround(s.height * s.quality.resolution_scale)));
 }
 
+namespace {
+
+Affine<double> compose(const Affine<double>& a, const Affine<double>& b) {  // a after b
+  return {a.linear * b.linear, a.linear * b.offset + a.offset};
+}
+
+void grow(Vec3d& lo, Vec3d& hi, const Vec3d& p) {
+  for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p[a]), hi[a] = std::max(hi[a], p[a]);
+}
+
+// The eight corners of an index-space box in patient space, moved by `m`.
+void grow_box(Vec3d& lo, Vec3d& hi, const Vec3d& blo, const Vec3d& bhi, const Affine<double>& m) {
+  for (int c = 0; c < 8; ++c)
+    grow(lo, hi, m.apply({c & 1 ? bhi.x : blo.x, c & 2 ? bhi.y : blo.y, c & 4 ? bhi.z : blo.z}));
+}
+
+// A far eye (up to 1e9 mm away): in float, distances along the ray that large have no digits
+// left for steps of a millimetre, and a march from there samples nothing or never ends. When the
+// scene's centre is more than 16 bounding radii ahead, the rays start instead on a plane across
+// the view 2 radii before it (computed here in double), which changes nothing else: orthographic
+// rays keep their lines and, the shift being whole steps, their sample grid; perspective rays
+// keep their lines and shift their grid's phase. The bound is the volume's box at rest and where
+// each part's motion takes it: cheap, and it holds everything drawn.
+template <class R>
+void start_rays_before_a_far_scene(const Scene& s, const Vec3d& forward, double step, RayCamera<R>& cam) {
+  const VolumeGeometry& g = s.volume->geometry();
+  const Affine<double> i2p = g.index_to_patient();
+  const Vec3d box_lo{-0.5, -0.5, -0.5}, box_hi{g.dims[0] - 0.5, g.dims[1] - 0.5, g.dims[2] - 0.5};
+  Vec3d lo{1e300, 1e300, 1e300}, hi{-1e300, -1e300, -1e300};
+  grow_box(lo, hi, box_lo, box_hi, i2p);
+  for (const ScenePart& p : s.parts) grow_box(lo, hi, box_lo, box_hi, compose(p.motion(), i2p));
+  const Camera& c = s.camera;
+  const double radius = 0.5 * length(hi - lo), ahead = dot((lo + hi) * 0.5 - c.position, forward);
+  if (!(ahead > 16 * radius)) return;
+  double shift = ahead - 2 * radius;
+  if (c.projection == Projection::Orthographic) shift = std::floor(shift / step) * step;
+  cam.eye = Vec3<R>(c.position + forward * shift);
+  cam.near_clip = R(std::max(0.0, c.near_clip - shift));
+  if (c.projection == Projection::Perspective) cam.shift = R(shift);
+}
+
+}  // namespace
+
 template <class R>
 FrameParams<R> make_frame_params(const Scene& s, int w, int h) {
   FrameParams<R> fp{};
@@ -217,31 +260,7 @@ FrameParams<R> make_frame_params(const Scene& s, int w, int h) {
   const VolumeGeometry& g = s.volume->geometry();
   const double min_spacing = std::min({g.spacing.x, g.spacing.y, g.spacing.z});
   const double step = s.quality.step_voxels * min_spacing;
-  // A far eye (up to 1e9 mm away): in float, distances along the ray that large have no digits
-  // left for steps of a millimetre, and a march from there samples nothing or never ends. The
-  // rays then start on a plane across the view just before the scene (computed here in double),
-  // which changes nothing else: orthographic rays keep their lines and, the shift being whole
-  // steps, their sample grid; perspective rays keep their lines and shift their grid's phase.
-  double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
-  auto grow = [&](const Vec3d& q) {
-    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], q[a]), hi[a] = std::max(hi[a], q[a]);
-  };
-  const std::array<Vec3d, 8> corners = g.corners();
-  for (const Vec3d& q : corners) grow(q);
-  for (const ScenePart& p : s.parts) {
-    const Affine<double> m = p.motion();
-    for (const Vec3d& q : corners) grow(m.apply(q));
-  }
-  const Vec3d centre{0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), 0.5 * (lo[2] + hi[2])};
-  const double radius = 0.5 * length(Vec3d{hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
-  const double ahead = dot(centre - c.position, f);
-  if (ahead > 16 * radius) {
-    double shift = ahead - 2 * radius;
-    if (c.projection == Projection::Orthographic) shift = std::floor(shift / step) * step;
-    fp.camera.eye = Vec3<R>(c.position + f * shift);
-    fp.camera.near_clip = R(std::max(0.0, c.near_clip - shift));
-    if (c.projection == Projection::Perspective) fp.camera.shift = R(shift);
-  }
+  start_rays_before_a_far_scene(s, f, step, fp.camera);
 
   const Affine<double> p2i = g.patient_to_index();
   fp.patient_to_index = p2i.cast<R>();
@@ -324,20 +343,6 @@ struct Hasher {
     if (!v.empty()) bytes(v.data(), v.size() * sizeof(T));
   }
 };
-
-Affine<double> compose(const Affine<double>& a, const Affine<double>& b) {  // a after b
-  return {a.linear * b.linear, a.linear * b.offset + a.offset};
-}
-
-void grow(Vec3d& lo, Vec3d& hi, const Vec3d& p) {
-  for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p[a]), hi[a] = std::max(hi[a], p[a]);
-}
-
-// The eight corners of an index-space box in patient space, moved by `m`.
-void grow_box(Vec3d& lo, Vec3d& hi, const Vec3d& blo, const Vec3d& bhi, const Affine<double>& m) {
-  for (int c = 0; c < 8; ++c)
-    grow(lo, hi, m.apply({c & 1 ? bhi.x : blo.x, c & 2 ? bhi.y : blo.y, c & 4 ? bhi.z : blo.z}));
-}
 
 }  // namespace
 

@@ -129,6 +129,14 @@ struct RetiredRenderers {
   std::mutex mutex;
   std::vector<std::unique_ptr<Renderer>> renderers;
   bool closed = false;
+  // Those waiting, for the caller to destroy outside the lock; `close`: none may wait after.
+  std::vector<std::unique_ptr<Renderer>> take(bool close = false) {
+    std::lock_guard<std::mutex> lock(mutex);
+    closed = closed || close;
+    std::vector<std::unique_ptr<Renderer>> out;
+    out.swap(renderers);
+    return out;
+  }
 };
 
 // Compares a presented secret with the expected one in time that depends on their lengths only,
@@ -248,13 +256,12 @@ struct Server::Impl {
   std::shared_ptr<RetiredRenderers> retired = std::make_shared<RetiredRenderers>();
   // When each render thread's frame began (steady clock, us), 0 while it has none: /healthz fails
   // once one is older than cfg.render_timeout_s (a GPU frame that never ends).
-  std::unique_ptr<std::atomic<std::uint64_t>[]> render_since;
-  int render_thread_count = 0;
+  std::vector<std::atomic<std::uint64_t>> render_since;  // one per render thread, set before they start
   double oldest_render_s() const {
     const std::uint64_t now = now_us();
     std::uint64_t oldest = 0;
-    for (int i = 0; i < render_thread_count; ++i) {
-      const std::uint64_t t = render_since[i].load();
+    for (const auto& since : render_since) {
+      const std::uint64_t t = since.load();
       if (t && now > t) oldest = std::max(oldest, now - t);
     }
     return double(oldest) * 1e-6;
@@ -711,11 +718,7 @@ void Server::Impl::render_loop(int index) {
   std::size_t next = 0;
   std::unique_lock<std::mutex> lock(sessions_mutex);
   while (!render_stop) {
-    std::vector<std::unique_ptr<Renderer>> dead;
-    {
-      std::lock_guard<std::mutex> rl(retired->mutex);
-      dead.swap(retired->renderers);
-    }
+    std::vector<std::unique_ptr<Renderer>> dead = retired->take();
     if (!dead.empty()) {  // destroyed outside every lock
       lock.unlock();
       metrics.renderers_retired += dead.size();
@@ -885,9 +888,7 @@ void Server::run() {
   const unsigned encode_threads = s.cfg.encode_threads > 0 ? unsigned(s.cfg.encode_threads) : std::min(4u, hw);
   s.encoders = std::make_unique<WorkQueue>(encode_threads, "cw-jpeg");
   const int renderers = s.cfg.render_threads > 0 ? s.cfg.render_threads : s.cfg.backend != "cpu" && cuda_available() ? 4 : 1;
-  s.render_since = std::make_unique<std::atomic<std::uint64_t>[]>(std::size_t(renderers));
-  for (int i = 0; i < renderers; ++i) s.render_since[i] = 0;
-  s.render_thread_count = renderers;
+  s.render_since = std::vector<std::atomic<std::uint64_t>>(std::size_t(renderers));
   for (int i = 0; i < renderers; ++i)
     s.render_threads.emplace_back([&s, i] {
       set_thread_name("cw-render" + std::to_string(i));
@@ -921,13 +922,7 @@ void Server::run() {
   s.render_cv.notify_all();
   for (auto& t : s.render_threads) t.join();
   s.encoders.reset();  // finishes the frames queued for encoding
-  std::vector<std::unique_ptr<Renderer>> dead;  // what the render threads left: destroyed here
-  {
-    std::lock_guard<std::mutex> lock(s.retired->mutex);
-    s.retired->closed = true;
-    dead.swap(s.retired->renderers);
-  }
-  s.metrics.renderers_retired += dead.size();
+  s.metrics.renderers_retired += s.retired->take(true).size();  // what the render threads left: destroyed here
 }
 
 void Server::stop() {
