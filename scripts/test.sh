@@ -5,46 +5,50 @@
 # fuzzers for a bounded time. GPU tests skip, saying so, where no GPU is present.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# Each step's line carries the time since the start (the whole run must stay under an hour on 2 cores).
+step() { printf '== [%d:%02d] %s\n' $((SECONDS / 60)) $((SECONDS % 60)) "$*"; }
+SECONDS=0
 scripts/deps.sh test
 export CUTAWAY_REQUIRE_DATA=1
 export CUTAWAY_REQUIRE_DICOM=1  # the DICOM tests fail, not skip, without GDCM or their fixtures
 # The Kubernetes check needs kubectl to render the overlays; Debian has none recent enough, so it
 # runs (and must pass) where one is installed and skips, saying so, elsewhere.
-if command -v kubectl >/dev/null; then export CUTAWAY_REQUIRE_KUBECTL=1; else echo "== no kubectl: the Kubernetes check will skip"; fi
-echo "== build (default configuration)"
+if command -v kubectl >/dev/null; then export CUTAWAY_REQUIRE_KUBECTL=1; else step "no kubectl: the Kubernetes check will skip"; fi
+step "build (default configuration)"
 scripts/build.sh
-echo "== web client: build and unit tests"
+step "web client: build and unit tests"
 scripts/web-build.sh
 (cd web-client && npm test --silent)
-echo "== web client in Chromium against the server (CPU backend)"
+step "web client in Chromium against the server (CPU backend)"
 CUTAWAY_E2E_OUT="$PWD/out/e2e" node web-client/e2e/e2e.mjs build/tools/cutaway-server 2>&1 | grep -v '^\[server\] \[20'
-echo "== build without CUDA"
+step "build without CUDA"
 CUTAWAY_BUILD_DIR=build-nocuda scripts/build.sh -DCUTAWAY_WITH_CUDA=OFF
-echo "== tests without CUDA"
+step "tests without CUDA"
 (cd build-nocuda && ctest --output-on-failure -j2 --timeout 600)
-echo "== tests (default configuration)"
+step "tests (default configuration)"
 (cd build && ctest --output-on-failure -j2 --timeout 600)
 # Address and undefined-behaviour sanitizers over the CPU suite (no CUDA: the sanitizers do not
 # see into device code; compute-sanitizer covers that on a GPU machine).
-echo "== build with ASan and UBSan"
+step "build with ASan and UBSan"
 CUTAWAY_BUILD_DIR=build-asan scripts/build.sh -DCUTAWAY_WITH_CUDA=OFF -DCUTAWAY_SANITIZE=address,undefined \
   -DCMAKE_BUILD_TYPE=RelWithDebInfo
-echo "== tests under ASan and UBSan"
+step "tests under ASan and UBSan"
 (cd build-asan && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
   ctest --output-on-failure -j2 --timeout 900)
 # ThreadSanitizer over the server's concurrency: sessions, the catalog's shared loads, the
 # render and network threads, drain, the thread pool and work queue.
-echo "== build with TSan (the concurrency tests)"
+step "build with TSan (the concurrency tests)"
 cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCUTAWAY_WITH_CUDA=OFF -DCUTAWAY_SANITIZE=thread \
   >build-tsan.configure.log 2>&1 || { cat build-tsan.configure.log; exit 1; }
 cmake --build build-tsan -j"$(nproc)" --target cutaway_tests
-echo "== concurrency tests under TSan"
+step "concurrency tests under TSan"
 TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 build-tsan/tests/cutaway_tests --gtest_brief=1 \
   --gtest_filter='Server*:Catalog*:Session*:ThreadPool*:WorkQueue*' 2>&1 | grep -v '^\[20'
 # libFuzzer (clang): every target for a bounded time from the packaged seed files, after the
 # committed regression inputs (tests/fuzz/regressions).
-echo "== fuzzers (${CUTAWAY_FUZZ_SECONDS:-20} s each)"
+step "fuzzers (${CUTAWAY_FUZZ_SECONDS:-20} s each)"
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCUTAWAY_WITH_CUDA=OFF \
   -DCUTAWAY_BUILD_TESTS=OFF -DCUTAWAY_FUZZ=ON >build-fuzz.configure.log 2>&1 || { cat build-fuzz.configure.log; exit 1; }
 cmake --build build-fuzz -j"$(nproc)"
 tests/fuzz/run.sh build-fuzz "${CUTAWAY_FUZZ_SECONDS:-20}" out/fuzz
+step "every test passed"

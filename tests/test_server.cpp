@@ -9,6 +9,8 @@
 #include <boost/asio.hpp>
 #include <boost/beast.hpp>
 #include <gtest/gtest.h>
+#include <spdlog/sinks/ringbuffer_sink.h>
+#include <spdlog/spdlog.h>
 #include <sys/socket.h>
 #include <unistd.h>
 #include <condition_variable>
@@ -356,9 +358,30 @@ TEST(Server, ClosedSessionsRenderersAreRetiredOnTheRenderThreads) {
   EXPECT_EQ(retired, 3);
 }
 
+// The default logger's lines while it lives (the server logs through the default logger).
+class LogCapture {
+ public:
+  LogCapture() : old_(spdlog::default_logger()), sink_(std::make_shared<spdlog::sinks::ringbuffer_sink_mt>(4096)) {
+    spdlog::set_default_logger(std::make_shared<spdlog::logger>("capture", sink_));
+  }
+  ~LogCapture() { spdlog::set_default_logger(old_); }
+  // How many lines hold `text`.
+  int count(const std::string& text) const {
+    int n = 0;
+    for (const std::string& line : sink_->last_formatted()) n += line.find(text) != std::string::npos;
+    return n;
+  }
+
+ private:
+  std::shared_ptr<spdlog::logger> old_;
+  std::shared_ptr<spdlog::sinks::ringbuffer_sink_mt> sink_;
+};
+
 // /healthz fails while a frame has been rendering for longer than render_timeout_s (a liveness
-// probe then restarts a server whose GPU stopped finishing frames), and recovers after it.
+// probe then restarts a server whose GPU stopped finishing frames), and recovers after it. The
+// log says so once per such frame, however often the probe asks, and again when the frame ends.
 TEST(Server, HealthFailsWhileAFrameRendersPastTheTimeout) {
+  LogCapture log;
   ServerConfig cfg;
   cfg.render_timeout_s = 0.05;
   cfg.max_in_flight = 8;  // the frames are not acknowledged while /healthz is polled
@@ -389,6 +412,11 @@ TEST(Server, HealthFailsWhileAFrameRendersPastTheTimeout) {
     status = http_status(srv.port(), "/healthz");
   }
   EXPECT_EQ(status, 200) << "the frame ended: healthy again";
+  const std::string failing = "/healthz fails: a frame has been rendering for", took = "a frame took";
+  for (int k = 0; k < 500 && log.count(took) < log.count(failing); ++k)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_GE(log.count(failing), 1);
+  EXPECT_LE(log.count(failing), log.count(took)) << "one line per slow frame, not one per probe";
 }
 
 TEST(Server, IdleSessionsAreClosed) {

@@ -9,6 +9,7 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
+#include <cstring>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -18,6 +19,7 @@
 #include <optional>
 #include <spdlog/spdlog.h>
 #include <sstream>
+#include <string_view>
 #include <thread>
 #include <unistd.h>
 
@@ -257,15 +259,20 @@ struct Server::Impl {
   // When each render thread's frame began (steady clock, us), 0 while it has none: /healthz fails
   // once one is older than cfg.render_timeout_s (a GPU frame that never ends).
   std::vector<std::atomic<std::uint64_t>> render_since;  // one per render thread, set before they start
-  double oldest_render_s() const {
+  // The start of the oldest frame rendering now (0: none) and its age in seconds.
+  std::pair<std::uint64_t, double> oldest_render() const {
     const std::uint64_t now = now_us();
-    std::uint64_t oldest = 0;
+    std::uint64_t start = 0;
     for (const auto& since : render_since) {
       const std::uint64_t t = since.load();
-      if (t && now > t) oldest = std::max(oldest, now - t);
+      if (t && (!start || t < start)) start = t;
     }
-    return double(oldest) * 1e-6;
+    return {start, start && now > start ? double(now - start) * 1e-6 : 0.0};
   }
+  double oldest_render_s() const { return oldest_render().second; }
+  // The start of the last frame /healthz logged as past the timeout: each such frame is logged
+  // once, however often the probe asks.
+  std::atomic<std::uint64_t> stuck_logged{0};
   // CPU JPEG encoding, off the render thread: frame N encodes while N+1 renders.
   std::unique_ptr<WorkQueue> encoders;
 
@@ -640,11 +647,13 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     if (path == "/healthz") {
       // Failing while a frame has rendered for longer than --render-timeout: a liveness probe
       // then restarts a server whose GPU stopped finishing frames.
-      const double oldest = srv_.oldest_render_s();
+      const auto [start, oldest] = srv_.oldest_render();
       if (srv_.cfg.render_timeout_s > 0 && oldest > srv_.cfg.render_timeout_s) {
         char text[128];
         std::snprintf(text, sizeof text, "a frame has been rendering for %.1f s (--render-timeout %g s)\n", oldest,
                       srv_.cfg.render_timeout_s);
+        if (srv_.stuck_logged.exchange(start) != start)
+          spdlog::error("/healthz fails: {}", std::string_view(text, std::strlen(text) - 1));
         return reply(http::status::service_unavailable, text, "text/plain");
       }
       return reply(http::status::ok, "ok\n", "text/plain");
@@ -748,7 +757,11 @@ void Server::Impl::render_loop(int index) {
     render_since[index] = std::max<std::uint64_t>(t, 1);
     render_one(slot, t);
     render_since[index] = 0;
-    metrics.render_busy_us += now_us() - t;
+    const std::uint64_t took = now_us() - t;
+    metrics.render_busy_us += took;
+    if (cfg.render_timeout_s > 0 && double(took) * 1e-6 > cfg.render_timeout_s)
+      spdlog::warn("a frame took {:.1f} s, past --render-timeout {:g} s", double(took) * 1e-6,
+                   cfg.render_timeout_s);
     lock.lock();
     slot->rendering = false;
   }
