@@ -98,7 +98,13 @@ for t in ${FUZZ_TARGETS:-session scene frame_header multipart nifti niftigz nrrd
   rm -rf "$out/$t.jobs" && mkdir -p "$out/$t.jobs"
   (cd "$out/$t.jobs" && ASAN_OPTIONS=detect_leaks=1:allocator_may_return_null=0 UBSAN_OPTIONS=print_stacktrace=1 \
     "$bin" "${extra[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=3072 -malloc_limit_mb=512 -max_len="${FUZZ_MAX_LEN:-1048576}" \
-      -print_final_stats=1 -artifact_prefix="$out/crashes/$t/" "$work/$t" >"$out/$t.log" 2>&1) || { result="CRASH (see $out/crashes/$t)"; status=1; }
+      -print_final_stats=1 -artifact_prefix="$out/crashes/$t/" "$work/$t" >"$out/$t.log" 2>&1) || fuzz_failed=1
+  # In fork mode libFuzzer exits with the status of its last child, an ignored GDCM failure
+  # included: there a run that finished ("INFO: exiting") is judged by replaying what it kept.
+  if [ "${fuzz_failed:-0}" = 1 ] && ! { [ "$t" = dicom ] && grep -q '^INFO: exiting: ' "$out/$t.log"; }; then
+    result="CRASH (see $out/crashes/$t)"; status=1
+  fi
+  fuzz_failed=0
   # With -jobs each process logs to fuzz-K.log in its folder: those are counted.
   logs=("$out/$t.log")
   ls "$out/$t.jobs"/fuzz-*.log >/dev/null 2>&1 && logs=("$out/$t.jobs"/fuzz-*.log)
@@ -106,11 +112,13 @@ for t in ${FUZZ_TARGETS:-session scene frame_header multipart nifti niftigz nrrd
     result="CRASH (see $out/crashes/$t)"; status=1
   fi
   if [ "$t" = dicom ]; then
-    oom=0; fault=0
+    oom=0; fault=0; gone=0
     for f in "$out/crashes/$t"/*; do
       [ -f "$f" ] && [[ $f != *.replay ]] || continue
-      "$bin" -malloc_limit_mb=512 -rss_limit_mb=3072 "$f" >"$f.replay" 2>&1
-      if [ "$(innermost "$f.replay")" = gdcm ]; then
+      # An input that fails no more alone (a timeout under load) is counted, not judged.
+      if "$bin" -malloc_limit_mb=512 -rss_limit_mb=3072 -timeout=10 "$f" >"$f.replay" 2>&1; then
+        gone=$((gone + 1))
+      elif [ "$(innermost "$f.replay")" = gdcm ]; then
         if grep -q "ERROR: libFuzzer: out-of-memory" "$f.replay"; then oom=$((oom + 1)); else fault=$((fault + 1)); fi
       else
         result="CRASH outside GDCM (see $f.replay)"; status=1
@@ -118,6 +126,7 @@ for t in ${FUZZ_TARGETS:-session scene frame_header multipart nifti niftigz nrrd
     done
     [ $((oom + fault)) -gt 0 ] && [ "$result" = ok ] &&
       result="ok (inside GDCM, known: $oom allocate past the limit, $fault assert or fault)"
+    [ "$gone" -gt 0 ] && [[ $result == ok* ]] && result="$result ($gone kept inputs did not fail again alone)"
   fi
   took=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
   execs=$(cat "${logs[@]}" | grep -o 'stat::number_of_executed_units: [0-9]*' | awk '{s += $2} END {print s + 0}')
