@@ -13,7 +13,7 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace cutaway;
-  static auto catalog = std::make_shared<server::Catalog>("", std::uint64_t(4) << 20);  // phantoms up to 128^3
+  static auto catalog = std::make_shared<server::Catalog>("", std::uint64_t(256) << 10);  // phantoms up to 50^3
   server::Session session(catalog);
   std::string_view in(reinterpret_cast<const char*>(data), size);
   std::uint64_t t = 1;
