@@ -498,8 +498,7 @@ CompiledParts<R> compile_parts(const Scene& s) {
       if (!shape.empty()) {
         Vec3d slo, shi;
         shape.bounds(slo, shi);
-        for (int k = 0; k < 8; ++k)
-          grow(c.lo, c.hi, rigid.apply({k & 1 ? shi.x : slo.x, k & 2 ? shi.y : slo.y, k & 4 ? shi.z : slo.z}));
+        grow_box(c.lo, c.hi, slo, shi, rigid);
       }
     };
 

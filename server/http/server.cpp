@@ -9,7 +9,6 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
-#include <cstring>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -19,7 +18,6 @@
 #include <optional>
 #include <spdlog/spdlog.h>
 #include <sstream>
-#include <string_view>
 #include <thread>
 #include <unistd.h>
 
@@ -650,11 +648,10 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
       const auto [start, oldest] = srv_.oldest_render();
       if (srv_.cfg.render_timeout_s > 0 && oldest > srv_.cfg.render_timeout_s) {
         char text[128];
-        std::snprintf(text, sizeof text, "a frame has been rendering for %.1f s (--render-timeout %g s)\n", oldest,
+        std::snprintf(text, sizeof text, "a frame has been rendering for %.1f s (--render-timeout %g s)", oldest,
                       srv_.cfg.render_timeout_s);
-        if (srv_.stuck_logged.exchange(start) != start)
-          spdlog::error("/healthz fails: {}", std::string_view(text, std::strlen(text) - 1));
-        return reply(http::status::service_unavailable, text, "text/plain");
+        if (srv_.stuck_logged.exchange(start) != start) spdlog::error("/healthz fails: {}", text);
+        return reply(http::status::service_unavailable, std::string(text) + "\n", "text/plain");
       }
       return reply(http::status::ok, "ok\n", "text/plain");
     }
@@ -759,9 +756,8 @@ void Server::Impl::render_loop(int index) {
     render_since[index] = 0;
     const std::uint64_t took = now_us() - t;
     metrics.render_busy_us += took;
-    if (cfg.render_timeout_s > 0 && double(took) * 1e-6 > cfg.render_timeout_s)
-      spdlog::warn("a frame took {:.1f} s, past --render-timeout {:g} s", double(took) * 1e-6,
-                   cfg.render_timeout_s);
+    if (const double took_s = double(took) * 1e-6; cfg.render_timeout_s > 0 && took_s > cfg.render_timeout_s)
+      spdlog::warn("a frame took {:.1f} s, past --render-timeout {:g} s", took_s, cfg.render_timeout_s);
     lock.lock();
     slot->rendering = false;
   }

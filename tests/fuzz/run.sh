@@ -98,13 +98,11 @@ for t in ${FUZZ_TARGETS:-session scene frame_header multipart nifti niftigz nrrd
   rm -rf "$out/$t.jobs" && mkdir -p "$out/$t.jobs"
   (cd "$out/$t.jobs" && ASAN_OPTIONS=detect_leaks=1:allocator_may_return_null=0 UBSAN_OPTIONS=print_stacktrace=1 \
     "$bin" "${extra[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=3072 -malloc_limit_mb=512 -max_len="${FUZZ_MAX_LEN:-1048576}" \
-      -print_final_stats=1 -artifact_prefix="$out/crashes/$t/" "$work/$t" >"$out/$t.log" 2>&1) || fuzz_failed=1
+      -print_final_stats=1 -artifact_prefix="$out/crashes/$t/" "$work/$t" >"$out/$t.log" 2>&1) && rc=0 || rc=$?
   # In fork mode libFuzzer exits with the status of its last child, an ignored GDCM failure
   # included: there a run that finished ("INFO: exiting") is judged by replaying what it kept.
-  if [ "${fuzz_failed:-0}" = 1 ] && ! { [ "$t" = dicom ] && grep -q '^INFO: exiting: ' "$out/$t.log"; }; then
-    result="CRASH (see $out/crashes/$t)"; status=1
-  fi
-  fuzz_failed=0
+  [ "$t" = dicom ] && grep -q '^INFO: exiting: ' "$out/$t.log" && rc=0
+  [ "$rc" = 0 ] || { result="CRASH (see $out/crashes/$t)"; status=1; }
   # With -jobs each process logs to fuzz-K.log in its folder: those are counted.
   logs=("$out/$t.log")
   ls "$out/$t.jobs"/fuzz-*.log >/dev/null 2>&1 && logs=("$out/$t.jobs"/fuzz-*.log)
