@@ -3,7 +3,7 @@
 # cuda only with a toolkit.
 
 add_library(cutaway_core STATIC
-  core/camera.cpp core/image.cpp core/quality.cpp core/scene.cpp core/thread_pool.cpp
+  core/camera.cpp core/image.cpp core/quality.cpp core/scene.cpp core/text.cpp core/thread_pool.cpp
   core/transfer_function.cpp core/volume.cpp)
 add_library(cutaway::core ALIAS cutaway_core)
 target_include_directories(cutaway_core PUBLIC ${PROJECT_SOURCE_DIR})

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <set>
 
+#include "kernels/core/text.hpp"
 #include "protocol/json_checks.hpp"
 
 namespace cutaway::api {
@@ -173,7 +174,7 @@ Body parse_body(const std::string& type, const json& j) {
   }
   std::string list;
   for (const auto& t : request_types()) list += (list.empty() ? "" : ", ") + t;
-  bad("type", "unknown request type '" + type.substr(0, 64) + "' (known: " + list + ")");
+  bad("type", "unknown request type '" + utf8_prefix(type, 64) + "' (known: " + list + ")");
 }
 
 }  // namespace
@@ -183,6 +184,8 @@ Request parse_request(std::string_view text) {
   try {
     if (text.size() > kMaxMessageBytes)
       throw ProtocolError("message", "larger than " + std::to_string(kMaxMessageBytes) + " bytes");
+    if (json_nesting(text) > kMaxNesting)
+      throw ProtocolError("message", "nested deeper than " + std::to_string(kMaxNesting) + " arrays or objects");
     json j;
     try {
       j = json::parse(text.begin(), text.end());
@@ -271,6 +274,26 @@ json to_json(const Request& r) {
       },
       r.body);
   return j;
+}
+
+std::string dump(const json& j) { return j.dump(-1, ' ', false, json::error_handler_t::replace); }
+
+int json_nesting(std::string_view text, int stop) {
+  int depth = 0, deepest = 0;
+  bool in_string = false, escaped = false;
+  for (const char c : text) {
+    if (in_string) {
+      if (escaped) escaped = false;
+      else if (c == '\\') escaped = true;
+      else if (c == '"') in_string = false;
+      continue;
+    }
+    if (c == '"') in_string = true;
+    else if (c == '[' || c == '{') {
+      if (++depth > deepest && (deepest = depth) > stop) return stop + 1;
+    } else if (c == ']' || c == '}') --depth;
+  }
+  return deepest;
 }
 
 json ack(std::int64_t id, json result) { return {{"type", "ack"}, {"id", id}, {"result", std::move(result)}}; }

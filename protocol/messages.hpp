@@ -21,6 +21,9 @@ namespace cutaway::api {
 
 inline constexpr int kProtocolVersion = 1;
 inline constexpr std::size_t kMaxMessageBytes = 1 << 20;  // a text message larger than this is refused
+// Arrays and objects nested deeper than this are refused before the message is parsed (the
+// deepest valid request, a set_scene's per-part transfer function, nests 7 deep).
+inline constexpr int kMaxNesting = 32;
 
 struct Hello {
   int version = kProtocolVersion;
@@ -123,6 +126,12 @@ Request parse_request(std::string_view text);
 nlohmann::json to_json(const Request& r);
 
 // Replies (text messages).
+// A reply or event as its text: always valid UTF-8, whatever bytes its strings hold (a byte
+// that is not UTF-8 becomes U+FFFD). Every text message the server sends goes through it.
+std::string dump(const nlohmann::json& j);
+// The depth of the deepest array or object in a JSON text (brackets inside strings ignored),
+// counted only up to `stop` (a deeper text returns stop + 1 without reading further).
+int json_nesting(std::string_view text, int stop = kMaxNesting);
 nlohmann::json ack(std::int64_t id, nlohmann::json result = nlohmann::json::object());
 nlohmann::json error_reply(std::int64_t id, const std::string& field, const std::string& message,
                            const std::string& code = "invalid");

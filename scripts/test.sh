@@ -43,7 +43,7 @@ cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCUTAWAY_WITH_CUDA=O
 cmake --build build-tsan -j"$(nproc)" --target cutaway_tests
 step "concurrency tests under TSan"
 TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 build-tsan/tests/cutaway_tests --gtest_brief=1 \
-  --gtest_filter='Server*:Catalog*:Session*:ThreadPool*:WorkQueue*' 2>&1 | grep -v '^\[20'
+  --gtest_filter='Server*:Catalog*:Session*:Scheduler*:Isolation*:ThreadPool*:WorkQueue*' 2>&1 | grep -v '^\[20'
 # libFuzzer (clang): every target for a bounded time from the packaged seed files, after the
 # committed regression inputs (tests/fuzz/regressions).
 step "fuzzers (${CUTAWAY_FUZZ_SECONDS:-20} s each)"

@@ -11,6 +11,13 @@ add_library(cutaway::session ALIAS cutaway_session)
 target_link_libraries(cutaway_session PUBLIC cutaway::protocol cutaway::parts cutaway::io cutaway::frame)
 target_compile_options(cutaway_session PRIVATE -Wall -Wextra)
 
+# The render side apart from any socket: sessions, render threads, JPEG threads, frame delivery
+# to a sink (no Beast, so isolation is tested without sockets).
+add_library(cutaway_scheduler STATIC scheduler/scheduler.cpp)
+add_library(cutaway::scheduler ALIAS cutaway_scheduler)
+target_link_libraries(cutaway_scheduler PUBLIC cutaway::session cutaway::render cutaway::encode spdlog::spdlog Threads::Threads)
+target_compile_options(cutaway_scheduler PRIVATE -Wall -Wextra)
+
 # A PACS over DICOMweb: the multipart parser (no network) and the HTTP client (Beast's second
 # and last translation unit).
 add_library(cutaway_pacs STATIC pacs/multipart.cpp pacs/dicomweb.cpp)
@@ -21,5 +28,5 @@ target_compile_options(cutaway_pacs PRIVATE -Wall -Wextra)
 # The network side: the WebSocket server (Boost.Beast, about 15 s to compile).
 add_library(cutaway_http STATIC http/server.cpp http/config.cpp)
 add_library(cutaway::http ALIAS cutaway_http)
-target_link_libraries(cutaway_http PUBLIC cutaway::session cutaway::pacs cutaway::render cutaway::encode Boost::headers spdlog::spdlog Threads::Threads)
+target_link_libraries(cutaway_http PUBLIC cutaway::scheduler cutaway::session cutaway::pacs cutaway::render cutaway::encode Boost::headers spdlog::spdlog Threads::Threads)
 target_compile_options(cutaway_http PRIVATE -Wall -Wextra)

@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: Apache-2.0
 add_executable(cutaway_tests
   test_volume.cpp test_readers.cpp test_transfer_function.cpp test_camera.cpp test_raycast_analytic.cpp
-  test_renderer.cpp test_protocol_json.cpp test_encode.cpp test_gpu.cpp test_parts.cpp test_layout.cpp test_parts_render.cpp test_messages.cpp test_session.cpp test_server.cpp test_server_config.cpp test_pick.cpp test_multipart.cpp)
-target_link_libraries(cutaway_tests PRIVATE cutaway::io cutaway::parts cutaway::render cutaway::protocol cutaway::session cutaway::http cutaway::encode GTest::gtest GTest::gtest_main)
+  test_renderer.cpp test_protocol_json.cpp test_encode.cpp test_gpu.cpp test_parts.cpp test_layout.cpp test_parts_render.cpp test_messages.cpp test_session.cpp test_server.cpp test_server_config.cpp test_pick.cpp test_multipart.cpp test_isolation.cpp)
+target_link_libraries(cutaway_tests PRIVATE cutaway::io cutaway::parts cutaway::render cutaway::protocol cutaway::session cutaway::scheduler cutaway::http cutaway::encode GTest::gtest GTest::gtest_main)
 target_compile_definitions(cutaway_tests PRIVATE CUTAWAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 if(CUTAWAY_HAVE_CUDA)
   target_link_libraries(cutaway_tests PRIVATE cutaway::cuda)
@@ -53,6 +53,9 @@ endif()
 # never reads, SIGTERM during a load.
 cutaway_python_test(Faults 300 faults.py $<TARGET_FILE:cutaway-server>)
 set_tests_properties(Faults PROPERTIES RUN_SERIAL TRUE)
+# Hostile clients (issue 19): inputs that ended or starved b064a11, refused while a victim is served.
+cutaway_python_test(Hostile 300 hostile.py $<TARGET_FILE:cutaway-server>)
+set_tests_properties(Hostile PROPERTIES RUN_SERIAL TRUE)
 # The bad-input table of docs/RELIABILITY.md, against the real server on corrupted files.
 cutaway_python_test(BadInputs 300 bad_inputs.py $<TARGET_FILE:cutaway-server>)
 # deploy/: the Kubernetes overlays rendered (kubectl kustomize) and checked against the server;

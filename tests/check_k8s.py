@@ -181,7 +181,11 @@ try:
             check(matches(pdb["spec"]["selector"]["matchLabels"], labels), f"{overlay}: the PodDisruptionBudget selects the pods")
             sm = by["ServiceMonitor"][0]
             ep = sm["spec"]["endpoints"][0]
-            status, body = http_get(sport, ep["path"])
+            # Prometheus sends the Secret's token where the ServiceMonitor names one (the server's
+            # /metrics wants it whenever a token is set).
+            cred = ep.get("authorization", {}).get("credentials", {})
+            scrape = ep["path"] + ("?token=t0ken" if env and cred.get("name") == "cutaway-secrets" and cred.get("key") == "token" else "")
+            status, body = http_get(sport, scrape)
             check(matches(sm["spec"]["selector"]["matchLabels"], svc["metadata"]["labels"]) and ep["port"] == sp["name"]
                   and status == 200 and "cutaway_sessions " in body, f"{overlay}: the ServiceMonitor scrapes {ep['path']} on the Service's port")
             np = by["NetworkPolicy"][0]

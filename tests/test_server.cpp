@@ -319,10 +319,13 @@ TEST(Server, TokenOriginAndHttpEndpoints) {
   Client ok(srv.port(), "/ws?token=s3cret");
   ok.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
   EXPECT_EQ(ok.reply(1)["type"], "ack");
-  for (const auto& [target, status] : std::vector<std::pair<std::string, int>>{{"/healthz", 200}, {"/readyz", 200}, {"/metrics", 200}, {"/nope", 404}}) {
+  // With a token set, /metrics wants it too (probes do not).
+  EXPECT_EQ(http_status(srv.port(), "/metrics"), 401);
+  for (const auto& [target, status] : std::vector<std::pair<std::string, int>>{
+           {"/healthz", 200}, {"/readyz", 200}, {"/metrics?token=s3cret", 200}, {"/nope", 404}}) {
     const auto res = http_get(srv.port(), target);
     EXPECT_EQ(res.result_int(), status) << target;
-    if (target == "/metrics") {
+    if (target.rfind("/metrics", 0) == 0) {
       EXPECT_NE(res.body().find("cutaway_sessions "), std::string::npos);
       EXPECT_NE(res.body().find("cutaway_render_seconds_bucket{le=\"+Inf\"}"), std::string::npos);
       for (const char* name : {"cutaway_frames_stale_total ", "cutaway_jpeg_cpu_total ", "cutaway_volume_bytes ",
@@ -380,7 +383,10 @@ class LogCapture {
 // /healthz fails while a frame has been rendering for longer than render_timeout_s (a liveness
 // probe then restarts a server whose GPU stopped finishing frames), and recovers after it. The
 // log says so once per such frame, however often the probe asks, and again when the frame ends.
-TEST(Server, HealthFailsWhileAFrameRendersPastTheTimeout) {
+// /healthz speaks for the process, not one slow session: a long CPU frame that makes progress
+// (tile by tile) keeps it 200 however long it runs; a frame without progress fails it
+// (Scheduler.AFrameWithoutProgressIsStalled, below the sockets).
+TEST(Server, HealthStaysOkWhileALongFrameMakesProgress) {
   LogCapture log;
   ServerConfig cfg;
   cfg.render_timeout_s = 0.05;
@@ -391,32 +397,19 @@ TEST(Server, HealthFailsWhileAFrameRendersPastTheTimeout) {
   c.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:128"}});
   ASSERT_EQ(c.reply(2)["type"], "ack");
   c.frame();
-  EXPECT_EQ(http_status(srv.port(), "/healthz"), 200);  // idle: nothing renders
   // A frame of about half a second on two cores (high quality, 1024 x 1024, 64 M samples).
   c.send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", "high"}}}, {"still", {{"preset", "high"}}}});
   c.send({{"id", 4}, {"type", "size"}, {"width", 1024}, {"height", 1024}});
-  std::string body;
-  int status = 200;
+  int failures = 0, probes = 0;
   const auto t0 = std::chrono::steady_clock::now();
-  while (status == 200 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(20)) {
-    const auto res = http_get(srv.port(), "/healthz");
-    status = res.result_int();
-    body = res.body();
+  while (log.count("a frame took") == 0 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60)) {
+    failures += http_status(srv.port(), "/healthz") != 200;
+    ++probes;
   }
-  EXPECT_EQ(status, 503);
-  EXPECT_NE(body.find("a frame has been rendering for"), std::string::npos) << body;
-  EXPECT_GT(metric_of(http_get(srv.port(), "/metrics").body(), "cutaway_render_oldest_seconds"), -1);
-  const auto t1 = std::chrono::steady_clock::now();
-  while (status != 200 && std::chrono::steady_clock::now() - t1 < std::chrono::seconds(120)) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    status = http_status(srv.port(), "/healthz");
-  }
-  EXPECT_EQ(status, 200) << "the frame ended: healthy again";
-  const std::string failing = "/healthz fails: a frame has been rendering for", took = "a frame took";
-  for (int k = 0; k < 500 && log.count(took) < log.count(failing); ++k)
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  EXPECT_GE(log.count(failing), 1);
-  EXPECT_LE(log.count(failing), log.count(took)) << "one line per slow frame, not one per probe";
+  EXPECT_GE(log.count("a frame took"), 1) << "no frame outlasted the 0.05 s timeout";
+  EXPECT_GT(probes, 3);
+  EXPECT_EQ(failures, 0) << "a frame that makes progress is not a stuck server";
+  EXPECT_EQ(log.count("/healthz fails"), 0);
 }
 
 TEST(Server, IdleSessionsAreClosed) {
@@ -542,13 +535,16 @@ TEST(Server, ConnectionCapsAndSlowClients) {
     net::write(*idle.back(), net::buffer(std::string("GET /healthz HTTP/1.1\r\n")));  // never finished
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  {
+  // Over the cap: a probe is still answered (the reserve kept for probes), anything else is 503.
+  for (const auto& [request, expect] : std::vector<std::pair<std::string, std::string>>{
+           {"GET /index.html HTTP/1.1\r\nHost: x\r\n\r\n", "503"}, {"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n", "200"}}) {
     tcp::socket extra(ioc);
     extra.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), std::uint16_t(srv.port())));
+    net::write(extra, net::buffer(request));
     std::string got(256, '\0');
     beast::error_code ec;
     const std::size_t n = net::read(extra, net::buffer(got), ec);
-    EXPECT_NE(got.substr(0, n).find("503"), std::string::npos) << got.substr(0, n);
+    EXPECT_NE(got.substr(0, n).find(expect), std::string::npos) << request << got.substr(0, n);
   }
   // The slow ones are cut off after the timeout: each sees its connection end.
   for (auto& sock : idle) {

@@ -309,13 +309,38 @@ TEST(Catalog, ConcurrentOpensOfOneFileLoadItOnce) {
 }
 
 TEST(Catalog, AnOpenPastTheMemoryBudgetIsRefused) {
-  // phantom:64 is 64^3 i16 = 0.5 MiB; a budget of 1.2 MiB holds two.
-  Catalog c("", std::uint64_t(1.2 * (1 << 20)));
+  // phantom:64 is 64^3 i16 = 0.5 MiB, and makes it through two float fields: 2.5 MiB at its
+  // peak. A budget of 3.4 MiB holds one held volume and a read beside it, not two and a read.
+  Catalog c("", std::uint64_t(3.4 * (1 << 20)));
   VolumePtr a = c.open("phantom:64");
   VolumePtr b = c.open("phantom:65");
-  EXPECT_THROW(c.open("phantom:66"), InvalidArgument);
+  EXPECT_THROW(c.open("phantom:66"), VolumeError);
   a.reset();  // one let go: room again
   EXPECT_NO_THROW(c.open("phantom:66"));
+}
+
+// Reads at once count their peaks together: of eight concurrent phantom reads under a budget
+// that holds two peaks, the reserved memory never passes the budget (the refused ones say so).
+TEST(Catalog, ConcurrentReadsReserveTheirPeaksWithinTheBudget) {
+  const std::uint64_t peak = 5 * (std::uint64_t(48 * 48 * 48) * 2);  // phantom:48's result and its float fields
+  Catalog c("", 2 * peak + peak / 2);
+  std::atomic<int> ok{0}, refused{0};
+  std::vector<std::thread> t;
+  for (int i = 0; i < 8; ++i)
+    t.emplace_back([&, i] {
+      try {
+        VolumePtr v = c.open("phantom:48x48x" + std::to_string(48 - i));
+        ++ok;
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));  // held a moment
+      } catch (const VolumeError& e) {
+        EXPECT_NE(std::string(e.what()).find("over this server's budget"), std::string::npos) << e.what();
+        ++refused;
+      }
+    });
+  for (auto& th : t) th.join();
+  EXPECT_EQ(ok + refused, 8);
+  EXPECT_GE(ok, 1);
+  EXPECT_GE(refused, 1) << "eight peaks cannot fit a budget of two and a half";
 }
 
 // A decompression bomb: a few hundred KiB of .nii.gz whose header declares 256 MiB of voxels (all

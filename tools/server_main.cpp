@@ -3,6 +3,7 @@
 // cutaway-server: the WebSocket service (protocol/PROTOCOL.md).
 
 #include <algorithm>
+#include <chrono>
 #include <csignal>
 #include <cstdlib>
 #include <filesystem>
@@ -32,7 +33,8 @@ const char* kUsage = R"(cutaway-server: serve volumes to browser and scripted cl
   --backend NAME         cpu | cuda | auto (default auto)
   --token T              require ?token=T (or Authorization: Bearer T) on /ws (or the
                          environment's CUTAWAY_TOKEN, which keeps it out of the process list)
-  --allow-origin O       accept WebSocket handshakes only from this Origin (repeatable)
+  --allow-origin O       accept WebSocket handshakes only from this Origin (repeatable); without
+                         it, a browser page may open the API only from this server's own page
   --max-sessions N       refuse sessions beyond N (default 16)
   --max-in-flight N      unacknowledged frames per session (default 2)
   --gpu-memory-budget MIB  volumes loaded at once, MiB (default 8192; each has one GPU copy of
@@ -51,8 +53,13 @@ const char* kUsage = R"(cutaway-server: serve volumes to browser and scripted cl
   --log-level L          trace, debug, info (default), warn, error
   --max-requests-per-s N  commands a session may send per second (default 400; frame_ack is free)
   --idle-timeout S       close sessions that send nothing for S seconds (default 900)
-  --render-timeout S     /healthz answers 503 while a frame has rendered for more than S seconds
-                         (default 120; 0: never), so a liveness probe restarts a stuck GPU
+  --render-timeout S     /healthz answers 503 while a frame has made no progress for more than
+                         S seconds (default 120; 0: never), so a liveness probe restarts a stuck GPU
+  --max-frame-samples N  the most one frame may cost, in nominal samples (pixels times samples
+                         along a ray through the volume; default 4e9): a size, quality or volume
+                         past it is refused at receipt, naming the limit
+  --max-queued-mib N     replies and frames a connection may leave unread (default 16); past it
+                         the connection is closed and its session freed
   --scene FILE           a scene document every new session starts with
   --drain-seconds S      on SIGTERM, keep serving open sessions for up to S seconds (default 20)
                          while /readyz answers 503 and clients move; a second SIGTERM ends it
@@ -77,7 +84,8 @@ nlohmann::json flags_as_config(const cli::Args& a) {
     if (a.has(k)) j[key(k)] = a.get(k);
   for (const char* k : {"port", "max-sessions", "max-in-flight", "gpu-memory-budget", "memory-budget", "idle-timeout",
                         "encode-threads", "render-threads", "io-threads", "max-requests-per-s", "pacs-cache-mb", "drain-seconds",
-                        "max-connections", "max-connections-per-ip", "handshake-timeout", "render-timeout"})
+                        "max-connections", "max-connections-per-ip", "handshake-timeout", "render-timeout",
+                        "max-frame-samples", "max-queued-mib"})
     if (a.has(k)) {
       const std::string v = a.get(k);
       char* end = nullptr;
@@ -97,7 +105,8 @@ int main(int argc, char** argv) {
                        "max-in-flight", "scene", "config", "gpu-memory-budget", "memory-budget", "idle-timeout", "jpeg",
                        "encode-threads", "render-threads", "io-threads", "log-format", "log-level", "max-requests-per-s",
                        "pacs", "pacs-cache", "pacs-cache-mb", "drain-seconds", "instance",
-                       "max-connections", "max-connections-per-ip", "handshake-timeout", "render-timeout"});
+                       "max-connections", "max-connections-per-ip", "handshake-timeout", "render-timeout",
+                       "max-frame-samples", "max-queued-mib"});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;
@@ -141,12 +150,21 @@ int main(int argc, char** argv) {
     sigaddset(&set, SIGTERM);
     sigaddset(&set, SIGINT);
     pthread_sigmask(SIG_BLOCK, &set, nullptr);
-    std::thread signals([&] {
+    // Whatever holds the server up (a frame that does not end, a library's thread), the process
+    // is gone within the drain time and a grace period of the first signal: a watchdog ends it.
+    const double grace_s = cfg.drain_s + 15;
+    std::thread signals([&srv, set, grace_s]() mutable {
       for (int n = 0;; ++n) {
         int sig = 0;
         sigwait(&set, &sig);
         if (n == 0) {
           spdlog::info("signal {}: draining", sig);
+          std::thread([grace_s] {
+            std::this_thread::sleep_for(std::chrono::milliseconds(std::int64_t(grace_s * 1000)));
+            spdlog::error("not stopped {} s after the signal: exiting now", grace_s);
+            spdlog::shutdown();
+            std::_Exit(1);
+          }).detach();
           srv.drain();
         } else {
           spdlog::info("signal {}: stopping now", sig);

@@ -33,6 +33,9 @@ struct ScenePart {
 };
 
 inline constexpr int kMaxParts = 256, kMaxPartPlanes = 32, kMaxTables = 8;
+// Parts times cells one stage of a cut may test (kernels/parts/exploded.cpp): 256 slabs, or
+// 256 labels, times the 8 cells of 3 planes; 12 planes on the whole volume.
+inline constexpr int kMaxCutCandidates = 4096;
 
 // Everything one frame needs, as plain data. The volume is shared, never copied.
 struct Scene {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <vector>
 
@@ -82,8 +83,21 @@ void validate(const VolumeGeometry& g) {
     total *= g.dims[i];
     if (!(std::isfinite(g.spacing[i]) && g.spacing[i] > 0))
       throw InvalidArgument("volume spacing must be positive and finite");
-    if (!std::isfinite(g.origin[i])) throw InvalidArgument("volume origin must be finite");
+    // Single-precision ray arithmetic needs spacings and positions of sane size (1e38 mm or
+    // 1e-38 mm voxels opened and then never rendered).
+    if (!(g.spacing[i] >= kMinSpacingMm && g.spacing[i] <= kMaxSpacingMm))
+      throw InvalidArgument("volume spacing " + std::string() +
+                            [&] {
+                              char t[32];
+                              std::snprintf(t, sizeof t, "%g", g.spacing[i]);
+                              return std::string(t);
+                            }() +
+                            " mm outside [1e-6, 1e6] mm");
+    if (!(std::isfinite(g.origin[i]) && std::fabs(g.origin[i]) <= 1e9))
+      throw InvalidArgument("volume origin must be finite and within 1e9 mm");
   }
+  const double lo = std::min({g.spacing[0], g.spacing[1], g.spacing[2]}), hi = std::max({g.spacing[0], g.spacing[1], g.spacing[2]});
+  if (hi > 1e4 * lo) throw InvalidArgument("volume spacings differ by more than a factor of 10^4");
   const double det = determinant(g.direction);
   if (!(std::isfinite(det) && std::fabs(det) > 1e-6))
     throw InvalidArgument("volume direction matrix is singular");

@@ -38,6 +38,8 @@ struct VolumeGeometry {
 // Largest dimension and voxel count we accept anywhere (the 2048³ fits with room).
 inline constexpr std::int64_t kMaxDim = 1 << 16;
 inline constexpr std::int64_t kMaxVoxels = std::int64_t(1) << 36;
+// Voxel spacings we accept, in mm (and at most 10^4 between a volume's smallest and largest).
+inline constexpr double kMinSpacingMm = 1e-6, kMaxSpacingMm = 1e6;
 
 // Throws InvalidArgument if the geometry is degenerate (dims out of range, spacing not positive
 // and finite, direction singular).

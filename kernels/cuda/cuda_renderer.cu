@@ -490,6 +490,7 @@ class CudaRenderer final : public Renderer {
   RenderCounters counters() const override { return counters_; }
 
   Image render(const Scene& s, FrameStats* stats) override {
+    if (control_ && control_->cancelled) throw FrameCancelled();  // a kernel, once launched, runs to its end
     Image img;
     render_impl(s, stats, &img, nullptr, nullptr);
     return img;
@@ -504,6 +505,7 @@ class CudaRenderer final : public Renderer {
     if (quality < 1 || quality > 100) throw InvalidArgument("jpeg quality must be in [1, 100]");
     make_encoder();
     if (!jpeg_) return false;
+    if (control_ && control_->cancelled) throw FrameCancelled();
     render_impl(s, stats, nullptr, nullptr, jpeg, quality);
     return true;
   }

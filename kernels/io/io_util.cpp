@@ -217,6 +217,8 @@ std::uint64_t checked_bytes(const std::string& path, const std::array<std::int64
   if (total > opts.max_bytes)
     fail(VolumeError::Kind::TooLarge, path,
          "needs " + std::to_string(total) + " bytes, more than the limit of " + std::to_string(opts.max_bytes));
+  // The stored voxels and the volume converted from them live together for a moment.
+  if (opts.reserve) opts.reserve(2 * total);
   return total;
 }
 

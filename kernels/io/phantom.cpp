@@ -161,6 +161,8 @@ VolumePtr open_volume(const std::string& spec, const ReadOptions& opts) {
     if (bytes > opts.max_bytes)
       throw InvalidArgument("volume '" + spec + "': " + std::to_string(bytes >> 20) + " MiB, more than the limit of " +
                             std::to_string(opts.max_bytes >> 20) + " MiB");
+    // make_phantom holds two float fields (4 bytes a voxel each) beside the 16-bit result.
+    if (opts.reserve) opts.reserve(5 * bytes);
     return make_phantom(n[0], n[1], n[2]);
   }
   if (const std::size_t q = spec.find("?series="); q != std::string::npos) {

@@ -20,6 +20,11 @@ struct ReadOptions {
   // slice gap may stray from the series' median gap (a fraction of it; at least 0.005 mm).
   std::string dicom_series;
   double dicom_spacing_tolerance = 0.01;
+  // Where set, called once a read knows its size and before it allocates any voxel buffer, with
+  // the bytes of host memory it will hold at its peak (raw and converted voxels together; the
+  // phantom's float fields). It may throw to refuse the read; it may be called more than once
+  // per read, each time with the read's whole peak (not an increment).
+  std::function<void(std::uint64_t peak_bytes)> reserve;
 };
 
 // While one lives, volume reads on the constructing thread report their progress to `sink`:

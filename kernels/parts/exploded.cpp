@@ -21,6 +21,12 @@ ConvexPolyhedron shape_of(const VolumeGeometry& g, const std::vector<HalfSpace>&
 
 std::vector<ScenePart> split(const VolumeGeometry& g, const std::vector<ScenePart>& in, const std::vector<Cell>& cells,
                              const std::string& what) {
+  // Each pair is a polyhedron clipped and tested: bound the work before any of it (256 slabs
+  // times the 4096 cells of 12 planes took seconds, and mostly made empty cells).
+  if (double(in.size()) * double(cells.size()) > double(kMaxCutCandidates))
+    throw InvalidArgument("cut: " + std::to_string(in.size()) + " part(s) times " + std::to_string(cells.size()) + " " +
+                          what + "s is " + std::to_string(in.size() * cells.size()) + " candidate parts, more than the " +
+                          std::to_string(kMaxCutCandidates) + " a cut may test (use fewer slabs, planes or labels)");
   std::vector<ScenePart> out;
   for (const ScenePart& p : in)
     for (std::size_t i = 0; i < cells.size(); ++i) {

@@ -52,7 +52,7 @@ constexpr int kTile = 16;
 // Renders the internal image into `out` (and the unquantised colour into `fout` if given).
 template <int kCap, bool kLabels, class R>
 void cast_all(const Scene& s, const FrameParams<R>& fp, ThreadPool& pool, Image& out, ImageF* fout,
-              std::uint64_t& samples) {
+              std::uint64_t& samples, FrameControl* control) {
   const int tx = (fp.width + kTile - 1) / kTile, ty = (fp.height + kTile - 1) / kTile;
   std::atomic<std::uint64_t> total{0};
   const auto& d = s.volume->dims();
@@ -60,6 +60,13 @@ void cast_all(const Scene& s, const FrameParams<R>& fp, ThreadPool& pool, Image&
     using T = std::remove_cv_t<std::remove_pointer_t<decltype(voxels)>>;
     const CpuSampler<T, R> sampler{voxels, d[0], d[0] * d[1], R(d[0] - 1), R(d[1] - 1), R(d[2] - 1)};
     pool.parallel_for(std::int64_t(tx) * ty, [&](std::int64_t t) {
+      if (control) {  // a cancelled frame's remaining tiles cost a load each
+        if (control->cancelled.load(std::memory_order_relaxed)) return;
+        control->progress_us.store(std::uint64_t(std::chrono::duration_cast<std::chrono::microseconds>(
+                                                      std::chrono::steady_clock::now().time_since_epoch())
+                                                      .count()),
+                                   std::memory_order_relaxed);
+      }
       const int x0 = int(t % tx) * kTile, y0 = int(t / tx) * kTile;
       std::uint64_t n = 0;
       for (int y = y0; y < std::min(fp.height, y0 + kTile); ++y)
@@ -81,11 +88,12 @@ void cast_all(const Scene& s, const FrameParams<R>& fp, ThreadPool& pool, Image&
     });
   });
   samples = total;
+  if (control && control->cancelled) throw FrameCancelled();
 }
 
 template <class R>
 Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, RenderCounters& ctr,
-                    FrameStats* stats, ImageF* fout) {
+                    FrameStats* stats, ImageF* fout, FrameControl* control = nullptr) {
   validate(s);
   prepare(s, prep, ctr);
   int w, h;
@@ -111,8 +119,8 @@ Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, Rende
   std::uint64_t samples = 0;
   const auto t0 = std::chrono::steady_clock::now();
   with_group_capacity(fp.group_count, [&](auto cap) {
-    if (fp.label_count > 0) cast_all<decltype(cap)::value, true>(s, fp, pool, img, fout, samples);
-    else cast_all<decltype(cap)::value, false>(s, fp, pool, img, fout, samples);
+    if (fp.label_count > 0) cast_all<decltype(cap)::value, true>(s, fp, pool, img, fout, samples, control);
+    else cast_all<decltype(cap)::value, false>(s, fp, pool, img, fout, samples, control);
   });
   const auto t1 = std::chrono::steady_clock::now();
   ++ctr.frames;
@@ -132,7 +140,7 @@ class CpuRenderer final : public Renderer {
   std::string name() const override { return "cpu"; }
   // Always float arithmetic: double precision is the reference renderer's.
   Image render(const Scene& s, FrameStats* stats) override {
-    return render_on_cpu<float>(s, pool_, prep_, counters_, stats, nullptr);
+    return render_on_cpu<float>(s, pool_, prep_, counters_, stats, nullptr, control_);
   }
   RenderCounters counters() const override { return counters_; }
 
@@ -146,7 +154,7 @@ class ReferenceRenderer final : public Renderer {
  public:
   std::string name() const override { return "reference"; }
   Image render(const Scene& s, FrameStats* stats) override {
-    return render_on_cpu<double>(reference_scene(s), ThreadPool::shared(), prep_, counters_, stats, nullptr);
+    return render_on_cpu<double>(reference_scene(s), ThreadPool::shared(), prep_, counters_, stats, nullptr, control_);
   }
   ImageF render_float(const Scene& s) {
     ImageF f;

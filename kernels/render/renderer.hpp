@@ -2,11 +2,13 @@
 // Copyright 2026 The Cutaway Authors
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "kernels/core/error.hpp"
 #include "kernels/core/image.hpp"
 #include "kernels/core/scene.hpp"
 
@@ -31,9 +33,26 @@ struct RenderCounters {
   std::uint64_t parts_uploads = 0;     // part tables sent to the device (CUDA only)
 };
 
+// A frame's line to whoever waits for it. Renderers that work in pieces (the CPU's tiles) stamp
+// `progress_us` (steady clock, microseconds) as they go and stop once `cancelled` is set,
+// throwing FrameCancelled; the CUDA backend checks before it launches. A server cancels the
+// frame of a session that left, a still that new input made stale, and every frame on stop.
+struct FrameControl {
+  std::atomic<bool> cancelled{false};
+  std::atomic<std::uint64_t> progress_us{0};
+};
+
+// A frame given up because its FrameControl was cancelled (no image; nothing is wrong).
+class FrameCancelled : public Error {
+ public:
+  FrameCancelled() : Error("frame cancelled") {}
+};
+
 class Renderer {
  public:
   virtual ~Renderer() = default;
+  // The control the next frames obey (null: none); the caller keeps it alive meanwhile.
+  void set_control(FrameControl* control) { control_ = control; }
   virtual std::string name() const = 0;
   // Renders the scene at scene.width x scene.height. Validates the scene (InvalidArgument).
   virtual Image render(const Scene& scene, FrameStats* stats = nullptr) = 0;
@@ -49,6 +68,9 @@ class Renderer {
   // volume's device copy where one is given), so that work happens on the caller's thread, not
   // in a frame. Optional: rendering makes whatever is missing.
   virtual void prepare(const Volume* /*volume*/) {}
+
+ protected:
+  FrameControl* control_ = nullptr;
 };
 
 // Device memory of GPU 0 in bytes (used by every process, and total); false without a device.

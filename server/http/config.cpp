@@ -38,7 +38,8 @@ nlohmann::json read_json_file(const std::string& path, const std::string& field)
 class JsonEscapedMessage final : public spdlog::custom_flag_formatter {
  public:
   void format(const spdlog::details::log_msg& msg, const std::tm&, spdlog::memory_buf_t& dest) override {
-    const std::string s = nlohmann::json(std::string(msg.payload.data(), msg.payload.size())).dump();
+    const std::string s = nlohmann::json(std::string(msg.payload.data(), msg.payload.size()))
+                              .dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
     dest.append(s.data() + 1, s.data() + s.size() - 1);  // without the quotes
   }
   std::unique_ptr<custom_flag_formatter> clone() const override { return std::make_unique<JsonEscapedMessage>(); }
@@ -52,7 +53,7 @@ void apply_config(ServerConfig& cfg, const nlohmann::json& doc, const std::strin
                  "max_in_flight", "max_requests_per_s", "gpu_memory_budget", "memory_budget", "idle_timeout",
                  "scene", "jpeg", "encode_threads", "render_threads", "io_threads", "pacs_url", "pacs_user", "pacs_password",
                  "pacs_token", "pacs_cache", "pacs_cache_mb", "pacs_timeout", "drain_seconds", "instance", "max_connections",
-                 "max_connections_per_ip", "handshake_timeout", "render_timeout"});
+                 "max_connections_per_ip", "handshake_timeout", "render_timeout", "max_frame_samples", "max_queued_mib"});
   auto num = [&](const char* k, double lo, double hi) { return jc::number(doc[k], std::string("config.") + k, lo, hi); };
   auto str = [&](const char* k) { return jc::string(doc[k], std::string("config.") + k); };
   for (auto it = doc.begin(); it != doc.end(); ++it) {
@@ -78,6 +79,8 @@ void apply_config(ServerConfig& cfg, const nlohmann::json& doc, const std::strin
     else if (k == "gpu_memory_budget" || k == "memory_budget") cfg.memory_budget_bytes = std::uint64_t(num(key, 1, 1 << 24)) << 20;
     else if (k == "idle_timeout") cfg.idle_timeout_s = num(key, 1, 1e7);
     else if (k == "render_timeout") cfg.render_timeout_s = num(key, 0, 1e7);
+    else if (k == "max_frame_samples") cfg.max_frame_samples = num(key, 1e6, 1e15);
+    else if (k == "max_queued_mib") cfg.max_queued_bytes = std::uint64_t(num(key, 1, 4096)) << 20;
     else if (k == "scene") cfg.demo_scene = start_scene_request(read_json_file(path_in(base_dir, str(key)), "config.scene"));
     else if (k == "jpeg") {
       cfg.jpeg = str(key);

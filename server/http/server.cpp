@@ -30,6 +30,7 @@
 #include "protocol/messages.hpp"
 #include "server/encode/encode.hpp"
 #include "server/pacs/dicomweb.hpp"
+#include "server/scheduler/scheduler.hpp"
 #include "server/session/session.hpp"
 
 namespace cutaway::server {
@@ -42,10 +43,7 @@ using tcp = net::ip::tcp;
 
 namespace {
 
-std::uint64_t now_us() {
-  return std::uint64_t(
-      std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count());
-}
+std::uint64_t now_us() { return steady_us(); }
 
 // CPU seconds (user + system) of this process's threads by name, from /proc/self/task (Linux; empty
 // elsewhere): whether the render, network or JPEG threads are the ones that are saturated.
@@ -81,64 +79,6 @@ std::string thread_cpu_text() {
   return m;
 }
 
-// A Prometheus histogram of milliseconds with fixed buckets (lock-free).
-struct Histogram {
-  static constexpr double kBounds[] = {0.25, 0.5, 1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 4096};
-  static constexpr std::size_t kN = sizeof(kBounds) / sizeof(kBounds[0]);
-  std::atomic<std::uint64_t> buckets[kN + 1] = {};
-  std::atomic<std::uint64_t> count{0}, sum_us{0};
-  void add(double ms) {
-    std::size_t i = 0;
-    while (i < kN && ms > kBounds[i]) ++i;
-    ++buckets[i];
-    ++count;
-    sum_us += std::uint64_t(ms * 1000);
-  }
-  std::string text(const std::string& name, const std::string& help) const {
-    std::string m = "# HELP " + name + " " + help + "\n# TYPE " + name + " histogram\n";
-    std::uint64_t cum = 0;
-    for (std::size_t i = 0; i <= kN; ++i) {
-      cum += buckets[i];
-      m += name + "_bucket{le=\"" + (i < kN ? std::to_string(kBounds[i] / 1000) : std::string("+Inf")) + "\"} " +
-           std::to_string(cum) + "\n";
-    }
-    m += name + "_sum " + std::to_string(double(sum_us) * 1e-6) + "\n" + name + "_count " + std::to_string(count) + "\n";
-    return m;
-  }
-};
-
-// Counters for /metrics.
-struct Metrics {
-  Histogram render, encode, latency;  // per frame: render, JPEG, last command's receipt to send
-  std::atomic<std::uint64_t> sessions_opened{0}, sessions_refused{0}, frames{0}, requests{0}, request_errors{0};
-  // Frames encoded after a newer one of the same session had gone out (never sent: latest wins).
-  std::atomic<std::uint64_t> frames_stale{0};
-  std::atomic<std::uint64_t> gpu_encodes{0}, cpu_encodes{0};
-  std::atomic<std::uint64_t> render_busy_us{0};  // wall time the render threads spent on frames
-  std::atomic<std::uint64_t> connections_refused{0};  // over max_connections or the per-address cap
-  std::atomic<std::uint64_t> renderers_retired{0};    // closed sessions' renderers, destroyed on a render thread
-};
-
-// Renderers of closed sessions, destroyed on a render thread. A CUDA renderer's teardown frees
-// device memory, and cudaFree waits for the whole device: on a network thread (where a session's
-// last reference often drops) it would hold every connection of that thread for as long as the
-// GPU's longest frame runs, and for good behind a frame that never ends. Shared with the slots,
-// which can outlive the server's loop: once its render threads have stopped (`closed`), a
-// renderer is destroyed where its slot is.
-struct RetiredRenderers {
-  std::mutex mutex;
-  std::vector<std::unique_ptr<Renderer>> renderers;
-  bool closed = false;
-  // Those waiting, for the caller to destroy outside the lock; `close`: none may wait after.
-  std::vector<std::unique_ptr<Renderer>> take(bool close = false) {
-    std::lock_guard<std::mutex> lock(mutex);
-    closed = closed || close;
-    std::vector<std::unique_ptr<Renderer>> out;
-    out.swap(renderers);
-    return out;
-  }
-};
-
 // Compares a presented secret with the expected one in time that depends on their lengths only,
 // not on where they first differ.
 bool same_secret(const std::string& given, const std::string& expected) {
@@ -149,36 +89,6 @@ bool same_secret(const std::string& given, const std::string& expected) {
 }
 
 class WsConnection;
-
-// The state one session's connection and the render thread share.
-struct SessionSlot {
-  std::mutex mutex;  // guards session
-  Session session;
-  // Made and prepared by the session's volume loads (off the render threads: its JPEG encoder, the
-  // volume's device copy) or else by its first frame. renderer_mutex is held by whoever uses it:
-  // a render thread for a frame, or a loader preparing it.
-  std::mutex renderer_mutex;
-  std::unique_ptr<Renderer> renderer;
-  std::weak_ptr<WsConnection> connection;
-  std::mutex send_mutex;  // orders frames: one finished after a newer one was sent is dropped
-  std::uint64_t last_sent_frame = 0;
-  bool rendering = false;  // a render thread has it (guarded by Server::Impl::sessions_mutex)
-  std::shared_ptr<RetiredRenderers> retired;  // where the renderer goes when the slot dies
-  SessionSlot(std::shared_ptr<Catalog> c, SessionLimits l, std::shared_ptr<RetiredRenderers> r)
-      : session(std::move(c), l), retired(std::move(r)) {}
-  ~SessionSlot() {
-    if (!renderer || !retired) return;
-    std::lock_guard<std::mutex> lock(retired->mutex);
-    if (!retired->closed) retired->renderers.push_back(std::move(renderer));
-  }
-  SessionSlot(const SessionSlot&) = delete;
-  SessionSlot& operator=(const SessionSlot&) = delete;
-  // With renderer_mutex held.
-  Renderer& renderer_for(const std::string& backend) {
-    if (!renderer) renderer = make_renderer(backend);
-    return *renderer;
-  }
-};
 
 }  // namespace
 
@@ -200,15 +110,31 @@ struct Server::Impl {
     std::mutex mutex;
     std::map<std::string, int> per_ip;
     int total = 0;
+    int probes = 0;  // admitted over the caps, for a probe's one request
   };
   std::shared_ptr<ConnectionCounts> conns = std::make_shared<ConnectionCounts>();
-  std::shared_ptr<void> admit(const std::string& ip) {
+  // Over the caps, kProbeReserve connections more (in all) may still ask /healthz, /readyz or
+  // /metrics, once each with a second to ask: idle connections from one address (or many) can
+  // fill the caps, but cannot make a liveness probe fail.
+  static constexpr int kProbeReserve = 32;
+  std::shared_ptr<void> admit(const std::string& ip, bool* probe_only) {
     std::lock_guard<std::mutex> lock(conns->mutex);
     int& mine = conns->per_ip[ip];
+    *probe_only = false;
     if (conns->total >= cfg.max_connections || (cfg.max_connections_per_ip > 0 && mine >= cfg.max_connections_per_ip)) {
-      if (mine == 0) conns->per_ip.erase(ip);
+      if (conns->probes >= kProbeReserve) {
+        if (mine == 0) conns->per_ip.erase(ip);
+        ++metrics.connections_refused;
+        return nullptr;
+      }
+      *probe_only = true;
+      ++conns->probes;
       ++metrics.connections_refused;
-      return nullptr;
+      if (mine == 0) conns->per_ip.erase(ip);
+      return std::shared_ptr<void>(conns.get(), [c = conns](void*) {
+        std::lock_guard<std::mutex> l(c->mutex);
+        --c->probes;
+      });
     }
     ++mine;
     ++conns->total;
@@ -234,7 +160,13 @@ struct Server::Impl {
       ++loaders;
     }
     std::thread([this, task = std::forward<F>(task)]() mutable {
-      task();
+      try {
+        task();
+      } catch (const std::exception& e) {  // a thread body: it catches
+        spdlog::error("a volume load or PACS search thread: {}", e.what());
+      } catch (...) {
+        spdlog::error("a volume load or PACS search thread: an unknown exception");
+      }
       {
         std::lock_guard<std::mutex> lock(loaders_mutex);
         --loaders;
@@ -245,37 +177,26 @@ struct Server::Impl {
   mutable std::mutex port_mutex;
   mutable std::condition_variable port_cv;
   int bound_port = -1;
+  bool loopback = false;  // bound to a loopback address (the Origin check's DNS-rebinding guard)
+  std::atomic<std::uint64_t> next_session{0};  // sessions' numbers in the logs
 
-  // Sessions, visited round-robin by the render threads: one heavy session cannot starve others,
-  // and a session is rendered by one thread at a time (its frames stay in order).
-  std::mutex sessions_mutex;
-  std::condition_variable render_cv;
-  std::vector<std::shared_ptr<SessionSlot>> sessions;
-  std::vector<std::thread> render_threads, io_threads;
-  bool render_stop = false;
-  std::shared_ptr<RetiredRenderers> retired = std::make_shared<RetiredRenderers>();
-  // When each render thread's frame began (steady clock, us), 0 while it has none: /healthz fails
-  // once one is older than cfg.render_timeout_s (a GPU frame that never ends).
-  std::vector<std::atomic<std::uint64_t>> render_since;  // one per render thread, set before they start
-  // The start of the oldest frame rendering now (0: none) and its age in seconds.
-  std::pair<std::uint64_t, double> oldest_render() const {
-    const std::uint64_t now = now_us();
-    std::uint64_t start = 0;
-    for (const auto& since : render_since) {
-      const std::uint64_t t = since.load();
-      if (t && (!start || t < start)) start = t;
-    }
-    return {start, start && now > start ? double(now - start) * 1e-6 : 0.0};
-  }
-  double oldest_render_s() const { return oldest_render().second; }
-  // The start of the last frame /healthz logged as past the timeout: each such frame is logged
-  // once, however often the probe asks.
+  std::vector<std::thread> io_threads;
+  // The render side: sessions, render and JPEG threads, frame delivery (no sockets in it).
+  Scheduler scheduler;
+  // The start of the last stalled frame /healthz logged: each is logged once, however often the
+  // probe asks.
   std::atomic<std::uint64_t> stuck_logged{0};
-  // CPU JPEG encoding, off the render thread: frame N encodes while N+1 renders.
-  std::unique_ptr<WorkQueue> encoders;
+  // Listings of the data directory, off the network threads (a DICOM folder starts a reader).
+  // Started in run(), as every thread of the server: cutaway-server blocks SIGTERM after making
+  // the Server and before run(), and a thread started earlier would take the signal and die of it.
+  std::unique_ptr<WorkQueue> listers;
 
   explicit Impl(ServerConfig c)
-      : cfg(std::move(c)), catalog(std::make_shared<Catalog>(cfg.data_dir, cfg.memory_budget_bytes)) {
+      : cfg(std::move(c)),
+        catalog(std::make_shared<Catalog>(cfg.data_dir, cfg.memory_budget_bytes)),
+        scheduler(SchedulerConfig{cfg.backend, cfg.jpeg, cfg.render_threads, cfg.encode_threads, cfg.max_sessions,
+                                  cfg.render_timeout_s},
+                  metrics) {
     instance = cfg.instance;
     if (instance.empty()) {
       char host[256] = {};
@@ -299,45 +220,28 @@ struct Server::Impl {
   void accept();
   void stop();
   void drain_tick(std::chrono::steady_clock::time_point deadline);
-  void render_loop(int index);
-  void render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64_t t);
-  void frame_failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t frame);  // Session::frame_failed, locked
-  void deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h, const std::vector<std::uint8_t>& jpeg);
-  void wake() { render_cv.notify_one(); }
   // Calls f on the connection of every session open now (a snapshot: f runs without the lock).
   template <class F>
-  std::size_t for_each_connection(F&& f) {
-    std::vector<std::shared_ptr<SessionSlot>> open;
-    {
-      std::lock_guard<std::mutex> lock(sessions_mutex);
-      open = sessions;
-    }
-    for (auto& slot : open)
-      if (auto c = slot->connection.lock()) f(*c);
-    return open.size();
-  }
+  std::size_t for_each_connection(F&& f);
   // The handshake timeout as a duration (HTTP request headers, WebSocket handshakes).
   std::chrono::milliseconds handshake_timeout() const {
     return std::chrono::milliseconds(std::int64_t(cfg.handshake_timeout_s * 1000));
   }
-  std::size_t session_count() {
-    std::lock_guard<std::mutex> lock(sessions_mutex);
-    return sessions.size();
-  }
+  std::size_t session_count() { return scheduler.count(); }
   std::string metrics_text();
 };
 
 namespace {
 
-class WsConnection : public std::enable_shared_from_this<WsConnection> {
+class WsConnection : public FrameSink, public std::enable_shared_from_this<WsConnection> {
  public:
-  WsConnection(tcp::socket&& s, Server::Impl& srv, std::shared_ptr<void> ticket)
-      : ws_(std::move(s)), srv_(srv), idle_(ws_.get_executor()), ticket_(std::move(ticket)) {}
+  WsConnection(tcp::socket&& s, Server::Impl& srv, std::shared_ptr<void> ticket, std::string peer)
+      : ws_(std::move(s)), srv_(srv), idle_(ws_.get_executor()), closer_(ws_.get_executor()), ticket_(std::move(ticket)),
+        peer_(std::move(peer)) {}
 
   // Tells the client this server is draining: it has `seconds` to move the session elsewhere.
   void tell_draining(double seconds) {
-    send(std::make_shared<std::string>(api::event("draining", {{"seconds", seconds}, {"instance", srv_.instance}}).dump()),
-         false);
+    send_text(api::event("draining", {{"seconds", seconds}, {"instance", srv_.instance}}));
   }
 
   void start(http::request<http::string_body> req) {
@@ -348,47 +252,77 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
     ws_.async_accept(req, beast::bind_front_handler(&WsConnection::on_accept, shared_from_this()));
   }
 
-  // Queues a message (text or binary); writes go out one at a time on the connection's strand.
-  void send(std::shared_ptr<const std::string> data, bool binary) {
+  // Queues a message (text or binary); writes go out one at a time on the connection's strand. A
+  // client that lets more than max_queued_bytes wait (it does not read) is closed: one session
+  // cannot make the server hold its replies without bound.
+  void send(std::shared_ptr<const std::string> data, bool binary) override {
     net::post(ws_.get_executor(), [self = shared_from_this(), data, binary] {
+      if (self->dead_) return;
+      self->queued_bytes_ += data->size();
       self->queue_.push_back({data, binary});
+      if (self->queued_bytes_ > self->srv_.cfg.max_queued_bytes && self->queue_.size() > 1) {
+        ++self->srv_.metrics.slow_consumers;
+        spdlog::warn("session {}: closed, {} bytes of replies waiting (--max-queued-kib {}): the client does not read",
+                     self->id_, self->queued_bytes_, self->srv_.cfg.max_queued_bytes >> 10);
+        self->abort();
+        return;
+      }
       if (self->queue_.size() == 1) self->write_next();
     });
   }
+  void send_text(const nlohmann::json& j) { send(std::make_shared<std::string>(api::dump(j)), false); }
 
   void close(websocket::close_code code) {
     net::post(ws_.get_executor(), [self = shared_from_this(), code] {
-      if (self->closing_) return;
+      if (self->closing_ || self->dead_) return;
       self->closing_ = true;
+      // A client that does not answer the close handshake (or does not read) is cut off after
+      // the handshake timeout: its slot is freed whatever it does.
+      self->closer_.expires_after(self->srv_.handshake_timeout());
+      self->closer_.async_wait([self](beast::error_code ec) {
+        if (!ec) self->abort();
+      });
       // The session leaves the list here too: after a `close` request no read is pending to fail.
       self->ws_.async_close(code, [self](beast::error_code) { self->finish(); });
     });
   }
 
  private:
+  // Drops the connection at once (TCP close, no handshake) and the session with it.
+  void abort() {
+    if (dead_) return;
+    dead_ = true;
+    queue_.clear();
+    queued_bytes_ = 0;
+    beast::error_code ec;
+    beast::get_lowest_layer(ws_).socket().shutdown(tcp::socket::shutdown_both, ec);
+    beast::get_lowest_layer(ws_).socket().close(ec);
+    idle_.cancel();
+    closer_.cancel();
+    finish();
+  }
+
   void on_accept(beast::error_code ec) {
     if (ec) return;
     SessionLimits limits;
     limits.max_in_flight = srv_.cfg.max_in_flight;
-    slot_ = std::make_shared<SessionSlot>(srv_.catalog, limits, srv_.retired);
-    slot_->connection = shared_from_this();
-    {
-      std::lock_guard<std::mutex> lock(srv_.sessions_mutex);
-      if (int(srv_.sessions.size()) >= srv_.cfg.max_sessions || srv_.draining) {
-        ++srv_.metrics.sessions_refused;
-        send(std::make_shared<std::string>(
-                 api::error_reply(-1, "session", "the server is full (" + std::to_string(srv_.cfg.max_sessions) +
-                                                     " sessions) or draining; try again later",
-                                  "unavailable")
-                     .dump()),
-             false);
-        close(websocket::close_code::try_again_later);
-        return;
-      }
-      srv_.sessions.push_back(slot_);
+    limits.max_frame_samples = srv_.cfg.max_frame_samples;
+    slot_ = std::make_shared<SessionSlot>(srv_.catalog, limits, srv_.scheduler.retired());
+    slot_->sink = std::static_pointer_cast<FrameSink>(shared_from_this());
+    id_ = ++srv_.next_session;
+    if (!srv_.scheduler.add(slot_, srv_.draining)) {
+      ++srv_.metrics.sessions_refused;
+      spdlog::info("session {} from {} refused: {} open (--max-sessions {}){}", id_, peer_, srv_.session_count(),
+                   srv_.cfg.max_sessions, srv_.draining ? ", draining" : "");
+      send_text(api::error_reply(-1, "session",
+                                 "the server is full (" + std::to_string(srv_.cfg.max_sessions) +
+                                     " sessions) or draining; try again later",
+                                 "unavailable"));
+      close(websocket::close_code::try_again_later);
+      return;
     }
     ++srv_.metrics.sessions_opened;
-    srv_.wake();
+    spdlog::info("session {} opened from {} ({} open)", id_, peer_, srv_.session_count());
     if (!srv_.cfg.demo_scene.empty()) {
       // The scene every session starts with, applied as its request 0 (the client sees the ack).
       try {
@@ -402,10 +336,14 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
   }
 
   void read() {
+    if (dead_) return;
     // A session that sends nothing for idle_timeout_s is closed; every request restarts the clock.
     idle_.expires_after(std::chrono::milliseconds(std::int64_t(srv_.cfg.idle_timeout_s * 1000)));
     idle_.async_wait([self = shared_from_this()](beast::error_code ec) {
-      if (!ec) self->close(websocket::close_code::normal);
+      if (!ec) {
+        spdlog::info("session {}: closed after {} s without a request", self->id_, self->srv_.cfg.idle_timeout_s);
+        self->close(websocket::close_code::normal);
+      }
     });
     ws_.async_read(buffer_, beast::bind_front_handler(&WsConnection::on_read, shared_from_this()));
   }
@@ -413,6 +351,9 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
   void on_read(beast::error_code ec, std::size_t) {
     idle_.cancel();
     if (ec) {
+      if (ec != websocket::error::closed && ec != net::error::operation_aborted && ec != net::error::eof &&
+          ec != net::error::connection_reset)
+        spdlog::info("session {}: connection ended: {}", id_, ec.message());
       finish();
       return;
     }
@@ -452,12 +393,22 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
           read();
           return;
         }
+        if (std::holds_alternative<api::ListVolumes>(r.body)) {
+          list_volumes(std::move(r), t);  // off this thread; reads resume when it is answered
+          return;
+        }
         {
           std::lock_guard<std::mutex> lock(slot_->mutex);
           reply = slot_->session.handle(r, t);
         }
-        // Which server answered: with several behind a gateway, scripts and tests can tell.
-        if (std::holds_alternative<api::Hello>(r.body) && reply["type"] == "ack") reply["result"]["instance"] = srv_.instance;
+        // Which server answered, and the limits a client meets here.
+        if (std::holds_alternative<api::Hello>(r.body) && reply["type"] == "ack") {
+          reply["result"]["instance"] = srv_.instance;
+          auto& l = reply["result"]["limits"];
+          l["max_requests_per_s"] = srv_.cfg.max_requests_per_s;
+          l["max_queued_bytes"] = srv_.cfg.max_queued_bytes;
+          l["idle_timeout_s"] = srv_.cfg.idle_timeout_s;
+        }
       } catch (const api::RequestError& e) {
         tokens_ = std::max(0.0, tokens_ - 1);
         reply = limited ? rate_limited(e.id()) : api::error_reply(e.id(), e.field(), e.message());
@@ -473,7 +424,7 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
     std::vector<std::string> names;
     if (const auto* o = std::get_if<api::OpenVolume>(&r.body)) names = {o->name, o->labels};
     else if (const auto* s = std::get_if<api::SetScene>(&r.body)) names = {s->document.volume, s->document.labels};
-    send(std::make_shared<std::string>(api::event("loading", {{"id", r.id}, {"name", names[0]}}).dump()), false);
+    send_text(api::event("loading", {{"id", r.id}, {"name", names[0]}}));
     srv_.spawn([self = shared_from_this(), r = std::move(r), names, t, catalog = srv_.catalog, &srv = srv_]() mutable {
       // Held until applied (the catalog cannot evict them meanwhile) and applied as read: the
       // session takes these, not the catalog's (which may have read them again since).
@@ -487,7 +438,7 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
             // At most one event per 5 % (and the last).
             if (f < sent + 0.05 && f < 1) return;
             sent = f;
-            self->send(std::make_shared<std::string>(api::event("progress", {{"id", r.id}, {"name", n}, {"fraction", f}}).dump()), false);
+            self->send_text(api::event("progress", {{"id", r.id}, {"name", n}, {"fraction", f}}));
           });
         } catch (const std::exception&) {
           failed = std::current_exception();
@@ -499,7 +450,7 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
           std::lock_guard<std::mutex> rl(self->slot_->renderer_mutex);
           self->slot_->renderer_for(srv.cfg.backend).prepare(it->second.get());
         } catch (const std::exception& e) {
-          spdlog::warn("preparing a renderer: {}", e.what());  // the first frame tries again and reports
+          spdlog::warn("session {}: preparing a renderer: {}", self->id_, e.what());  // the first frame tries again
         }
       net::post(self->ws_.get_executor(), [self, r = std::move(r), loaded = std::move(loaded), failed, t] {
         nlohmann::json reply;
@@ -507,7 +458,9 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
           std::lock_guard<std::mutex> lock(self->slot_->mutex);
           reply = self->slot_->session.handle_loaded(r, t, loaded, failed);
         }
-        self->send(std::make_shared<std::string>(api::event("loaded", {{"id", r.id}}).dump()), false);
+        if (reply["type"] == "error")
+          spdlog::info("session {}: {} {} refused: {}", self->id_, r.type, reply["id"].dump(), api::dump(reply["message"]));
+        self->send_text(api::event("loaded", {{"id", r.id}}));
         self->answer(reply);
       });
     });
@@ -518,19 +471,39 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
     srv_.spawn([self = shared_from_this(), r = std::move(r), catalog = srv_.catalog, &srv = srv_] {
       const nlohmann::json reply = answer_pacs_search(*catalog, r);
       if (reply["type"] == "error") ++srv.metrics.request_errors;
-      self->send(std::make_shared<std::string>(reply.dump()), false);
+      self->send_text(reply);
+    });
+  }
+
+  // The data directory's listing on the listing thread (cached there for a moment: a DICOM
+  // folder starts a reader process); this connection's reads resume with the answer.
+  void list_volumes(api::Request r, std::uint64_t t) {
+    srv_.listers->submit([self = shared_from_this(), r = std::move(r), t] {
+      nlohmann::json reply;
+      {
+        std::lock_guard<std::mutex> lock(self->slot_->mutex);
+        reply = self->slot_->session.handle(r, t);
+      }
+      net::post(self->ws_.get_executor(), [self, reply = std::move(reply)] { self->answer(reply); });
     });
   }
 
   void answer(const nlohmann::json& reply) {
-    if (reply["type"] == "error") ++srv_.metrics.request_errors;
-    send(std::make_shared<std::string>(reply.dump()), false);
+    if (reply["type"] == "error") {
+      ++srv_.metrics.request_errors;
+      spdlog::debug("session {}: error {} on {}", id_, reply["code"].get<std::string>(), api::dump(reply["field"]));
+    }
+    send_text(reply);
     bool closed;
+    std::uint64_t version;
     {
       std::lock_guard<std::mutex> lock(slot_->mutex);
       closed = slot_->session.closed();
+      version = slot_->session.version();
     }
-    srv_.wake();
+    if (version != version_) srv_.scheduler.changed(slot_);  // a still rendering now is stale
+    else srv_.scheduler.wake();
+    version_ = version;
     if (closed) {
       close(websocket::close_code::normal);
       return;
@@ -545,30 +518,37 @@ class WsConnection : public std::enable_shared_from_this<WsConnection> {
   }
 
   void on_write(beast::error_code ec, std::size_t) {
-    if (ec) {
+    if (ec || dead_) {
       queue_.clear();
+      queued_bytes_ = 0;
       return;
     }
+    queued_bytes_ -= queue_.front().first->size();
     queue_.pop_front();
     if (!queue_.empty()) write_next();
   }
 
   void finish() {
-    std::lock_guard<std::mutex> lock(srv_.sessions_mutex);
-    auto& v = srv_.sessions;
-    v.erase(std::remove(v.begin(), v.end(), slot_), v.end());
+    if (finished_ || !slot_) return;
+    finished_ = true;
+    srv_.scheduler.remove(slot_);
+    spdlog::info("session {}: closed ({} frames)", id_, slot_->last_sent_frame);
   }
 
   websocket::stream<beast::tcp_stream> ws_;
   Server::Impl& srv_;
-  net::steady_timer idle_;
+  net::steady_timer idle_, closer_;
   beast::flat_buffer buffer_;
   std::shared_ptr<SessionSlot> slot_;
   std::deque<std::pair<std::shared_ptr<const std::string>, bool>> queue_;
-  bool closing_ = false;
+  std::uint64_t queued_bytes_ = 0;
+  bool closing_ = false, dead_ = false, finished_ = false;
   double tokens_ = 50;
   std::uint64_t last_us_ = now_us();
   std::shared_ptr<void> ticket_;  // this connection's place in the connection counts
+  std::string peer_;              // the client's address (for logs; never a patient's data)
+  std::uint64_t id_ = 0;          // this server's number for the session, in logs
+  std::uint64_t version_ = 0;     // the session's version when last answered
 };
 
 std::string mime(const std::string& path) {
@@ -584,6 +564,16 @@ std::string mime(const std::string& path) {
 bool valid_session_key(const std::string& k) {
   return !k.empty() && k.size() <= 128 &&
          k.find_first_not_of("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._~-") == std::string::npos;
+}
+
+// Whether a browser's Origin is this server's own page: "http://HOST" or "https://HOST" for
+// the Host the request came to. Behind a loopback bind the Host must be a loopback name too, or a
+// site whose name resolves to 127.0.0.1 (DNS rebinding) would pass as the server's own page.
+bool same_origin(const std::string& origin, const std::string& host, bool loopback) {
+  if (host.empty() || (origin != "http://" + host && origin != "https://" + host)) return false;
+  if (!loopback) return true;
+  std::string name = host.substr(0, host.rfind(':') == std::string::npos || host.back() == ']' ? host.size() : host.rfind(':'));
+  return name == "localhost" || name == "[::1]" || name.rfind("127.", 0) == 0;
 }
 
 // Query parameter `key` of a target; nothing where it is absent.
@@ -604,15 +594,18 @@ std::optional<std::string> query(const std::string& target, const std::string& k
 
 class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
  public:
-  HttpConnection(tcp::socket&& s, Server::Impl& srv, std::shared_ptr<void> ticket)
-      : stream_(std::move(s)), srv_(srv), ticket_(std::move(ticket)) {}
+  // `health_only`: admitted over the connection caps, from the reserve kept for probes; it may
+  // ask /healthz, /readyz or /metrics once, and gets 503 for anything else.
+  HttpConnection(tcp::socket&& s, Server::Impl& srv, std::shared_ptr<void> ticket, std::string peer, bool health_only)
+      : stream_(std::move(s)), srv_(srv), ticket_(std::move(ticket)), peer_(std::move(peer)), health_only_(health_only) {}
   void start() { read(); }
 
  private:
   void read() {
     req_ = {};
-    // The whole request header must come within the handshake timeout (slow-loris).
-    stream_.expires_after(srv_.handshake_timeout());
+    // The whole request header must come within the handshake timeout (slow-loris); a probe
+    // admitted from the reserve gets a second.
+    stream_.expires_after(health_only_ ? std::chrono::milliseconds(1000) : srv_.handshake_timeout());
     http::async_read(stream_, buffer_, req_, beast::bind_front_handler(&HttpConnection::on_read, shared_from_this()));
   }
 
@@ -620,24 +613,43 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     if (ec) return;
     const std::string target(req_.target());
     const std::string path = target.substr(0, target.find('?'));
+    const bool probe = path == "/healthz" || path == "/readyz" || path == "/metrics";
+    if (health_only_ && !probe) {
+      req_.keep_alive(false);
+      return reply(http::status::service_unavailable, "too many connections\n", "text/plain");
+    }
+    if (health_only_) req_.keep_alive(false);
     if (websocket::is_upgrade(req_)) {
       if (path != "/ws") return reply(http::status::not_found, "the API is at /ws\n", "text/plain");
       if (const auto key = query(target, "session"); key && !valid_session_key(*key))
         return reply(http::status::bad_request, "session: 1 to 128 of A-Z a-z 0-9 . _ ~ -\n", "text/plain");
       if (!srv_.cfg.token.empty()) {
         const std::string auth(req_[http::field::authorization]);
-        if (!same_secret(query(target, "token").value_or(""), srv_.cfg.token) && !same_secret(auth, "Bearer " + srv_.cfg.token))
+        if (!same_secret(query(target, "token").value_or(""), srv_.cfg.token) && !same_secret(auth, "Bearer " + srv_.cfg.token)) {
+          spdlog::info("{}: WebSocket refused: no valid token", peer_);
           return reply(http::status::unauthorized, "a token is required: /ws?token=... or Authorization: Bearer ...\n",
                        "text/plain");
+        }
       }
+      const std::string origin(req_[http::field::origin]);
       if (!srv_.cfg.allowed_origins.empty()) {
-        const std::string origin(req_[http::field::origin]);
         if (std::find(srv_.cfg.allowed_origins.begin(), srv_.cfg.allowed_origins.end(), origin) ==
-            srv_.cfg.allowed_origins.end())
+            srv_.cfg.allowed_origins.end()) {
+          spdlog::info("{}: WebSocket refused: Origin not allowed (--allow-origin)", peer_);
           return reply(http::status::forbidden, "origin not allowed\n", "text/plain");
+        }
+      } else if (!origin.empty() && !same_origin(origin, std::string(req_[http::field::host]), srv_.loopback)) {
+        // A browser page of another site (any page the user visits can open a WebSocket to a
+        // loopback server): refused unless --allow-origin names it. Clients that send no Origin
+        // (scripts) are not browsers' pages and are let in.
+        spdlog::info("{}: WebSocket refused: Origin is not this server's page (--allow-origin to allow one)", peer_);
+        return reply(http::status::forbidden,
+                     "origin not allowed: only this server's own page may open the API (start the server with "
+                     "--allow-origin to allow another)\n",
+                     "text/plain");
       }
       stream_.expires_never();
-      std::make_shared<WsConnection>(stream_.release_socket(), srv_, std::move(ticket_))->start(std::move(req_));
+      std::make_shared<WsConnection>(stream_.release_socket(), srv_, std::move(ticket_), peer_)->start(std::move(req_));
       return;
     }
     if (req_.method() != http::verb::get && req_.method() != http::verb::head)
@@ -645,10 +657,10 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
     if (path == "/healthz") {
       // Failing while a frame has rendered for longer than --render-timeout: a liveness probe
       // then restarts a server whose GPU stopped finishing frames.
-      const auto [start, oldest] = srv_.oldest_render();
+      const auto [start, oldest] = srv_.scheduler.stalled();
       if (srv_.cfg.render_timeout_s > 0 && oldest > srv_.cfg.render_timeout_s) {
         char text[128];
-        std::snprintf(text, sizeof text, "a frame has been rendering for %.1f s (--render-timeout %g s)", oldest,
+        std::snprintf(text, sizeof text, "a frame has made no progress for %.1f s (--render-timeout %g s)", oldest,
                       srv_.cfg.render_timeout_s);
         if (srv_.stuck_logged.exchange(start) != start) spdlog::error("/healthz fails: {}", text);
         return reply(http::status::service_unavailable, std::string(text) + "\n", "text/plain");
@@ -660,7 +672,14 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
       return reply(ready ? http::status::ok : http::status::service_unavailable, ready ? "ready\n" : "not ready\n",
                    "text/plain");
     }
-    if (path == "/metrics") return reply(http::status::ok, srv_.metrics_text(), "text/plain; version=0.0.4");
+    if (path == "/metrics") {
+      // With a token set, the counters are the operator's too (Authorization: Bearer or ?token=).
+      if (!srv_.cfg.token.empty() && !same_secret(query(target, "token").value_or(""), srv_.cfg.token) &&
+          !same_secret(std::string(req_[http::field::authorization]), "Bearer " + srv_.cfg.token))
+        return reply(http::status::unauthorized, "a token is required: /metrics?token=... or Authorization: Bearer ...\n",
+                     "text/plain");
+      return reply(http::status::ok, srv_.metrics_text(), "text/plain; version=0.0.4");
+    }
     // Static files of the web client, confined to its folder.
     if (!srv_.cfg.web_root.empty()) {
       std::error_code e;
@@ -691,6 +710,8 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
   beast::flat_buffer buffer_;
   http::request<http::string_body> req_;
   std::shared_ptr<void> ticket_;
+  std::string peer_;
+  bool health_only_ = false;
 };
 
 }  // namespace
@@ -704,8 +725,10 @@ void Server::Impl::accept() {
       beast::error_code nd;
       s.set_option(tcp::no_delay(true), nd);
       const auto peer = s.remote_endpoint(nd);
-      if (auto ticket = admit(nd ? std::string("?") : peer.address().to_string())) {
-        std::make_shared<HttpConnection>(std::move(s), *this, std::move(ticket))->start();
+      const std::string ip = nd ? std::string("?") : peer.address().to_string();
+      bool probe_only = false;
+      if (auto ticket = admit(ip, &probe_only)) {
+        std::make_shared<HttpConnection>(std::move(s), *this, std::move(ticket), ip, probe_only)->start();
       } else {
         // Over the caps: a short answer where the socket takes it at once, then closed.
         static const std::string busy =
@@ -718,117 +741,6 @@ void Server::Impl::accept() {
     }
     if (!stopping) accept();
   });
-}
-
-void Server::Impl::render_loop(int index) {
-  std::size_t next = 0;
-  std::unique_lock<std::mutex> lock(sessions_mutex);
-  while (!render_stop) {
-    std::vector<std::unique_ptr<Renderer>> dead = retired->take();
-    if (!dead.empty()) {  // destroyed outside every lock
-      lock.unlock();
-      metrics.renderers_retired += dead.size();
-      dead.clear();
-      lock.lock();
-      continue;
-    }
-    // Round-robin: the next session with a frame due that no other thread renders.
-    std::shared_ptr<SessionSlot> slot;
-    const std::uint64_t t = now_us();
-    for (std::size_t k = 0; k < sessions.size() && !slot; ++k) {
-      auto& s = sessions[(next + k) % sessions.size()];
-      if (s->rendering) continue;
-      std::lock_guard<std::mutex> sl(s->mutex);
-      if (s->session.frame_due(t)) {
-        slot = s;
-        next = (next + k + 1) % sessions.size();
-      }
-    }
-    if (!slot) {
-      // Wake on a request, or soon for idle stills and animations.
-      render_cv.wait_for(lock, std::chrono::milliseconds(5));
-      continue;
-    }
-    slot->rendering = true;
-    lock.unlock();
-    render_since[index] = std::max<std::uint64_t>(t, 1);
-    render_one(slot, t);
-    render_since[index] = 0;
-    const std::uint64_t took = now_us() - t;
-    metrics.render_busy_us += took;
-    if (const double took_s = double(took) * 1e-6; cfg.render_timeout_s > 0 && took_s > cfg.render_timeout_s)
-      spdlog::warn("a frame took {:.1f} s, past --render-timeout {:g} s", took_s, cfg.render_timeout_s);
-    lock.lock();
-    slot->rendering = false;
-  }
-}
-
-void Server::Impl::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64_t t) {
-  FrameJob job;
-  {
-    std::lock_guard<std::mutex> sl(slot->mutex);
-    job = slot->session.take_frame(t);
-  }
-  try {
-    std::lock_guard<std::mutex> rl(slot->renderer_mutex);
-    Renderer& renderer = slot->renderer_for(cfg.backend);
-    job.header.render_start_us = now_us();
-    FrameStats st;
-    std::vector<std::uint8_t> jpeg;
-    if (cfg.jpeg != "cpu" && renderer.render_jpeg(job.scene, job.header.jpeg_quality, &jpeg, &st)) {
-      // Rendered and encoded on the device: only the JPEG came back.
-      job.header.encode_end_us = now_us();
-      job.header.render_end_us =
-          std::max(job.header.render_start_us, job.header.encode_end_us - std::uint64_t(st.encode_ms * 1000));
-      ++metrics.gpu_encodes;
-      deliver(slot, job.header, jpeg);
-    } else {
-      auto img = std::make_shared<Image>(renderer.render(job.scene, &st));
-      job.header.render_end_us = now_us();
-      encoders->submit([this, slot, header = job.header, img]() mutable {
-        try {
-          const std::vector<std::uint8_t> bytes = encode_jpeg(*img, header.jpeg_quality);
-          header.encode_end_us = now_us();
-          ++metrics.cpu_encodes;
-          deliver(slot, header, bytes);
-        } catch (const std::exception& e) {
-          frame_failed(slot, header.frame);
-          if (auto c = slot->connection.lock())
-            c->send(std::make_shared<std::string>(api::error_reply(-1, "frame", e.what(), "encode").dump()), false);
-        }
-      });
-    }
-  } catch (const std::exception& e) {
-    frame_failed(slot, job.header.frame);
-    if (auto c = slot->connection.lock())
-      c->send(std::make_shared<std::string>(api::error_reply(-1, "frame", e.what(), "render").dump()), false);
-  }
-}
-
-void Server::Impl::frame_failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t frame) {
-  std::lock_guard<std::mutex> sl(slot->mutex);
-  slot->session.frame_failed(frame);
-}
-
-// Sends a finished frame unless a newer frame of the session went out first. A dropped frame
-// needs no acknowledgement: acknowledgements are cumulative, and the newer frame's covers it.
-void Server::Impl::deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h,
-                           const std::vector<std::uint8_t>& jpeg) {
-  std::lock_guard<std::mutex> order(slot->send_mutex);
-  if (h.frame <= slot->last_sent_frame) {
-    ++metrics.frames_stale;
-    return;
-  }
-  slot->last_sent_frame = h.frame;
-  h.send_us = now_us();
-  const auto head = api::encode(h);
-  auto msg = std::make_shared<std::string>(reinterpret_cast<const char*>(head.data()), head.size());
-  msg->append(reinterpret_cast<const char*>(jpeg.data()), jpeg.size());
-  metrics.render.add(double(h.render_end_us - h.render_start_us) * 1e-3);
-  metrics.encode.add(double(h.encode_end_us - h.render_end_us) * 1e-3);
-  if (h.received_us) metrics.latency.add(double(h.send_us - h.received_us) * 1e-3);
-  ++metrics.frames;
-  if (auto c = slot->connection.lock()) c->send(msg, true);
 }
 
 std::string Server::Impl::metrics_text() {
@@ -854,7 +766,12 @@ std::string Server::Impl::metrics_text() {
        "wall time the render threads spent taking, rendering and sending frames (over elapsed time and threads: their load)",
        double(metrics.render_busy_us) * 1e-6);
   gauge("cutaway_sessions", "sessions open now", double(session_count()));
-  gauge("cutaway_render_oldest_seconds", "how long the longest frame rendering now has run (0: none)", oldest_render_s());
+  gauge("cutaway_render_oldest_seconds", "how long the frame longest without progress has gone without (0: none rendering)",
+        scheduler.stalled().second);
+  line("cutaway_frames_cancelled_total", "frames given up: their session left, new input made a still stale, or the server stopped",
+       double(metrics.frames_cancelled));
+  line("cutaway_slow_consumers_total", "connections closed because their client let too many replies wait (--max-queued-mib)",
+       double(metrics.slow_consumers));
   line("cutaway_renderers_retired_total", "closed sessions' renderers destroyed on a render thread",
        double(metrics.renderers_retired));
   gauge("cutaway_sessions_max", "the session cap (--max-sessions); /readyz is 503 at it", double(cfg.max_sessions));
@@ -893,18 +810,12 @@ void Server::run() {
   }
   s.port_cv.notify_all();
   spdlog::info("cutaway-server listening on http://{}:{}/ (API at /ws)", s.cfg.bind, s.bound_port);
-  const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-  const unsigned encode_threads = s.cfg.encode_threads > 0 ? unsigned(s.cfg.encode_threads) : std::min(4u, hw);
-  s.encoders = std::make_unique<WorkQueue>(encode_threads, "cw-jpeg");
-  const int renderers = s.cfg.render_threads > 0 ? s.cfg.render_threads : s.cfg.backend != "cpu" && cuda_available() ? 4 : 1;
-  s.render_since = std::vector<std::atomic<std::uint64_t>>(std::size_t(renderers));
-  for (int i = 0; i < renderers; ++i)
-    s.render_threads.emplace_back([&s, i] {
-      set_thread_name("cw-render" + std::to_string(i));
-      s.render_loop(i);
-    });
+  s.loopback = ep.address().is_loopback();
+  s.listers = std::make_unique<WorkQueue>(1, "cw-list");
+  s.scheduler.start();
   const int io = s.cfg.io_threads > 0 ? s.cfg.io_threads : 2;
-  spdlog::info("{} render thread(s), {} network thread(s), {} CPU JPEG thread(s)", renderers, io, encode_threads);
+  spdlog::info("{} render thread(s), {} network thread(s), {} CPU JPEG thread(s)", s.scheduler.render_threads(), io,
+               s.scheduler.encode_threads());
   if (dicom_supported()) {
     const std::string reader = dicom_reader();
     if (reader.empty())
@@ -913,34 +824,51 @@ void Server::run() {
       spdlog::info("DICOM: GDCM runs in its own process ({})", reader);
   }
   s.accept();
+  // Every network thread's body catches: a handler's exception is logged and the loop goes on
+  // (one escaping ioc.run() on the main thread once unwound past joinable threads: terminate).
+  const auto serve = [&s](const char* name) {
+    for (;;) try {
+        s.ioc.run();
+        return;
+      } catch (const std::exception& e) {
+        spdlog::error("{}: a network handler threw: {}", name, e.what());
+      } catch (...) {
+        spdlog::error("{}: a network handler threw an unknown exception", name);
+      }
+  };
   for (int i = 1; i < io; ++i)
-    s.io_threads.emplace_back([&s, i] {
+    s.io_threads.emplace_back([&serve, i] {
       set_thread_name("cw-io" + std::to_string(i));
-      s.ioc.run();
+      serve("cw-io");
     });
-  s.ioc.run();
+  serve("main");
   for (auto& t : s.io_threads) t.join();
+  s.io_threads.clear();
+  // Loads and searches end on their own (a frame may not wait for them: they are off the lists).
   {
     std::unique_lock<std::mutex> lock(s.loaders_mutex);
     s.loaders_cv.wait(lock, [&s] { return s.loaders == 0; });
   }
-  {
-    std::lock_guard<std::mutex> lock(s.sessions_mutex);
-    s.render_stop = true;
-  }
-  s.render_cv.notify_all();
-  for (auto& t : s.render_threads) t.join();
-  s.encoders.reset();  // finishes the frames queued for encoding
-  s.metrics.renderers_retired += s.retired->take(true).size();  // what the render threads left: destroyed here
+  s.listers.reset();
+  s.scheduler.stop();
 }
 
 void Server::stop() {
   impl_->stop();
 }
 
+template <class F>
+std::size_t Server::Impl::for_each_connection(F&& f) {
+  const auto open = scheduler.sessions();
+  for (const auto& slot : open)
+    if (auto c = slot->sink.lock()) f(static_cast<WsConnection&>(*c));
+  return open.size();
+}
+
 void Server::Impl::stop() {
   draining = true;
   if (stopping.exchange(true)) return;
+  spdlog::info("stopping: {} session(s) open", session_count());
   net::post(acceptor.get_executor(), [this] {
     beast::error_code ec;
     acceptor.close(ec);

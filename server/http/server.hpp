@@ -3,7 +3,8 @@
 #pragma once
 
 // cutaway-server's network side: one port for the web client's files, the WebSocket API at /ws,
-// /healthz, /readyz and /metrics. The only translation unit that includes Boost.Beast.
+// /healthz, /readyz and /metrics (rendering is server/scheduler's). With server/pacs/dicomweb.cpp
+// the only translation units that include Boost.Beast.
 
 #include <atomic>
 #include <cstdint>
@@ -20,12 +21,21 @@ struct ServerConfig {
   std::string web_root;           // the web client's files, served at /
   std::string backend = "auto";   // cpu | cuda | auto
   std::string token;              // when set, /ws needs ?token=... or "Authorization: Bearer ..."
-  std::vector<std::string> allowed_origins;  // empty: any Origin (or none)
+  // Browser pages (Origin) that may open the API. Empty: only this server's own page (an Origin of
+  // http(s)://HOST for the Host asked, a loopback name where bound to loopback) and clients that
+  // send no Origin (scripts).
+  std::vector<std::string> allowed_origins;
   int max_sessions = 16;
   int max_in_flight = 2;
   int max_requests_per_s = 400;   // per session; beyond it requests are refused
   double idle_timeout_s = 900;    // a session with no request for this long is closed (1000)
-  double render_timeout_s = 120;  // /healthz fails while a frame has rendered longer (0: never)
+  double render_timeout_s = 120;  // /healthz fails while a frame has made no progress for longer (0: never)
+  // The most one frame may cost (nominal samples, server/session/session.hpp's frame_samples): a
+  // size, quality or volume that would cost more is refused at receipt (--max-frame-samples).
+  double max_frame_samples = 4e9;
+  // Replies and frames one connection may leave waiting (its client not reading); past it the
+  // connection is closed and its session freed (--max-queued-mib).
+  std::uint64_t max_queued_bytes = std::uint64_t(16) << 20;
   // Volume bytes loaded at once: every loaded volume has one device copy of the same size, so
   // this is the GPU memory budget for volumes (--gpu-memory-budget).
   std::uint64_t memory_budget_bytes = std::uint64_t(8) << 30;

@@ -8,6 +8,7 @@
 #include <map>
 
 #include "kernels/core/error.hpp"
+#include "kernels/core/text.hpp"
 #include "kernels/io/dicom.hpp"
 #include "kernels/io/io_util.hpp"
 #include "kernels/io/volume_io.hpp"
@@ -30,6 +31,26 @@ bool known_format(const std::string& n) {
 bool dicom_name(const fs::path& p) {
   std::error_code ec;
   return fs::is_directory(p, ec) || p.extension() == ".dcm" || p.filename() == "DICOMDIR";
+}
+
+// The on-disk path under `dir` of a name as list() shows it: each component that does not exist
+// as written is looked up among its folder's entries by its UTF-8 form (a Latin-1 file name
+// "caf\xe9.nii" is listed, and opened, as "café.nii"). The name itself where nothing matches.
+fs::path on_disk(const fs::path& dir, const fs::path& rel) {
+  fs::path at = dir, out;
+  std::error_code ec;
+  for (const fs::path& part : rel) {
+    fs::path next = at / part;
+    if (!fs::exists(fs::symlink_status(next, ec)) && part != "." && part != "..")
+      for (fs::directory_iterator it(at, ec), end; !ec && it != end; it.increment(ec))
+        if (to_utf8(it->path().filename().string()) == part.string()) {
+          next = it->path();
+          break;
+        }
+    out /= next.filename();
+    at = next;
+  }
+  return out;
 }
 
 }  // namespace
@@ -57,18 +78,32 @@ std::string Catalog::resolve(const std::string& name) const {
   // "FOLDER?series=UID": one series of a DICOM folder.
   const std::size_t q = name.find("?series=");
   const std::string series = q == std::string::npos ? std::string() : name.substr(q);
-  const fs::path p = fs::path(q == std::string::npos ? name : name.substr(0, q));
-  if (p.is_absolute()) throw InvalidArgument("open_volume.name: must be relative to the data directory");
+  const fs::path given = fs::path(q == std::string::npos ? name : name.substr(0, q));
+  if (given.is_absolute()) throw InvalidArgument("open_volume.name: must be relative to the data directory");
+  const fs::path p = on_disk(dir_, given);
   // Inside the data directory after resolving "..", links and all.
   const auto within = io::path_within(dir_, p.string());
   if (!within) throw InvalidArgument("open_volume.name: '" + name + "' is outside the data directory");
-  const std::string& s = *within;
+  std::string s = *within;
+  while (s.size() > 1 && s.back() == '/') s.pop_back();  // "sub/.." of a missing sub: the folder and a slash
+  if (s == dir_) throw InvalidArgument("open_volume.name: '" + name + "' is the data directory itself, not a volume in it");
   if (!known_format(s) && !dicom_name(s))
     throw InvalidArgument("open_volume.name: '" + name + "' is not a volume format this server reads");
   return s + series;
 }
 
 std::vector<VolumeEntry> Catalog::list() const {
+  // Many sessions listing at once (every web client lists on connect) share one walk of the
+  // folder: a DICOM folder costs a reader process per listing.
+  std::lock_guard<std::mutex> lock(list_mutex_);
+  const auto now = std::chrono::steady_clock::now();
+  if (listed_ && now - listed_at_ < std::chrono::milliseconds(std::int64_t(list_ttl_s_ * 1000))) return *listed_;
+  listed_ = walk();
+  listed_at_ = std::chrono::steady_clock::now();
+  return *listed_;
+}
+
+std::vector<VolumeEntry> Catalog::walk() const {
   std::vector<VolumeEntry> out;
   std::map<std::string, std::uint64_t> dicom;  // folders holding DICOM files, their bytes
   if (!dir_.empty()) {
@@ -77,11 +112,14 @@ std::vector<VolumeEntry> Catalog::list() const {
          it.increment(ec)) {
       if (ec) break;
       if (!it->is_regular_file(ec)) continue;
-      const std::string rel = fs::relative(it->path(), dir_, ec).string();
+      // The name as found here (never where a link points), and only what resolve() would open:
+      // a link to a file outside the data directory is not offered.
+      const std::string rel = it->path().lexically_relative(dir_).string();
+      if (!io::path_within(dir_, rel)) continue;
       if (known_format(rel) && rel.find(".img") == std::string::npos)
-        out.push_back({rel, std::uint64_t(it->file_size(ec))});
+        out.push_back({to_utf8(rel), std::uint64_t(it->file_size(ec))});
       else if (dicom_supported() && is_dicom_image_file(it->path().string()))
-        dicom[fs::relative(it->path().parent_path(), dir_, ec).string()] += std::uint64_t(it->file_size(ec));
+        dicom[it->path().parent_path().lexically_relative(dir_).string()] += std::uint64_t(it->file_size(ec));
     }
   }
   // A folder of DICOM files is one entry per series it holds (where this build reads DICOM).
@@ -89,7 +127,7 @@ std::vector<VolumeEntry> Catalog::list() const {
     try {
       const std::vector<DicomSeriesInfo> series = list_dicom_series((fs::path(dir_) / folder).string());
       for (const DicomSeriesInfo& info : series)
-        out.push_back({series.size() == 1 ? folder : folder + "?series=" + info.uid, bytes / series.size()});
+        out.push_back({to_utf8(series.size() == 1 ? folder : folder + "?series=" + info.uid), bytes / series.size()});
     } catch (const VolumeError&) {
       // Files that make no series are not offered.
     }
@@ -136,6 +174,32 @@ VolumePtr Catalog::open(const std::string& name, const std::function<void(double
   // inflates to gigabytes (a decompression bomb) costs nothing.
   ReadOptions limits;
   limits.max_bytes = std::min(limits.max_bytes, budget_);
+  // Host memory at the read's peak counts too, before anything is allocated: what sessions hold,
+  // what other reads have reserved, and this read's peak (raw and converted voxels at once)
+  // must fit the budget together.
+  std::uint64_t reserved = 0;
+  struct Release {
+    Catalog& c;
+    std::uint64_t& r;
+    ~Release() {
+      std::lock_guard<std::mutex> l(c.mutex_);
+      c.reserved_ -= r;
+    }
+  } release{*this, reserved};
+  limits.reserve = [&](std::uint64_t peak) {
+    std::lock_guard<std::mutex> l(mutex_);
+    std::uint64_t held = 0;
+    for (const Cached& c : recent_)
+      if (c.volume.use_count() > 1) held += c.volume->bytes();
+    const std::uint64_t others = reserved_ - reserved;
+    if (held + others + peak > budget_)
+      throw VolumeError(VolumeError::Kind::TooLarge, name,
+                        "reading it needs " + std::to_string(peak >> 20) + " MiB at its peak; with " +
+                            std::to_string((held + others) >> 20) + " MiB in use or being read that is over this server's budget of " +
+                            std::to_string(budget_ >> 20) + " MiB (--gpu-memory-budget)");
+    reserved_ = reserved_ - reserved + peak;  // this read's whole peak replaces what it had reserved
+    reserved = peak;
+  };
   VolumePtr v;
   ReadSources sources;
   try {
@@ -165,9 +229,10 @@ VolumePtr Catalog::open(const std::string& name, const std::function<void(double
     if (c.volume.use_count() > 1 && c.path != path) held += c.volume->bytes();
   if (held > budget_) {
     lock.unlock();
-    give_up(std::make_exception_ptr(InvalidArgument(
-        "open_volume.name: '" + name + "' (" + std::to_string(v->bytes() >> 20) + " MiB) would take the volumes in use to " +
-        std::to_string(held >> 20) + " MiB, over this server's budget of " + std::to_string(budget_ >> 20) + " MiB")));
+    give_up(std::make_exception_ptr(VolumeError(
+        VolumeError::Kind::TooLarge, name,
+        std::to_string(v->bytes() >> 20) + " MiB would take the volumes in use to " + std::to_string(held >> 20) +
+            " MiB, over this server's budget of " + std::to_string(budget_ >> 20) + " MiB (--gpu-memory-budget)")));
   }
   recent_.push_front({path, v, sources.files()});
   loading_.erase(path);
@@ -188,10 +253,13 @@ VolumePtr Catalog::open(const std::string& name, const std::function<void(double
 }
 
 std::string Catalog::for_client(std::string text) const {
-  if (dir_.empty()) return text;
-  const std::string prefix = dir_ + "/";
-  for (std::size_t at = text.find(prefix); at != std::string::npos; at = text.find(prefix, at)) text.erase(at, prefix.size());
-  return text;
+  if (!dir_.empty()) {
+    const std::string prefix = dir_ + "/";
+    for (std::size_t at = text.find(prefix); at != std::string::npos; at = text.find(prefix, at)) text.erase(at, prefix.size());
+    // The folder itself (a message about the data directory): "." to a client.
+    for (std::size_t at = text.find(dir_); at != std::string::npos; at = text.find(dir_, at)) text.replace(at, dir_.size(), ".");
+  }
+  return to_utf8(text);
 }
 
 std::uint64_t Catalog::loads() const {

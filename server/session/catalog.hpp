@@ -8,6 +8,7 @@
 // A kept volume whose files have changed since (rewritten, replaced, removed; for a DICOM folder
 // also a file added) is read again on the next open; sessions holding the old copy keep it.
 
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <future>
@@ -15,6 +16,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -36,7 +38,11 @@ class Catalog {
   // session holds are let go, least recently used first, to stay under it.
   Catalog(std::string data_dir, std::uint64_t budget_bytes = std::uint64_t(8) << 30);
 
+  // The volumes offered, names as UTF-8 (a file name that is not is read as Latin-1, and
+  // resolve() maps it back); links are listed by their own names and only where they point
+  // inside the data directory. Cached for `list_ttl_s` (one walk serves every session meanwhile).
   std::vector<VolumeEntry> list() const;
+  void set_list_ttl(double seconds) { list_ttl_s_ = seconds; }
   // Throws InvalidArgument for a name outside the data directory or of no known format, and
   // VolumeError for a file that will not read.
   // `progress`, when given, hears the read's progress (fractions, on this thread) of a volume
@@ -60,9 +66,15 @@ class Catalog {
   PacsSource* pacs() const { return pacs_.get(); }
 
  private:
+  std::vector<VolumeEntry> walk() const;
   std::string dir_;
   std::uint64_t budget_;
   mutable std::mutex mutex_;
+  std::uint64_t reserved_ = 0;  // host memory reserved by the reads in progress (their peaks)
+  mutable std::mutex list_mutex_;  // one listing at a time; the others take its result
+  mutable std::optional<std::vector<VolumeEntry>> listed_;
+  mutable std::chrono::steady_clock::time_point listed_at_;
+  double list_ttl_s_ = 2;
   struct Cached {
     std::string path;
     VolumePtr volume;

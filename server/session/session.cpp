@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "kernels/core/derived_cache.hpp"
 #include "kernels/core/error.hpp"
@@ -87,6 +88,36 @@ json pacs_search(const Catalog& catalog, const api::PacsSearch& q) {
     list.push_back({{"uid", s.uid}, {"date", s.date}, {"description", s.description}, {"modalities", s.modalities},
                     {"series", s.series}});
   return {{"studies", list}};
+}
+
+double frame_samples(const Volume& v, const Quality& q, int width, int height, double dpr) {
+  const VolumeGeometry& g = v.geometry();
+  double diag2 = 0, smallest = 1e300;
+  for (int a = 0; a < 3; ++a) {
+    diag2 += std::pow(double(g.dims[a]) * g.spacing[a], 2);
+    smallest = std::min(smallest, g.spacing[a]);
+  }
+  const double along = std::sqrt(diag2) / smallest / q.step_voxels;
+  const double w = std::max(1.0, std::round(width * dpr * q.resolution_scale));
+  const double h = std::max(1.0, std::round(height * dpr * q.resolution_scale));
+  return w * h * along * (q.double_precision ? 8 : 1);
+}
+
+void Session::check_cost(const Volume* v, const Quality& interactive, const Quality& still, int width, int height,
+                         double dpr, const std::string& field) const {
+  if (!v) return;
+  for (const Quality* q : {&interactive, &still}) {
+    const double n = frame_samples(*v, *q, width, height, dpr);
+    if (n <= limits_.max_frame_samples) continue;
+    char text[400];
+    std::snprintf(text, sizeof text,
+                  "a %s frame would cost %.3g samples (%dx%d at device pixel ratio %g, resolution scale %g, step %g "
+                  "voxels%s), over this server's limit of %.3g per frame: choose a smaller size, a larger step or a "
+                  "lower resolution scale",
+                  q == &interactive ? "interactive" : "still", n, width, height, dpr, q->resolution_scale, q->step_voxels,
+                  q->double_precision ? ", double precision counted 8x" : "", limits_.max_frame_samples);
+    throw ProtocolError(field, text);
+  }
 }
 
 json Session::capabilities() const {
@@ -198,7 +229,12 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
             throw ProtocolError("hello.version", "this server speaks version " + std::to_string(api::kProtocolVersion));
           result = json{{"version", api::kProtocolVersion},
                     {"capabilities", capabilities()},
-                    {"max_in_flight", limits_.max_in_flight}};
+                    {"max_in_flight", limits_.max_in_flight},
+                    {"limits", {{"max_frame_samples", limits_.max_frame_samples},
+                                {"max_message_bytes", api::kMaxMessageBytes},
+                                {"max_nesting", api::kMaxNesting},
+                                {"max_parts", kMaxParts},
+                                {"max_cut_candidates", kMaxCutCandidates}}}};
           changes = false;
         } else if constexpr (std::is_same_v<T, api::ListVolumes>) {
           json list = json::array();
@@ -206,6 +242,7 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           result = json{{"volumes", list}};
           changes = false;
         } else if constexpr (std::is_same_v<T, api::OpenVolume>) {
+          check_cost(volume(b.name).get(), interactive_, still_, width_, height_, dpr_, "open_volume.name");
           open(b.name, b.labels);
           histogram_ = histogram_of(*scene_.volume);
           result = volume_info(*scene_.volume, *histogram_);
@@ -276,10 +313,13 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           view_->set_layout(ex, scene_.camera.position, double(now_us) * 1e-6);
           layout_ = ex;
         } else if constexpr (std::is_same_v<T, api::SetQuality>) {
+          check_cost(scene_.volume.get(), b.interactive.value_or(interactive_), b.still.value_or(still_), width_, height_,
+                     dpr_, "quality");
           if (b.interactive) interactive_ = *b.interactive;
           if (b.still) still_ = *b.still;
           if (b.idle_s) limits_.idle_s = *b.idle_s;
         } else if constexpr (std::is_same_v<T, api::SetSize>) {
+          check_cost(scene_.volume.get(), interactive_, still_, b.width, b.height, b.device_pixel_ratio, "size");
           width_ = b.width;
           height_ = b.height;
           dpr_ = b.device_pixel_ratio;
@@ -295,6 +335,8 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
           const SceneDocument& d = b.document;
           VolumePtr v = volume(d.volume);
           VolumePtr l = d.labels.empty() ? nullptr : volume(d.labels);
+          // The session takes the document's size and quality (as the still quality), at ratio 1.
+          check_cost(v.get(), interactive_, d.quality, d.width, d.height, 1, "set_scene.scene");
           // A cut stays live (later cut, layout and parts requests work on it as after `cut`): the
           // session's view cuts and lays out, make_scene does the rest, so nothing runs twice.
           SceneDocument rest = d;

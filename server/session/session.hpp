@@ -28,7 +28,17 @@ struct SessionLimits {
   int max_in_flight = 2;
   double idle_s = 0.3;
   int jpeg_interactive = 75, jpeg_still = 92;
+  // The most a frame may cost, in nominal samples (frame_samples): a request that would make the
+  // session's interactive or still frames cost more is refused at receipt, naming the limit, so
+  // no frame can hold a render thread for long (--max-frame-samples).
+  double max_frame_samples = 4e9;
 };
+
+// A frame's nominal cost: the internal image's pixels times the samples of a ray through the
+// whole volume (its diagonal over the step), eight times over in double precision. An upper
+// bound for a whole volume (empty space skipped and early termination only make it cheaper); an
+// exploded view's rays cross at most about as much.
+double frame_samples(const Volume& v, const Quality& q, int width, int height, double device_pixel_ratio);
 
 // What to render next and what its frame header says.
 struct FrameJob {
@@ -75,6 +85,8 @@ class Session {
   // Frames taken and neither acknowledged nor failed.
   int in_flight() const { return int(sent_ - acked_ - failed_.size()); }
   std::uint64_t frames() const { return sent_; }
+  // Bumped by every request that changes what frames show.
+  std::uint64_t version() const { return version_; }
   const Scene& scene() const { return scene_; }
 
  private:
@@ -82,6 +94,10 @@ class Session {
   void open(const std::string& name, const std::string& labels);
   VolumePtr volume(const std::string& name);  // the preloaded one, else the catalog's
   Scene current_scene(std::uint64_t now_us);
+  // Throws ProtocolError(field) where a frame of volume v at this size and these qualities
+  // would cost more than limits_.max_frame_samples.
+  void check_cost(const Volume* v, const Quality& interactive, const Quality& still, int width, int height, double dpr,
+                  const std::string& field) const;
   nlohmann::json scene_document(std::uint64_t now_us);
   double aspect() const { return double(width_) / double(height_); }
 

@@ -57,6 +57,10 @@ n=0; while IFS= read -r line; do printf '%s\n' "$line" >"$work/session/r$n.txt";
 printf '%s\n' '{"id": 1, "type": "open_volume", "name": "phantom:24"}' '{"id": 2, "type": "size", "width": 32, "height": 32}' \
   '{"id": 3, "type": "cut", "cut": {"slabs": {"axis": "z", "count": 3}}}' '{"id": 4, "type": "layout", "layout": {"factor": 1}}' \
   '{"id": 5, "type": "orbit", "azimuth": 10, "elevation": 5}' '{"id": 6, "type": "get_scene"}' >"$work/session/scene.txt"
+# The inputs that ended b064a11: an unknown type cut inside a character, and 150,000 levels of nesting.
+printf '{"id":1,"type":"%s\xc3\xa9"}\n' "$(printf 'a%.0s' $(seq 63))" >"$work/session/utf8_cut.txt"
+/usr/bin/python3 -c 'import sys; sys.stdout.write("{\"id\":1,\"type\":\"camera\",\"camera\":{\"x\":" + "[" * 150000 + "]" * 150000 + "}}\n")' \
+  >"$work/session/nesting.txt"
 /usr/bin/python3 - "$work/frame_header/frame.bin" <<'PY'
 import struct, sys
 open(sys.argv[1], "wb").write(struct.pack("<4sHHQqQIIIIHHBB10x", b"CAWF", 1, 3, 7, 42, 123456, 10, 20, 30, 40, 640, 480, 92, 100))
@@ -95,6 +99,7 @@ for t in ${FUZZ_TARGETS:-session scene frame_header multipart nifti niftigz nrrd
     extra=(-jobs="$jobs" -workers="$jobs")
   fi
   [ -n "${FUZZ_RUNS:-}" ] && extra+=(-runs=$((FUZZ_RUNS / jobs)))
+  [ -f "$root/tests/fuzz/$t.dict" ] && extra+=(-dict="$root/tests/fuzz/$t.dict")
   rm -rf "$out/$t.jobs" && mkdir -p "$out/$t.jobs"
   (cd "$out/$t.jobs" && ASAN_OPTIONS=detect_leaks=1:allocator_may_return_null=0 UBSAN_OPTIONS=print_stacktrace=1 \
     "$bin" "${extra[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=3072 -malloc_limit_mb=512 -max_len="${FUZZ_MAX_LEN:-1048576}" \

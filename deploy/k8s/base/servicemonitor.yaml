@@ -11,4 +11,10 @@ spec:
   endpoints:
     - port: http
       path: /metrics
+      # With a token set (the cutaway-secrets Secret), /metrics wants it as the API does.
+      authorization:
+        type: Bearer
+        credentials:
+          name: cutaway-secrets
+          key: token
       interval: 15s

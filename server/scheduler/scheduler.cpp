@@ -1,0 +1,261 @@
+// SPDX-License-Identifier: Apache-2.0
+// Copyright 2026 The Cutaway Authors
+#include "server/scheduler/scheduler.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <spdlog/spdlog.h>
+
+#include "kernels/core/thread_name.hpp"
+#include "protocol/messages.hpp"
+#include "server/encode/encode.hpp"
+
+namespace cutaway::server {
+
+std::uint64_t steady_us() {
+  return std::uint64_t(
+      std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count());
+}
+
+std::vector<std::unique_ptr<Renderer>> RetiredRenderers::take(bool close) {
+  std::lock_guard<std::mutex> lock(mutex);
+  closed = closed || close;
+  std::vector<std::unique_ptr<Renderer>> out;
+  out.swap(renderers);
+  return out;
+}
+
+SessionSlot::~SessionSlot() {
+  if (!renderer || !retired) return;
+  std::lock_guard<std::mutex> lock(retired->mutex);
+  if (!retired->closed) retired->renderers.push_back(std::move(renderer));
+}
+
+Renderer& SessionSlot::renderer_for(const std::string& backend) {
+  if (!renderer) renderer = make_renderer(backend);
+  return *renderer;
+}
+
+Scheduler::Scheduler(SchedulerConfig cfg, Metrics& metrics) : cfg_(std::move(cfg)), metrics_(metrics) {}
+
+Scheduler::~Scheduler() { stop(); }
+
+void Scheduler::start() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (started_) return;
+  started_ = true;
+  const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
+  encode_threads_ = cfg_.encode_threads > 0 ? cfg_.encode_threads : int(std::min(4u, hw));
+  encoders_ = std::make_unique<WorkQueue>(unsigned(encode_threads_), "cw-jpeg");
+  const int n = cfg_.render_threads > 0 ? cfg_.render_threads : cfg_.backend != "cpu" && cuda_available() ? 4 : 1;
+  busy_ = std::make_unique<Busy[]>(std::size_t(n));
+  for (int i = 0; i < n; ++i)
+    threads_.emplace_back([this, i] {
+      set_thread_name("cw-render" + std::to_string(i));
+      loop(i);
+    });
+}
+
+void Scheduler::stop() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (stop_ && threads_.empty()) return;
+    stop_ = true;
+    for (auto& s : list_) s->control.cancelled = true;  // CPU frames end at their next tile
+  }
+  wake_.notify_all();
+  for (auto& t : threads_) t.join();
+  threads_.clear();
+  encoders_.reset();  // finishes the frames queued for encoding
+  metrics_.renderers_retired += retired_->take(true).size();  // what the render threads left: destroyed here
+}
+
+bool Scheduler::add(const std::shared_ptr<SessionSlot>& slot, bool refuse) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (refuse || stop_ || int(list_.size()) >= cfg_.max_sessions) return false;
+    list_.push_back(slot);
+    slot->listed = true;
+  }
+  wake_.notify_one();
+  return true;
+}
+
+void Scheduler::remove(const std::shared_ptr<SessionSlot>& slot) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!slot->listed) return;
+  slot->listed = false;
+  list_.erase(std::remove(list_.begin(), list_.end(), slot), list_.end());
+  if (slot->rendering) slot->control.cancelled = true;  // nobody waits for that frame now
+}
+
+void Scheduler::changed(const std::shared_ptr<SessionSlot>& slot) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (slot->rendering && slot->rendering_still) slot->control.cancelled = true;
+  }
+  wake_.notify_one();
+}
+
+std::size_t Scheduler::count() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return list_.size();
+}
+
+std::vector<std::shared_ptr<SessionSlot>> Scheduler::sessions() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return list_;
+}
+
+std::pair<std::uint64_t, double> Scheduler::stalled() const {
+  const std::uint64_t now = steady_us();
+  std::uint64_t start = 0;
+  for (std::size_t i = 0; i < threads_.size(); ++i) {
+    std::uint64_t t = busy_[i].since.load();
+    if (!t) continue;
+    if (FrameControl* c = busy_[i].control.load()) t = std::max(t, c->progress_us.load());
+    if (!start || t < start) start = t;
+  }
+  return {start, start && now > start ? double(now - start) * 1e-6 : 0.0};
+}
+
+void Scheduler::loop(int index) {
+  std::size_t next = 0;
+  std::unique_lock<std::mutex> lock(mutex_);
+  while (!stop_) {
+    // Every thread body catches: a frame's failure is that session's error, never the process's.
+    try {
+      std::vector<std::unique_ptr<Renderer>> dead = retired_->take();
+      if (!dead.empty()) {  // destroyed outside every lock
+        lock.unlock();
+        metrics_.renderers_retired += dead.size();
+        dead.clear();
+        lock.lock();
+        continue;
+      }
+      // Round-robin: the next session with a frame due that no other thread renders.
+      std::shared_ptr<SessionSlot> slot;
+      const std::uint64_t t = steady_us();
+      for (std::size_t k = 0; k < list_.size() && !slot; ++k) {
+        auto& s = list_[(next + k) % list_.size()];
+        if (s->rendering) continue;
+        std::lock_guard<std::mutex> sl(s->mutex);
+        if (s->session.frame_due(t)) {
+          slot = s;
+          next = (next + k + 1) % list_.size();
+        }
+      }
+      if (!slot) {
+        // Wake on a request, or soon for idle stills and animations.
+        wake_.wait_for(lock, std::chrono::milliseconds(5));
+        continue;
+      }
+      slot->rendering = true;
+      slot->control.cancelled = false;  // under the lock: remove() and stop() cancel after this
+      slot->control.progress_us = t;
+      lock.unlock();
+      busy_[index].control = &slot->control;
+      busy_[index].since = std::max<std::uint64_t>(t, 1);
+      render_one(slot, t);
+      busy_[index].since = 0;
+      busy_[index].control = nullptr;
+      const std::uint64_t took = steady_us() - t;
+      metrics_.render_busy_us += took;
+      if (const double took_s = double(took) * 1e-6; cfg_.render_timeout_s > 0 && took_s > cfg_.render_timeout_s)
+        spdlog::warn("a frame took {:.1f} s, past --render-timeout {:g} s", took_s, cfg_.render_timeout_s);
+      lock.lock();
+      slot->rendering = false;
+    } catch (const std::exception& e) {
+      spdlog::error("render thread {}: {}", index, e.what());
+      if (!lock.owns_lock()) lock.lock();
+    } catch (...) {
+      spdlog::error("render thread {}: an unknown exception", index);
+      if (!lock.owns_lock()) lock.lock();
+    }
+  }
+}
+
+void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64_t t) {
+  FrameJob job;
+  {
+    std::lock_guard<std::mutex> sl(slot->mutex);
+    job = slot->session.take_frame(t);
+  }
+  slot->rendering_still = (job.header.flags & 1) != 0;
+  try {
+    std::lock_guard<std::mutex> rl(slot->renderer_mutex);
+    Renderer& renderer = slot->renderer_for(cfg_.backend);
+    renderer.set_control(&slot->control);
+    struct Unset {
+      Renderer& r;
+      ~Unset() { r.set_control(nullptr); }
+    } unset{renderer};
+    job.header.render_start_us = steady_us();
+    FrameStats st;
+    std::vector<std::uint8_t> jpeg;
+    if (cfg_.jpeg != "cpu" && renderer.render_jpeg(job.scene, job.header.jpeg_quality, &jpeg, &st)) {
+      // Rendered and encoded on the device: only the JPEG came back.
+      job.header.encode_end_us = steady_us();
+      job.header.render_end_us =
+          std::max(job.header.render_start_us, job.header.encode_end_us - std::uint64_t(st.encode_ms * 1000));
+      ++metrics_.gpu_encodes;
+      deliver(slot, job.header, jpeg);
+    } else {
+      auto img = std::make_shared<Image>(renderer.render(job.scene, &st));
+      job.header.render_end_us = steady_us();
+      encoders_->submit([this, slot, header = job.header, img]() mutable {
+        try {
+          const std::vector<std::uint8_t> bytes = encode_jpeg(*img, header.jpeg_quality);
+          header.encode_end_us = steady_us();
+          ++metrics_.cpu_encodes;
+          deliver(slot, header, bytes);
+        } catch (const std::exception& e) {
+          failed(slot, header.frame, e.what(), "encode");
+        } catch (...) {
+          failed(slot, header.frame, "an unknown exception", "encode");
+        }
+      });
+    }
+  } catch (const FrameCancelled&) {
+    ++metrics_.frames_cancelled;
+    failed(slot, job.header.frame, {}, nullptr);
+  } catch (const std::exception& e) {
+    failed(slot, job.header.frame, e.what(), "render");
+  }
+  slot->rendering_still = false;
+}
+
+// The frame never reaches the client: it stops counting against the flow-control window, and
+// the client hears why (nothing for a cancelled frame).
+void Scheduler::failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t frame, const std::string& what,
+                       const char* code) {
+  {
+    std::lock_guard<std::mutex> sl(slot->mutex);
+    slot->session.frame_failed(frame);
+  }
+  if (!code) return;
+  if (auto sink = slot->sink.lock())
+    sink->send(std::make_shared<std::string>(api::dump(api::error_reply(-1, "frame", what, code))), false);
+}
+
+// Sends a finished frame unless a newer frame of the session went out first. A dropped frame
+// needs no acknowledgement: acknowledgements are cumulative, and the newer frame's covers it.
+void Scheduler::deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h, const std::vector<std::uint8_t>& jpeg) {
+  std::lock_guard<std::mutex> order(slot->send_mutex);
+  if (h.frame <= slot->last_sent_frame) {
+    ++metrics_.frames_stale;
+    return;
+  }
+  slot->last_sent_frame = h.frame;
+  h.send_us = steady_us();
+  const auto head = api::encode(h);
+  auto msg = std::make_shared<std::string>(reinterpret_cast<const char*>(head.data()), head.size());
+  msg->append(reinterpret_cast<const char*>(jpeg.data()), jpeg.size());
+  metrics_.render.add(double(h.render_end_us - h.render_start_us) * 1e-3);
+  metrics_.encode.add(double(h.encode_end_us - h.render_end_us) * 1e-3);
+  if (h.received_us) metrics_.latency.add(double(h.send_us - h.received_us) * 1e-3);
+  ++metrics_.frames;
+  if (auto sink = slot->sink.lock()) sink->send(msg, true);
+}
+
+}  // namespace cutaway::server

@@ -1,0 +1,253 @@
+#!/usr/bin/env python3
+# SPDX-License-Identifier: Apache-2.0
+"""Hostile clients against the real server (CPU backend), one case of issue 19 each: what one
+client could do to the process or to the others. Each case was seen to end, starve or leak from
+the server at b064a11; each must now get a clear refusal (or a close) while the server stays up
+and a victim session opened first keeps being served.
+Usage: hostile.py SERVER. Exit 77 (skip) without python3-websockets unless CUTAWAY_REQUIRE_DATA
+is set."""
+import asyncio
+import json
+import os
+import shutil
+import signal
+import socket
+import struct
+import sys
+import tempfile
+import time
+
+from cutaway_fixture import Checks, http_get, http_status, import_or_skip, start_server, stop_server, ws_handshake_status
+
+websockets = import_or_skip("websockets", "python3-websockets", "hostile-client test")
+
+SERVER = sys.argv[1]
+check = Checks()
+
+
+def metric(port, name, token=None):
+    _, m = http_get(port, "/metrics" + (f"?token={token}" if token else ""))
+    for line in m.splitlines():
+        if line.startswith(name + " "):
+            return float(line.split()[1])
+    return None
+
+
+def vm_kib(pid, key):
+    for line in open(f"/proc/{pid}/status"):
+        if line.startswith(key + ":"):
+            return int(line.split()[1])
+    return 0
+
+
+def ws_send(s, data):
+    """One masked text frame."""
+    data = data.encode() if isinstance(data, str) else data
+    n = len(data)
+    hdr = bytes([0x81]) + (bytes([0x80 | n]) if n < 126 else bytes([0xFE]) + struct.pack(">H", n) if n < 65536
+                           else bytes([0xFF]) + struct.pack(">Q", n))
+    mask = b"\x01\x02\x03\x04"
+    body = bytes(b ^ mask[i % 4] for i, b in enumerate(data)) if n < 65536 else \
+        (int.from_bytes(data, "big") ^ int.from_bytes((mask * (n // 4 + 1))[:n], "big")).to_bytes(n, "big")
+    s.sendall(hdr + mask + body)
+
+
+async def request(ws, msg, timeout=30):
+    """Sends msg and returns its reply (events and frames skipped; frames acknowledged)."""
+    await ws.send(msg if isinstance(msg, str) else json.dumps(msg))
+    want = None if isinstance(msg, str) else msg.get("id")
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        m = await asyncio.wait_for(ws.recv(), timeout)
+        if isinstance(m, bytes):
+            frame = struct.unpack_from("<Q", m, 8)[0]
+            await ws.send(json.dumps({"id": 0, "type": "frame_ack", "frame": frame}))
+            continue
+        j = json.loads(m)  # every text must be valid UTF-8 JSON: websockets refuses it otherwise
+        if j.get("type") == "event" or (j.get("type") == "ack" and j.get("id") == 0):
+            continue
+        if want is None or j.get("id") == want or j.get("id") is None:
+            return j
+    raise TimeoutError("no reply")
+
+
+class Victim:
+    """A session that orbits and takes frames: the time between its frames."""
+    def __init__(self):
+        self.gaps, self.stop, self.frames = [], False, 0
+
+
+def make_data(d, outside):
+    mha = lambda data: (b"ObjectType = Image\nNDims = 3\nDimSize = 4 4 4\nElementType = MET_UCHAR\n"
+                        b"ElementDataFile = LOCAL\n" + data)
+    open(os.path.join(d.encode(), b"caf\xe9.mha"), "wb").write(mha(bytes(range(64))))  # a Latin-1 name
+    open(os.path.join(d, "bad_encoding.nrrd"), "wb").write(
+        b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: \xff\xfe\n\n" + bytes(8))
+    open(os.path.join(d, "huge_spacing.mha"), "wb").write(mha(bytes(64)).replace(b"NDims = 3\n", b"NDims = 3\nElementSpacing = 1e38 1e38 1e38\n"))
+    open(os.path.join(d, "tiny_spacing.mha"), "wb").write(mha(bytes(64)).replace(b"NDims = 3\n", b"NDims = 3\nElementSpacing = 1e-38 1e-38 1e-38\n"))
+    open(os.path.join(outside, "secret.mha"), "wb").write(mha(bytes(64)))
+    os.symlink(os.path.join(outside, "secret.mha"), os.path.join(d, "link.mha"))
+
+
+async def main():
+    d, outside = tempfile.mkdtemp(prefix="cutaway-hostile-"), tempfile.mkdtemp(prefix="cutaway-outside-")
+    make_data(d, outside)
+    log = os.path.join(d, "..", os.path.basename(d) + ".log")
+    p, port = start_server(SERVER, ["--backend", "cpu", "--data", d, "--max-sessions", "6", "--idle-timeout", "30",
+                                    "--token", "t0k", "--gpu-memory-budget", "512", "--drain-seconds", "1"], log)
+    if not check(port is not None, "the server starts"):
+        return
+    url = lambda: f"ws://127.0.0.1:{port}/ws?token=t0k"
+    victim = Victim()
+
+    async def vrun():
+        ws = await websockets.connect(url(), max_size=None)
+        await request(ws, {"id": 1, "type": "size", "width": 64, "height": 64})
+        await request(ws, {"id": 2, "type": "open_volume", "name": "phantom:64"})
+        last, n = time.monotonic(), 3
+        while not victim.stop:
+            await ws.send(json.dumps({"id": n, "type": "orbit", "azimuth": 3}))
+            n += 1
+            try:
+                while True:
+                    m = await asyncio.wait_for(ws.recv(), 30)
+                    if isinstance(m, bytes):
+                        now = time.monotonic()
+                        victim.gaps.append(now - last)
+                        last = now
+                        victim.frames += 1
+                        await ws.send(json.dumps({"id": 0, "type": "frame_ack", "frame": struct.unpack_from("<Q", m, 8)[0]}))
+                        break
+            except asyncio.TimeoutError:
+                victim.gaps.append(30)
+            await asyncio.sleep(0.02)
+        await ws.close()
+
+    vtask = asyncio.ensure_future(vrun())
+    await asyncio.sleep(1)
+    ws = await websockets.connect(url(), max_size=None)
+    hello = await request(ws, {"id": 1, "type": "hello", "version": 1})
+    limits = hello.get("result", {}).get("limits", {})
+    check(all(k in limits for k in ("max_frame_samples", "max_message_bytes", "max_nesting", "max_queued_bytes",
+                                    "max_requests_per_s")), f"hello tells the limits ({sorted(limits)})")
+
+    # 1. The 80-byte message.
+    r = await request(ws, '{"id":1,"type":"' + "a" * 63 + '\u00e9"}')
+    check(r.get("type") == "error" and r.get("field") == "type", "an unknown type cut inside a character: an error reply")
+    # 2. Deep nesting.
+    for key in ("camera", "transfer_function"):
+        r = await request(ws, '{"id":2,"type":"%s","%s":{"x":' % (key, key) + "[" * 150000 + "]" * 150000 + "}}")
+        check(r.get("type") == "error" and "nested deeper" in r.get("message", ""), f"150,000 levels under {key}: refused")
+    # 3. Names and texts from files that are not UTF-8.
+    r = await request(ws, {"id": 3, "type": "list_volumes"})
+    names = [v["name"] for v in r.get("result", {}).get("volumes", [])]
+    check("caf\u00e9.mha" in names, f"a Latin-1 file name is listed as UTF-8 ({names})")
+    check(not any("secret" in n or "link" in n for n in names), "a link out of the data directory is not listed")
+    r = await request(ws, {"id": 4, "type": "open_volume", "name": "caf\u00e9.mha"})
+    check(r.get("type") == "ack", "and opens by its listed name")
+    r = await request(ws, {"id": 5, "type": "open_volume", "name": "bad_encoding.nrrd"})
+    check(r.get("type") == "error" and r.get("code") == "volume", "a NRRD whose encoding holds 0xFF: a volume error")
+    for f in ("huge_spacing.mha", "tiny_spacing.mha"):
+        r = await request(ws, {"id": 6, "type": "open_volume", "name": f})
+        check(r.get("type") == "error" and "spacing" in r.get("message", ""), f"{f}: refused ({r.get('message')})")
+    # 4. The server's paths.
+    for name in (".", "sub/.."):
+        r = await request(ws, {"id": 7, "type": "open_volume", "name": name})
+        check(r.get("type") == "error" and d not in json.dumps(r) and os.path.realpath(d) not in json.dumps(r),
+              f"open_volume {name!r}: refused without the data directory's path ({r.get('message')})")
+    # 5. Costs at receipt.
+    await request(ws, {"id": 8, "type": "open_volume", "name": "phantom:128"})
+    r = await request(ws, {"id": 9, "type": "quality", "still": {"preset": "reference", "step": 0.01}})
+    r2 = await request(ws, {"id": 10, "type": "size", "width": 2048, "height": 2048})
+    check(r.get("type") == "error" or r2.get("type") == "error", "reference at step 0.01 and 2048 x 2048: refused")
+    check("limit" in (r.get("message", "") + r2.get("message", "")), "naming the limit")
+    planes = [{"point": [1e6, 0, 0], "normal": [1, 0, 0]}] * 12
+    t0 = time.monotonic()
+    r = await request(ws, {"id": 11, "type": "cut", "cut": {"slabs": {"axis": "z", "count": 256}, "planes": planes}})
+    check(r.get("type") == "error" and time.monotonic() - t0 < 1.5, f"256 slabs x 12 planes: refused at once ({time.monotonic() - t0:.2f} s)")
+    await ws.close()
+
+    # 6. A client that does not read: closed after a bounded backlog, its slot freed.
+    rss0 = vm_kib(p.pid, "VmRSS")
+    slow = []
+    for _ in range(2):
+        s = socket.create_connection(("127.0.0.1", port), timeout=10)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        s.sendall((f"GET /ws?token=t0k HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                   "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
+        head = b""
+        while b"\r\n\r\n" not in head:
+            head += s.recv(1)
+        slow.append(s)
+    big = json.dumps({"id": 1, "type": "hello", "version": 1, "x" * 900000: 1})
+    closed = 0
+    for s in slow:
+        s.settimeout(5)
+        try:
+            for _ in range(80):
+                ws_send(s, big)
+        except OSError:
+            closed += 1
+    time.sleep(1)
+    rss1 = vm_kib(p.pid, "VmRSS")
+    check(metric(port, "cutaway_slow_consumers_total", "t0k") >= 2, "clients that do not read are closed")
+    check(rss1 - rss0 < 200 * 1024, f"the server's memory stays bounded ({rss0 // 1024} -> {rss1 // 1024} MiB)")
+    ws = await websockets.connect(url(), max_size=None)
+    r = await request(ws, {"id": 1, "type": "hello", "version": 1})
+    check(r.get("type") == "ack", "their slots are free again")
+    await ws.close()
+    for s in slow:
+        s.close()
+
+    # 7. Host memory: eight concurrent phantom opens under a 512 MiB budget.
+    hwm0 = vm_kib(p.pid, "VmHWM")
+    conns = [await websockets.connect(url(), max_size=None) for _ in range(4)]
+    rs = await asyncio.gather(*[request(c, {"id": 1, "type": "open_volume", "name": f"phantom:{300 + i}"}, timeout=120)
+                                for i, c in enumerate(conns)])
+    hwm1 = vm_kib(p.pid, "VmHWM")
+    check(any(r.get("type") == "error" for r in rs), "concurrent reads past the budget are refused")
+    check(hwm1 - hwm0 < 700 * 1024, f"the peak stays within the budget and a margin ({hwm0 // 1024} -> {hwm1 // 1024} MiB)")
+    for c in conns:
+        await c.close()
+
+    # 8. Safe defaults: another site's page cannot open the API; /metrics wants the token.
+    check(ws_handshake_status(port, "/ws?token=t0k", {"Origin": "http://evil.example"}) == 403, "a foreign Origin is refused")
+    check(ws_handshake_status(port, "/ws?token=t0k", {"Origin": f"http://127.0.0.1:{port}"}) == 101, "the server's own page is let in")
+    check(ws_handshake_status(port, "/ws?token=t0k") == 101, "a script (no Origin) is let in")
+    check(http_status(port, "/metrics") == 401, "/metrics without the token: 401")
+
+    # 9. Idle TCP connections cannot lock out the health check.
+    idle = [socket.create_connection(("127.0.0.1", port)) for _ in range(70)]
+    check(http_status(port, "/healthz") == 200, "70 idle connections: /healthz still answers")
+    for s in idle:
+        s.close()
+
+    victim.stop = True
+    await vtask
+    worst = max(victim.gaps) if victim.gaps else 99
+    check(victim.frames > 20 and worst < 10, f"the victim was served throughout ({victim.frames} frames, worst gap {worst:.1f} s)")
+
+    # 10. SIGTERM while a long frame renders: the process is gone within the drain time.
+    ws = await websockets.connect(url(), max_size=None)
+    await request(ws, {"id": 1, "type": "open_volume", "name": "phantom:128"})
+    await request(ws, {"id": 2, "type": "quality", "interactive": {"preset": "high"}, "still": {"preset": "high"}})
+    await request(ws, {"id": 3, "type": "size", "width": 1600, "height": 1600})
+    await asyncio.sleep(0.3)
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGTERM)
+    try:
+        p.wait(10)
+    except Exception:
+        pass
+    check(p.poll() is not None and time.monotonic() - t0 < 5 and p.returncode == 0,
+          f"SIGTERM: exited in {time.monotonic() - t0:.1f} s with status {p.returncode}")
+    stop_server(p)
+    text = open(log, errors="replace").read()
+    check("opened from 127.0.0.1" in text and "refused" in text and "closed" in text, "sessions, refusals and closes are logged")
+    check("t0k" not in text, "the token is never logged")
+    shutil.rmtree(d, ignore_errors=True)
+    shutil.rmtree(outside, ignore_errors=True)
+
+
+asyncio.run(main())
+check.finish("hostile")
