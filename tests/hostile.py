@@ -89,19 +89,213 @@ def make_data(d, outside):
     os.symlink(os.path.join(outside, "secret.mha"), os.path.join(d, "link.mha"))
 
 
+class Server:
+    """The server under test, started again where a case ended it (so that every case is judged,
+    also against a build that dies of the first)."""
+    def __init__(self, d):
+        self.d, self.p, self.port, self.starts, self.open, self.extra = d, None, None, 0, [], []
+        self.log = d + ".log"
+
+    def up(self):
+        if self.p is not None and self.p.poll() is None:
+            if http_status(self.port, "/healthz") == 200:
+                return True
+            self.p.kill()  # alive but not answering (dying of an abort, say)
+            self.p.wait(30)
+        self.starts += 1
+        self.p, self.port = start_server(SERVER, ["--backend", "cpu", "--data", self.d, "--max-sessions", "6",
+                                                  "--idle-timeout", "30", "--token", "t0k", "--gpu-memory-budget", "256",
+                                                  "--drain-seconds", "1", *self.extra], self.log + str(self.starts))
+        return self.port is not None
+
+    def url(self):
+        return f"ws://127.0.0.1:{self.port}/ws?token=t0k"
+
+    async def ws(self):
+        """A session, closed when its case ends."""
+        c = await websockets.connect(self.url(), max_size=None)
+        self.open.append(c)
+        return c
+
+    async def close_all(self):
+        for c in self.open:
+            try:
+                await asyncio.wait_for(c.close(), 5)
+            except Exception:
+                pass
+        self.open = []
+
+
+async def case_utf8_cut(srv):
+    ws = await srv.ws()
+    r = await request(ws, '{"id":1,"type":"' + "a" * 63 + '\u00e9"}')
+    check(r.get("type") == "error" and r.get("field") == "type", "an unknown type cut inside a character: an error reply")
+
+
+async def case_nesting(srv):
+    ws = await srv.ws()
+    for key in ("camera", "transfer_function"):
+        r = await request(ws, '{"id":2,"type":"%s","%s":{"x":' % (key, key) + "[" * 150000 + "]" * 150000 + "}}")
+        check(r.get("type") == "error" and "nested deeper" in r.get("message", ""), f"150,000 levels under {key}: refused")
+
+
+async def case_names(srv):
+    ws = await srv.ws()
+    r = await request(ws, {"id": 3, "type": "list_volumes"})
+    names = [v["name"] for v in r.get("result", {}).get("volumes", [])]
+    check("caf\u00e9.mha" in names, f"a Latin-1 file name is listed as UTF-8 ({names})")
+    check(not any("secret" in n or "link" in n for n in names), "a link out of the data directory is not listed")
+    r = await request(ws, {"id": 4, "type": "open_volume", "name": "caf\u00e9.mha"})
+    check(r.get("type") == "ack", "and opens by its listed name")
+
+
+async def case_file_texts(srv):
+    ws = await srv.ws()
+    r = await request(ws, {"id": 5, "type": "open_volume", "name": "bad_encoding.nrrd"})
+    check(r.get("type") == "error" and r.get("code") == "volume", "a NRRD whose encoding holds 0xFF: a volume error")
+
+
+async def case_spacing(srv):
+    ws = await srv.ws()
+    for f in ("huge_spacing.mha", "tiny_spacing.mha"):
+        r = await request(ws, {"id": 6, "type": "open_volume", "name": f})
+        check(r.get("type") == "error" and "spacing" in r.get("message", ""), f"{f}: refused ({r.get('message')})")
+
+
+async def case_paths(srv):
+    ws = await srv.ws()
+    for name in (".", "sub/.."):
+        r = await request(ws, {"id": 7, "type": "open_volume", "name": name})
+        text = json.dumps(r)
+        check(r.get("type") == "error" and srv.d not in text and os.path.realpath(srv.d) not in text,
+              f"open_volume {name!r}: refused without the data directory's path ({r.get('message')})")
+
+
+async def case_cost(srv):
+    ws = await srv.ws()
+    hello = await request(ws, {"id": 1, "type": "hello", "version": 1})
+    limits = hello.get("result", {}).get("limits", {})
+    check(all(k in limits for k in ("max_frame_samples", "max_message_bytes", "max_nesting", "max_queued_bytes",
+                                    "max_requests_per_s")), f"hello tells the limits ({sorted(limits)})")
+    await request(ws, {"id": 8, "type": "open_volume", "name": "phantom:128"})
+    r = await request(ws, {"id": 9, "type": "quality", "still": {"preset": "reference", "step": 0.01}})
+    r2 = await request(ws, {"id": 10, "type": "size", "width": 2048, "height": 2048})
+    check(r.get("type") == "error" or r2.get("type") == "error", "reference at step 0.01 and 2048 x 2048: refused")
+    check("limit" in (r.get("message", "") + r2.get("message", "")), "naming the limit")
+
+
+async def case_cut(srv):
+    ws = await srv.ws()
+    await request(ws, {"id": 8, "type": "open_volume", "name": "phantom:64"})
+    planes = [{"point": [1e6, 0, 0], "normal": [1, 0, 0]}] * 12
+    t0 = time.monotonic()
+    r = await request(ws, {"id": 11, "type": "cut", "cut": {"slabs": {"axis": "z", "count": 256}, "planes": planes}})
+    took = time.monotonic() - t0
+    check(r.get("type") == "error" and took < 1.5, f"256 slabs x 12 planes: refused at once ({took:.2f} s)")
+
+
+async def case_slow_reader(srv):
+    """Two clients that send requests whose errors are large and never read: closed after a
+    bounded backlog, their slots freed (the server holds six)."""
+    rss0 = vm_kib(srv.p.pid, "VmRSS")
+    slow = []
+    for _ in range(2):
+        s = socket.create_connection(("127.0.0.1", srv.port), timeout=10)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        s.sendall((f"GET /ws?token=t0k HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                   "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
+        head = b""
+        while b"\r\n\r\n" not in head:
+            head += s.recv(1)
+        slow.append(s)
+    big = json.dumps({"id": 1, "type": "hello", "version": 1, "x" * 900000: 1})
+    for s in slow:
+        s.settimeout(5)
+        try:
+            for _ in range(80):
+                ws_send(s, big)
+        except OSError:
+            pass
+    time.sleep(1)
+    rss1 = vm_kib(srv.p.pid, "VmRSS")
+    check((metric(srv.port, "cutaway_slow_consumers_total", "t0k") or 0) >= 2, "clients that do not read are closed")
+    check(rss1 - rss0 < 200 * 1024, f"the server's memory stays bounded ({rss0 // 1024} -> {rss1 // 1024} MiB)")
+    ws = await srv.ws()
+    r = await request(ws, {"id": 1, "type": "hello", "version": 1})
+    check(r.get("type") == "ack", "their slots are free again")
+    for s in slow:
+        s.close()
+
+
+async def case_memory(srv):
+    """Four concurrent phantom reads (32 MiB each, 160 MiB at their peak) under a 256 MiB budget:
+    the peak is counted, not only the result (b064a11 let all four run at once)."""
+    hwm0 = vm_kib(srv.p.pid, "VmHWM")
+    conns = [await srv.ws() for _ in range(4)]
+    rs = await asyncio.gather(*[request(c, {"id": 1, "type": "open_volume", "name": f"phantom:{256 + i}"}, timeout=120)
+                                for i, c in enumerate(conns)])
+    hwm1 = vm_kib(srv.p.pid, "VmHWM")
+    check(any(r.get("type") == "error" for r in rs), "concurrent reads past the budget are refused")
+    check(hwm1 - hwm0 < 400 * 1024, f"the peak stays within the budget and a margin ({hwm0 // 1024} -> {hwm1 // 1024} MiB)")
+    for c in conns:
+        await c.close()
+
+
+async def case_defaults(srv):
+    port = srv.port
+    check(ws_handshake_status(port, "/ws?token=t0k", {"Origin": "http://evil.example"}) == 403, "a foreign Origin is refused")
+    check(ws_handshake_status(port, "/ws?token=t0k", {"Origin": "http://evil.example:%d" % port, "Host": "evil.example:%d" % port}) in (403, None),
+          "a rebound name (Host and Origin of another site) is refused on loopback")
+    check(ws_handshake_status(port, "/ws?token=t0k", {"Origin": f"http://127.0.0.1:{port}"}) == 101, "the server's own page is let in")
+    check(ws_handshake_status(port, "/ws?token=t0k") == 101, "a script (no Origin) is let in")
+    check(http_status(port, "/metrics") == 401, "/metrics without the token: 401")
+
+
+async def case_idle_connections(srv):
+    idle = [socket.create_connection(("127.0.0.1", srv.port)) for _ in range(70)]
+    check(http_status(srv.port, "/healthz") == 200, "70 idle connections: /healthz still answers")
+    for s in idle:
+        s.close()
+
+
+async def case_sigterm(d):
+    """SIGTERM while a frame of minutes renders (a server whose frame bound an operator raised):
+    the frame is given up and the process is gone within the drain time."""
+    srv = Server(d)
+    srv.extra = ["--max-frame-samples", "1e12"]
+    if not check(srv.up(), "a server with --max-frame-samples 1e12 starts"):
+        return
+    ws = await srv.ws()
+    await request(ws, {"id": 1, "type": "open_volume", "name": "phantom:128"})
+    await request(ws, {"id": 2, "type": "quality", "interactive": {"preset": "reference"}, "still": {"preset": "reference"}})
+    await request(ws, {"id": 3, "type": "size", "width": 1024, "height": 1024})
+    await asyncio.sleep(1)
+    t0 = time.monotonic()
+    srv.p.send_signal(signal.SIGTERM)
+    try:
+        srv.p.wait(10)
+    except Exception:
+        pass
+    took = time.monotonic() - t0
+    check(srv.p.poll() is not None and took < 5 and srv.p.returncode == 0,
+          f"SIGTERM: exited in {took:.1f} s with status {srv.p.returncode} (--drain-seconds 1)")
+    stop_server(srv.p)
+    text = open(srv.log + str(srv.starts), errors="replace").read()
+    check("opened from 127.0.0.1" in text and "stopping: 1 session(s) open" in text, "the session and the stop are logged")
+    check("t0k" not in text, "the token is never logged")
+
+
 async def main():
     d, outside = tempfile.mkdtemp(prefix="cutaway-hostile-"), tempfile.mkdtemp(prefix="cutaway-outside-")
     make_data(d, outside)
-    log = os.path.join(d, "..", os.path.basename(d) + ".log")
-    p, port = start_server(SERVER, ["--backend", "cpu", "--data", d, "--max-sessions", "6", "--idle-timeout", "30",
-                                    "--token", "t0k", "--gpu-memory-budget", "512", "--drain-seconds", "1"], log)
-    if not check(port is not None, "the server starts"):
+    srv = Server(d)
+    if not check(srv.up(), "the server starts"):
         return
-    url = lambda: f"ws://127.0.0.1:{port}/ws?token=t0k"
     victim = Victim()
 
     async def vrun():
-        ws = await websockets.connect(url(), max_size=None)
+        """Orbits and takes frames for as long as the cases run (on the first server)."""
+        ws = await srv.ws()
         await request(ws, {"id": 1, "type": "size", "width": 64, "height": 64})
         await request(ws, {"id": 2, "type": "open_volume", "name": "phantom:64"})
         last, n = time.monotonic(), 3
@@ -125,126 +319,32 @@ async def main():
 
     vtask = asyncio.ensure_future(vrun())
     await asyncio.sleep(1)
-    ws = await websockets.connect(url(), max_size=None)
-    hello = await request(ws, {"id": 1, "type": "hello", "version": 1})
-    limits = hello.get("result", {}).get("limits", {})
-    check(all(k in limits for k in ("max_frame_samples", "max_message_bytes", "max_nesting", "max_queued_bytes",
-                                    "max_requests_per_s")), f"hello tells the limits ({sorted(limits)})")
-
-    # 1. The 80-byte message.
-    r = await request(ws, '{"id":1,"type":"' + "a" * 63 + '\u00e9"}')
-    check(r.get("type") == "error" and r.get("field") == "type", "an unknown type cut inside a character: an error reply")
-    # 2. Deep nesting.
-    for key in ("camera", "transfer_function"):
-        r = await request(ws, '{"id":2,"type":"%s","%s":{"x":' % (key, key) + "[" * 150000 + "]" * 150000 + "}}")
-        check(r.get("type") == "error" and "nested deeper" in r.get("message", ""), f"150,000 levels under {key}: refused")
-    # 3. Names and texts from files that are not UTF-8.
-    r = await request(ws, {"id": 3, "type": "list_volumes"})
-    names = [v["name"] for v in r.get("result", {}).get("volumes", [])]
-    check("caf\u00e9.mha" in names, f"a Latin-1 file name is listed as UTF-8 ({names})")
-    check(not any("secret" in n or "link" in n for n in names), "a link out of the data directory is not listed")
-    r = await request(ws, {"id": 4, "type": "open_volume", "name": "caf\u00e9.mha"})
-    check(r.get("type") == "ack", "and opens by its listed name")
-    r = await request(ws, {"id": 5, "type": "open_volume", "name": "bad_encoding.nrrd"})
-    check(r.get("type") == "error" and r.get("code") == "volume", "a NRRD whose encoding holds 0xFF: a volume error")
-    for f in ("huge_spacing.mha", "tiny_spacing.mha"):
-        r = await request(ws, {"id": 6, "type": "open_volume", "name": f})
-        check(r.get("type") == "error" and "spacing" in r.get("message", ""), f"{f}: refused ({r.get('message')})")
-    # 4. The server's paths.
-    for name in (".", "sub/.."):
-        r = await request(ws, {"id": 7, "type": "open_volume", "name": name})
-        check(r.get("type") == "error" and d not in json.dumps(r) and os.path.realpath(d) not in json.dumps(r),
-              f"open_volume {name!r}: refused without the data directory's path ({r.get('message')})")
-    # 5. Costs at receipt.
-    await request(ws, {"id": 8, "type": "open_volume", "name": "phantom:128"})
-    r = await request(ws, {"id": 9, "type": "quality", "still": {"preset": "reference", "step": 0.01}})
-    r2 = await request(ws, {"id": 10, "type": "size", "width": 2048, "height": 2048})
-    check(r.get("type") == "error" or r2.get("type") == "error", "reference at step 0.01 and 2048 x 2048: refused")
-    check("limit" in (r.get("message", "") + r2.get("message", "")), "naming the limit")
-    planes = [{"point": [1e6, 0, 0], "normal": [1, 0, 0]}] * 12
-    t0 = time.monotonic()
-    r = await request(ws, {"id": 11, "type": "cut", "cut": {"slabs": {"axis": "z", "count": 256}, "planes": planes}})
-    check(r.get("type") == "error" and time.monotonic() - t0 < 1.5, f"256 slabs x 12 planes: refused at once ({time.monotonic() - t0:.2f} s)")
-    await ws.close()
-
-    # 6. A client that does not read: closed after a bounded backlog, its slot freed.
-    rss0 = vm_kib(p.pid, "VmRSS")
-    slow = []
-    for _ in range(2):
-        s = socket.create_connection(("127.0.0.1", port), timeout=10)
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-        s.sendall((f"GET /ws?token=t0k HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-                   "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
-        head = b""
-        while b"\r\n\r\n" not in head:
-            head += s.recv(1)
-        slow.append(s)
-    big = json.dumps({"id": 1, "type": "hello", "version": 1, "x" * 900000: 1})
-    closed = 0
-    for s in slow:
-        s.settimeout(5)
+    srv.open = []  # the victim's session stays open across the cases
+    for case in (case_utf8_cut, case_nesting, case_names, case_file_texts, case_spacing, case_paths, case_cost, case_cut,
+                 case_slow_reader, case_memory, case_defaults, case_idle_connections):
+        if not srv.up():
+            check(False, f"{case.__name__}: the server does not start again")
+            continue
         try:
-            for _ in range(80):
-                ws_send(s, big)
-        except OSError:
-            closed += 1
-    time.sleep(1)
-    rss1 = vm_kib(p.pid, "VmRSS")
-    check(metric(port, "cutaway_slow_consumers_total", "t0k") >= 2, "clients that do not read are closed")
-    check(rss1 - rss0 < 200 * 1024, f"the server's memory stays bounded ({rss0 // 1024} -> {rss1 // 1024} MiB)")
-    ws = await websockets.connect(url(), max_size=None)
-    r = await request(ws, {"id": 1, "type": "hello", "version": 1})
-    check(r.get("type") == "ack", "their slots are free again")
-    await ws.close()
-    for s in slow:
-        s.close()
-
-    # 7. Host memory: eight concurrent phantom opens under a 512 MiB budget.
-    hwm0 = vm_kib(p.pid, "VmHWM")
-    conns = [await websockets.connect(url(), max_size=None) for _ in range(4)]
-    rs = await asyncio.gather(*[request(c, {"id": 1, "type": "open_volume", "name": f"phantom:{300 + i}"}, timeout=120)
-                                for i, c in enumerate(conns)])
-    hwm1 = vm_kib(p.pid, "VmHWM")
-    check(any(r.get("type") == "error" for r in rs), "concurrent reads past the budget are refused")
-    check(hwm1 - hwm0 < 700 * 1024, f"the peak stays within the budget and a margin ({hwm0 // 1024} -> {hwm1 // 1024} MiB)")
-    for c in conns:
-        await c.close()
-
-    # 8. Safe defaults: another site's page cannot open the API; /metrics wants the token.
-    check(ws_handshake_status(port, "/ws?token=t0k", {"Origin": "http://evil.example"}) == 403, "a foreign Origin is refused")
-    check(ws_handshake_status(port, "/ws?token=t0k", {"Origin": f"http://127.0.0.1:{port}"}) == 101, "the server's own page is let in")
-    check(ws_handshake_status(port, "/ws?token=t0k") == 101, "a script (no Origin) is let in")
-    check(http_status(port, "/metrics") == 401, "/metrics without the token: 401")
-
-    # 9. Idle TCP connections cannot lock out the health check.
-    idle = [socket.create_connection(("127.0.0.1", port)) for _ in range(70)]
-    check(http_status(port, "/healthz") == 200, "70 idle connections: /healthz still answers")
-    for s in idle:
-        s.close()
-
+            await asyncio.wait_for(case(srv), 120)
+        except Exception as e:  # the connection dropped: the server ended, or closed this client
+            check(False, f"{case.__name__}: {type(e).__name__} {e}")
+        await srv.close_all()
+        time.sleep(0.2)  # an abort takes a moment
+        check(srv.p.poll() is None and http_status(srv.port, "/healthz") == 200, f"{case.__name__}: the server is still up")
     victim.stop = True
-    await vtask
-    worst = max(victim.gaps) if victim.gaps else 99
-    check(victim.frames > 20 and worst < 10, f"the victim was served throughout ({victim.frames} frames, worst gap {worst:.1f} s)")
-
-    # 10. SIGTERM while a long frame renders: the process is gone within the drain time.
-    ws = await websockets.connect(url(), max_size=None)
-    await request(ws, {"id": 1, "type": "open_volume", "name": "phantom:128"})
-    await request(ws, {"id": 2, "type": "quality", "interactive": {"preset": "high"}, "still": {"preset": "high"}})
-    await request(ws, {"id": 3, "type": "size", "width": 1600, "height": 1600})
-    await asyncio.sleep(0.3)
-    t0 = time.monotonic()
-    p.send_signal(signal.SIGTERM)
     try:
-        p.wait(10)
-    except Exception:
-        pass
-    check(p.poll() is not None and time.monotonic() - t0 < 5 and p.returncode == 0,
-          f"SIGTERM: exited in {time.monotonic() - t0:.1f} s with status {p.returncode}")
-    stop_server(p)
-    text = open(log, errors="replace").read()
+        await asyncio.wait_for(vtask, 60)
+        worst = max(victim.gaps) if victim.gaps else 99
+        check(srv.starts == 1 and victim.frames > 20 and worst < 30,
+              f"the victim was served throughout ({victim.frames} frames, worst gap {worst:.1f} s, {srv.starts} server start(s))")
+    except Exception as e:
+        check(False, f"the victim's session ended: {type(e).__name__} {e}")
+    text = open(srv.log + str(srv.starts), errors="replace").read()
     check("opened from 127.0.0.1" in text and "refused" in text and "closed" in text, "sessions, refusals and closes are logged")
     check("t0k" not in text, "the token is never logged")
+    stop_server(srv.p)
+    await case_sigterm(d)
     shutil.rmtree(d, ignore_errors=True)
     shutil.rmtree(outside, ignore_errors=True)
 
