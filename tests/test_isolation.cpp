@@ -7,11 +7,11 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <thread>
-#include <unistd.h>
 
 #include "kernels/core/text.hpp"
 #include "protocol/messages.hpp"
@@ -26,7 +26,8 @@ namespace fs = std::filesystem;
 
 TEST(Text, Utf8IsCheckedCutOnBoundariesAndTranscoded) {
   EXPECT_TRUE(valid_utf8("caf\xc3\xa9 \xe2\x82\xac \xf0\x9f\x99\x82"));
-  for (const char* bad : {"caf\xe9", "\xc3", "\xc0\xaf", "\xed\xa0\x80", "\xf4\x90\x80\x80", "\xff", "a\x80"})
+  for (const char* bad :
+       {"caf\xe9", "\xc3", "\xc0\xaf", "\xed\xa0\x80", "\xf4\x90\x80\x80", "\xff", "a\x80"})
     EXPECT_FALSE(valid_utf8(bad)) << bad;
   // 63 a's then a two-byte character: a 64-byte cut would split it.
   const std::string s = std::string(63, 'a') + "\xc3\xa9";
@@ -55,14 +56,16 @@ TEST(Isolation, AnUnknownTypeCutInsideACharacterStillGetsAValidReply) {
 // Whatever bytes a reply's strings hold (a file's header field, a name from disk), its text is
 // valid UTF-8: api::dump replaces what is not.
 TEST(Isolation, EveryReplyTextIsValidUtf8) {
-  const json bad = api::error_reply(1, "open_volume", "bad.nrrd: unknown encoding '\xff\xfe'", "volume");
+  const json bad =
+      api::error_reply(1, "open_volume", "bad.nrrd: unknown encoding '\xff\xfe'", "volume");
   EXPECT_THROW((void)bad.dump(), json::type_error) << "the library's default dump refuses it";
   const std::string text = api::dump(bad);
   EXPECT_TRUE(valid_utf8(text));
   EXPECT_NE(text.find("\xef\xbf\xbd"), std::string::npos) << "U+FFFD in place of the bad bytes";
   // A parse error quoting the client's ill-formed bytes.
   Session s(std::make_shared<Catalog>(""));
-  const json reply = s.handle_text("{\"id\":1,\"type\":\"open_volume\",\"name\":\"caf\xe9\"}", 1000);
+  const json reply =
+      s.handle_text("{\"id\":1,\"type\":\"open_volume\",\"name\":\"caf\xe9\"}", 1000);
   EXPECT_EQ(reply["type"], "error");
   EXPECT_TRUE(valid_utf8(api::dump(reply)));
 }
@@ -99,11 +102,14 @@ TEST(Isolation, AFrameTooCostlyIsRefusedAtReceiptNamingTheLimit) {
   Fixture f;
   ASSERT_EQ(f.send({{"id", 1}, {"type", "open_volume"}, {"name", "phantom:128"}})["type"], "ack");
   ASSERT_EQ(f.send({{"id", 2}, {"type", "size"}, {"width", 512}, {"height", 512}})["type"], "ack");
-  const double before = frame_samples(*f.s.scene().volume, quality_preset("interactive"), 512, 512, 1);
-  const json q = f.send({{"id", 3}, {"type", "quality"}, {"still", {{"preset", "reference"}, {"step", 0.01}}}});
+  const double before =
+      frame_samples(*f.s.scene().volume, quality_preset("interactive"), 512, 512, 1);
+  const json q = f.send(
+      {{"id", 3}, {"type", "quality"}, {"still", {{"preset", "reference"}, {"step", 0.01}}}});
   ASSERT_EQ(q["type"], "error") << q.dump();
   EXPECT_EQ(q["field"], "quality");
-  EXPECT_NE(q["message"].get<std::string>().find("limit of 4e+09 per frame"), std::string::npos) << q["message"];
+  EXPECT_NE(q["message"].get<std::string>().find("limit of 4e+09 per frame"), std::string::npos)
+      << q["message"];
   const json z = f.send({{"id", 4}, {"type", "size"}, {"width", 8192}, {"height", 8192}});
   ASSERT_EQ(z["type"], "error") << z.dump();
   EXPECT_EQ(z["field"], "size");
@@ -113,9 +119,12 @@ TEST(Isolation, AFrameTooCostlyIsRefusedAtReceiptNamingTheLimit) {
   EXPECT_EQ(frame_samples(*job.scene.volume, job.scene.quality, 512, 512, 1), before);
   // A volume opened later is held to the same bound: at 4096 x 4096 the interactive quality
   // fits phantom:64 but not a 2048-slice one.
-  ASSERT_EQ(f.send({{"id", 5}, {"type", "quality"}, {"still", {{"preset", "interactive"}}}})["type"], "ack");
+  ASSERT_EQ(
+      f.send({{"id", 5}, {"type", "quality"}, {"still", {{"preset", "interactive"}}}})["type"],
+      "ack");
   ASSERT_EQ(f.send({{"id", 6}, {"type", "open_volume"}, {"name", "phantom:64"}})["type"], "ack");
-  ASSERT_EQ(f.send({{"id", 7}, {"type", "size"}, {"width", 4096}, {"height", 4096}})["type"], "ack");
+  ASSERT_EQ(f.send({{"id", 7}, {"type", "size"}, {"width", 4096}, {"height", 4096}})["type"],
+            "ack");
   const json o = f.send({{"id", 8}, {"type", "open_volume"}, {"name", "phantom:64x64x2048"}});
   EXPECT_EQ(o["type"], "error") << o.dump();
   EXPECT_EQ(o["field"], "open_volume.name");
@@ -131,13 +140,22 @@ TEST(Isolation, ACutsWorkIsBoundedAtReceipt) {
   json planes = json::array();
   for (int i = 0; i < 12; ++i) planes.push_back({{"point", {1e6, 0, 0}}, {"normal", {1, 0, 0}}});
   const auto t0 = std::chrono::steady_clock::now();
-  const json r = f.send({{"id", 2}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 256}}}, {"planes", planes}}}});
-  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  const json r =
+      f.send({{"id", 2},
+              {"type", "cut"},
+              {"cut", {{"slabs", {{"axis", "z"}, {"count", 256}}}, {"planes", planes}}}});
+  const double ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   ASSERT_EQ(r["type"], "error") << r.dump();
-  EXPECT_NE(r["message"].get<std::string>().find("more than the 4096 a cut may test"), std::string::npos) << r["message"];
+  EXPECT_NE(r["message"].get<std::string>().find("more than the 4096 a cut may test"),
+            std::string::npos)
+      << r["message"];
   EXPECT_LT(ms, 500) << "refused before the work, not after";
   // Within the bound a cut works as before.
-  EXPECT_EQ(f.send({{"id", 3}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 256}}}}}})["type"], "ack");
+  EXPECT_EQ(f.send({{"id", 3},
+                    {"type", "cut"},
+                    {"cut", {{"slabs", {{"axis", "z"}, {"count", 256}}}}}})["type"],
+            "ack");
 }
 
 // A test sink: what the scheduler sends a session.
@@ -147,8 +165,10 @@ struct Recorder : FrameSink {
   std::string last_text;
   void send(std::shared_ptr<const std::string> msg, bool binary) override {
     std::lock_guard<std::mutex> l(m);
-    if (binary) ++frames;
-    else ++texts, last_text = *msg;
+    if (binary)
+      ++frames;
+    else
+      ++texts, last_text = *msg;
   }
 };
 
@@ -172,7 +192,8 @@ struct Rig {
   std::shared_ptr<SessionSlot> slot;
   std::uint64_t t = 0;
   Rig() {
-    slot = std::make_shared<SessionSlot>(std::make_shared<Catalog>(""), SessionLimits{}, scheduler.retired());
+    slot = std::make_shared<SessionSlot>(std::make_shared<Catalog>(""), SessionLimits{},
+                                         scheduler.retired());
     slot->sink = sink;
   }
   json send(const json& j) {
@@ -183,7 +204,8 @@ struct Rig {
   bool wait(F&& f, double seconds) {
     const auto t0 = std::chrono::steady_clock::now();
     while (!f()) {
-      if (std::chrono::steady_clock::now() - t0 > std::chrono::duration<double>(seconds)) return false;
+      if (std::chrono::steady_clock::now() - t0 > std::chrono::duration<double>(seconds))
+        return false;
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
     return true;
@@ -196,19 +218,24 @@ TEST(Scheduler, AFrameWithoutProgressIsStalledAndOneWithProgressIsNot) {
   ASSERT_EQ(r.send({{"id", 1}, {"type", "open_volume"}, {"name", "phantom:16"}})["type"], "ack");
   r.scheduler.start();
   ASSERT_TRUE(r.scheduler.add(r.slot));
-  EXPECT_TRUE(r.wait([&] { return r.scheduler.stalled().second > 0.2; }, 5)) << "a silent frame is reported";
+  EXPECT_TRUE(r.wait([&] { return r.scheduler.stalled().second > 0.2; }, 5))
+      << "a silent frame is reported";
   EXPECT_TRUE(r.wait([&] { return r.sink->frames >= 1; }, 5));
-  EXPECT_TRUE(r.wait([&] { return r.scheduler.stalled().first == 0; }, 5)) << "nothing renders: nothing stalls";
+  EXPECT_TRUE(r.wait([&] { return r.scheduler.stalled().first == 0; }, 5))
+      << "nothing renders: nothing stalls";
   r.scheduler.stop();
   // The CPU renderer stamps each tile: a frame of a second or more never looks stalled for long.
   Rig c;
   ASSERT_EQ(c.send({{"id", 1}, {"type", "open_volume"}, {"name", "phantom:128"}})["type"], "ack");
-  ASSERT_EQ(c.send({{"id", 2}, {"type", "quality"}, {"interactive", {{"preset", "high"}}}})["type"], "ack");
-  ASSERT_EQ(c.send({{"id", 3}, {"type", "size"}, {"width", 1024}, {"height", 1024}})["type"], "ack");
+  ASSERT_EQ(c.send({{"id", 2}, {"type", "quality"}, {"interactive", {{"preset", "high"}}}})["type"],
+            "ack");
+  ASSERT_EQ(c.send({{"id", 3}, {"type", "size"}, {"width", 1024}, {"height", 1024}})["type"],
+            "ack");
   c.scheduler.start();
   ASSERT_TRUE(c.scheduler.add(c.slot));
   double worst = 0;
-  while (c.sink->frames == 0 && c.wait([] { return false; }, 0.01)) {}
+  while (c.sink->frames == 0 && c.wait([] { return false; }, 0.01)) {
+  }
   const auto t0 = std::chrono::steady_clock::now();
   while (c.sink->frames == 0 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60)) {
     worst = std::max(worst, c.scheduler.stalled().second);
@@ -221,8 +248,10 @@ TEST(Scheduler, AFrameWithoutProgressIsStalledAndOneWithProgressIsNot) {
 TEST(Scheduler, ASessionThatLeavesHasItsFrameCancelled) {
   Rig r;
   ASSERT_EQ(r.send({{"id", 1}, {"type", "open_volume"}, {"name", "phantom:128"}})["type"], "ack");
-  ASSERT_EQ(r.send({{"id", 2}, {"type", "quality"}, {"interactive", {{"preset", "high"}}}})["type"], "ack");
-  ASSERT_EQ(r.send({{"id", 3}, {"type", "size"}, {"width", 1536}, {"height", 1536}})["type"], "ack");
+  ASSERT_EQ(r.send({{"id", 2}, {"type", "quality"}, {"interactive", {{"preset", "high"}}}})["type"],
+            "ack");
+  ASSERT_EQ(r.send({{"id", 3}, {"type", "size"}, {"width", 1536}, {"height", 1536}})["type"],
+            "ack");
   r.scheduler.start();
   ASSERT_TRUE(r.scheduler.add(r.slot));
   ASSERT_TRUE(r.wait([&] { return r.scheduler.stalled().first != 0; }, 5)) << "the frame began";
@@ -230,7 +259,8 @@ TEST(Scheduler, ASessionThatLeavesHasItsFrameCancelled) {
   const auto t0 = std::chrono::steady_clock::now();
   r.scheduler.remove(r.slot);
   EXPECT_TRUE(r.wait([&] { return r.metrics.frames_cancelled == 1; }, 10));
-  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  const double ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_LT(ms, 300) << "the frame stopped at its next tiles, not at its end";
   EXPECT_EQ(r.sink->frames, 0);
   EXPECT_EQ(r.sink->texts, 0) << "a cancelled frame is no error to anyone";
@@ -240,22 +270,28 @@ TEST(Scheduler, ASessionThatLeavesHasItsFrameCancelled) {
 TEST(Scheduler, NewInputMakesARenderingStillStaleAndStopStopsFrames) {
   Rig r;
   ASSERT_EQ(r.send({{"id", 1}, {"type", "open_volume"}, {"name", "phantom:128"}})["type"], "ack");
-  ASSERT_EQ(r.send({{"id", 2}, {"type", "size"}, {"width", 1536}, {"height", 1536}})["type"], "ack");
-  ASSERT_EQ(r.send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", "interactive"}, {"resolution_scale", 0.05}}},
-                    {"still", {{"preset", "high"}}}, {"idle", 0}})["type"],
+  ASSERT_EQ(r.send({{"id", 2}, {"type", "size"}, {"width", 1536}, {"height", 1536}})["type"],
+            "ack");
+  ASSERT_EQ(r.send({{"id", 3},
+                    {"type", "quality"},
+                    {"interactive", {{"preset", "interactive"}, {"resolution_scale", 0.05}}},
+                    {"still", {{"preset", "high"}}},
+                    {"idle", 0}})["type"],
             "ack");
   r.scheduler.start();
   ASSERT_TRUE(r.scheduler.add(r.slot));
   ASSERT_TRUE(r.wait([&] { return r.slot->rendering_still.load(); }, 10)) << "the still began";
   ASSERT_EQ(r.send({{"id", 4}, {"type", "orbit"}, {"azimuth", 5}})["type"], "ack");
   r.scheduler.changed(r.slot);
-  EXPECT_TRUE(r.wait([&] { return r.metrics.frames_cancelled >= 1; }, 2)) << "the stale still was given up";
+  EXPECT_TRUE(r.wait([&] { return r.metrics.frames_cancelled >= 1; }, 2))
+      << "the stale still was given up";
   std::uint64_t sent;
   {
     std::lock_guard<std::mutex> l(r.slot->mutex);
     sent = r.slot->session.frames();
   }
-  ASSERT_EQ(r.send({{"id", 5}, {"type", "frame_ack"}, {"frame", sent}})["type"], "ack");  // room for the next frames
+  ASSERT_EQ(r.send({{"id", 5}, {"type", "frame_ack"}, {"frame", sent}})["type"],
+            "ack");  // room for the next frames
   r.scheduler.wake();
   // And on stop, whatever renders ends at once.
   ASSERT_TRUE(r.wait([&] { return r.slot->rendering_still.load(); }, 10)) << "the next still began";
@@ -266,14 +302,19 @@ TEST(Scheduler, NewInputMakesARenderingStillStaleAndStopStopsFrames) {
 
 // A data directory with a Latin-1 file name, a link out of it and the directory itself as a name.
 TEST(Isolation, ListingsAreUtf8AndNeverShowTheServersPaths) {
-  const fs::path dir = fs::temp_directory_path() / ("cutaway-isolation-" + std::to_string(::getpid()));
-  const fs::path outside = fs::temp_directory_path() / ("cutaway-outside-" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("cutaway-isolation-" + std::to_string(::getpid()));
+  const fs::path outside =
+      fs::temp_directory_path() / ("cutaway-outside-" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir / "sub");
   fs::create_directories(outside);
-  const std::string mhd = "NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n";
-  std::ofstream(dir / "caf\xe9.mha", std::ios::binary) << "ObjectType = Image\n" << mhd << std::string(8, '\1');
-  std::ofstream(outside / "secret.mha", std::ios::binary) << "ObjectType = Image\n" << mhd << std::string(8, '\2');
+  const std::string mhd =
+      "NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n";
+  std::ofstream(dir / "caf\xe9.mha", std::ios::binary) << "ObjectType = Image\n"
+                                                       << mhd << std::string(8, '\1');
+  std::ofstream(outside / "secret.mha", std::ios::binary) << "ObjectType = Image\n"
+                                                          << mhd << std::string(8, '\2');
   fs::create_symlink(outside / "secret.mha", dir / "link.mha");
   auto catalog = std::make_shared<Catalog>(dir.string());
   Session s(catalog);
@@ -285,11 +326,13 @@ TEST(Isolation, ListingsAreUtf8AndNeverShowTheServersPaths) {
   EXPECT_EQ(text.find("link.mha"), std::string::npos) << text;
   EXPECT_EQ(text.find(outside.string()), std::string::npos);
   // The listed name opens the file.
-  const json o = s.handle_text(json{{"id", 2}, {"type", "open_volume"}, {"name", "caf\xc3\xa9.mha"}}.dump(), 2000);
+  const json o = s.handle_text(
+      json{{"id", 2}, {"type", "open_volume"}, {"name", "caf\xc3\xa9.mha"}}.dump(), 2000);
   EXPECT_EQ(o["type"], "ack") << o.dump();
   // The data directory itself is not a volume, and no reply names where it is.
   for (const char* name : {".", "sub/..", "sub"}) {
-    const json e = s.handle_text(json{{"id", 3}, {"type", "open_volume"}, {"name", name}}.dump(), 3000);
+    const json e =
+        s.handle_text(json{{"id", 3}, {"type", "open_volume"}, {"name", name}}.dump(), 3000);
     EXPECT_EQ(e["type"], "error") << name;
     EXPECT_EQ(api::dump(e).find(fs::canonical(dir).string()), std::string::npos) << api::dump(e);
   }

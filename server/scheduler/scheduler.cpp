@@ -2,9 +2,9 @@
 // Copyright 2026 The Cutaway Authors
 #include "server/scheduler/scheduler.hpp"
 
+#include <spdlog/spdlog.h>
 #include <algorithm>
 #include <chrono>
-#include <spdlog/spdlog.h>
 
 #include "kernels/core/thread_name.hpp"
 #include "protocol/messages.hpp"
@@ -13,8 +13,9 @@
 namespace cutaway::server {
 
 std::uint64_t steady_us() {
-  return std::uint64_t(
-      std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count());
+  return std::uint64_t(std::chrono::duration_cast<std::chrono::microseconds>(
+                           std::chrono::steady_clock::now().time_since_epoch())
+                           .count());
 }
 
 std::vector<std::unique_ptr<Renderer>> RetiredRenderers::take(bool close) {
@@ -36,7 +37,8 @@ Renderer& SessionSlot::renderer_for(const std::string& backend) {
   return *renderer;
 }
 
-Scheduler::Scheduler(SchedulerConfig cfg, Metrics& metrics) : cfg_(std::move(cfg)), metrics_(metrics) {}
+Scheduler::Scheduler(SchedulerConfig cfg, Metrics& metrics)
+    : cfg_(std::move(cfg)), metrics_(metrics) {}
 
 Scheduler::~Scheduler() { stop(); }
 
@@ -47,7 +49,9 @@ void Scheduler::start() {
   const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
   encode_threads_ = cfg_.encode_threads > 0 ? cfg_.encode_threads : int(std::min(4u, hw));
   encoders_ = std::make_unique<WorkQueue>(unsigned(encode_threads_), "cw-jpeg");
-  const int n = cfg_.render_threads > 0 ? cfg_.render_threads : cfg_.backend != "cpu" && cuda_available() ? 4 : 1;
+  const int n = cfg_.render_threads > 0                     ? cfg_.render_threads
+                : cfg_.backend != "cpu" && cuda_available() ? 4
+                                                            : 1;
   busy_ = std::make_unique<Busy[]>(std::size_t(n));
   for (int i = 0; i < n; ++i)
     threads_.emplace_back([this, i] {
@@ -67,7 +71,8 @@ void Scheduler::stop() {
   for (auto& t : threads_) t.join();
   threads_.clear();
   encoders_.reset();  // finishes the frames queued for encoding
-  metrics_.renderers_retired += retired_->take(true).size();  // what the render threads left: destroyed here
+  metrics_.renderers_retired +=
+      retired_->take(true).size();  // what the render threads left: destroyed here
 }
 
 bool Scheduler::add(const std::shared_ptr<SessionSlot>& slot, bool refuse) {
@@ -161,8 +166,10 @@ void Scheduler::loop(int index) {
       busy_[index].control = nullptr;
       const std::uint64_t took = steady_us() - t;
       metrics_.render_busy_us += took;
-      if (const double took_s = double(took) * 1e-6; cfg_.render_timeout_s > 0 && took_s > cfg_.render_timeout_s)
-        spdlog::warn("a frame took {:.1f} s, past --render-timeout {:g} s", took_s, cfg_.render_timeout_s);
+      if (const double took_s = double(took) * 1e-6;
+          cfg_.render_timeout_s > 0 && took_s > cfg_.render_timeout_s)
+        spdlog::warn("a frame took {:.1f} s, past --render-timeout {:g} s", took_s,
+                     cfg_.render_timeout_s);
       lock.lock();
       slot->rendering = false;
     } catch (const std::exception& e) {
@@ -193,11 +200,13 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
     job.header.render_start_us = steady_us();
     FrameStats st;
     std::vector<std::uint8_t> jpeg;
-    if (cfg_.jpeg != "cpu" && renderer.render_jpeg(job.scene, job.header.jpeg_quality, &jpeg, &st)) {
+    if (cfg_.jpeg != "cpu" &&
+        renderer.render_jpeg(job.scene, job.header.jpeg_quality, &jpeg, &st)) {
       // Rendered and encoded on the device: only the JPEG came back.
       job.header.encode_end_us = steady_us();
       job.header.render_end_us =
-          std::max(job.header.render_start_us, job.header.encode_end_us - std::uint64_t(st.encode_ms * 1000));
+          std::max(job.header.render_start_us,
+                   job.header.encode_end_us - std::uint64_t(st.encode_ms * 1000));
       ++metrics_.gpu_encodes;
       deliver(slot, job.header, jpeg);
     } else {
@@ -227,20 +236,22 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
 
 // The frame never reaches the client: it stops counting against the flow-control window, and
 // the client hears why (nothing for a cancelled frame).
-void Scheduler::failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t frame, const std::string& what,
-                       const char* code) {
+void Scheduler::failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t frame,
+                       const std::string& what, const char* code) {
   {
     std::lock_guard<std::mutex> sl(slot->mutex);
     slot->session.frame_failed(frame);
   }
   if (!code) return;
   if (auto sink = slot->sink.lock())
-    sink->send(std::make_shared<std::string>(api::dump(api::error_reply(-1, "frame", what, code))), false);
+    sink->send(std::make_shared<std::string>(api::dump(api::error_reply(-1, "frame", what, code))),
+               false);
 }
 
 // Sends a finished frame unless a newer frame of the session went out first. A dropped frame
 // needs no acknowledgement: acknowledgements are cumulative, and the newer frame's covers it.
-void Scheduler::deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h, const std::vector<std::uint8_t>& jpeg) {
+void Scheduler::deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h,
+                        const std::vector<std::uint8_t>& jpeg) {
   std::lock_guard<std::mutex> order(slot->send_mutex);
   if (h.frame <= slot->last_sent_frame) {
     ++metrics_.frames_stale;

@@ -7,10 +7,10 @@
 // frames to each session's FrameSink (its WebSocket, or a test's recorder). No Beast here.
 
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
 #include <memory>
 #include <mutex>
-#include <condition_variable>
 #include <string>
 #include <thread>
 #include <utility>
@@ -58,7 +58,7 @@ struct SessionSlot {
   bool rendering = false;  // a render thread has it (guarded by the scheduler's mutex)
   bool listed = false;     // in the scheduler's list (guarded by the scheduler's mutex)
   FrameControl control;    // the frame rendering now: its progress, and whether to give it up
-  std::atomic<bool> rendering_still{false};  // that frame is a still (new input makes it stale)
+  std::atomic<bool> rendering_still{false};   // that frame is a still (new input makes it stale)
   std::shared_ptr<RetiredRenderers> retired;  // where the renderer goes when the slot dies
   SessionSlot(std::shared_ptr<Catalog> c, SessionLimits l, std::shared_ptr<RetiredRenderers> r)
       : session(std::move(c), l), retired(std::move(r)) {}
@@ -75,7 +75,8 @@ struct SchedulerConfig {
   int render_threads = 0;        // 0: 4 with a GPU backend, 1 with the CPU one
   int encode_threads = 0;        // 0: min(4, cores)
   int max_sessions = 16;
-  double render_timeout_s = 120;  // a frame that took longer is logged as a warning when it ends (0: never)
+  double render_timeout_s =
+      120;  // a frame that took longer is logged as a warning when it ends (0: never)
 };
 
 class Scheduler {
@@ -116,8 +117,10 @@ class Scheduler {
  private:
   void loop(int index);
   void render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64_t t);
-  void failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t frame, const std::string& what, const char* code);
-  void deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h, const std::vector<std::uint8_t>& jpeg);
+  void failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t frame,
+              const std::string& what, const char* code);
+  void deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h,
+               const std::vector<std::uint8_t>& jpeg);
 
   SchedulerConfig cfg_;
   Metrics& metrics_;

@@ -76,16 +76,23 @@ json volume_info(const Volume& v, const json& hist) {
 
 json pacs_search(const Catalog& catalog, const api::PacsSearch& q) {
   PacsSource* pacs = catalog.pacs();
-  if (!pacs) throw ProtocolError("pacs_search", "this server has no PACS (start it with --pacs URL)");
+  if (!pacs)
+    throw ProtocolError("pacs_search", "this server has no PACS (start it with --pacs URL)");
   json list = json::array();
   if (q.level == "series") {
     for (const PacsSeries& s : pacs->series(q.study))
-      list.push_back({{"uid", s.uid}, {"modality", s.modality}, {"description", s.description}, {"instances", s.instances},
+      list.push_back({{"uid", s.uid},
+                      {"modality", s.modality},
+                      {"description", s.description},
+                      {"instances", s.instances},
                       {"name", "pacs:" + q.study + "/" + s.uid}});
     return {{"series", list}};
   }
   for (const PacsStudy& s : pacs->studies({q.patient_id, q.date, q.modality}))
-    list.push_back({{"uid", s.uid}, {"date", s.date}, {"description", s.description}, {"modalities", s.modalities},
+    list.push_back({{"uid", s.uid},
+                    {"date", s.date},
+                    {"description", s.description},
+                    {"modalities", s.modalities},
                     {"series", s.series}});
   return {{"studies", list}};
 }
@@ -103,25 +110,30 @@ double frame_samples(const Volume& v, const Quality& q, int width, int height, d
   return w * h * along * (q.double_precision ? 8 : 1);
 }
 
-void Session::check_cost(const Volume* v, const Quality& interactive, const Quality& still, int width, int height,
-                         double dpr, const std::string& field) const {
+void Session::check_cost(const Volume* v, const Quality& interactive, const Quality& still,
+                         int width, int height, double dpr, const std::string& field) const {
   if (!v) return;
   for (const Quality* q : {&interactive, &still}) {
     const double n = frame_samples(*v, *q, width, height, dpr);
     if (n <= limits_.max_frame_samples) continue;
     char text[400];
     std::snprintf(text, sizeof text,
-                  "a %s frame would cost %.3g samples (%dx%d at device pixel ratio %g, resolution scale %g, step %g "
-                  "voxels%s), over this server's limit of %.3g per frame: choose a smaller size, a larger step or a "
+                  "a %s frame would cost %.3g samples (%dx%d at device pixel ratio %g, resolution "
+                  "scale %g, step %g "
+                  "voxels%s), over this server's limit of %.3g per frame: choose a smaller size, a "
+                  "larger step or a "
                   "lower resolution scale",
-                  q == &interactive ? "interactive" : "still", n, width, height, dpr, q->resolution_scale, q->step_voxels,
-                  q->double_precision ? ", double precision counted 8x" : "", limits_.max_frame_samples);
+                  q == &interactive ? "interactive" : "still", n, width, height, dpr,
+                  q->resolution_scale, q->step_voxels,
+                  q->double_precision ? ", double precision counted 8x" : "",
+                  limits_.max_frame_samples);
     throw ProtocolError(field, text);
   }
 }
 
 json Session::capabilities() const {
-  json c = {"jpeg", "parts", "labels", "layout", "still", "flow_control", "pick", "histogram", "dicom"};
+  json c = {"jpeg",         "parts", "labels",    "layout", "still",
+            "flow_control", "pick",  "histogram", "dicom"};
   if (!dicom_supported()) c.erase(c.size() - 1);
   if (catalog_->pacs()) c.push_back("pacs");
   return c;
@@ -176,9 +188,11 @@ json Session::handle(const api::Request& r, std::uint64_t now_us) {
   });
 }
 
-json Session::handle_loaded(const api::Request& r, std::uint64_t now_us, const std::map<std::string, VolumePtr>& loaded,
+json Session::handle_loaded(const api::Request& r, std::uint64_t now_us,
+                            const std::map<std::string, VolumePtr>& loaded,
                             std::exception_ptr load_error) {
-  if (load_error) return reply_to(*catalog_, r, [&]() -> json { std::rethrow_exception(load_error); });
+  if (load_error)
+    return reply_to(*catalog_, r, [&]() -> json { std::rethrow_exception(load_error); });
   struct Reset {
     const std::map<std::string, VolumePtr>*& p;
     ~Reset() { p = nullptr; }
@@ -194,7 +208,8 @@ VolumePtr Session::volume(const std::string& name) {
 }
 
 json answer_pacs_search(const Catalog& catalog, const api::Request& r) {
-  return reply_to(catalog, r, [&] { return pacs_search(catalog, std::get<api::PacsSearch>(r.body)); });
+  return reply_to(catalog, r,
+                  [&] { return pacs_search(catalog, std::get<api::PacsSearch>(r.body)); });
 }
 
 void Session::open(const std::string& name, const std::string& labels) {
@@ -204,7 +219,8 @@ void Session::open(const std::string& name, const std::string& labels) {
   Scene s;
   s.volume = v;
   s.labels = l;
-  s.transfer_function = make_preset(v->units() == "HU" ? "CT-AAA" : "MR-Default", v->min_value(), v->max_value());
+  s.transfer_function =
+      make_preset(v->units() == "HU" ? "CT-AAA" : "MR-Default", v->min_value(), v->max_value());
   s.camera = orbit_camera(v->geometry(), 0, 0, aspect());
   scene_ = std::move(s);
   volume_name_ = name;
@@ -213,198 +229,248 @@ void Session::open(const std::string& name, const std::string& labels) {
   explicit_parts_.clear();
 }
 
+// One request's handling: what its handler fills in.
 json Session::apply(const api::Request& r, std::uint64_t now_us) {
-  auto need_volume = [&] {
-    if (!scene_.volume) throw ProtocolError(r.type, "no volume open (send open_volume first)");
-  };
-  // Results are assigned as `result = json{...}`, never `result = {...}`: in this generic lambda
-  // clang 14 leaks the old value of a brace-assigned json (seen by the fuzzers' LeakSanitizer).
-  json result = json::object();
-  bool changes = true;
-  std::visit(
-      [&](const auto& b) {
-        using T = std::decay_t<decltype(b)>;
-        if constexpr (std::is_same_v<T, api::Hello>) {
-          if (b.version != api::kProtocolVersion)
-            throw ProtocolError("hello.version", "this server speaks version " + std::to_string(api::kProtocolVersion));
-          result = json{{"version", api::kProtocolVersion},
-                    {"capabilities", capabilities()},
-                    {"max_in_flight", limits_.max_in_flight},
-                    {"limits", {{"max_frame_samples", limits_.max_frame_samples},
-                                {"max_message_bytes", api::kMaxMessageBytes},
-                                {"max_nesting", api::kMaxNesting},
-                                {"max_parts", kMaxParts},
-                                {"max_cut_candidates", kMaxCutCandidates}}}};
-          changes = false;
-        } else if constexpr (std::is_same_v<T, api::ListVolumes>) {
-          json list = json::array();
-          for (const VolumeEntry& e : catalog_->list()) list.push_back({{"name", e.name}, {"bytes", e.bytes}});
-          result = json{{"volumes", list}};
-          changes = false;
-        } else if constexpr (std::is_same_v<T, api::OpenVolume>) {
-          check_cost(volume(b.name).get(), interactive_, still_, width_, height_, dpr_, "open_volume.name");
-          open(b.name, b.labels);
-          histogram_ = histogram_of(*scene_.volume);
-          result = volume_info(*scene_.volume, *histogram_);
-        } else if constexpr (std::is_same_v<T, api::SetCamera>) {
-          need_volume();
-          scene_.camera = camera_from_json(b.camera, scene_.volume->geometry(), aspect(), "camera.camera");
-          // With a cut, an orbit frames the parts where the layout puts them (as in a scene document).
-          if (view_)
-            scene_.camera = frame_parts(b.camera, scene_.camera, *scene_.volume, scene_.labels.get(), view_->parts_at(1e300), aspect());
-        } else if constexpr (std::is_same_v<T, api::Orbit>) {
-          need_volume();
-          Camera& c = scene_.camera;
-          const Vec3d up = normalize(c.view_up);
-          Vec3d off = rotate(c.position - c.focal_point, up, b.azimuth * kPi / 180);
-          const Vec3d right = normalize(cross(c.focal_point - (c.focal_point + off), up));
-          const Vec3d off2 = rotate(off, right, -b.elevation * kPi / 180);
-          // Keep clear of the pole: no step that would flip the view over the top.
-          if (length(cross(normalize(off2), up)) > 1e-3) off = off2;
-          c.position = c.focal_point + off;
-          c.view_up = normalize(cross(right, c.focal_point - c.position));
-        } else if constexpr (std::is_same_v<T, api::Pan>) {
-          need_volume();
-          Camera& c = scene_.camera;
-          const Vec3d f = c.focal_point - c.position;
-          const Vec3d right = normalize(cross(f, c.view_up)), up = normalize(cross(right, f));
-          const double h = c.projection == Projection::Orthographic
-                               ? 2 * c.parallel_scale
-                               : 2 * length(f) * std::tan(0.5 * c.fov_y_deg * kPi / 180);
-          const Vec3d move = right * (-b.dx * h) + up * (-b.dy * h);  // the scene follows the pointer
-          c.position = c.position + move;
-          c.focal_point = c.focal_point + move;
-        } else if constexpr (std::is_same_v<T, api::Zoom>) {
-          need_volume();
-          Camera& c = scene_.camera;
-          if (c.projection == Projection::Orthographic) c.parallel_scale /= b.factor;
-          else c.position = c.focal_point + (c.position - c.focal_point) / b.factor;
-        } else if constexpr (std::is_same_v<T, api::SetTransferFunction>) {
-          need_volume();
-          scene_.transfer_function = transfer_function_from_json(b.transfer_function, scene_.volume->min_value(),
-                                                                 scene_.volume->max_value(), "transfer_function.transfer_function");
-        } else if constexpr (std::is_same_v<T, api::SetWindow>) {
-          need_volume();
-          scene_.transfer_function.window = WindowLevel{b.width, b.level};
-        } else if constexpr (std::is_same_v<T, api::SetCut>) {
-          need_volume();
-          explicit_parts_.clear();
-          if (!b.cut) {
-            view_.reset();
-          } else {
-            auto v = std::make_unique<ExplodedView>(scene_.volume, scene_.labels, *b.cut);
-            v->set_layout(layout_, scene_.camera.position, double(now_us) * 1e-6);
-            view_ = std::move(v);
-            result = json{{"parts", view_->parts().size()}};
-          }
-        } else if constexpr (std::is_same_v<T, api::SetParts>) {
-          need_volume();
-          if (!b.parts.is_null()) {
-            if (!view_) throw ProtocolError("parts.parts", "no cut (send cut first)");
-            apply_part_looks(b.parts, "parts.parts", view_->parts(), *scene_.volume);
-          }
-          if (b.context_opacity) scene_.context_opacity = *b.context_opacity;
-        } else if constexpr (std::is_same_v<T, api::SetLayout>) {
-          need_volume();
-          if (!view_) throw ProtocolError("layout", "no cut (send cut first)");
-          ExplodeSpec ex = b.layout;
-          resolve_selection(ex, b.select_label, view_->parts(), "layout.layout");
-          if (b.animation_s) view_->set_animation(*b.animation_s);
-          view_->set_layout(ex, scene_.camera.position, double(now_us) * 1e-6);
-          layout_ = ex;
-        } else if constexpr (std::is_same_v<T, api::SetQuality>) {
-          check_cost(scene_.volume.get(), b.interactive.value_or(interactive_), b.still.value_or(still_), width_, height_,
-                     dpr_, "quality");
-          if (b.interactive) interactive_ = *b.interactive;
-          if (b.still) still_ = *b.still;
-          if (b.idle_s) limits_.idle_s = *b.idle_s;
-        } else if constexpr (std::is_same_v<T, api::SetSize>) {
-          check_cost(scene_.volume.get(), interactive_, still_, b.width, b.height, b.device_pixel_ratio, "size");
-          width_ = b.width;
-          height_ = b.height;
-          dpr_ = b.device_pixel_ratio;
-        } else if constexpr (std::is_same_v<T, api::RequestStill>) {
-          still_rendered_ = false;
-          last_input_us_ = 0;  // no idle wait
-          changes = false;
-        } else if constexpr (std::is_same_v<T, api::GetScene>) {
-          need_volume();
-          result = json{{"scene", scene_document(now_us)}};
-          changes = false;
-        } else if constexpr (std::is_same_v<T, api::SetScene>) {
-          const SceneDocument& d = b.document;
-          VolumePtr v = volume(d.volume);
-          VolumePtr l = d.labels.empty() ? nullptr : volume(d.labels);
-          // The session takes the document's size and quality (as the still quality), at ratio 1.
-          check_cost(v.get(), interactive_, d.quality, d.width, d.height, 1, "set_scene.scene");
-          // A cut stays live (later cut, layout and parts requests work on it as after `cut`): the
-          // session's view cuts and lays out, make_scene does the rest, so nothing runs twice.
-          SceneDocument rest = d;
-          rest.cut.reset();
-          if (d.cut) rest.parts = nullptr;  // looks of cut parts, applied below
-          Scene s = make_scene(rest, v, l);
-          std::unique_ptr<ExplodedView> view;
-          ExplodeSpec ex;
-          if (d.cut) {
-            view = std::make_unique<ExplodedView>(v, l, *d.cut);
-            ex = d.layout;
-            resolve_selection(ex, d.select_label, view->parts(), "set_scene.scene.layout");
-            if (!d.parts.is_null()) apply_part_looks(d.parts, "set_scene.scene.parts", view->parts(), *v);
-            view->set_animation(0);  // restored where it was, not animated there
-            view->set_layout(ex, s.camera.position, double(now_us) * 1e-6);
-            s.camera = frame_parts(d.camera, s.camera, *v, l.get(), view->parts_at(1e300), double(s.width) / s.height);
-          }
-          explicit_parts_ = std::move(s.parts);
-          s.parts.clear();
-          scene_ = std::move(s);
-          volume_name_ = d.volume;
-          labels_name_ = d.labels;
-          view_ = std::move(view);
-          layout_ = ex;
-          width_ = scene_.width;
-          height_ = scene_.height;
-          dpr_ = 1;
-          still_ = scene_.quality;
-          histogram_ = histogram_of(*v);
-          result = volume_info(*v, *histogram_);
-        } else if constexpr (std::is_same_v<T, api::FrameAck>) {
-          if (b.frame > sent_) throw ProtocolError("frame_ack.frame", "frame " + std::to_string(b.frame) + " was never sent");
-          acked_ = std::max<std::uint64_t>(acked_, b.frame);
-          failed_.erase(failed_.begin(), std::upper_bound(failed_.begin(), failed_.end(), acked_));
-          changes = false;
-        } else if constexpr (std::is_same_v<T, api::Close>) {
-          closed_ = true;
-          changes = false;
-        } else if constexpr (std::is_same_v<T, api::PacsSearch>) {
-          result = pacs_search(*catalog_, b);
-          changes = false;
-        } else if constexpr (std::is_same_v<T, api::Pick>) {
-          need_volume();
-          const Scene cur = current_scene(now_us);
-          const Pick p = pick_part(cur, b.x, b.y);
-          result = json{{"part", p.part}, {"opacity", p.opacity}};
-          if (p.part >= 0) {
-            const ScenePart& part = cur.parts[std::size_t(p.part)];
-            result["name"] = part.name;
-            result["labels"] = part.labels;
-            result["point"] = {p.point.x, p.point.y, p.point.z};
-          }
-          changes = false;
-        }
-      },
-      r.body);
+  Call c{r, now_us};
+  std::visit([&](const auto& b) { on(b, c); }, r.body);
   // Requests that move the camera say where the view now faces, so that clients can label the
   // patient's directions (L/R, A/P, S/I) on the screen's edges.
-  if (scene_.volume && (std::holds_alternative<api::Orbit>(r.body) || std::holds_alternative<api::Pan>(r.body) ||
-                        std::holds_alternative<api::Zoom>(r.body) || std::holds_alternative<api::SetCamera>(r.body) ||
-                        std::holds_alternative<api::OpenVolume>(r.body) || std::holds_alternative<api::SetScene>(r.body)))
-    result["view"] = view_axes(scene_.camera);
-  if (changes) {
+  if (scene_.volume &&
+      (std::holds_alternative<api::Orbit>(r.body) || std::holds_alternative<api::Pan>(r.body) ||
+       std::holds_alternative<api::Zoom>(r.body) ||
+       std::holds_alternative<api::SetCamera>(r.body) ||
+       std::holds_alternative<api::OpenVolume>(r.body) ||
+       std::holds_alternative<api::SetScene>(r.body)))
+    c.result["view"] = view_axes(scene_.camera);
+  if (c.changes) {
     ++version_;
     still_rendered_ = false;
     last_input_us_ = now_us;
   }
-  return result;
+  return c.result;
+}
+
+void Session::need_volume(const Call& c) const {
+  if (!scene_.volume) throw ProtocolError(c.r.type, "no volume open (send open_volume first)");
+}
+
+// The handlers, one per request type (protocol/PROTOCOL.md's order).
+void Session::on(const api::Hello& b, Call& call) {
+  if (b.version != api::kProtocolVersion)
+    throw ProtocolError("hello.version",
+                        "this server speaks version " + std::to_string(api::kProtocolVersion));
+  call.result = json{{"version", api::kProtocolVersion},
+                     {"capabilities", capabilities()},
+                     {"max_in_flight", limits_.max_in_flight},
+                     {"limits",
+                      {{"max_frame_samples", limits_.max_frame_samples},
+                       {"max_message_bytes", api::kMaxMessageBytes},
+                       {"max_nesting", api::kMaxNesting},
+                       {"max_parts", kMaxParts},
+                       {"max_cut_candidates", kMaxCutCandidates}}}};
+  call.changes = false;
+}
+
+void Session::on(const api::ListVolumes& /*b*/, Call& call) {
+  json list = json::array();
+  for (const VolumeEntry& e : catalog_->list())
+    list.push_back({{"name", e.name}, {"bytes", e.bytes}});
+  call.result = json{{"volumes", list}};
+  call.changes = false;
+}
+
+void Session::on(const api::OpenVolume& b, Call& call) {
+  check_cost(volume(b.name).get(), interactive_, still_, width_, height_, dpr_, "open_volume.name");
+  open(b.name, b.labels);
+  histogram_ = histogram_of(*scene_.volume);
+  call.result = volume_info(*scene_.volume, *histogram_);
+}
+
+void Session::on(const api::SetCamera& b, Call& call) {
+  need_volume(call);
+  scene_.camera = camera_from_json(b.camera, scene_.volume->geometry(), aspect(), "camera.camera");
+  // With a cut, an orbit frames the parts where the layout puts them (as in a scene document).
+  if (view_)
+    scene_.camera = frame_parts(b.camera, scene_.camera, *scene_.volume, scene_.labels.get(),
+                                view_->parts_at(1e300), aspect());
+}
+
+void Session::on(const api::Orbit& b, Call& call) {
+  need_volume(call);
+  Camera& c = scene_.camera;
+  const Vec3d up = normalize(c.view_up);
+  Vec3d off = rotate(c.position - c.focal_point, up, b.azimuth * kPi / 180);
+  const Vec3d right = normalize(cross(c.focal_point - (c.focal_point + off), up));
+  const Vec3d off2 = rotate(off, right, -b.elevation * kPi / 180);
+  // Keep clear of the pole: no step that would flip the view over the top.
+  if (length(cross(normalize(off2), up)) > 1e-3) off = off2;
+  c.position = c.focal_point + off;
+  c.view_up = normalize(cross(right, c.focal_point - c.position));
+}
+
+void Session::on(const api::Pan& b, Call& call) {
+  need_volume(call);
+  Camera& c = scene_.camera;
+  const Vec3d f = c.focal_point - c.position;
+  const Vec3d right = normalize(cross(f, c.view_up)), up = normalize(cross(right, f));
+  const double h = c.projection == Projection::Orthographic
+                       ? 2 * c.parallel_scale
+                       : 2 * length(f) * std::tan(0.5 * c.fov_y_deg * kPi / 180);
+  const Vec3d move = right * (-b.dx * h) + up * (-b.dy * h);  // the scene follows the pointer
+  c.position = c.position + move;
+  c.focal_point = c.focal_point + move;
+}
+
+void Session::on(const api::Zoom& b, Call& call) {
+  need_volume(call);
+  Camera& c = scene_.camera;
+  if (c.projection == Projection::Orthographic)
+    c.parallel_scale /= b.factor;
+  else
+    c.position = c.focal_point + (c.position - c.focal_point) / b.factor;
+}
+
+void Session::on(const api::SetTransferFunction& b, Call& call) {
+  need_volume(call);
+  scene_.transfer_function = transfer_function_from_json(
+      b.transfer_function, scene_.volume->min_value(), scene_.volume->max_value(),
+      "transfer_function.transfer_function");
+}
+
+void Session::on(const api::SetWindow& b, Call& call) {
+  need_volume(call);
+  scene_.transfer_function.window = WindowLevel{b.width, b.level};
+}
+
+void Session::on(const api::SetCut& b, Call& call) {
+  need_volume(call);
+  explicit_parts_.clear();
+  if (!b.cut) {
+    view_.reset();
+  } else {
+    auto v = std::make_unique<ExplodedView>(scene_.volume, scene_.labels, *b.cut);
+    v->set_layout(layout_, scene_.camera.position, double(call.now_us) * 1e-6);
+    view_ = std::move(v);
+    call.result = json{{"parts", view_->parts().size()}};
+  }
+}
+
+void Session::on(const api::SetParts& b, Call& call) {
+  need_volume(call);
+  if (!b.parts.is_null()) {
+    if (!view_) throw ProtocolError("parts.parts", "no cut (send cut first)");
+    apply_part_looks(b.parts, "parts.parts", view_->parts(), *scene_.volume);
+  }
+  if (b.context_opacity) scene_.context_opacity = *b.context_opacity;
+}
+
+void Session::on(const api::SetLayout& b, Call& call) {
+  need_volume(call);
+  if (!view_) throw ProtocolError("layout", "no cut (send cut first)");
+  ExplodeSpec ex = b.layout;
+  resolve_selection(ex, b.select_label, view_->parts(), "layout.layout");
+  if (b.animation_s) view_->set_animation(*b.animation_s);
+  view_->set_layout(ex, scene_.camera.position, double(call.now_us) * 1e-6);
+  layout_ = ex;
+}
+
+void Session::on(const api::SetQuality& b, Call& /*call*/) {
+  check_cost(scene_.volume.get(), b.interactive.value_or(interactive_), b.still.value_or(still_),
+             width_, height_, dpr_, "quality");
+  if (b.interactive) interactive_ = *b.interactive;
+  if (b.still) still_ = *b.still;
+  if (b.idle_s) limits_.idle_s = *b.idle_s;
+}
+
+void Session::on(const api::SetSize& b, Call& /*call*/) {
+  check_cost(scene_.volume.get(), interactive_, still_, b.width, b.height, b.device_pixel_ratio,
+             "size");
+  width_ = b.width;
+  height_ = b.height;
+  dpr_ = b.device_pixel_ratio;
+}
+
+void Session::on(const api::RequestStill& /*b*/, Call& call) {
+  still_rendered_ = false;
+  last_input_us_ = 0;  // no idle wait
+  call.changes = false;
+}
+
+void Session::on(const api::GetScene& /*b*/, Call& call) {
+  need_volume(call);
+  call.result = json{{"scene", scene_document(call.now_us)}};
+  call.changes = false;
+}
+
+void Session::on(const api::SetScene& b, Call& call) {
+  const SceneDocument& d = b.document;
+  VolumePtr v = volume(d.volume);
+  VolumePtr l = d.labels.empty() ? nullptr : volume(d.labels);
+  // The session takes the document's size and quality (as the still quality), at ratio 1.
+  check_cost(v.get(), interactive_, d.quality, d.width, d.height, 1, "set_scene.scene");
+  // A cut stays live (later cut, layout and parts requests work on it as after `cut`): the
+  // session's view cuts and lays out, make_scene does the rest, so nothing runs twice.
+  SceneDocument rest = d;
+  rest.cut.reset();
+  if (d.cut) rest.parts = nullptr;  // looks of cut parts, applied below
+  Scene s = make_scene(rest, v, l);
+  std::unique_ptr<ExplodedView> view;
+  ExplodeSpec ex;
+  if (d.cut) {
+    view = std::make_unique<ExplodedView>(v, l, *d.cut);
+    ex = d.layout;
+    resolve_selection(ex, d.select_label, view->parts(), "set_scene.scene.layout");
+    if (!d.parts.is_null()) apply_part_looks(d.parts, "set_scene.scene.parts", view->parts(), *v);
+    view->set_animation(0);  // restored where it was, not animated there
+    view->set_layout(ex, s.camera.position, double(call.now_us) * 1e-6);
+    s.camera = frame_parts(d.camera, s.camera, *v, l.get(), view->parts_at(1e300),
+                           double(s.width) / s.height);
+  }
+  explicit_parts_ = std::move(s.parts);
+  s.parts.clear();
+  scene_ = std::move(s);
+  volume_name_ = d.volume;
+  labels_name_ = d.labels;
+  view_ = std::move(view);
+  layout_ = ex;
+  width_ = scene_.width;
+  height_ = scene_.height;
+  dpr_ = 1;
+  still_ = scene_.quality;
+  histogram_ = histogram_of(*v);
+  call.result = volume_info(*v, *histogram_);
+}
+
+void Session::on(const api::FrameAck& b, Call& call) {
+  if (b.frame > sent_)
+    throw ProtocolError("frame_ack.frame", "frame " + std::to_string(b.frame) + " was never sent");
+  acked_ = std::max<std::uint64_t>(acked_, b.frame);
+  failed_.erase(failed_.begin(), std::upper_bound(failed_.begin(), failed_.end(), acked_));
+  call.changes = false;
+}
+
+void Session::on(const api::Close& /*b*/, Call& call) {
+  closed_ = true;
+  call.changes = false;
+}
+
+void Session::on(const api::PacsSearch& b, Call& call) {
+  call.result = pacs_search(*catalog_, b);
+  call.changes = false;
+}
+
+void Session::on(const api::Pick& b, Call& call) {
+  need_volume(call);
+  const Scene cur = current_scene(call.now_us);
+  const Pick p = pick_part(cur, b.x, b.y);
+  call.result = json{{"part", p.part}, {"opacity", p.opacity}};
+  if (p.part >= 0) {
+    const ScenePart& part = cur.parts[std::size_t(p.part)];
+    call.result["name"] = part.name;
+    call.result["labels"] = part.labels;
+    call.result["point"] = {p.point.x, p.point.y, p.point.z};
+  }
+  call.changes = false;
 }
 
 // The scene as a document that restores it: with a live cut, the cut, its layout and each part's
@@ -420,7 +486,8 @@ json Session::scene_document(std::uint64_t now_us) {
   json looks = json::array();
   for (std::size_t i = 0; i < parts.size(); ++i) {
     json look = {{"part", i}, {"visible", parts[i].visible}, {"opacity", parts[i].opacity}};
-    if (parts[i].transfer_function) look["transfer_function"] = cutaway::to_json(*parts[i].transfer_function);
+    if (parts[i].transfer_function)
+      look["transfer_function"] = cutaway::to_json(*parts[i].transfer_function);
     looks.push_back(look);
   }
   doc["parts"] = looks;
@@ -434,8 +501,10 @@ json Session::scene_document(std::uint64_t now_us) {
 
 Scene Session::current_scene(std::uint64_t now_us) {
   Scene s = scene_;
-  if (view_) s.parts = view_->parts_at(double(now_us) * 1e-6);
-  else s.parts = explicit_parts_;
+  if (view_)
+    s.parts = view_->parts_at(double(now_us) * 1e-6);
+  else
+    s.parts = explicit_parts_;
   s.width = std::max(1, int(std::lround(width_ * dpr_)));
   s.height = std::max(1, int(std::lround(height_ * dpr_)));
   return s;
@@ -445,7 +514,8 @@ bool Session::frame_due(std::uint64_t now_us) const {
   if (closed_ || !scene_.volume || in_flight() >= limits_.max_in_flight) return false;
   if (version_ != rendered_version_) return true;
   if (view_ && view_->animating(double(now_us) * 1e-6)) return true;
-  return !still_rendered_ && double(now_us - std::min(now_us, last_input_us_)) * 1e-6 >= limits_.idle_s;
+  return !still_rendered_ &&
+         double(now_us - std::min(now_us, last_input_us_)) * 1e-6 >= limits_.idle_s;
 }
 
 void Session::frame_failed(std::uint64_t frame) {

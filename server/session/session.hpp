@@ -91,6 +91,36 @@ class Session {
 
  private:
   nlohmann::json apply(const api::Request& r, std::uint64_t now_us);
+  // One request being handled: its handler fills in the result and says whether it changed
+  // what frames show (changes: true unless the handler says otherwise).
+  struct Call {
+    const api::Request& r;
+    std::uint64_t now_us;
+    nlohmann::json result = nlohmann::json::object();
+    bool changes = true;
+  };
+  void need_volume(const Call& c) const;  // throws ProtocolError where no volume is open
+  void on(const api::Hello&, Call& c);
+  void on(const api::ListVolumes&, Call& c);
+  void on(const api::OpenVolume&, Call& c);
+  void on(const api::SetCamera&, Call& c);
+  void on(const api::Orbit&, Call& c);
+  void on(const api::Pan&, Call& c);
+  void on(const api::Zoom&, Call& c);
+  void on(const api::SetTransferFunction&, Call& c);
+  void on(const api::SetWindow&, Call& c);
+  void on(const api::SetCut&, Call& c);
+  void on(const api::SetParts&, Call& c);
+  void on(const api::SetLayout&, Call& c);
+  void on(const api::SetQuality&, Call& c);
+  void on(const api::SetSize&, Call& c);
+  void on(const api::RequestStill&, Call& c);
+  void on(const api::GetScene&, Call& c);
+  void on(const api::SetScene&, Call& c);
+  void on(const api::FrameAck&, Call& c);
+  void on(const api::Close&, Call& c);
+  void on(const api::PacsSearch&, Call& c);
+  void on(const api::Pick&, Call& c);
   void open(const std::string& name, const std::string& labels);
   VolumePtr volume(const std::string& name);  // the preloaded one, else the catalog's
   Scene current_scene(std::uint64_t now_us);
