@@ -26,7 +26,7 @@ target_link_libraries(cutaway_pacs PUBLIC cutaway::session Boost::headers Thread
 target_compile_options(cutaway_pacs PRIVATE -Wall -Wextra)
 
 # The network side: the WebSocket server (Boost.Beast, about 15 s to compile).
-add_library(cutaway_http STATIC http/server.cpp http/config.cpp)
+add_library(cutaway_http STATIC http/server.cpp http/routes.cpp http/config.cpp)
 add_library(cutaway::http ALIAS cutaway_http)
 target_link_libraries(cutaway_http PUBLIC cutaway::scheduler cutaway::session cutaway::pacs cutaway::render cutaway::encode Boost::headers spdlog::spdlog Threads::Threads)
 target_compile_options(cutaway_http PRIVATE -Wall -Wextra)

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 // Copyright 2026 The Cutaway Authors
 #include "server/http/server.hpp"
+#include "server/http/routes.hpp"
 
 #include <utility>  // before Asio: Boost 1.74's awaitable.hpp uses std::exchange without it
 
@@ -78,17 +79,6 @@ std::string thread_cpu_text() {
   }
   return m;
 }
-
-// Compares a presented secret with the expected one in time that depends on their lengths only,
-// not on where they first differ.
-bool same_secret(const std::string& given, const std::string& expected) {
-  volatile unsigned char diff = given.size() != expected.size();
-  for (std::size_t i = 0; i < given.size(); ++i)
-    diff = diff | static_cast<unsigned char>(given[i] ^ (expected.empty() ? 0 : expected[i % expected.size()]));
-  return diff == 0;
-}
-
-class WsConnection;
 
 }  // namespace
 
@@ -229,6 +219,15 @@ struct Server::Impl {
   }
   std::size_t session_count() { return scheduler.count(); }
   std::string metrics_text();
+  RouteState route_state() {
+    RouteState r{cfg};
+    r.loopback = loopback;
+    r.stalled = [this] { return scheduler.stalled(); };
+    r.ready = [this] { return !draining && int(session_count()) < cfg.max_sessions; };
+    r.metrics = [this] { return metrics_text(); };
+    r.stuck_logged = &stuck_logged;
+    return r;
+  }
 };
 
 namespace {
@@ -551,47 +550,6 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
   std::uint64_t version_ = 0;     // the session's version when last answered
 };
 
-std::string mime(const std::string& path) {
-  for (const auto& [ext, type] : std::vector<std::pair<std::string, std::string>>{
-           {".html", "text/html"}, {".js", "text/javascript"}, {".css", "text/css"}, {".json", "application/json"},
-           {".png", "image/png"}, {".svg", "image/svg+xml"}})
-    if (path.size() >= ext.size() && path.compare(path.size() - ext.size(), ext.size(), ext) == 0) return type;
-  return "application/octet-stream";
-}
-
-// A session key (the `session` query parameter a client keeps across reconnects, which a gateway
-// hashes on to bring it back to the same server): 1 to 128 of A-Z a-z 0-9 . _ ~ -.
-bool valid_session_key(const std::string& k) {
-  return !k.empty() && k.size() <= 128 &&
-         k.find_first_not_of("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._~-") == std::string::npos;
-}
-
-// Whether a browser's Origin is this server's own page: "http://HOST" or "https://HOST" for
-// the Host the request came to. Behind a loopback bind the Host must be a loopback name too, or a
-// site whose name resolves to 127.0.0.1 (DNS rebinding) would pass as the server's own page.
-bool same_origin(const std::string& origin, const std::string& host, bool loopback) {
-  if (host.empty() || (origin != "http://" + host && origin != "https://" + host)) return false;
-  if (!loopback) return true;
-  std::string name = host.substr(0, host.rfind(':') == std::string::npos || host.back() == ']' ? host.size() : host.rfind(':'));
-  return name == "localhost" || name == "[::1]" || name.rfind("127.", 0) == 0;
-}
-
-// Query parameter `key` of a target; nothing where it is absent.
-std::optional<std::string> query(const std::string& target, const std::string& key) {
-  const auto q = target.find('?');
-  if (q == std::string::npos) return std::nullopt;
-  std::string rest = target.substr(q + 1);
-  for (std::size_t p = 0; p <= rest.size();) {
-    const auto amp = rest.find('&', p);
-    const std::string kv = rest.substr(p, amp == std::string::npos ? std::string::npos : amp - p);
-    const auto eq = kv.find('=');
-    if (eq != std::string::npos && kv.substr(0, eq) == key) return kv.substr(eq + 1);
-    if (amp == std::string::npos) break;
-    p = amp + 1;
-  }
-  return std::nullopt;
-}
-
 class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
  public:
   // `health_only`: admitted over the connection caps, from the reserve kept for probes; it may
@@ -611,94 +569,31 @@ class HttpConnection : public std::enable_shared_from_this<HttpConnection> {
 
   void on_read(beast::error_code ec, std::size_t) {
     if (ec) return;
-    const std::string target(req_.target());
-    const std::string path = target.substr(0, target.find('?'));
-    const bool probe = path == "/healthz" || path == "/readyz" || path == "/metrics";
-    if (health_only_ && !probe) {
-      req_.keep_alive(false);
-      return reply(http::status::service_unavailable, "too many connections\n", "text/plain");
-    }
-    if (health_only_) req_.keep_alive(false);
-    if (websocket::is_upgrade(req_)) {
-      if (path != "/ws") return reply(http::status::not_found, "the API is at /ws\n", "text/plain");
-      if (const auto key = query(target, "session"); key && !valid_session_key(*key))
-        return reply(http::status::bad_request, "session: 1 to 128 of A-Z a-z 0-9 . _ ~ -\n", "text/plain");
-      if (!srv_.cfg.token.empty()) {
-        const std::string auth(req_[http::field::authorization]);
-        if (!same_secret(query(target, "token").value_or(""), srv_.cfg.token) && !same_secret(auth, "Bearer " + srv_.cfg.token)) {
-          spdlog::info("{}: WebSocket refused: no valid token", peer_);
-          return reply(http::status::unauthorized, "a token is required: /ws?token=... or Authorization: Bearer ...\n",
-                       "text/plain");
-        }
-      }
-      const std::string origin(req_[http::field::origin]);
-      if (!srv_.cfg.allowed_origins.empty()) {
-        if (std::find(srv_.cfg.allowed_origins.begin(), srv_.cfg.allowed_origins.end(), origin) ==
-            srv_.cfg.allowed_origins.end()) {
-          spdlog::info("{}: WebSocket refused: Origin not allowed (--allow-origin)", peer_);
-          return reply(http::status::forbidden, "origin not allowed\n", "text/plain");
-        }
-      } else if (!origin.empty() && !same_origin(origin, std::string(req_[http::field::host]), srv_.loopback)) {
-        // A browser page of another site (any page the user visits can open a WebSocket to a
-        // loopback server): refused unless --allow-origin names it. Clients that send no Origin
-        // (scripts) are not browsers' pages and are let in.
-        spdlog::info("{}: WebSocket refused: Origin is not this server's page (--allow-origin to allow one)", peer_);
-        return reply(http::status::forbidden,
-                     "origin not allowed: only this server's own page may open the API (start the server with "
-                     "--allow-origin to allow another)\n",
-                     "text/plain");
-      }
+    HttpRequest req;
+    req.method = std::string(req_.method_string());
+    req.target = std::string(req_.target());
+    req.authorization = std::string(req_[http::field::authorization]);
+    req.origin = std::string(req_[http::field::origin]);
+    req.host = std::string(req_[http::field::host]);
+    req.upgrade = websocket::is_upgrade(req_);
+    req.probe_only = health_only_;
+    req.peer = peer_;
+    const RouteState state = srv_.route_state();
+    if (req.upgrade) {
+      if (auto refused = refuse_upgrade(req, state)) return reply(*refused);
       stream_.expires_never();
       std::make_shared<WsConnection>(stream_.release_socket(), srv_, std::move(ticket_), peer_)->start(std::move(req_));
       return;
     }
-    if (req_.method() != http::verb::get && req_.method() != http::verb::head)
-      return reply(http::status::method_not_allowed, "GET only\n", "text/plain");
-    if (path == "/healthz") {
-      // Failing while a frame has rendered for longer than --render-timeout: a liveness probe
-      // then restarts a server whose GPU stopped finishing frames.
-      const auto [start, oldest] = srv_.scheduler.stalled();
-      if (srv_.cfg.render_timeout_s > 0 && oldest > srv_.cfg.render_timeout_s) {
-        char text[128];
-        std::snprintf(text, sizeof text, "a frame has made no progress for %.1f s (--render-timeout %g s)", oldest,
-                      srv_.cfg.render_timeout_s);
-        if (srv_.stuck_logged.exchange(start) != start) spdlog::error("/healthz fails: {}", text);
-        return reply(http::status::service_unavailable, std::string(text) + "\n", "text/plain");
-      }
-      return reply(http::status::ok, "ok\n", "text/plain");
-    }
-    if (path == "/readyz") {
-      const bool ready = !srv_.draining && int(srv_.session_count()) < srv_.cfg.max_sessions;
-      return reply(ready ? http::status::ok : http::status::service_unavailable, ready ? "ready\n" : "not ready\n",
-                   "text/plain");
-    }
-    if (path == "/metrics") {
-      // With a token set, the counters are the operator's too (Authorization: Bearer or ?token=).
-      if (!srv_.cfg.token.empty() && !same_secret(query(target, "token").value_or(""), srv_.cfg.token) &&
-          !same_secret(std::string(req_[http::field::authorization]), "Bearer " + srv_.cfg.token))
-        return reply(http::status::unauthorized, "a token is required: /metrics?token=... or Authorization: Bearer ...\n",
-                     "text/plain");
-      return reply(http::status::ok, srv_.metrics_text(), "text/plain; version=0.0.4");
-    }
-    // Static files of the web client, confined to its folder.
-    if (!srv_.cfg.web_root.empty()) {
-      std::error_code e;
-      const auto file = io::path_within(srv_.cfg.web_root, "." + (path == "/" ? std::string("/index.html") : path));
-      if (file && std::filesystem::is_regular_file(*file, e)) {
-        std::ifstream in(*file, std::ios::binary);
-        std::string body((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-        return reply(http::status::ok, std::move(body), mime(*file));
-      }
-    }
-    reply(http::status::not_found, "not found\n", "text/plain");
+    reply(route(req, state));
   }
 
-  void reply(http::status status, std::string body, const std::string& type) {
-    auto res = std::make_shared<http::response<http::string_body>>(status, req_.version());
+  void reply(HttpResponse r) {
+    auto res = std::make_shared<http::response<http::string_body>>(http::status(r.status), req_.version());
     res->set(http::field::server, "cutaway");
-    res->set(http::field::content_type, type);
-    res->keep_alive(req_.keep_alive());
-    res->body() = std::move(body);
+    res->set(http::field::content_type, r.type);
+    res->keep_alive(req_.keep_alive() && !r.close && !health_only_);
+    res->body() = std::move(r.body);
     res->prepare_payload();
     http::async_write(stream_, *res, [self = shared_from_this(), res](beast::error_code ec, std::size_t) {
       if (!ec && res->keep_alive()) self->read();
