@@ -5,9 +5,9 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <filesystem>
 #include <fstream>
-#include <unistd.h>
 
 #include "server/http/routes.hpp"
 
@@ -62,10 +62,12 @@ TEST(Routes, UpgradesNeedThePathTheKeyTheTokenAndAnOriginOfTheirOwn) {
 
 TEST(Routes, ProbesMetricsAndFiles) {
   namespace fs = std::filesystem;
-  const fs::path root = fs::temp_directory_path() / ("cutaway-routes-" + std::to_string(::getpid()));
+  const fs::path root =
+      fs::temp_directory_path() / ("cutaway-routes-" + std::to_string(::getpid()));
   fs::create_directories(root);
   std::ofstream(root / "index.html") << "<html></html>";
-  std::ofstream(root.parent_path() / ("cutaway-routes-secret-" + std::to_string(::getpid()))) << "no";
+  std::ofstream(root.parent_path() / ("cutaway-routes-secret-" + std::to_string(::getpid())))
+      << "no";
   ServerConfig cfg;
   cfg.web_root = root.string();
   cfg.render_timeout_s = 1;

@@ -36,11 +36,11 @@ struct HttpResponse {
 // What routing reads of the running server.
 struct RouteState {
   const ServerConfig& cfg;
-  bool loopback = false;  // bound to a loopback address
+  bool loopback = false;                                      // bound to a loopback address
   std::function<std::pair<std::uint64_t, double>()> stalled;  // Scheduler::stalled
   std::function<bool()> ready;                                // not draining, below max_sessions
   std::function<std::string()> metrics;                       // the /metrics text
-  std::atomic<std::uint64_t>* stuck_logged = nullptr;         // the stalled frame /healthz last logged
+  std::atomic<std::uint64_t>* stuck_logged = nullptr;  // the stalled frame /healthz last logged
 };
 
 // Why a WebSocket upgrade is refused (the answer to send), or nothing where it may go on: the
