@@ -219,7 +219,7 @@ async def case_slow_reader(srv):
     time.sleep(1)
     rss1 = vm_kib(srv.p.pid, "VmRSS")
     check((metric(srv.port, "cutaway_slow_consumers_total", "t0k") or 0) >= 2, "clients that do not read are closed")
-    check(rss1 - rss0 < 200 * 1024, f"the server's memory stays bounded ({rss0 // 1024} -> {rss1 // 1024} MiB)")
+    check(rss1 - rss0 < 64 * 1024, f"the server's memory stays bounded ({rss0 // 1024} -> {rss1 // 1024} MiB)")
     ws = await srv.ws()
     r = await request(ws, {"id": 1, "type": "hello", "version": 1})
     check(r.get("type") == "ack", "their slots are free again")
