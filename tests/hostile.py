@@ -77,6 +77,9 @@ class Victim:
         self.gaps, self.stop, self.frames = [], False, 0
 
 
+VICTIM = Victim()
+
+
 def make_data(d, outside):
     mha = lambda data: (b"ObjectType = Image\nNDims = 3\nDimSize = 4 4 4\nElementType = MET_UCHAR\n"
                         b"ElementDataFile = LOCAL\n" + data)
@@ -86,6 +89,10 @@ def make_data(d, outside):
     open(os.path.join(d, "huge_spacing.mha"), "wb").write(mha(bytes(64)).replace(b"NDims = 3\n", b"NDims = 3\nElementSpacing = 1e38 1e38 1e38\n"))
     open(os.path.join(d, "tiny_spacing.mha"), "wb").write(mha(bytes(64)).replace(b"NDims = 3\n", b"NDims = 3\nElementSpacing = 1e-38 1e-38 1e-38\n"))
     open(os.path.join(outside, "secret.mha"), "wb").write(mha(bytes(64)))
+    # A DICOM folder (pydicom's test series): listing it starts the DICOM reader.
+    pydicom = "/usr/lib/python3/dist-packages/pydicom/data/test_files/dicomdirtests/77654033"
+    if os.path.isdir(pydicom):
+        shutil.copytree(pydicom, os.path.join(d, "dicom"))
     os.symlink(os.path.join(outside, "secret.mha"), os.path.join(d, "link.mha"))
 
 
@@ -194,6 +201,35 @@ async def case_cut(srv):
     check(r.get("type") == "error" and took < 1.5, f"256 slabs x 12 planes: refused at once ({took:.2f} s)")
 
 
+async def case_listing_flood(srv):
+    """600 listings of a data directory holding a DICOM folder at 250 a second (within the rate
+    limit): b064a11 ran each on a network thread (a reader process each), starving the victim;
+    now they are off the network threads and one walk serves those within 2 s."""
+    if not os.path.isdir(os.path.join(srv.d, "dicom")):
+        check(False, "pydicom's test series is missing (python3-pydicom)")
+        return
+    ws = await srv.ws()
+    frames0, t0 = None, time.monotonic()
+    frames0 = VICTIM.frames
+    answered, errors = 0, 0
+
+    async def read():
+        nonlocal answered, errors
+        while answered < 600:
+            m = await asyncio.wait_for(ws.recv(), 60)
+            if isinstance(m, str) and json.loads(m).get("type") in ("ack", "error"):
+                answered += 1
+                errors += json.loads(m).get("type") == "error"
+    reader = asyncio.ensure_future(read())
+    for i in range(600):
+        await ws.send(json.dumps({"id": 100 + i, "type": "list_volumes"}))
+        await asyncio.sleep(0.004)
+    await reader
+    took = time.monotonic() - t0
+    check(took < 20 and errors < 60, f"600 listings answered in {took:.1f} s ({errors} errors)")
+    check(VICTIM.frames - frames0 >= max(2, took * 2), f"the victim got frames meanwhile ({VICTIM.frames - frames0} in {took:.1f} s)")
+
+
 async def case_slow_reader(srv):
     """Two clients that send requests whose errors are large and never read: closed after a
     bounded backlog, their slots freed (the server holds six)."""
@@ -291,7 +327,7 @@ async def main():
     srv = Server(d)
     if not check(srv.up(), "the server starts"):
         return
-    victim = Victim()
+    victim = VICTIM
 
     async def vrun():
         """Orbits and takes frames for as long as the cases run (on the first server)."""
@@ -321,7 +357,7 @@ async def main():
     await asyncio.sleep(1)
     srv.open = []  # the victim's session stays open across the cases
     for case in (case_utf8_cut, case_nesting, case_names, case_file_texts, case_spacing, case_paths, case_cost, case_cut,
-                 case_slow_reader, case_memory, case_defaults, case_idle_connections):
+                 case_listing_flood, case_slow_reader, case_memory, case_defaults, case_idle_connections):
         if not srv.up():
             check(False, f"{case.__name__}: the server does not start again")
             continue

@@ -75,8 +75,9 @@ std::string Catalog::resolve(const std::string& name) const {
   }
   if (dir_.empty()) throw InvalidArgument("open_volume.name: this server has no data directory (only phantom:N)");
   if (name.empty() || name.find('\0') != std::string::npos) throw InvalidArgument("open_volume.name: empty or not text");
-  // "FOLDER?series=UID": one series of a DICOM folder.
-  const std::size_t q = name.find("?series=");
+  // "FOLDER?series=UID": one series of a DICOM folder (unless a file is named so).
+  std::error_code exists_ec;
+  const std::size_t q = fs::exists(on_disk(dir_, name), exists_ec) ? std::string::npos : name.find("?series=");
   const std::string series = q == std::string::npos ? std::string() : name.substr(q);
   const fs::path given = fs::path(q == std::string::npos ? name : name.substr(0, q));
   if (given.is_absolute()) throw InvalidArgument("open_volume.name: must be relative to the data directory");
@@ -116,6 +117,8 @@ std::vector<VolumeEntry> Catalog::walk() const {
       // a link to a file outside the data directory is not offered.
       const std::string rel = it->path().lexically_relative(dir_).string();
       if (!io::path_within(dir_, rel)) continue;
+      // Names that read as the built-in ones cannot be opened as files: not offered.
+      if (rel.rfind("phantom:", 0) == 0 || rel.rfind("pacs:", 0) == 0) continue;
       if (known_format(rel) && rel.find(".img") == std::string::npos)
         out.push_back({to_utf8(rel), std::uint64_t(it->file_size(ec))});
       else if (dicom_supported() && is_dicom_image_file(it->path().string()))

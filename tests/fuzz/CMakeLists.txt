@@ -9,6 +9,7 @@ function(cutaway_fuzzer name source)
 endfunction()
 
 cutaway_fuzzer(fuzz_session fuzz_session.cpp cutaway::session)
+cutaway_fuzzer(fuzz_names fuzz_names.cpp cutaway::session)
 cutaway_fuzzer(fuzz_scene fuzz_scene.cpp cutaway::protocol cutaway::io)
 cutaway_fuzzer(fuzz_frame_header fuzz_frame_header.cpp cutaway::protocol)
 cutaway_fuzzer(fuzz_multipart fuzz_multipart.cpp cutaway::pacs)

@@ -46,7 +46,7 @@ seed metaimage "$itk"/BrainProtonDensity3Slices.mha "$itk"/*.mha
 seed dicom "$dcm"/CT_small.dcm "$dcm"/MR_small.dcm "$dcm"/MR_small_RLE.dcm "$dcm"/MR_small_bigendian.dcm "$dcm"/JPEG2000.dcm \
   "$dcm"/MR_truncated.dcm "$dcm"/emri_small.dcm
 seed scene "$root"/protocol/examples/*.json
-mkdir -p "$work/dat" "$work/session" "$work/frame_header" "$work/multipart"
+mkdir -p "$work/dat" "$work/session" "$work/frame_header" "$work/multipart" "$work/names"
 printf 'ObjectFileName: input.raw\nResolution: 4 3 2\nSliceThickness: 1 1 2\nFormat: UCHAR\n\0%s' "$(head -c 24 /dev/zero | tr '\0' 'a')" \
   >"$work/dat/uchar.dat"
 printf 'ObjectFileName: input.raw\nResolution: 2 2 2\nSliceThickness: 0.5 0.5 1\nFormat: USHORT\n\0%s' "0123456789abcdef" \
@@ -61,6 +61,10 @@ printf '%s\n' '{"id": 1, "type": "open_volume", "name": "phantom:24"}' '{"id": 2
 printf '{"id":1,"type":"%s\xc3\xa9"}\n' "$(printf 'a%.0s' $(seq 63))" >"$work/session/utf8_cut.txt"
 /usr/bin/python3 -c 'import sys; sys.stdout.write("{\"id\":1,\"type\":\"camera\",\"camera\":{\"x\":" + "[" * 150000 + "]" * 150000 + "}}\n")' \
   >"$work/session/nesting.txt"
+# File names and header strings: UTF-8, Latin-1, ill-formed and control bytes.
+printf 'caf\xe9\nencoding: \xff\xfe\n' >"$work/names/latin1.txt"
+printf 'caf\xc3\xa9 \xe2\x82\xac\nsizes: 2 2 2\n' >"$work/names/utf8.txt"
+printf '%%s\n\x01\x7f\xc3' '%%2e%%2e' >"$work/names/odd.txt"
 /usr/bin/python3 - "$work/frame_header/frame.bin" <<'PY'
 import struct, sys
 open(sys.argv[1], "wb").write(struct.pack("<4sHHQqQIIIIHHBB10x", b"CAWF", 1, 3, 7, 42, 123456, 10, 20, 30, 40, 640, 480, 92, 100))
@@ -77,7 +81,7 @@ innermost() {
     grep -vE '^(__sanitizer|__asan|__lsan|__ubsan|__interceptor|__libc|__GI_|__pthread|__assert|__strlen|__mem|fuzzer::|std::|operator new|raise|abort|malloc|calloc|realloc|memcpy|memmove|memset|strlen) ?' |
     head -1 | awk '{ print ($1 ~ /^gdcm::/ || $0 ~ /^(bool|void|std::istream&|unsigned|int|char) gdcm::/) ? "gdcm" : $1 }'
 }
-for t in ${FUZZ_TARGETS:-session scene frame_header multipart nifti niftigz nrrd metaimage dat dicom}; do
+for t in ${FUZZ_TARGETS:-session names scene frame_header multipart nifti niftigz nrrd metaimage dat dicom}; do
   bin="$build/tests/fuzz/fuzz_$t"
   [ -x "$bin" ] || { echo "fuzz: $bin is missing (build with -DCUTAWAY_FUZZ=ON)" >&2; status=1; continue; }
   result=ok
