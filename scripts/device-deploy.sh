@@ -53,7 +53,7 @@ gpu_cpus=${GPU_CPUS:-0-5}
 if [[ " $stages " == *" tests "* ]]; then
   echo "== GPU tests (CUDA, nvJPEG, server)"
   LD_LIBRARY_PATH=$T/lib CUTAWAY_REQUIRE_DATA=1 CUTAWAY_REQUIRE_NVJPEG=${REQUIRE_NVJPEG:-1} timeout "${TESTS_TIMEOUT:-300}" taskset -c "$gpu_cpus" .devbin/bin/cutaway_tests --gtest_brief=1 \
-    --gtest_filter='*Cuda*:*Gpu*:*GPU*:Server*' 2>&1 | grep -v "^\[20" | tee "$OUT/tests.txt" | tail -15
+    --gtest_filter='*Cuda*:*Gpu*:*GPU*:Server*:Scheduler*:Isolation*:Routes*' 2>&1 | grep -v "^\[20" | tee "$OUT/tests.txt" | tail -15
 fi
 
 if [[ " $stages " == *" smoke "* ]]; then
