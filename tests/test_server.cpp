@@ -380,33 +380,30 @@ class LogCapture {
   std::shared_ptr<spdlog::sinks::ringbuffer_sink_mt> sink_;
 };
 
-// /healthz fails while a frame has been rendering for longer than render_timeout_s (a liveness
-// probe then restarts a server whose GPU stopped finishing frames), and recovers after it. The
-// log says so once per such frame, however often the probe asks, and again when the frame ends.
 // /healthz speaks for the process, not one slow session: a long CPU frame that makes progress
 // (tile by tile) keeps it 200 however long it runs; a frame without progress fails it
 // (Scheduler.AFrameWithoutProgressIsStalled, below the sockets).
 TEST(Server, HealthStaysOkWhileALongFrameMakesProgress) {
   LogCapture log;
   ServerConfig cfg;
-  cfg.render_timeout_s = 0.05;
-  cfg.max_in_flight = 8;  // the frames are not acknowledged while /healthz is polled
+  cfg.render_timeout_s = 1;  // tiles come milliseconds apart; a second leaves room for a loaded machine
+  cfg.max_in_flight = 8;     // the frames are not acknowledged while /healthz is polled
   Running srv(cfg);
   Client c(srv.port());
   c.send({{"id", 1}, {"type", "size"}, {"width", 32}, {"height", 32}});
   c.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:128"}});
   ASSERT_EQ(c.reply(2)["type"], "ack");
   c.frame();
-  // A frame of about half a second on two cores (high quality, 1024 x 1024, 64 M samples).
+  // A frame of a few seconds on two cores (high quality, 1536 x 1536).
   c.send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", "high"}}}, {"still", {{"preset", "high"}}}});
-  c.send({{"id", 4}, {"type", "size"}, {"width", 1024}, {"height", 1024}});
+  c.send({{"id", 4}, {"type", "size"}, {"width", 1536}, {"height", 1536}});
   int failures = 0, probes = 0;
   const auto t0 = std::chrono::steady_clock::now();
-  while (log.count("a frame took") == 0 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60)) {
+  while (log.count("a frame took") == 0 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(180)) {
     failures += http_status(srv.port(), "/healthz") != 200;
     ++probes;
   }
-  EXPECT_GE(log.count("a frame took"), 1) << "no frame outlasted the 0.05 s timeout";
+  EXPECT_GE(log.count("a frame took"), 1) << "no frame outlasted the 1 s timeout";
   EXPECT_GT(probes, 3);
   EXPECT_EQ(failures, 0) << "a frame that makes progress is not a stuck server";
   EXPECT_EQ(log.count("/healthz fails"), 0);

@@ -332,6 +332,8 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
   void finish() {
     if (finished_ || !slot_) return;
     finished_ = true;
+    idle_.cancel();
+    closer_.cancel();
     srv_.scheduler.remove(slot_);
     spdlog::info("session {}: closed ({} frames)", id_, slot_->last_sent_frame);
   }

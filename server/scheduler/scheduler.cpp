@@ -53,6 +53,7 @@ void Scheduler::start() {
                 : cfg_.backend != "cpu" && cuda_available() ? 4
                                                             : 1;
   busy_ = std::make_unique<Busy[]>(std::size_t(n));
+  busy_count_ = n;
   for (int i = 0; i < n; ++i)
     threads_.emplace_back([this, i] {
       set_thread_name("cw-render" + std::to_string(i));
@@ -70,6 +71,7 @@ void Scheduler::stop() {
   wake_.notify_all();
   for (auto& t : threads_) t.join();
   threads_.clear();
+  busy_count_ = 0;
   encoders_.reset();  // finishes the frames queued for encoding
   metrics_.renderers_retired +=
       retired_->take(true).size();  // what the render threads left: destroyed here
@@ -115,7 +117,7 @@ std::vector<std::shared_ptr<SessionSlot>> Scheduler::sessions() {
 std::pair<std::uint64_t, double> Scheduler::stalled() const {
   const std::uint64_t now = steady_us();
   std::uint64_t start = 0;
-  for (std::size_t i = 0; i < threads_.size(); ++i) {
+  for (int i = 0; i < busy_count_.load(); ++i) {
     std::uint64_t t = busy_[i].since.load();
     if (!t) continue;
     if (FrameControl* c = busy_[i].control.load()) t = std::max(t, c->progress_us.load());
@@ -183,13 +185,13 @@ void Scheduler::loop(int index) {
 }
 
 void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64_t t) {
-  FrameJob job;
-  {
-    std::lock_guard<std::mutex> sl(slot->mutex);
-    job = slot->session.take_frame(t);
-  }
-  slot->rendering_still = (job.header.flags & 1) != 0;
+  FrameJob job;  // frame 0 until taken: a failure before that fails no frame
   try {
+    {
+      std::lock_guard<std::mutex> sl(slot->mutex);
+      job = slot->session.take_frame(t);
+    }
+    slot->rendering_still = (job.header.flags & 1) != 0;
     std::lock_guard<std::mutex> rl(slot->renderer_mutex);
     Renderer& renderer = slot->renderer_for(cfg_.backend);
     renderer.set_control(&slot->control);

@@ -105,7 +105,7 @@ class Scheduler {
   std::size_t count();
   std::vector<std::shared_ptr<SessionSlot>> sessions();  // a snapshot
 
-  int render_threads() const { return int(threads_.size()); }
+  int render_threads() const { return busy_count_.load(); }
   int encode_threads() const { return encode_threads_; }
   // The frame that has gone longest without progress (a CPU frame reports each tile, a GPU one
   // only its start): its start of silence (steady clock, us; 0: none) and its age in seconds.
@@ -135,7 +135,8 @@ class Scheduler {
     std::atomic<std::uint64_t> since{0};
     std::atomic<FrameControl*> control{nullptr};
   };
-  std::unique_ptr<Busy[]> busy_;
+  std::unique_ptr<Busy[]> busy_;  // made once, in start(), before any reader
+  std::atomic<int> busy_count_{0};  // its entries in use (0 once stopped)
   std::shared_ptr<RetiredRenderers> retired_ = std::make_shared<RetiredRenderers>();
   std::unique_ptr<WorkQueue> encoders_;  // CPU JPEG: frame N encodes while N+1 renders
   int encode_threads_ = 0;
