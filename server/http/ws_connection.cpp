@@ -44,9 +44,9 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
       if (self->queued_bytes_ > self->srv_.cfg.max_queued_bytes && self->queue_.size() > 1) {
         ++self->srv_.metrics.slow_consumers;
         spdlog::warn(
-            "session {}: closed, {} bytes of replies waiting (--max-queued-kib {}): the client "
+            "session {}: closed, {} bytes of replies waiting (--max-queued-mib {}): the client "
             "does not read",
-            self->id_, self->queued_bytes_, self->srv_.cfg.max_queued_bytes >> 10);
+            self->id_, self->queued_bytes_, self->srv_.cfg.max_queued_bytes >> 20);
         self->abort();
         return;
       }
@@ -77,7 +77,8 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
   void abort() {
     if (dead_) return;
     dead_ = true;
-    queue_.clear();
+    // The message being written stays until its write completes (its buffer is in use).
+    if (queue_.size() > 1) queue_.erase(queue_.begin() + 1, queue_.end());
     queued_bytes_ = 0;
     beast::error_code ec;
     beast::get_lowest_layer(ws_).socket().shutdown(tcp::socket::shutdown_both, ec);
