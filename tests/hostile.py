@@ -103,6 +103,15 @@ class Server:
         self.d, self.p, self.port, self.starts, self.open, self.extra = d, None, None, 0, [], []
         self.log = d + ".log"
 
+    @staticmethod
+    def env():
+        """Under AddressSanitizer a small quarantine, so that resident memory measures what the
+        server holds, not what ASan keeps of what it freed (256 MiB by default)."""
+        env = dict(os.environ)
+        if "ASAN_OPTIONS" in env:
+            env["ASAN_OPTIONS"] += ":quarantine_size_mb=4:thread_local_quarantine_size_kb=64"
+        return env
+
     def up(self):
         if self.p is not None and self.p.poll() is None:
             if http_status(self.port, "/healthz") == 200:
@@ -112,7 +121,8 @@ class Server:
         self.starts += 1
         self.p, self.port = start_server(SERVER, ["--backend", "cpu", "--data", self.d, "--max-sessions", "6",
                                                   "--idle-timeout", "30", "--token", "t0k", "--gpu-memory-budget", "256",
-                                                  "--drain-seconds", "1", *self.extra], self.log + str(self.starts))
+                                                  "--drain-seconds", "1", *self.extra], self.log + str(self.starts),
+                                         env=self.env())
         return self.port is not None
 
     def url(self):
