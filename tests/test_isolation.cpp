@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <unistd.h>
+#include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -160,15 +161,17 @@ TEST(Isolation, ACutsWorkIsBoundedAtReceipt) {
 
 // A test sink: what the scheduler sends a session.
 struct Recorder : FrameSink {
-  std::mutex m;
-  int frames = 0, texts = 0;
+  std::mutex m;  // guards last_text
+  std::atomic<int> frames{0}, texts{0};
   std::string last_text;
   void send(std::shared_ptr<const std::string> msg, bool binary) override {
     std::lock_guard<std::mutex> l(m);
-    if (binary)
+    if (binary) {
       ++frames;
-    else
-      ++texts, last_text = *msg;
+    } else {
+      ++texts;
+      last_text = *msg;
+    }
   }
 };
 
@@ -234,8 +237,6 @@ TEST(Scheduler, AFrameWithoutProgressIsStalledAndOneWithProgressIsNot) {
   c.scheduler.start();
   ASSERT_TRUE(c.scheduler.add(c.slot));
   double worst = 0;
-  while (c.sink->frames == 0 && c.wait([] { return false; }, 0.01)) {
-  }
   const auto t0 = std::chrono::steady_clock::now();
   while (c.sink->frames == 0 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60)) {
     worst = std::max(worst, c.scheduler.stalled().second);

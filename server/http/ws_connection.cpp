@@ -336,7 +336,12 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
     idle_.cancel();
     closer_.cancel();
     srv_.scheduler.remove(slot_);
-    spdlog::info("session {}: closed ({} frames)", id_, slot_->last_sent_frame);
+    std::uint64_t frames;
+    {
+      std::lock_guard<std::mutex> lock(slot_->send_mutex);  // deliver() writes it on other threads
+      frames = slot_->last_sent_frame;
+    }
+    spdlog::info("session {}: closed ({} frames)", id_, frames);
   }
 
   websocket::stream<beast::tcp_stream> ws_;
