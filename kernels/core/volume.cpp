@@ -85,14 +85,11 @@ void validate(const VolumeGeometry& g) {
       throw InvalidArgument("volume spacing must be positive and finite");
     // Single-precision ray arithmetic needs spacings and positions of sane size (1e38 mm or
     // 1e-38 mm voxels opened and then never rendered).
-    if (!(g.spacing[i] >= kMinSpacingMm && g.spacing[i] <= kMaxSpacingMm))
-      throw InvalidArgument("volume spacing " + std::string() +
-                            [&] {
-                              char t[32];
-                              std::snprintf(t, sizeof t, "%g", g.spacing[i]);
-                              return std::string(t);
-                            }() +
-                            " mm outside [1e-6, 1e6] mm");
+    if (!(g.spacing[i] >= kMinSpacingMm && g.spacing[i] <= kMaxSpacingMm)) {
+      char text[96];
+      std::snprintf(text, sizeof text, "volume spacing %g mm outside [1e-6, 1e6] mm", g.spacing[i]);
+      throw InvalidArgument(text);
+    }
     if (!(std::isfinite(g.origin[i]) && std::fabs(g.origin[i]) <= 1e9))
       throw InvalidArgument("volume origin must be finite and within 1e9 mm");
   }
