@@ -6,6 +6,8 @@
 // field and the allowed range.
 
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <string>
@@ -32,11 +34,31 @@ inline void only_keys(const json& j, const std::string& field, std::initializer_
     }
 }
 
+// A bound as a client reads it: 256, not 256.0; 1e-06 and 9.0072e+15 in %g's form.
+inline std::string bound_text(double v) {
+  if (v == std::floor(v) && std::fabs(v) < 1e15) return std::to_string(std::int64_t(v));
+  char b[32];
+  std::snprintf(b, sizeof b, "%g", v);
+  return b;
+}
+
 inline double number(const json& j, const std::string& field, double lo, double hi) {
   if (!j.is_number()) bad(field, "must be a number");
   const double v = j.get<double>();
-  if (!std::isfinite(v) || v < lo || v > hi) bad(field, "must be in [" + json(lo).dump() + ", " + json(hi).dump() + "]");
+  if (!std::isfinite(v) || v < lo || v > hi) bad(field, "must be in [" + bound_text(lo) + ", " + bound_text(hi) + "]");
   return v;
+}
+
+// A whole number in [lo, hi] (2 and 2.0 are; 2.5 is not).
+inline std::int64_t integer(const json& j, const std::string& field, double lo, double hi) {
+  if (!j.is_number()) bad(field, "must be an integer");
+  const double v = j.is_number_float() ? j.get<double>() : 0;
+  if (j.is_number_float() && (!std::isfinite(v) || v != std::floor(v))) bad(field, "must be an integer");
+  const double n = j.is_number_unsigned() ? double(j.get<std::uint64_t>())
+                   : j.is_number_integer() ? double(j.get<std::int64_t>())
+                                           : v;
+  if (n < lo || n > hi) bad(field, "must be an integer in [" + bound_text(lo) + ", " + bound_text(hi) + "]");
+  return std::int64_t(n);
 }
 
 inline bool boolean(const json& j, const std::string& field) {

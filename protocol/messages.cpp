@@ -2,6 +2,7 @@
 // Copyright 2026 The Cutaway Authors
 #include "protocol/messages.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <set>
 
@@ -34,7 +35,7 @@ Body parse_body(const std::string& type, const json& j) {
   if (type == "hello") {
     keys({"version", "client"});
     Hello h;
-    h.version = int(number(need("version"), f + ".version", 1, 1000));
+    h.version = int(integer(need("version"), f + ".version", 1, 1000));
     if (j.contains("client")) h.client = string(j["client"], f + ".client").substr(0, 200);
     return h;
   }
@@ -142,8 +143,8 @@ Body parse_body(const std::string& type, const json& j) {
   if (type == "size") {
     keys({"width", "height", "device_pixel_ratio"});
     SetSize z;
-    z.width = int(number(need("width"), f + ".width", 1, 8192));
-    z.height = int(number(need("height"), f + ".height", 1, 8192));
+    z.width = int(integer(need("width"), f + ".width", 1, 8192));
+    z.height = int(integer(need("height"), f + ".height", 1, 8192));
     if (j.contains("device_pixel_ratio")) z.device_pixel_ratio = number(j["device_pixel_ratio"], f + ".device_pixel_ratio", 0.25, 4);
     if (double(z.width) * z.device_pixel_ratio > 8192 || double(z.height) * z.device_pixel_ratio > 8192)
       bad(f + ".device_pixel_ratio", "width and height times the ratio must be at most 8192");
@@ -166,7 +167,7 @@ Body parse_body(const std::string& type, const json& j) {
   }
   if (type == "frame_ack") {
     keys({"frame"});
-    return FrameAck{std::uint64_t(number(need("frame"), f + ".frame", 0, 9.007199254740992e15))};
+    return FrameAck{std::uint64_t(integer(need("frame"), f + ".frame", 0, 9.007199254740992e15))};
   }
   if (type == "close") {
     keys({});
@@ -190,7 +191,9 @@ Request parse_request(std::string_view text) {
     try {
       j = json::parse(text.begin(), text.end());
     } catch (const json::parse_error& e) {
-      throw ProtocolError("message", std::string("not valid JSON: ") + e.what());
+      // The position, not the JSON library's internal text.
+      throw ProtocolError("message", "not valid JSON (at byte " + std::to_string(e.byte) + " of " +
+                                         std::to_string(text.size()) + ")");
     }
     if (!j.is_object()) throw ProtocolError("message", "must be a JSON object");
     if (!j.contains("id")) throw ProtocolError("id", "required: an integer in [0, 2^53]");
@@ -335,10 +338,15 @@ std::array<std::uint8_t, FrameHeader::kBytes> encode(const FrameHeader& h) {
   put<std::uint64_t>(&b[16], std::uint64_t(h.last_command));
   // Times relative to receipt keep the header small: microseconds after received_us.
   put<std::uint64_t>(&b[24], h.received_us);
-  put<std::uint32_t>(&b[32], std::uint32_t(h.render_start_us - h.received_us));
-  put<std::uint32_t>(&b[36], std::uint32_t(h.render_end_us - h.received_us));
-  put<std::uint32_t>(&b[40], std::uint32_t(h.encode_end_us - h.received_us));
-  put<std::uint32_t>(&b[44], std::uint32_t(h.send_us - h.received_us));
+  // Past 2^32 - 1 us (71 minutes: a still long after the last command) the field holds
+  // 0xFFFFFFFF, "too long ago", never a wrapped time.
+  const auto after = [&](std::uint64_t t) {
+    return std::uint32_t(std::min<std::uint64_t>(t - std::min(t, h.received_us), 0xFFFFFFFFu));
+  };
+  put<std::uint32_t>(&b[32], after(h.render_start_us));
+  put<std::uint32_t>(&b[36], after(h.render_end_us));
+  put<std::uint32_t>(&b[40], after(h.encode_end_us));
+  put<std::uint32_t>(&b[44], after(h.send_us));
   put<std::uint16_t>(&b[48], h.width);
   put<std::uint16_t>(&b[50], h.height);
   b[52] = h.jpeg_quality;

@@ -164,7 +164,7 @@ Quality quality_from_json(const json& j, const std::string& field) {
   }
   if (j.contains("termination")) q.termination_opacity = number(j["termination"], field + ".termination", 0.5, 1);
   if (j.contains("empty_space_skipping")) q.empty_space_skipping = boolean(j["empty_space_skipping"], field + ".empty_space_skipping");
-  if (j.contains("lut_size")) q.lut_size = int(number(j["lut_size"], field + ".lut_size", 2, 65536));
+  if (j.contains("lut_size")) q.lut_size = int(integer(j["lut_size"], field + ".lut_size", 2, 65536));
   return q;
 }
 
@@ -193,7 +193,7 @@ int axis_of(const json& j, const std::string& field) {
 std::vector<int> label_list(const json& j, const std::string& field) {
   if (!j.is_array() || j.empty()) bad(field, "must be a non-empty array of labels");
   std::vector<int> out;
-  for (std::size_t i = 0; i < j.size(); ++i) out.push_back(int(number(j[i], field + "[" + std::to_string(i) + "]", 1, 65535)));
+  for (std::size_t i = 0; i < j.size(); ++i) out.push_back(int(integer(j[i], field + "[" + std::to_string(i) + "]", 1, 65535)));
   return out;
 }
 
@@ -251,7 +251,7 @@ CutSpec cut_from_json(const json& j, const std::string& field) {
     only_keys(s, field + ".slabs", {"axis", "count"});
     if (!s.contains("axis") || !s.contains("count")) bad(field + ".slabs", "needs axis and count");
     c.slab_axis = axis_of(s["axis"], field + ".slabs.axis");
-    c.slabs = int(number(s["count"], field + ".slabs.count", 1, 256));
+    c.slabs = int(integer(s["count"], field + ".slabs.count", 1, 256));
   }
   if (j.contains("labels")) {
     const json& l = j["labels"];
@@ -322,7 +322,7 @@ void layout_from_json(const json& l, const std::string& field, ExplodeSpec& ex, 
         only_keys(cs[i], f, {"part", "pin", "axis", "plane"});
         if (!cs[i].contains("part")) bad(f, "needs part (an index)");
         PartConstraint c;
-        c.part = int(number(cs[i]["part"], f + ".part", 0, kMaxParts - 1));
+        c.part = int(integer(cs[i]["part"], f + ".part", 0, kMaxParts - 1));
         const int kinds = int(cs[i].contains("pin")) + int(cs[i].contains("axis")) + int(cs[i].contains("plane"));
         if (kinds != 1) bad(f, "give exactly one of pin, axis (move along it) or plane (its normal: move across it)");
         if (cs[i].contains("pin")) {
@@ -345,8 +345,9 @@ void layout_from_json(const json& l, const std::string& field, ExplodeSpec& ex, 
     if (l.contains("select") && !l["select"].is_null()) {
       const json& sel = l["select"];
       only_keys(sel, field + ".select", {"part", "label"});
-      if (sel.contains("part")) ex.selected = int(number(sel["part"], field + ".select.part", 0, kMaxParts - 1));
-      else if (sel.contains("label")) select_label = int(number(sel["label"], field + ".select.label", 1, 65535));
+      if (sel.contains("part") && sel.contains("label")) bad(field + ".select", "names a part or a label, not both");
+      if (sel.contains("part")) ex.selected = int(integer(sel["part"], field + ".select.part", 0, kMaxParts - 1));
+      else if (sel.contains("label")) select_label = int(integer(sel["label"], field + ".select.label", 1, 65535));
       else bad(field + ".select", "needs part or label");
     }
 }
@@ -360,8 +361,9 @@ void apply_part_looks(const json& looks, const std::string& field, std::vector<S
     const std::string f = field + "[" + std::to_string(i) + "]";
     only_keys(o, f, {"part", "label", "visible", "opacity", "transfer_function"});
     int at = -1;
-    if (o.contains("part")) at = int(number(o["part"], f + ".part", 0, double(out.size()) - 1));
-    else if (o.contains("label")) at = part_with_label(out, int(number(o["label"], f + ".label", 1, 65535)));
+    if (o.contains("part") && o.contains("label")) bad(f, "names its part by index or by label, not both");
+    if (o.contains("part")) at = int(integer(o["part"], f + ".part", 0, double(out.size()) - 1));
+    else if (o.contains("label")) at = part_with_label(out, int(integer(o["label"], f + ".label", 1, 65535)));
     else bad(f, "a part entry names its part (index) or label");
     if (at < 0) bad(f + ".label", "no part holds that label");
     part_look_from_json(o, f, out[std::size_t(at)], v);
@@ -377,12 +379,14 @@ SceneDocument scene_document_from_json(const json& j) {
   if (j.contains("size")) {
     const json& s = j["size"];
     if (!s.is_array() || s.size() != 2) bad("scene.size", "must be [width, height]");
-    d.width = int(number(s[0], "scene.size[0]", 1, 16384));
-    d.height = int(number(s[1], "scene.size[1]", 1, 16384));
+    d.width = int(integer(s[0], "scene.size[0]", 1, 16384));
+    d.height = int(integer(s[1], "scene.size[1]", 1, 16384));
+    d.has_size = true;
   }
   if (j.contains("background")) d.background = vec3(j["background"], "scene.background", 0, 1);
   d.transfer_function = j.contains("transfer_function") ? j["transfer_function"] : json{{"preset", "CT-Bone"}};
   d.camera = j.contains("camera") ? j["camera"] : json{{"orbit", {{"azimuth", 0}, {"elevation", 0}}}};
+  d.has_quality = j.contains("quality");
   if (j.contains("quality")) d.quality = quality_from_json(j["quality"], "scene.quality");
   else d.quality = quality_preset("standard");
   if (j.contains("labels")) d.labels = string(j["labels"], "scene.labels");

@@ -53,6 +53,7 @@ struct SceneDocument {
   nlohmann::json camera;
   Quality quality;
   int width = 512, height = 512;
+  bool has_size = false, has_quality = false;  // given by the document (a session keeps its own otherwise)
   Vec3d background{0, 0, 0};
   // Parts (protocol/SCENE.md): a label map, then either a cut with a layout (parts made here,
   // "parts" then overrides their look by index or label) or an explicit list of parts.

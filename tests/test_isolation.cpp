@@ -301,6 +301,46 @@ TEST(Scheduler, NewInputMakesARenderingStillStaleAndStopStopsFrames) {
   EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 1.0);
 }
 
+// A renderer that always fails (a device lost for good).
+struct FailingRenderer : Renderer {
+  std::atomic<int> calls{0};
+  std::string name() const override { return "failing"; }
+  Image render(const Scene&, FrameStats*) override {
+    ++calls;
+    throw std::runtime_error("the device is lost");
+  }
+  RenderCounters counters() const override { return {}; }
+};
+
+// Issue 20's storm: a frame failing during a layout animation failed again every animation frame
+// (thousands of identical errors in 10 s). Now the client hears once, and nothing is rendered
+// until new input; new input that fails the same way is not told again.
+TEST(Scheduler, AFailingFrameIsToldOnceAndNotRetriedUntilNewInput) {
+  Rig r;
+  auto failing = std::make_unique<FailingRenderer>();
+  FailingRenderer* fr = failing.get();
+  r.slot->renderer = std::move(failing);
+  ASSERT_EQ(r.send({{"id", 1}, {"type", "open_volume"}, {"name", "phantom:16"}})["type"], "ack");
+  ASSERT_EQ(r.send({{"id", 2}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}}})["type"], "ack");
+  ASSERT_EQ(r.send({{"id", 3}, {"type", "layout"}, {"layout", {{"explode", 1.5}}}, {"animation", 2}})["type"], "ack");
+  r.scheduler.start();
+  ASSERT_TRUE(r.scheduler.add(r.slot));
+  ASSERT_TRUE(r.wait([&] { return r.sink->texts >= 1; }, 5));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the animation runs on
+  EXPECT_EQ(r.sink->texts, 1) << "one error for one cause";
+  EXPECT_EQ(fr->calls, 1) << "not retried while nothing changes";
+  EXPECT_NE(r.sink->last_text.find("the device is lost"), std::string::npos) << r.sink->last_text;
+  for (int i = 0; i < 5; ++i) {
+    ASSERT_EQ(r.send({{"id", 10 + i}, {"type", "orbit"}, {"azimuth", 1}})["type"], "ack");
+    r.scheduler.changed(r.slot);
+    ASSERT_TRUE(r.wait([&] { return fr->calls >= 2 + i; }, 5)) << "new input is tried";
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_EQ(r.sink->texts, 1) << "the same cause, not told again";
+  EXPECT_EQ(r.metrics.frames_failed, std::uint64_t(fr->calls.load()));
+  r.scheduler.stop();
+}
+
 // A data directory with a Latin-1 file name, a link out of it and the directory itself as a name.
 TEST(Isolation, ListingsAreUtf8AndNeverShowTheServersPaths) {
   const fs::path dir =

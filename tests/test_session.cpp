@@ -379,7 +379,7 @@ TEST(Catalog, AVolumeLargerThanTheBudgetIsRefusedBeforeItIsRead) {
   }
   EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(500));
   EXPECT_EQ(c.resident_bytes(), 0u);
-  EXPECT_THROW(c.open("phantom:1024"), InvalidArgument);  // 2 GiB of i16
+  EXPECT_THROW(c.open("phantom:1024"), VolumeError);  // 2 GiB of i16: refused as a file would be
   EXPECT_NO_THROW(c.open("phantom:64"));
   fs::remove_all(dir);
 }
@@ -464,6 +464,85 @@ TEST(Catalog, NamesResolveOnlyInsideTheDataDirectory) {
   EXPECT_EQ(list[0].name, "sub/a.nii");
   EXPECT_THROW(c.open("sub/a.nii"), Error);  // not a real NIfTI: a clear error, no crash
   fs::remove_all(dir);
+}
+
+
+// Issue 20: a scene no frame could draw is refused when the request arrives, never at render
+// time. Nine parts with nine different transfer functions (a frame holds eight) is refused with a
+// field error and changes nothing; eight are accepted.
+TEST(Session, MoreTransferFunctionsThanAFrameHoldsAreRefusedAtReceipt) {
+  Fixture f;
+  f.open();
+  ASSERT_EQ(f.send({{"id", 2}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 9}}}}}})["result"]["parts"], 9);
+  auto looks = [](int n) {
+    json parts = json::array();
+    for (int i = 0; i < n; ++i)
+      parts.push_back({{"part", i}, {"transfer_function", {{"preset", "MIP"}, {"window", {{"width", 10 + i}, {"level", 5}}}}}});
+    return parts;
+  };
+  const std::uint64_t before = f.s.version();
+  const json e = f.send({{"id", 3}, {"type", "parts"}, {"parts", looks(9)}});
+  ASSERT_EQ(e["type"], "error") << e.dump();
+  EXPECT_EQ(e["field"], "parts");
+  EXPECT_NE(e["message"].get<std::string>().find("at most 8"), std::string::npos) << e.dump();
+  EXPECT_EQ(f.s.version(), before);  // nothing changed
+  for (const ScenePart& p : f.s.scene().parts) EXPECT_FALSE(p.transfer_function);
+  // Seven parts' own tables plus the scene's: eight, drawable.
+  ASSERT_EQ(f.send({{"id", 4}, {"type", "parts"}, {"parts", looks(7)}})["type"], "ack");
+  // A scene-wide change that would make a ninth table is refused too, and undone.
+  const json scene_tf = f.send({{"id", 5}, {"type", "parts"}, {"parts", json::array({{{"part", 7}, {"transfer_function", {{"preset", "MinIP"}}}}})}});
+  ASSERT_EQ(scene_tf["type"], "error") << scene_tf.dump();
+  EXPECT_EQ(f.send({{"id", 6}, {"type", "parts"}, {"parts", json::array({{{"part", 7}, {"visible", false}}})}})["type"], "ack");
+  // The scene document too: set_scene with nine is refused before anything is replaced.
+  json doc = {{"volume", "phantom:32"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 9}}}}}, {"parts", looks(9)}};
+  const json s = f.send({{"id", 7}, {"type", "set_scene"}, {"scene", doc}});
+  ASSERT_EQ(s["type"], "error") << s.dump();
+  EXPECT_EQ(s["field"], "set_scene.scene.parts");
+}
+
+// A frame that fails for a reason not knowable at receipt is told once per cause, and the session
+// renders nothing more until new input (the storm: an animation re-failing every frame).
+TEST(Session, AFailedFramePausesTheSessionAndItsCauseIsToldOnce) {
+  Fixture f;
+  f.open();
+  EXPECT_TRUE(f.s.frame_failed(f.s.take_frame(f.now).header.frame, "out of memory"));  // told
+  EXPECT_FALSE(f.s.frame_due(f.now + 10'000'000));  // not retried, not even as a still
+  f.send({{"id", 2}, {"type", "orbit"}, {"azimuth", 1}});
+  ASSERT_TRUE(f.s.frame_due(f.now));  // new input: tried again
+  EXPECT_FALSE(f.s.frame_failed(f.s.take_frame(f.now).header.frame, "out of memory"));  // same cause: not told again
+  EXPECT_FALSE(f.s.frame_due(f.now));
+  f.send({{"id", 3}, {"type", "orbit"}, {"azimuth", 1}});
+  EXPECT_TRUE(f.s.frame_failed(f.s.take_frame(f.now).header.frame, "device lost"));  // a new cause is news
+  f.send({{"id", 4}, {"type", "orbit"}, {"azimuth", 1}});
+  f.s.take_frame(f.now);
+  f.s.frame_delivered();  // a good frame in between: the old cause is news again
+  f.send({{"id", 5}, {"type", "frame_ack"}, {"frame", 4}});
+  f.send({{"id", 6}, {"type", "orbit"}, {"azimuth", 1}});
+  EXPECT_TRUE(f.s.frame_failed(f.s.take_frame(f.now).header.frame, "device lost"));
+  // A cancelled frame (cause empty) is neither told nor a pause.
+  f.send({{"id", 7}, {"type", "orbit"}, {"azimuth", 1}});
+  EXPECT_FALSE(f.s.frame_failed(f.s.take_frame(f.now).header.frame));
+  f.send({{"id", 8}, {"type", "still"}});
+  EXPECT_TRUE(f.s.frame_due(f.now));
+}
+
+// `still` is honoured whatever `idle` is (3600 s is the documented top): it used to wait until
+// the steady clock itself passed `idle`, so 2200 s on a machine up for 36 minutes sent nothing.
+TEST(Session, StillWorksForEveryIdle) {
+  for (const double idle : {0.0, 0.3, 2200.0, 3600.0}) {
+    Fixture f;
+    f.open();
+    ASSERT_EQ(f.send({{"id", 2}, {"type", "quality"}, {"idle", idle}})["type"], "ack");
+    f.s.take_frame(f.now);
+    f.send({{"id", 3}, {"type", "frame_ack"}, {"frame", 1}});
+    f.send({{"id", 4}, {"type", "still"}});
+    ASSERT_TRUE(f.s.frame_due(f.now)) << "idle " << idle;
+    const FrameJob still = f.s.take_frame(f.now);
+    EXPECT_EQ(still.header.flags & 1, 1) << "idle " << idle;
+    EXPECT_EQ(still.scene.quality.name, "standard");
+    f.send({{"id", 5}, {"type", "frame_ack"}, {"frame", 2}});
+    EXPECT_FALSE(f.s.frame_due(f.now + 1000)) << "one still, idle " << idle;
+  }
 }
 
 }  // namespace

@@ -203,6 +203,11 @@ std::array<std::int64_t, 3> parse_dims(const std::string& path, const std::strin
   return dims;
 }
 
+std::string too_large_text(std::uint64_t bytes, std::uint64_t max_bytes) {
+  const auto mib = [](std::uint64_t b) { return std::to_string((b + (1u << 20) - 1) >> 20); };
+  return "needs " + mib(bytes) + " MiB, over the limit of " + mib(max_bytes) + " MiB (the server's --gpu-memory-budget)";
+}
+
 std::uint64_t checked_bytes(const std::string& path, const std::array<std::int64_t, 3>& dims,
                             std::size_t elem, const ReadOptions& opts) {
   std::uint64_t total = elem;
@@ -215,8 +220,7 @@ std::uint64_t checked_bytes(const std::string& path, const std::array<std::int64
   }
   if (total / elem > std::uint64_t(kMaxVoxels)) fail(VolumeError::Kind::TooLarge, path, "more than 2^36 voxels");
   if (total > opts.max_bytes)
-    fail(VolumeError::Kind::TooLarge, path,
-         "needs " + std::to_string(total) + " bytes, more than the limit of " + std::to_string(opts.max_bytes));
+    fail(VolumeError::Kind::TooLarge, path, too_large_text(total, opts.max_bytes));
   // The stored voxels and the volume converted from them live together for a moment.
   if (opts.reserve) opts.reserve(2 * total);
   return total;

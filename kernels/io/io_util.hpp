@@ -39,6 +39,10 @@ std::vector<std::byte> inflate_exact(const std::string& path, const std::byte* s
 // trailing axes are 1. BadHeader naming the field otherwise.
 std::array<std::int64_t, 3> parse_dims(const std::string& path, const std::string& field, const std::string& text, int nd);
 
+// The refusal of a volume of `bytes` over the limit `max_bytes` (the server's memory budget), in
+// MiB as every budget refusal is worded.
+std::string too_large_text(std::uint64_t bytes, std::uint64_t max_bytes);
+
 // dims product times element size, checked against overflow and opts.max_bytes.
 std::uint64_t checked_bytes(const std::string& path, const std::array<std::int64_t, 3>& dims,
                             std::size_t elem, const ReadOptions& opts);

@@ -159,8 +159,7 @@ VolumePtr open_volume(const std::string& spec, const ReadOptions& opts) {
       if (v < 1 || v > 2048) throw InvalidArgument("volume '" + spec + "': phantom sizes must be in [1, 2048]");
     const std::uint64_t bytes = std::uint64_t(n[0]) * std::uint64_t(n[1]) * std::uint64_t(n[2]) * 2;
     if (bytes > opts.max_bytes)
-      throw InvalidArgument("volume '" + spec + "': " + std::to_string(bytes >> 20) + " MiB, more than the limit of " +
-                            std::to_string(opts.max_bytes >> 20) + " MiB");
+      throw VolumeError(VolumeError::Kind::TooLarge, spec, io::too_large_text(bytes, opts.max_bytes));
     // make_phantom holds two float fields (4 bytes a voxel each) beside the 16-bit result.
     if (opts.reserve) opts.reserve(5 * bytes);
     return make_phantom(n[0], n[1], n[2]);

@@ -9,8 +9,6 @@ namespace cutaway::server {
 
 namespace {
 
-std::uint64_t now_us() { return steady_us(); }
-
 // CPU seconds (user + system) of this process's threads by name, from /proc/self/task (Linux; empty
 // elsewhere): whether the render, network or JPEG threads are the ones that are saturated.
 std::string thread_cpu_text() {
@@ -117,6 +115,9 @@ std::string Server::Impl::metrics_text() {
   line("cutaway_frames_cancelled_total",
        "frames given up: their session left, new input made a still stale, or the server stopped",
        double(metrics.frames_cancelled));
+  line("cutaway_frames_failed_total",
+       "frames that failed to render or encode (their session pauses until new input; each cause is told once)",
+       double(metrics.frames_failed));
   line("cutaway_slow_consumers_total",
        "connections closed because their client let too many replies wait (--max-queued-mib)",
        double(metrics.slow_consumers));

@@ -197,7 +197,7 @@ struct Server::Impl {
   std::size_t session_count() { return scheduler.count(); }
   std::string metrics_text();
   RouteState route_state() {
-    RouteState r{cfg};
+    RouteState r{cfg, false, {}, {}, {}, nullptr};
     r.loopback = loopback;
     r.stalled = [this] { return scheduler.stalled(); };
     r.ready = [this] { return !draining && int(session_count()) < cfg.max_sessions; };

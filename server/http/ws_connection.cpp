@@ -254,10 +254,13 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
                     std::lock_guard<std::mutex> lock(self->slot_->mutex);
                     reply = self->slot_->session.handle_loaded(r, t, loaded, failed);
                   }
+                  // `loaded` only for a volume the session now shows; a failed open ends
+                  // with its error alone (PROTOCOL.md, Events).
                   if (reply["type"] == "error")
                     spdlog::info("session {}: {} {} refused: {}", self->id_, r.type,
                                  reply["id"].dump(), api::dump(reply["message"]));
-                  self->send_text(api::event("loaded", {{"id", r.id}}));
+                  else
+                    self->send_text(api::event("loaded", {{"id", r.id}}));
                   self->answer(reply);
                 });
     });

@@ -48,6 +48,8 @@ struct Metrics {
   std::atomic<std::uint64_t> frames_stale{0};
   std::atomic<std::uint64_t> frames_cancelled{
       0};  // a session left, a still went stale, or the server stopped
+  // Frames that failed to render or encode (each cause is told to its client once).
+  std::atomic<std::uint64_t> frames_failed{0};
   std::atomic<std::uint64_t> gpu_encodes{0}, cpu_encodes{0};
   std::atomic<std::uint64_t> render_busy_us{0};  // wall time the render threads spent on frames
   std::atomic<std::uint64_t> connections_refused{0};  // over max_connections or the per-address cap

@@ -240,11 +240,13 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
 // the client hears why (nothing for a cancelled frame).
 void Scheduler::failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t frame,
                        const std::string& what, const char* code) {
+  bool tell = false;
   {
     std::lock_guard<std::mutex> sl(slot->mutex);
-    slot->session.frame_failed(frame);
+    tell = slot->session.frame_failed(frame, code ? what : std::string());
   }
-  if (!code) return;
+  if (code) ++metrics_.frames_failed;
+  if (!tell) return;  // the client heard of this cause already (or the frame was cancelled)
   if (auto sink = slot->sink.lock())
     sink->send(std::make_shared<std::string>(api::dump(api::error_reply(-1, "frame", what, code))),
                false);
@@ -254,6 +256,10 @@ void Scheduler::failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t f
 // needs no acknowledgement: acknowledgements are cumulative, and the newer frame's covers it.
 void Scheduler::deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h,
                         const std::vector<std::uint8_t>& jpeg) {
+  {
+    std::lock_guard<std::mutex> sl(slot->mutex);
+    slot->session.frame_delivered();
+  }
   std::lock_guard<std::mutex> order(slot->send_mutex);
   if (h.frame <= slot->last_sent_frame) {
     ++metrics_.frames_stale;

@@ -10,6 +10,7 @@
 
 #include "kernels/core/derived_cache.hpp"
 #include "kernels/core/error.hpp"
+#include "kernels/render/frame_setup.hpp"
 #include "kernels/render/pick.hpp"
 
 namespace cutaway::server {
@@ -77,7 +78,7 @@ json volume_info(const Volume& v, const json& hist) {
 json pacs_search(const Catalog& catalog, const api::PacsSearch& q) {
   PacsSource* pacs = catalog.pacs();
   if (!pacs)
-    throw ProtocolError("pacs_search", "this server has no PACS (start it with --pacs URL)");
+    throw PacsError("this server has no PACS (start it with --pacs URL)");
   json list = json::array();
   if (q.level == "series") {
     for (const PacsSeries& s : pacs->series(q.study))
@@ -229,10 +230,36 @@ void Session::open(const std::string& name, const std::string& labels) {
   explicit_parts_.clear();
 }
 
+void Session::check_drawable(const Scene& s, const std::string& field) {
+  try {
+    (void)scene_tables(s);
+  } catch (const InvalidArgument& e) {
+    throw ProtocolError(field, e.what());
+  }
+}
+
 // One request's handling: what its handler fills in.
 json Session::apply(const api::Request& r, std::uint64_t now_us) {
   Call c{r, now_us};
-  std::visit([&](const auto& b) { on(b, c); }, r.body);
+  // Requests that change looks in place are checked on the scene they make, and undone where it
+  // could not be drawn (the others build their scene anew and check it before they commit).
+  const bool looks = std::holds_alternative<api::SetTransferFunction>(r.body) ||
+                     std::holds_alternative<api::SetWindow>(r.body) ||
+                     std::holds_alternative<api::SetParts>(r.body);
+  if (looks && scene_.volume) {
+    const Scene before = scene_;
+    const std::vector<ScenePart> parts_before = view_ ? view_->parts() : std::vector<ScenePart>{};
+    try {
+      std::visit([&](const auto& b) { on(b, c); }, r.body);
+      check_drawable(current_scene(now_us), r.type);
+    } catch (...) {
+      scene_ = before;
+      if (view_) view_->parts() = parts_before;
+      throw;
+    }
+  } else {
+    std::visit([&](const auto& b) { on(b, c); }, r.body);
+  }
   // Requests that move the camera say where the view now faces, so that clients can label the
   // patient's directions (L/R, A/P, S/I) on the screen's edges.
   if (scene_.volume &&
@@ -245,6 +272,7 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
   if (c.changes) {
     ++version_;
     still_rendered_ = false;
+    still_now_ = false;
     last_input_us_ = now_us;
   }
   return c.result;
@@ -392,7 +420,7 @@ void Session::on(const api::SetSize& b, Call& /*call*/) {
 
 void Session::on(const api::RequestStill& /*b*/, Call& call) {
   still_rendered_ = false;
-  last_input_us_ = 0;  // no idle wait
+  still_now_ = true;  // no idle wait, whatever `idle` is
   call.changes = false;
 }
 
@@ -403,10 +431,16 @@ void Session::on(const api::GetScene& /*b*/, Call& call) {
 }
 
 void Session::on(const api::SetScene& b, Call& call) {
-  const SceneDocument& d = b.document;
+  // The session takes the document's size (at ratio 1) and quality (as the still quality) where
+  // it gives them, and keeps its own where it does not.
+  SceneDocument d = b.document;
+  if (!d.has_size) {
+    d.width = std::max(1, int(std::lround(width_ * dpr_)));
+    d.height = std::max(1, int(std::lround(height_ * dpr_)));
+  }
+  if (!d.has_quality) d.quality = still_;
   VolumePtr v = volume(d.volume);
   VolumePtr l = d.labels.empty() ? nullptr : volume(d.labels);
-  // The session takes the document's size and quality (as the still quality), at ratio 1.
   check_cost(v.get(), interactive_, d.quality, d.width, d.height, 1, "set_scene.scene");
   // A cut stays live (later cut, layout and parts requests work on it as after `cut`): the
   // session's view cuts and lays out, make_scene does the rest, so nothing runs twice.
@@ -425,6 +459,11 @@ void Session::on(const api::SetScene& b, Call& call) {
     view->set_layout(ex, s.camera.position, double(call.now_us) * 1e-6);
     s.camera = frame_parts(d.camera, s.camera, *v, l.get(), view->parts_at(1e300),
                            double(s.width) / s.height);
+  }
+  {
+    Scene drawn = s;
+    if (view) drawn.parts = view->parts_at(1e300);
+    check_drawable(drawn, "set_scene.scene.parts");
   }
   explicit_parts_ = std::move(s.parts);
   s.parts.clear();
@@ -477,6 +516,7 @@ void Session::on(const api::Pick& b, Call& call) {
 // look (so a restored session can go on laying it out); otherwise the explicit parts.
 json Session::scene_document(std::uint64_t now_us) {
   Scene s = current_scene(now_us);
+  s.quality = still_;  // the quality a still renders at: what `quality` set last
   if (!view_) return cutaway::to_json(s, volume_name_, labels_name_);
   const std::vector<ScenePart> parts = std::move(s.parts);
   s.parts.clear();
@@ -510,18 +550,22 @@ Scene Session::current_scene(std::uint64_t now_us) {
   return s;
 }
 
-bool Session::frame_due(std::uint64_t now_us) const {
-  if (closed_ || !scene_.volume || in_flight() >= limits_.max_in_flight) return false;
-  if (version_ != rendered_version_) return true;
-  if (view_ && view_->animating(double(now_us) * 1e-6)) return true;
-  return !still_rendered_ &&
-         double(now_us - std::min(now_us, last_input_us_)) * 1e-6 >= limits_.idle_s;
+bool Session::idle_done(std::uint64_t now_us) const {
+  return still_now_ || double(now_us - std::min(now_us, last_input_us_)) * 1e-6 >= limits_.idle_s;
 }
 
-void Session::frame_failed(std::uint64_t frame) {
-  if (frame <= acked_ || frame > sent_) return;
+bool Session::frame_due(std::uint64_t now_us) const {
+  if (closed_ || !scene_.volume || in_flight() >= limits_.max_in_flight) return false;
+  if (paused_version_ == version_) return false;  // its last frame failed: wait for new input
+  if (version_ != rendered_version_) return true;
+  if (view_ && view_->animating(double(now_us) * 1e-6)) return true;
+  return !still_rendered_ && idle_done(now_us);
+}
+
+bool Session::frame_failed(std::uint64_t frame, const std::string& cause) {
+  if (frame <= acked_ || frame > sent_) return false;
   const auto at = std::lower_bound(failed_.begin(), failed_.end(), frame);
-  if (at != failed_.end() && *at == frame) return;
+  if (at != failed_.end() && *at == frame) return false;
   failed_.insert(at, frame);
   // Failures right after the acknowledged frames are as good as acknowledged: the list keeps only
   // those behind a frame still owed an acknowledgement, and stays short (frames are taken only
@@ -531,14 +575,19 @@ void Session::frame_failed(std::uint64_t frame) {
     acked_ = failed_.front();
     failed_.erase(failed_.begin());
   }
+  if (cause.empty()) return false;
+  // New input since the frame was taken renders anyway; otherwise wait for it.
+  if (rendered_version_ == version_) paused_version_ = version_;
+  if (cause == told_cause_) return false;
+  told_cause_ = cause;
+  return true;
 }
 
 FrameJob Session::take_frame(std::uint64_t now_us) {
   FrameJob job;
   job.scene = current_scene(now_us);
   const bool animating = view_ && view_->animating(double(now_us) * 1e-6);
-  const bool still = version_ == rendered_version_ && !animating &&
-                     double(now_us - std::min(now_us, last_input_us_)) * 1e-6 >= limits_.idle_s;
+  const bool still = version_ == rendered_version_ && !animating && idle_done(now_us);
   job.scene.quality = still ? still_ : interactive_;
   api::FrameHeader& h = job.header;
   h.frame = ++sent_;
@@ -550,7 +599,7 @@ FrameJob Session::take_frame(std::uint64_t now_us) {
   h.width = std::uint16_t(job.scene.width);
   h.height = std::uint16_t(job.scene.height);
   rendered_version_ = version_;
-  if (still) still_rendered_ = true;
+  if (still) still_rendered_ = true, still_now_ = false;
   return job;
 }
 

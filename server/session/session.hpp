@@ -74,11 +74,16 @@ class Session {
   // request so far applied.
   FrameJob take_frame(std::uint64_t now_us);
 
-  // Frame `frame` failed to render or encode (the client got an error instead): it never reaches
-  // the client, which cannot acknowledge it, so it stops counting against max_in_flight. Without
-  // this, max_in_flight failures in a row (a GPU out of memory for a moment) stalled the session
-  // for good.
-  void frame_failed(std::uint64_t frame);
+  // Frame `frame` failed to render or encode: it never reaches the client, which cannot
+  // acknowledge it, so it stops counting against max_in_flight. Without this, max_in_flight
+  // failures in a row (a GPU out of memory for a moment) stalled the session for good. `cause`
+  // (the error text; empty for a frame cancelled on purpose) pauses the session: no frame
+  // follows until a request changes what frames show, so a failure that would recur (an
+  // animation, a still after it) is not retried at frame rate. Returns whether the client should
+  // hear of it: once per cause until a frame is delivered again.
+  bool frame_failed(std::uint64_t frame, const std::string& cause = {});
+  // A frame reached the client: the next failure is news again.
+  void frame_delivered() { told_cause_.clear(); }
 
   bool closed() const { return closed_; }
   bool has_volume() const { return bool(scene_.volume); }
@@ -129,6 +134,10 @@ class Session {
   void check_cost(const Volume* v, const Quality& interactive, const Quality& still, int width, int height, double dpr,
                   const std::string& field) const;
   nlohmann::json scene_document(std::uint64_t now_us);
+  // Throws ProtocolError(field) where scene s could not be drawn for a reason known now (more
+  // different transfer functions than a frame holds): refused at receipt, never at render time.
+  static void check_drawable(const Scene& s, const std::string& field);
+  bool idle_done(std::uint64_t now_us) const;  // a still is due by now (idle long enough, or asked for)
   double aspect() const { return double(width_) / double(height_); }
 
   std::shared_ptr<Catalog> catalog_;
@@ -148,6 +157,9 @@ class Session {
   // Change tracking: every applied request bumps `version_`; a frame renders one version.
   std::uint64_t version_ = 0, rendered_version_ = 0;
   bool still_rendered_ = true;
+  bool still_now_ = false;  // a `still` request: the still frame is due without the idle wait
+  std::uint64_t paused_version_ = ~std::uint64_t(0);  // a failed frame's version: none until new input
+  std::string told_cause_;                            // the last failure the client heard of
   std::int64_t last_command_ = -1;
   std::uint64_t last_input_us_ = 0, last_received_us_ = 0;
   std::uint64_t sent_ = 0, acked_ = 0;

@@ -136,20 +136,30 @@ async function moveSession(seconds: number): Promise<void> {
   sock.close(1000, "moving");
 }
 
+// The open_volume or set_scene whose read the progress bar shows.
+let loadingId: number | undefined;
+function hideLoad(): void {
+  loadingId = undefined;
+  $<HTMLProgressElement>("load-progress").hidden = true;
+  $("load-text").textContent = "";
+}
+
 function onText(text: string): void {
   const r = api.handle(text);
+  // A failed open ends with its error alone (no `loaded`).
+  if (r.type === "error" && loadingId !== undefined && r.id === loadingId) hideLoad();
   if (r.type === "ack" && r.result?.view) showOrientation(r.result.view);
   if (r.type === "event") {
     const p = $<HTMLProgressElement>("load-progress");
     if (r.event === "loading") {
+      loadingId = r.body?.id;
       p.hidden = false;
       p.removeAttribute("value"); // indeterminate until a fraction comes
       $("load-text").textContent = `loading ${r.body?.name ?? ""}`;
     } else if (r.event === "progress" && typeof r.body?.fraction === "number") {
       p.value = r.body.fraction;
     } else if (r.event === "loaded") {
-      p.hidden = true;
-      $("load-text").textContent = "";
+      hideLoad();
     } else if (r.event === "draining") {
       void moveSession(Number(r.body?.seconds ?? 0));
     }
