@@ -56,6 +56,17 @@ set_tests_properties(Faults PROPERTIES RUN_SERIAL TRUE)
 # Hostile clients (issue 19): inputs that ended or starved b064a11, refused while a victim is served.
 cutaway_python_test(Hostile 300 hostile.py $<TARGET_FILE:cutaway-server>)
 set_tests_properties(Hostile PROPERTIES RUN_SERIAL TRUE)
+# The chaos test (issue 20): a seeded random driver over the protocol beside a measured victim.
+# Two minutes with seed 20 in the plain build without CUDA, 20 s under the sanitizers (the same
+# code; the CUDA build's server is skipped: its CPU backend is this one).
+if(NOT CUTAWAY_HAVE_CUDA AND NOT CUTAWAY_SANITIZE)
+  cutaway_python_test(Chaos 400 chaos.py $<TARGET_FILE:cutaway-server> 120)
+  set_tests_properties(Chaos PROPERTIES RUN_SERIAL TRUE)
+elseif(CUTAWAY_SANITIZE)
+  cutaway_python_test(Chaos 300 chaos.py $<TARGET_FILE:cutaway-server> 20)
+  # A sanitized server is several times slower: its latency is not judged, only its behaviour.
+  set_tests_properties(Chaos PROPERTIES RUN_SERIAL TRUE ENVIRONMENT CUTAWAY_CHAOS_TIMING=0)
+endif()
 # The bad-input table of docs/RELIABILITY.md, against the real server on corrupted files.
 cutaway_python_test(BadInputs 300 bad_inputs.py $<TARGET_FILE:cutaway-server>)
 # deploy/: the Kubernetes overlays rendered (kubectl kustomize) and checked against the server;

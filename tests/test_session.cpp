@@ -545,5 +545,27 @@ TEST(Session, StillWorksForEveryIdle) {
   }
 }
 
+// Found by the chaos test: zooming out by 100x again and again took the camera past 1e9 mm, and
+// every frame then failed. A move that would leave the camera's range is refused and undone.
+TEST(Session, AMoveThatWouldLeaveTheCamerasRangeIsRefused) {
+  Fixture f;
+  f.open();
+  int refused = 0;
+  for (int i = 0; i < 12; ++i) {
+    const json r = f.send({{"id", 10 + i}, {"type", "zoom"}, {"factor", 0.01}});
+    if (r["type"] == "error") {
+      ++refused;
+      EXPECT_EQ(r["field"], "zoom") << r.dump();
+    }
+  }
+  EXPECT_GT(refused, 0);
+  EXPECT_NO_THROW(validate(f.s.scene().camera));
+  for (int i = 0; i < 12; ++i) f.send({{"id", 30 + i}, {"type", "zoom"}, {"factor", 1000}});
+  EXPECT_NO_THROW(validate(f.s.scene().camera)) << "nor so close that focal point and position meet";
+  for (int i = 0; i < 30; ++i) f.send({{"id", 50 + i}, {"type", "pan"}, {"dx", 100}});
+  EXPECT_NO_THROW(validate(f.s.scene().camera));
+  EXPECT_NO_THROW(f.s.take_frame(f.now));
+}
+
 }  // namespace
 }  // namespace cutaway::server

@@ -243,15 +243,26 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
   Call c{r, now_us};
   // Requests that change looks in place are checked on the scene they make, and undone where it
   // could not be drawn (the others build their scene anew and check it before they commit).
+  // So are relative camera moves: a zoom or pan repeated until the camera leaves the range a
+  // camera may have (1e9 mm, a focal distance above 1e-9 mm) is refused, not failed at render.
   const bool looks = std::holds_alternative<api::SetTransferFunction>(r.body) ||
                      std::holds_alternative<api::SetWindow>(r.body) ||
                      std::holds_alternative<api::SetParts>(r.body);
-  if (looks && scene_.volume) {
+  const bool moves = std::holds_alternative<api::Orbit>(r.body) ||
+                     std::holds_alternative<api::Pan>(r.body) ||
+                     std::holds_alternative<api::Zoom>(r.body) ||
+                     std::holds_alternative<api::SetCamera>(r.body);
+  if ((looks || moves) && scene_.volume) {
     const Scene before = scene_;
     const std::vector<ScenePart> parts_before = view_ ? view_->parts() : std::vector<ScenePart>{};
     try {
       std::visit([&](const auto& b) { on(b, c); }, r.body);
-      check_drawable(current_scene(now_us), r.type);
+      if (looks) check_drawable(current_scene(now_us), r.type);
+      if (moves) try {
+          validate(scene_.camera);
+        } catch (const InvalidArgument& e) {
+          throw ProtocolError(r.type, std::string("would leave the camera out of range (") + e.what() + ")");
+        }
     } catch (...) {
       scene_ = before;
       if (view_) view_->parts() = parts_before;

@@ -7,7 +7,7 @@
 #   tests/fuzz/run.sh BUILD_DIR SECONDS [OUT_DIR]     (OUT_DIR default: out/fuzz; FUZZ_TARGETS="nrrd dicom" picks)
 # FUZZ_CORPUS=DIR keeps the corpora there. Long runs: FUZZ_JOBS=N runs N processes per target on one shared corpus, and FUZZ_RUNS=R stops
 # them after R executions in all (R/N each; SECONDS still bounds each). The readers' scratch files
-# FUZZ_MAX_LEN bounds an input (default 1 MiB; the long runs used 64 KiB). The readers' files
+# FUZZ_MAX_LEN bounds an input (default 1 MiB; the long runs used 64 KiB); FUZZ_TIMEOUT, one input's seconds (default 10; more on a loaded machine). The readers' files
 # go to /dev/shm where it is writable (a disk's page faults made them 5 to 7 times slower).
 # Exit 1 when a regression input or a new input crashes a target.
 set -uo pipefail
@@ -106,7 +106,7 @@ for t in ${FUZZ_TARGETS:-session names scene frame_header multipart nifti niftig
   [ -f "$root/tests/fuzz/$t.dict" ] && extra+=(-dict="$root/tests/fuzz/$t.dict")
   rm -rf "$out/$t.jobs" && mkdir -p "$out/$t.jobs"
   (cd "$out/$t.jobs" && ASAN_OPTIONS=detect_leaks=1:allocator_may_return_null=0 UBSAN_OPTIONS=print_stacktrace=1 \
-    "$bin" "${extra[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=3072 -malloc_limit_mb=512 -max_len="${FUZZ_MAX_LEN:-1048576}" \
+    "$bin" "${extra[@]}" -max_total_time="$seconds" -timeout="${FUZZ_TIMEOUT:-10}" -rss_limit_mb=3072 -malloc_limit_mb=512 -max_len="${FUZZ_MAX_LEN:-1048576}" \
       -print_final_stats=1 -artifact_prefix="$out/crashes/$t/" "$work/$t" >"$out/$t.log" 2>&1) && rc=0 || rc=$?
   # In fork mode libFuzzer exits with the status of its last child, an ignored GDCM failure
   # included: there a run that finished ("INFO: exiting") is judged by replaying what it kept.
