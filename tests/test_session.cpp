@@ -224,8 +224,20 @@ TEST(Session, PickThenSelectThePartUnderThePointer) {
   std::uint64_t total = 0;
   for (const auto& b : hist["bins"]) total += b.get<std::uint64_t>();
   EXPECT_GT(total, 0u);
-  // Without parts nothing is picked; with slabs the view's centre is on one of them.
-  EXPECT_EQ(f.send({{"id", 2}, {"type", "pick"}, {"x", 0.5}, {"y", 0.5}})["result"]["part"], -1);
+  // Without parts the whole volume is picked (part -1, with the ray's opacity and the point where
+  // it met the phantom, inside the volume's box); with slabs the view's centre is on one of them.
+  const json whole = f.send({{"id", 2}, {"type", "pick"}, {"x", 0.5}, {"y", 0.5}})["result"];
+  EXPECT_EQ(whole["part"], -1);
+  EXPECT_GT(whole["opacity"].get<double>(), 0.5) << whole.dump();  // issue 20: it was 0 on an opaque pixel
+  ASSERT_TRUE(whole.contains("point")) << whole.dump();
+  const auto corners = f.s.scene().volume->geometry().corners();
+  for (int a = 0; a < 3; ++a) {
+    double lo = 1e300, hi = -1e300;
+    for (const Vec3d& c : corners) lo = std::min(lo, c[a]), hi = std::max(hi, c[a]);
+    EXPECT_GE(whole["point"][a].get<double>(), lo - 1e-6) << whole.dump();
+    EXPECT_LE(whole["point"][a].get<double>(), hi + 1e-6) << whole.dump();
+  }
+  EXPECT_EQ(f.send({{"id", 8}, {"type", "pick"}, {"x", 0.0}, {"y", 0.0}})["result"]["opacity"], 0.0);
   f.send({{"id", 3}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "x"}, {"count", 3}}}}}});
   const json p = f.send({{"id", 4}, {"type", "pick"}, {"x", 0.5}, {"y", 0.5}})["result"];
   ASSERT_GE(p["part"].get<int>(), 0) << p.dump();

@@ -511,10 +511,15 @@ void Session::on(const api::PacsSearch& b, Call& call) {
 
 void Session::on(const api::Pick& b, Call& call) {
   need_volume(call);
-  const Scene cur = current_scene(call.now_us);
+  Scene cur = current_scene(call.now_us);
+  // Without parts the whole volume is what is drawn: it is picked as one part (an empty region
+  // is the whole volume), answered as part -1 with the opacity and point where the ray met it.
+  const bool whole = cur.parts.empty();
+  if (whole) cur.parts.emplace_back();
   const Pick p = pick_part(cur, b.x, b.y);
-  call.result = json{{"part", p.part}, {"opacity", p.opacity}};
-  if (p.part >= 0) {
+  call.result = json{{"part", whole ? -1 : p.part}, {"opacity", p.opacity}};
+  if (whole && p.part >= 0) call.result["point"] = {p.point.x, p.point.y, p.point.z};
+  if (!whole && p.part >= 0) {
     const ScenePart& part = cur.parts[std::size_t(p.part)];
     call.result["name"] = part.name;
     call.result["labels"] = part.labels;
