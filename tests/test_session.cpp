@@ -579,5 +579,24 @@ TEST(Session, AMoveThatWouldLeaveTheCamerasRangeIsRefused) {
   EXPECT_NO_THROW(f.s.take_frame(f.now));
 }
 
+// Issue 20: a `cut` at rest (no explode factor) streamed identical frames for the animation's
+// length; a layout that moves nothing is no animation: one frame, then the still.
+TEST(Session, ACutAtRestIsOneFrameNotABurst) {
+  Fixture f;
+  f.open();
+  f.s.take_frame(f.now);
+  f.send({{"id", 2}, {"type", "frame_ack"}, {"frame", 1}});
+  ASSERT_EQ(f.send({{"id", 3}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}}})["type"], "ack");
+  ASSERT_TRUE(f.s.frame_due(f.now));
+  f.s.take_frame(f.now);
+  f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 2}});
+  EXPECT_FALSE(f.s.frame_due(f.now + 50'000)) << "no burst of identical frames";
+  // A layout that moves the parts does animate.
+  ASSERT_EQ(f.send({{"id", 5}, {"type", "layout"}, {"layout", {{"factor", 1}}}, {"animation", 0.5}})["type"], "ack");
+  f.s.take_frame(f.now);
+  f.send({{"id", 6}, {"type", "frame_ack"}, {"frame", 3}});
+  EXPECT_TRUE(f.s.frame_due(f.now + 50'000)) << "moving parts stream frames";
+}
+
 }  // namespace
 }  // namespace cutaway::server

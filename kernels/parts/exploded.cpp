@@ -240,6 +240,9 @@ bool ExplodedView::set_layout(const ExplodeSpec& ex, const Vec3d& eye, double no
   // The new animation starts where the parts are now (mid-way through the last one, perhaps).
   from_ = animate(from_, to_, now_s - start_s_, animation_s_);
   to_ = result_.offsets;
+  moving_ = false;
+  for (std::size_t i = 0; i < from_.size() && i < to_.size() && !moving_; ++i)
+    moving_ = from_[i].x != to_[i].x || from_[i].y != to_[i].y || from_[i].z != to_[i].z;
   start_s_ = now_s;
   spec_ = ex;
   eye_ = eye;

@@ -89,7 +89,10 @@ class ExplodedView {
   // function) is the caller's to set through parts().
   const std::vector<ScenePart>& parts_at(double now_s);
   std::vector<ScenePart>& parts() { return parts_; }
-  bool animating(double now_s) const { return now_s < start_s_ + animation_s_; }
+  // Whether the parts are still moving: within the animation's time, and going somewhere (a
+  // layout that leaves every part where it was, as a fresh cut at rest does, is no animation:
+  // it used to stream identical frames for the animation's length).
+  bool animating(double now_s) const { return moving_ && now_s < start_s_ + animation_s_; }
   std::uint64_t solves() const { return solves_; }
   const CutSpec& cut() const { return cut_; }
   const LayoutResult& layout() const { return result_; }
@@ -104,6 +107,7 @@ class ExplodedView {
   bool solved_ = false;
   LayoutResult result_;
   std::vector<Vec3d> from_, to_;
+  bool moving_ = false;  // from_ and to_ differ
   double start_s_ = 0, animation_s_ = 0.4;
   std::uint64_t solves_ = 0;
 };
