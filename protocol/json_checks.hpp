@@ -21,17 +21,21 @@ using nlohmann::json;
 [[noreturn]] inline void bad(const std::string& field, const std::string& what) { throw ProtocolError(field, what); }
 
 // Unknown fields are errors naming the field and the allowed ones (`keys` and `more`).
-inline void only_keys(const json& j, const std::string& field, std::initializer_list<const char*> keys,
-                      std::initializer_list<const char*> more = {}) {
+inline void only_keys(const json& j, const std::string& field, std::set<std::string> allowed) {
   if (!j.is_object()) bad(field, "must be an object");
-  std::set<std::string> allowed(keys.begin(), keys.end());
-  allowed.insert(more.begin(), more.end());
   for (auto it = j.begin(); it != j.end(); ++it)
     if (!allowed.count(it.key())) {
       std::string list;
       for (const auto& k : allowed) list += (list.empty() ? "" : ", ") + k;
       bad(field + "." + it.key(), "unknown field (allowed: " + list + ")");
     }
+}
+
+inline void only_keys(const json& j, const std::string& field, std::initializer_list<const char*> keys,
+                      std::initializer_list<const char*> more = {}) {
+  std::set<std::string> allowed(keys.begin(), keys.end());
+  allowed.insert(more.begin(), more.end());
+  only_keys(j, field, std::move(allowed));
 }
 
 // A bound as a client reads it: 256, not 256.0; 1e-06 and 9.0072e+15 in %g's form.

@@ -14,12 +14,39 @@ namespace cutaway::api {
 using nlohmann::json;
 using namespace json_checks;
 
+const std::vector<RequestSpec>& request_specs() {
+  static const std::vector<RequestSpec> s = {
+      {"hello", {"version", "client"}, {"version"}},
+      {"list_volumes", {}, {}},
+      {"open_volume", {"name", "labels"}, {"name"}},
+      {"camera", {"camera"}, {"camera"}},
+      {"orbit", {"azimuth", "elevation"}, {}},
+      {"pan", {"dx", "dy"}, {}},
+      {"zoom", {"factor"}, {"factor"}},
+      {"transfer_function", {"transfer_function"}, {"transfer_function"}},
+      {"window", {"width", "level"}, {"width", "level"}},
+      {"cut", {"cut"}, {"cut"}},
+      {"parts", {"parts", "context_opacity"}, {}},
+      {"layout", {"layout", "animation"}, {"layout"}},
+      {"quality", {"interactive", "still", "idle"}, {}},
+      {"size", {"width", "height", "device_pixel_ratio"}, {"width", "height"}},
+      {"still", {}, {}},
+      {"get_scene", {}, {}},
+      {"set_scene", {"scene"}, {"scene"}},
+      {"frame_ack", {"frame"}, {"frame"}},
+      {"close", {}, {}},
+      {"pick", {"x", "y"}, {"x", "y"}},
+      {"pacs_search", {"level", "patient_id", "date", "modality", "study"}, {}},
+  };
+  return s;
+}
+
 const std::vector<std::string>& request_types() {
-  static const std::vector<std::string> t = {"hello",   "list_volumes", "open_volume", "camera",     "orbit",
-                                             "pan",     "zoom",         "transfer_function", "window", "cut",
-                                             "parts",   "layout",       "quality",     "size",       "still",
-                                             "get_scene", "set_scene",  "frame_ack",   "close",      "pick",
-                                             "pacs_search"};
+  static const std::vector<std::string> t = [] {
+    std::vector<std::string> v;
+    for (const RequestSpec& r : request_specs()) v.push_back(r.type);
+    return v;
+  }();
   return t;
 }
 
@@ -27,24 +54,33 @@ namespace {
 
 Body parse_body(const std::string& type, const json& j) {
   const std::string f = type;
-  auto keys = [&](std::initializer_list<const char*> k) { only_keys(j, f, k, {"id", "type"}); };
+  // The allowed fields are the registry's (request_specs), so the parser cannot drift from it.
+  auto keys = [&] {
+    for (const RequestSpec& r : request_specs())
+      if (r.type == type) {
+        std::set<std::string> k(r.fields.begin(), r.fields.end());
+        k.insert({"id", "type"});
+        only_keys(j, f, std::move(k));
+        return;
+      }
+  };
   auto need = [&](const char* k) -> const json& {
     if (!j.contains(k)) bad(f + "." + k, "required");
     return j[k];
   };
   if (type == "hello") {
-    keys({"version", "client"});
+    keys();
     Hello h;
     h.version = int(integer(need("version"), f + ".version", 1, 1000));
     if (j.contains("client")) h.client = string(j["client"], f + ".client").substr(0, 200);
     return h;
   }
   if (type == "list_volumes") {
-    keys({});
+    keys();
     return ListVolumes{};
   }
   if (type == "open_volume") {
-    keys({"name", "labels"});
+    keys();
     OpenVolume o;
     o.name = string(need("name"), f + ".name");
     if (j.contains("labels")) o.labels = string(j["labels"], f + ".labels");
@@ -52,27 +88,27 @@ Body parse_body(const std::string& type, const json& j) {
     return o;
   }
   if (type == "camera") {
-    keys({"camera"});
+    keys();
     const json& c = need("camera");
     if (!c.is_object()) bad(f + ".camera", "must be an object");
     return SetCamera{c};
   }
   if (type == "orbit") {
-    keys({"azimuth", "elevation"});
+    keys();
     Orbit o;
     if (j.contains("azimuth")) o.azimuth = number(j["azimuth"], f + ".azimuth", -360, 360);
     if (j.contains("elevation")) o.elevation = number(j["elevation"], f + ".elevation", -180, 180);
     return o;
   }
   if (type == "pan") {
-    keys({"dx", "dy"});
+    keys();
     Pan p;
     if (j.contains("dx")) p.dx = number(j["dx"], f + ".dx", -100, 100);
     if (j.contains("dy")) p.dy = number(j["dy"], f + ".dy", -100, 100);
     return p;
   }
   if (type == "pacs_search") {
-    keys({"level", "patient_id", "date", "modality", "study"});
+    keys();
     PacsSearch q;
     auto text = [&](const char* k, std::size_t max, const char* allowed) {
       if (!j.contains(k)) return std::string();
@@ -91,32 +127,32 @@ Body parse_body(const std::string& type, const json& j) {
     return q;
   }
   if (type == "pick") {
-    keys({"x", "y"});
+    keys();
     return Pick{number(need("x"), f + ".x", 0, 1), number(need("y"), f + ".y", 0, 1)};
   }
   if (type == "zoom") {
-    keys({"factor"});
+    keys();
     return Zoom{number(need("factor"), f + ".factor", 1e-3, 1e3)};
   }
   if (type == "transfer_function") {
-    keys({"transfer_function"});
+    keys();
     const json& t = need("transfer_function");
     if (!t.is_object()) bad(f + ".transfer_function", "must be an object");
     return SetTransferFunction{t};
   }
   if (type == "window") {
-    keys({"width", "level"});
+    keys();
     return SetWindow{number(need("width"), f + ".width", 1e-6, 1e9), number(need("level"), f + ".level", -1e9, 1e9)};
   }
   if (type == "cut") {
-    keys({"cut"});
+    keys();
     SetCut c;
     const json& v = need("cut");
     if (!v.is_null()) c.cut = cut_from_json(v, f + ".cut");
     return c;
   }
   if (type == "parts") {
-    keys({"parts", "context_opacity"});
+    keys();
     SetParts p;
     if (j.contains("parts")) {
       if (!j["parts"].is_array() || j["parts"].size() > std::size_t(kMaxParts)) bad(f + ".parts", "must be an array of at most 256 entries");
@@ -126,14 +162,14 @@ Body parse_body(const std::string& type, const json& j) {
     return p;
   }
   if (type == "layout") {
-    keys({"layout", "animation"});
+    keys();
     SetLayout l;
     layout_from_json(need("layout"), f + ".layout", l.layout, l.select_label);
     if (j.contains("animation")) l.animation_s = number(j["animation"], f + ".animation", 0, 60);
     return l;
   }
   if (type == "quality") {
-    keys({"interactive", "still", "idle"});
+    keys();
     SetQuality q;
     if (j.contains("interactive")) q.interactive = quality_from_json(j["interactive"], f + ".interactive");
     if (j.contains("still")) q.still = quality_from_json(j["still"], f + ".still");
@@ -141,7 +177,7 @@ Body parse_body(const std::string& type, const json& j) {
     return q;
   }
   if (type == "size") {
-    keys({"width", "height", "device_pixel_ratio"});
+    keys();
     SetSize z;
     z.width = int(integer(need("width"), f + ".width", 1, 8192));
     z.height = int(integer(need("height"), f + ".height", 1, 8192));
@@ -151,26 +187,26 @@ Body parse_body(const std::string& type, const json& j) {
     return z;
   }
   if (type == "still") {
-    keys({});
+    keys();
     return RequestStill{};
   }
   if (type == "get_scene") {
-    keys({});
+    keys();
     return GetScene{};
   }
   if (type == "set_scene") {
-    keys({"scene"});
+    keys();
     SetScene s;
     s.raw = need("scene");
     s.document = scene_document_from_json(s.raw);
     return s;
   }
   if (type == "frame_ack") {
-    keys({"frame"});
+    keys();
     return FrameAck{std::uint64_t(integer(need("frame"), f + ".frame", 0, 9.007199254740992e15))};
   }
   if (type == "close") {
-    keys({});
+    keys();
     return Close{};
   }
   std::string list;

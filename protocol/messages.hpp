@@ -108,6 +108,15 @@ struct Request {
 // Every request type's name, in the order of Body's alternatives.
 const std::vector<std::string>& request_types();
 
+// The protocol's request registry: each type's fields (besides `id` and `type`) and which of
+// them are required. The parser takes its allowed fields from here, and a test holds
+// PROTOCOL.md's table and the JSON Schema to it (Messages.TheDocumentAndTheSchemaMatchTheRegistry).
+struct RequestSpec {
+  std::string type;
+  std::vector<std::string> fields, required;
+};
+const std::vector<RequestSpec>& request_specs();  // in request_types() order
+
 // A request that could not be parsed: the id when one was readable (else -1), the field at
 // fault, and what is wrong (with the allowed range).
 class RequestError : public ProtocolError {

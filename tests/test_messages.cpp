@@ -4,6 +4,8 @@
 // the field (and the id when readable), never anything else; the frame header's bytes.
 
 #include <gtest/gtest.h>
+#include <algorithm>
+#include <map>
 #include <set>
 #include <fstream>
 
@@ -66,6 +68,63 @@ TEST(Messages, EveryProtocolMdExampleRoundTrips) {
   }
   EXPECT_GE(requests, int(request_types().size()));
   for (const std::string& t : request_types()) EXPECT_TRUE(types.count(t)) << "no PROTOCOL.md example of " << t;
+}
+
+// Issue 20: the document, the schema and the code cannot drift. The registry (request_specs) is
+// what the parser allows; PROTOCOL.md's table names every field of every type, the schema's
+// req_TYPE has exactly those properties and required ones, and the parser requires what the
+// registry says (a missing required field is "required"; a missing optional one is not).
+TEST(Messages, TheDocumentAndTheSchemaMatchTheRegistry) {
+  std::ifstream sin(std::string(CUTAWAY_SOURCE_DIR) + "/protocol/cutaway-protocol.schema.json");
+  ASSERT_TRUE(sin);
+  const json schema = json::parse(sin);
+  std::ifstream din(std::string(CUTAWAY_SOURCE_DIR) + "/protocol/PROTOCOL.md");
+  std::map<std::string, std::string> rows;  // type -> its table row's fields cell
+  for (std::string line; std::getline(din, line);) {
+    if (line.rfind("| `", 0) != 0) continue;
+    const std::size_t e = line.find("` |");
+    const std::size_t cell = line.find(" | ", e + 1);
+    if (e == std::string::npos || cell == std::string::npos) continue;
+    const std::size_t end = line.find(" | ", cell + 3);
+    rows[line.substr(3, e - 3)] = line.substr(cell + 3, end == std::string::npos ? std::string::npos : end - cell - 3);
+  }
+  std::set<std::string> schema_types;
+  for (const auto& [k, v] : schema["$defs"].items())
+    if (k.rfind("req_", 0) == 0) schema_types.insert(k.substr(4));
+  const auto ex = examples();
+  ASSERT_EQ(ex.size(), request_specs().size());
+  for (std::size_t i = 0; i < request_specs().size(); ++i) {
+    const RequestSpec& spec = request_specs()[i];
+    SCOPED_TRACE(spec.type);
+    EXPECT_EQ(request_types()[i], spec.type);
+    ASSERT_TRUE(schema_types.count(spec.type)) << "no req_" << spec.type << " in the schema";
+    schema_types.erase(spec.type);
+    const json& def = schema["$defs"]["req_" + spec.type];
+    std::set<std::string> props, required;
+    for (const auto& [k, v] : def["properties"].items())
+      if (k != "id" && k != "type") props.insert(k);
+    for (const auto& k : def.value("required", json::array()))
+      if (k != "id" && k != "type") required.insert(k.get<std::string>());
+    EXPECT_EQ(props, std::set<std::string>(spec.fields.begin(), spec.fields.end())) << "the schema's properties";
+    EXPECT_EQ(required, std::set<std::string>(spec.required.begin(), spec.required.end())) << "the schema's required";
+    ASSERT_TRUE(rows.count(spec.type)) << "no PROTOCOL.md table row";
+    for (const std::string& f : spec.fields)
+      EXPECT_NE(rows[spec.type].find("`" + f + "`"), std::string::npos) << "PROTOCOL.md's row does not name " << f;
+    // The parser requires exactly the registry's required fields.
+    json full = ex[i];
+    for (const std::string& f : spec.fields) {
+      json without = full;
+      without.erase(f);
+      const bool needed = std::count(spec.required.begin(), spec.required.end(), f) > 0;
+      try {
+        (void)parse_request(without.dump());
+        EXPECT_FALSE(needed) << f << " is required but a request without it parsed";
+      } catch (const RequestError& e) {
+        EXPECT_EQ(e.message() == "required", needed) << f << ": " << e.field() << " " << e.message();
+      }
+    }
+  }
+  EXPECT_TRUE(schema_types.empty()) << "schema types the code does not know: " << *schema_types.begin();
 }
 
 TEST(Messages, EveryTypeParsesAndRoundTrips) {
