@@ -31,7 +31,8 @@ for e in examples:
     if errs:
         failures += 1
         print(f"FAIL {json.dumps(e)[:100]}: {errs[0].message[:200]}")
-table = set(re.findall(r"^\| `([a-z_]+)` \|", doc, re.M))
+requests_section = doc.split("\n## Requests")[1].split("\n## ")[0]  # the request table (not the error codes')
+table = set(re.findall(r"^\| `([a-z_]+)` \|", requests_section, re.M))
 in_schema = {d["properties"]["type"]["const"] for k, d in schema["$defs"].items() if k.startswith("req_")}
 shown = {e["type"] for e in examples if e["type"] not in ("ack", "error", "event")}
 if in_schema != table:

@@ -147,8 +147,10 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
     const std::uint64_t t = now_us();
     ++srv_.metrics.requests;
     nlohmann::json reply;
-    // A token bucket per session: a flood gets errors, not service.
-    tokens_ = std::min(double(srv_.cfg.max_requests_per_s),
+    // A token bucket per session: a flood gets errors, not service. It holds kBurst requests
+    // (fewer where the rate is lower) and refills at the rate, so the first refusal of a flood
+    // comes after the same count however long the session was quiet (PROTOCOL.md, Limits).
+    tokens_ = std::min(std::min(kBurst, double(srv_.cfg.max_requests_per_s)),
                        tokens_ + double(t - last_us_) * 1e-6 * srv_.cfg.max_requests_per_s);
     last_us_ = t;
     if (!ws_.got_text()) {
@@ -355,7 +357,8 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
   std::deque<std::pair<std::shared_ptr<const std::string>, bool>> queue_;
   std::uint64_t queued_bytes_ = 0;
   bool closing_ = false, dead_ = false, finished_ = false;
-  double tokens_ = 50;
+  static constexpr double kBurst = 50;
+  double tokens_ = kBurst;
   std::uint64_t last_us_ = now_us();
   std::shared_ptr<void> ticket_;  // this connection's place in the connection counts
   std::string peer_;              // the client's address (for logs; never a patient's data)
