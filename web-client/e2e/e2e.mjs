@@ -5,50 +5,15 @@
 // reconnects with its scene. Screenshots go to $CUTAWAY_E2E_OUT (default ../out/e2e).
 // Usage: node e2e/e2e.mjs [path/to/cutaway-server]
 import { chromium } from "playwright-core";
-import { spawn } from "node:child_process";
 import { mkdirSync } from "node:fs";
-import { createServer } from "node:net";
 import path from "node:path";
-import { fileURLToPath } from "node:url";
+import { freePort, root, startServer as start, stopServer } from "./harness.mjs";
 import { canvasInfo } from "./view.mjs";
 
-const here = path.dirname(fileURLToPath(import.meta.url));
-const root = path.resolve(here, "../..");
 const serverBin = process.argv[2] ?? path.join(root, "build/tools/cutaway-server");
 const out = process.env.CUTAWAY_E2E_OUT ?? path.join(root, "out/e2e");
 mkdirSync(out, { recursive: true });
-
-function freePort() {
-  return new Promise((resolve) => {
-    const s = createServer();
-    s.listen(0, "127.0.0.1", () => {
-      const p = s.address().port;
-      s.close(() => resolve(p));
-    });
-  });
-}
-
-function startServer(port) {
-  const p = spawn(serverBin, ["--port", String(port), "--backend", "cpu", "--web-root", path.join(root, "web-client/public"),
-    "--scene", path.join(root, "protocol/examples/demo_scene.json"), "--drain-seconds", "15"], { stdio: ["ignore", "pipe", "pipe"] });
-  p.log = "";
-  p.stdout.on("data", (d) => (p.log += String(d)));
-  p.stderr.on("data", (d) => process.stderr.write(`[server] ${d}`));
-  return new Promise((resolve, reject) => {
-    p.stdout.on("data", (d) => {
-      if (String(d).includes("listening")) resolve(p);
-    });
-    p.on("exit", (c) => reject(new Error(`server exited ${c}`)));
-  });
-}
-
-function stopServer(p) {
-  return new Promise((resolve) => {
-    p.removeAllListeners("exit");
-    p.on("exit", resolve);
-    p.kill("SIGTERM");
-  });
-}
+const startServer = (port) => start(serverBin, port);
 
 let failures = 0;
 function check(cond, what) {
