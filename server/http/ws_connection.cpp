@@ -147,11 +147,13 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
     const std::uint64_t t = now_us();
     ++srv_.metrics.requests;
     nlohmann::json reply;
-    // A token bucket per session: a flood gets errors, not service. It holds kBurst requests
-    // (fewer where the rate is lower) and refills at the rate, so the first refusal of a flood
-    // comes after the same count however long the session was quiet (PROTOCOL.md, Limits).
-    tokens_ = std::min(std::min(kBurst, double(srv_.cfg.max_requests_per_s)),
-                       tokens_ + double(t - last_us_) * 1e-6 * srv_.cfg.max_requests_per_s);
+    // A token bucket per session: a flood gets errors, not service. It holds one second's
+    // requests, starts full and refills at the rate, so a flood's first refusal comes after the
+    // same count however long the session was quiet (it started at 50 and grew to the rate:
+    // the first refusal came anywhere from request 134 to 856). A second's room, not less,
+    // because the server reads a client's messages in bursts when it is busy (PROTOCOL.md, Limits).
+    const double rate = double(srv_.cfg.max_requests_per_s);
+    tokens_ = tokens_ < 0 ? rate : std::min(rate, tokens_ + double(t - last_us_) * 1e-6 * rate);
     last_us_ = t;
     if (!ws_.got_text()) {
       buffer_.consume(buffer_.size());
@@ -357,8 +359,7 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
   std::deque<std::pair<std::shared_ptr<const std::string>, bool>> queue_;
   std::uint64_t queued_bytes_ = 0;
   bool closing_ = false, dead_ = false, finished_ = false;
-  static constexpr double kBurst = 50;
-  double tokens_ = kBurst;
+  double tokens_ = -1;  // the rate bucket; -1 until the first request fills it
   std::uint64_t last_us_ = now_us();
   std::shared_ptr<void> ticket_;  // this connection's place in the connection counts
   std::string peer_;              // the client's address (for logs; never a patient's data)
