@@ -329,7 +329,10 @@ TEST(Scheduler, AFailingFrameIsToldOnceAndNotRetriedUntilNewInput) {
   std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the animation runs on
   EXPECT_EQ(r.sink->texts, 1) << "one error for one cause";
   EXPECT_EQ(fr->calls, 1) << "not retried while nothing changes";
-  EXPECT_NE(r.sink->last_text.find("the device is lost"), std::string::npos) << r.sink->last_text;
+  {
+    std::lock_guard<std::mutex> l(r.sink->m);
+    EXPECT_NE(r.sink->last_text.find("the device is lost"), std::string::npos) << r.sink->last_text;
+  }
   for (int i = 0; i < 5; ++i) {
     ASSERT_EQ(r.send({{"id", 10 + i}, {"type", "orbit"}, {"azimuth", 1}})["type"], "ack");
     r.scheduler.changed(r.slot);
