@@ -243,8 +243,9 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
   Call c{r, now_us};
   // Requests that change looks in place are checked on the scene they make, and undone where it
   // could not be drawn (the others build their scene anew and check it before they commit).
-  // So are relative camera moves: a zoom or pan repeated until the camera leaves the range a
-  // camera may have (1e9 mm, a focal distance above 1e-9 mm) is refused, not failed at render.
+  // Camera moves likewise: a zoom or pan repeated until the camera leaves the range a camera may
+  // have (1e9 mm, a focal distance above 1e-9 mm) is refused, not failed at render. A move backs
+  // up the camera alone (it comes at pointer rate); a look change the scene and the parts.
   const bool looks = std::holds_alternative<api::SetTransferFunction>(r.body) ||
                      std::holds_alternative<api::SetWindow>(r.body) ||
                      std::holds_alternative<api::SetParts>(r.body);
@@ -252,33 +253,34 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
                      std::holds_alternative<api::Pan>(r.body) ||
                      std::holds_alternative<api::Zoom>(r.body) ||
                      std::holds_alternative<api::SetCamera>(r.body);
-  if ((looks || moves) && scene_.volume) {
+  const auto handle = [&] { std::visit([&](const auto& b) { on(b, c); }, r.body); };
+  if (moves && scene_.volume) {
+    const Camera before = scene_.camera;
+    handle();
+    try {
+      validate(scene_.camera);
+    } catch (const InvalidArgument& e) {
+      scene_.camera = before;
+      throw ProtocolError(r.type, std::string("would leave the camera out of range (") + e.what() + ")");
+    }
+  } else if (looks && scene_.volume) {
     const Scene before = scene_;
     const std::vector<ScenePart> parts_before = view_ ? view_->parts() : std::vector<ScenePart>{};
     try {
-      std::visit([&](const auto& b) { on(b, c); }, r.body);
-      if (looks) check_drawable(current_scene(now_us), r.type);
-      if (moves) try {
-          validate(scene_.camera);
-        } catch (const InvalidArgument& e) {
-          throw ProtocolError(r.type, std::string("would leave the camera out of range (") + e.what() + ")");
-        }
+      handle();
+      check_drawable(current_scene(now_us), r.type);
     } catch (...) {
       scene_ = before;
       if (view_) view_->parts() = parts_before;
       throw;
     }
   } else {
-    std::visit([&](const auto& b) { on(b, c); }, r.body);
+    handle();
   }
   // Requests that move the camera say where the view now faces, so that clients can label the
   // patient's directions (L/R, A/P, S/I) on the screen's edges.
-  if (scene_.volume &&
-      (std::holds_alternative<api::Orbit>(r.body) || std::holds_alternative<api::Pan>(r.body) ||
-       std::holds_alternative<api::Zoom>(r.body) ||
-       std::holds_alternative<api::SetCamera>(r.body) ||
-       std::holds_alternative<api::OpenVolume>(r.body) ||
-       std::holds_alternative<api::SetScene>(r.body)))
+  if (scene_.volume && (moves || std::holds_alternative<api::OpenVolume>(r.body) ||
+                        std::holds_alternative<api::SetScene>(r.body)))
     c.result["view"] = view_axes(scene_.camera);
   if (c.changes) {
     ++version_;
@@ -511,6 +513,7 @@ void Session::on(const api::PacsSearch& b, Call& call) {
 
 void Session::on(const api::Pick& b, Call& call) {
   need_volume(call);
+  call.changes = false;
   Scene cur = current_scene(call.now_us);
   // Without parts the whole volume is what is drawn: it is picked as one part (an empty region
   // is the whole volume), answered as part -1 with the opacity and point where the ray met it.
@@ -518,14 +521,12 @@ void Session::on(const api::Pick& b, Call& call) {
   if (whole) cur.parts.emplace_back();
   const Pick p = pick_part(cur, b.x, b.y);
   call.result = json{{"part", whole ? -1 : p.part}, {"opacity", p.opacity}};
-  if (whole && p.part >= 0) call.result["point"] = {p.point.x, p.point.y, p.point.z};
-  if (!whole && p.part >= 0) {
-    const ScenePart& part = cur.parts[std::size_t(p.part)];
-    call.result["name"] = part.name;
-    call.result["labels"] = part.labels;
-    call.result["point"] = {p.point.x, p.point.y, p.point.z};
-  }
-  call.changes = false;
+  if (p.part < 0) return;
+  call.result["point"] = {p.point.x, p.point.y, p.point.z};
+  if (whole) return;
+  const ScenePart& part = cur.parts[std::size_t(p.part)];
+  call.result["name"] = part.name;
+  call.result["labels"] = part.labels;
 }
 
 // The scene as a document that restores it: with a live cut, the cut, its layout and each part's
