@@ -20,14 +20,15 @@ using nlohmann::json;
 
 [[noreturn]] inline void bad(const std::string& field, const std::string& what) { throw ProtocolError(field, what); }
 
-// Unknown fields are errors naming the field and the allowed ones (`keys` and `more`).
+// Unknown fields are errors naming the field and the allowed ones (`keys` and `more`); `field`
+// is the object's path from the request ("" for the request itself).
 inline void only_keys(const json& j, const std::string& field, std::set<std::string> allowed) {
   if (!j.is_object()) bad(field, "must be an object");
   for (auto it = j.begin(); it != j.end(); ++it)
     if (!allowed.count(it.key())) {
       std::string list;
       for (const auto& k : allowed) list += (list.empty() ? "" : ", ") + k;
-      bad(field + "." + it.key(), "unknown field (allowed: " + list + ")");
+      bad(field.empty() ? it.key() : field + "." + it.key(), "unknown field (allowed: " + list + ")");
     }
 }
 

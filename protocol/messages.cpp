@@ -53,26 +53,26 @@ const std::vector<std::string>& request_types() {
 namespace {
 
 Body parse_body(const std::string& type, const json& j) {
-  const std::string f = type;
+  // Field paths are rooted at the request: `factor`, `scene.parts[3].transfer_function.opacity[1][1]`.
   // The allowed fields are the registry's (request_specs), so the parser cannot drift from it.
   auto keys = [&] {
     for (const RequestSpec& r : request_specs())
       if (r.type == type) {
         std::set<std::string> k(r.fields.begin(), r.fields.end());
         k.insert({"id", "type"});
-        only_keys(j, f, std::move(k));
+        only_keys(j, "", std::move(k));
         return;
       }
   };
   auto need = [&](const char* k) -> const json& {
-    if (!j.contains(k)) bad(f + "." + k, "required");
+    if (!j.contains(k)) bad(std::string(k), "required");
     return j[k];
   };
   if (type == "hello") {
     keys();
     Hello h;
-    h.version = int(integer(need("version"), f + ".version", 1, 1000));
-    if (j.contains("client")) h.client = string(j["client"], f + ".client").substr(0, 200);
+    h.version = int(integer(need("version"), "version", 1, 1000));
+    if (j.contains("client")) h.client = string(j["client"], "client").substr(0, 200);
     return h;
   }
   if (type == "list_volumes") {
@@ -82,29 +82,29 @@ Body parse_body(const std::string& type, const json& j) {
   if (type == "open_volume") {
     keys();
     OpenVolume o;
-    o.name = string(need("name"), f + ".name");
-    if (j.contains("labels")) o.labels = string(j["labels"], f + ".labels");
-    if (o.name.empty() || o.name.size() > 4096) bad(f + ".name", "must be 1 to 4096 characters");
+    o.name = string(need("name"), "name");
+    if (j.contains("labels")) o.labels = string(j["labels"], "labels");
+    if (o.name.empty() || o.name.size() > 4096) bad("name", "must be 1 to 4096 characters");
     return o;
   }
   if (type == "camera") {
     keys();
     const json& c = need("camera");
-    if (!c.is_object()) bad(f + ".camera", "must be an object");
+    if (!c.is_object()) bad("camera", "must be an object");
     return SetCamera{c};
   }
   if (type == "orbit") {
     keys();
     Orbit o;
-    if (j.contains("azimuth")) o.azimuth = number(j["azimuth"], f + ".azimuth", -360, 360);
-    if (j.contains("elevation")) o.elevation = number(j["elevation"], f + ".elevation", -180, 180);
+    if (j.contains("azimuth")) o.azimuth = number(j["azimuth"], "azimuth", -360, 360);
+    if (j.contains("elevation")) o.elevation = number(j["elevation"], "elevation", -180, 180);
     return o;
   }
   if (type == "pan") {
     keys();
     Pan p;
-    if (j.contains("dx")) p.dx = number(j["dx"], f + ".dx", -100, 100);
-    if (j.contains("dy")) p.dy = number(j["dy"], f + ".dy", -100, 100);
+    if (j.contains("dx")) p.dx = number(j["dx"], "dx", -100, 100);
+    if (j.contains("dy")) p.dy = number(j["dy"], "dy", -100, 100);
     return p;
   }
   if (type == "pacs_search") {
@@ -112,78 +112,78 @@ Body parse_body(const std::string& type, const json& j) {
     PacsSearch q;
     auto text = [&](const char* k, std::size_t max, const char* allowed) {
       if (!j.contains(k)) return std::string();
-      const std::string v = string(j[k], f + "." + k);
+      const std::string v = string(j[k], std::string(k));
       if (v.size() > max || (allowed && v.find_first_not_of(allowed) != std::string::npos))
-        bad(f + "." + k, std::string("at most ") + std::to_string(max) + " characters" + (allowed ? std::string(" of ") + allowed : ""));
+        bad(std::string(k), std::string("at most ") + std::to_string(max) + " characters" + (allowed ? std::string(" of ") + allowed : ""));
       return v;
     };
-    if (j.contains("level")) q.level = string(j["level"], f + ".level");
-    if (q.level != "studies" && q.level != "series") bad(f + ".level", "must be studies or series");
+    if (j.contains("level")) q.level = string(j["level"], "level");
+    if (q.level != "studies" && q.level != "series") bad("level", "must be studies or series");
     q.patient_id = text("patient_id", 64, nullptr);
     q.date = text("date", 17, "0123456789-");
     q.modality = text("modality", 16, "ABCDEFGHIJKLMNOPQRSTUVWXYZ");
     q.study = text("study", 64, "0123456789.");
-    if (q.level == "series" && q.study.empty()) bad(f + ".study", "required for level series");
+    if (q.level == "series" && q.study.empty()) bad("study", "required for level series");
     return q;
   }
   if (type == "pick") {
     keys();
-    return Pick{number(need("x"), f + ".x", 0, 1), number(need("y"), f + ".y", 0, 1)};
+    return Pick{number(need("x"), "x", 0, 1), number(need("y"), "y", 0, 1)};
   }
   if (type == "zoom") {
     keys();
-    return Zoom{number(need("factor"), f + ".factor", 1e-3, 1e3)};
+    return Zoom{number(need("factor"), "factor", 1e-3, 1e3)};
   }
   if (type == "transfer_function") {
     keys();
     const json& t = need("transfer_function");
-    if (!t.is_object()) bad(f + ".transfer_function", "must be an object");
+    if (!t.is_object()) bad("transfer_function", "must be an object");
     return SetTransferFunction{t};
   }
   if (type == "window") {
     keys();
-    return SetWindow{number(need("width"), f + ".width", 1e-6, 1e9), number(need("level"), f + ".level", -1e9, 1e9)};
+    return SetWindow{number(need("width"), "width", 1e-6, 1e9), number(need("level"), "level", -1e9, 1e9)};
   }
   if (type == "cut") {
     keys();
     SetCut c;
     const json& v = need("cut");
-    if (!v.is_null()) c.cut = cut_from_json(v, f + ".cut");
+    if (!v.is_null()) c.cut = cut_from_json(v, "cut");
     return c;
   }
   if (type == "parts") {
     keys();
     SetParts p;
     if (j.contains("parts")) {
-      if (!j["parts"].is_array() || j["parts"].size() > std::size_t(kMaxParts)) bad(f + ".parts", "must be an array of at most 256 entries");
+      if (!j["parts"].is_array() || j["parts"].size() > std::size_t(kMaxParts)) bad("parts", "must be an array of at most 256 entries");
       p.parts = j["parts"];
     }
-    if (j.contains("context_opacity")) p.context_opacity = number(j["context_opacity"], f + ".context_opacity", 0, 10);
+    if (j.contains("context_opacity")) p.context_opacity = number(j["context_opacity"], "context_opacity", 0, 10);
     return p;
   }
   if (type == "layout") {
     keys();
     SetLayout l;
-    layout_from_json(need("layout"), f + ".layout", l.layout, l.select_label);
-    if (j.contains("animation")) l.animation_s = number(j["animation"], f + ".animation", 0, 60);
+    layout_from_json(need("layout"), "layout", l.layout, l.select_label);
+    if (j.contains("animation")) l.animation_s = number(j["animation"], "animation", 0, 60);
     return l;
   }
   if (type == "quality") {
     keys();
     SetQuality q;
-    if (j.contains("interactive")) q.interactive = quality_from_json(j["interactive"], f + ".interactive");
-    if (j.contains("still")) q.still = quality_from_json(j["still"], f + ".still");
-    if (j.contains("idle")) q.idle_s = number(j["idle"], f + ".idle", 0, 3600);
+    if (j.contains("interactive")) q.interactive = quality_from_json(j["interactive"], "interactive");
+    if (j.contains("still")) q.still = quality_from_json(j["still"], "still");
+    if (j.contains("idle")) q.idle_s = number(j["idle"], "idle", 0, 3600);
     return q;
   }
   if (type == "size") {
     keys();
     SetSize z;
-    z.width = int(integer(need("width"), f + ".width", 1, 8192));
-    z.height = int(integer(need("height"), f + ".height", 1, 8192));
-    if (j.contains("device_pixel_ratio")) z.device_pixel_ratio = number(j["device_pixel_ratio"], f + ".device_pixel_ratio", 0.25, 4);
+    z.width = int(integer(need("width"), "width", 1, 8192));
+    z.height = int(integer(need("height"), "height", 1, 8192));
+    if (j.contains("device_pixel_ratio")) z.device_pixel_ratio = number(j["device_pixel_ratio"], "device_pixel_ratio", 0.25, 4);
     if (double(z.width) * z.device_pixel_ratio > 8192 || double(z.height) * z.device_pixel_ratio > 8192)
-      bad(f + ".device_pixel_ratio", "width and height times the ratio must be at most 8192");
+      bad("device_pixel_ratio", "width and height times the ratio must be at most 8192");
     return z;
   }
   if (type == "still") {
@@ -203,7 +203,7 @@ Body parse_body(const std::string& type, const json& j) {
   }
   if (type == "frame_ack") {
     keys();
-    return FrameAck{std::uint64_t(integer(need("frame"), f + ".frame", 0, 9.007199254740992e15))};
+    return FrameAck{std::uint64_t(integer(need("frame"), "frame", 0, 9.007199254740992e15))};
   }
   if (type == "close") {
     keys();
@@ -230,6 +230,8 @@ Request parse_request(std::string_view text) {
       // The position, not the JSON library's internal text.
       throw ProtocolError("message", "not valid JSON (at byte " + std::to_string(e.byte) + " of " +
                                          std::to_string(text.size()) + ")");
+    } catch (const json::out_of_range&) {
+      throw ProtocolError("message", "not valid JSON (a number beyond a double's range)");
     }
     if (!j.is_object()) throw ProtocolError("message", "must be a JSON object");
     if (!j.contains("id")) throw ProtocolError("id", "required: an integer in [0, 2^53]");

@@ -5,7 +5,8 @@ server (CPU backend). Several chaos sessions send every request type with valid 
 bodies at random times, send garbage, drop their connection mid-frame and come back with their
 session key, acknowledge frames or not; a victim session, measured alone first, orbits and
 measures its own command-to-frame latency. It asserts that the server stays up, every text
-message it sends is valid JSON that the protocol's schema accepts, no session hears more than
+message it sends is valid JSON that the protocol's schema accepts (an ack's result that of its
+request's type), no session hears more than
 a few unsolicited errors of one cause, no frame fails (the CPU backend loses no device: a failed
 frame had a cause its request could have been refused for), the victim's p99 latency stays
 within 2x of its p99 alone (or of 10 ms, where that is larger: below it the OS's jitter rules),
@@ -33,7 +34,14 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 SERVER = sys.argv[1]
 SECONDS = float(sys.argv[2]) if len(sys.argv) > 2 else 120.0
 SCHEMA = json.load(open(os.path.join(HERE, "..", "protocol", "cutaway-protocol.schema.json")))
-REPLY = jsonschema.Draft202012Validator({**SCHEMA, "oneOf": [{"$ref": "#/$defs/reply"}]})
+# The envelope (an ack's result only as an object: it is checked against its request's below,
+# not against every result in turn; the driver shares the server's two cores).
+_ENVELOPE = json.loads(json.dumps(SCHEMA))
+_ENVELOPE["$defs"]["ack"]["properties"]["result"] = {"type": "object"}
+REPLY = jsonschema.Draft202012Validator({**_ENVELOPE, "oneOf": [{"$ref": "#/$defs/reply"}]})
+# An ack's result against the result schema of the request it answers (its type, by id).
+RESULT = {k[len("result_"):]: jsonschema.Draft202012Validator({"$defs": SCHEMA["$defs"], "$ref": f"#/$defs/{k}"})
+          for k in SCHEMA["$defs"] if k.startswith("result_")}
 CAUSE_LIMIT = 3  # unsolicited errors of one cause one session may hear
 check = Checks()
 
@@ -114,7 +122,8 @@ def valid_request(rng, i):
 
 
 def invalid_text(rng, i):
-    """Something the server must refuse: a valid request mutated, or not a request at all."""
+    """Something the server must refuse: a valid request mutated, or not a request at all; and the
+    type it was meant to have (its ack, where one comes, is checked against that type's result)."""
     m = valid_request(rng, i)
     k = rng.randrange(12)
     if k == 0:
@@ -129,13 +138,13 @@ def invalid_text(rng, i):
         else:
             m["id"] = rng.choice([-1, 2.5, "7", 2 ** 60])
     elif k == 3:
-        return json.dumps(m)[: rng.randint(0, 30)]  # cut short
+        return json.dumps(m)[: rng.randint(0, 30)], m["type"]  # cut short
     elif k == 4:
-        return "[" * rng.choice([33, 200, 5000]) + "]" * 3
+        return "[" * rng.choice([33, 200, 5000]) + "]" * 3, None
     elif k == 5:
-        return json.dumps({"id": i, "type": "camera", "camera": {"x": json.loads("[" * 30 + "]" * 30)}})
+        return json.dumps({"id": i, "type": "camera", "camera": {"x": json.loads("[" * 30 + "]" * 30)}}), "camera"
     elif k == 6:
-        return "".join(rng.choice(string.printable) for _ in range(rng.randint(0, 200)))
+        return "".join(rng.choice(string.printable) for _ in range(rng.randint(0, 200))), None
     elif k == 7:
         m = {"id": i, "type": "parts", "parts": [{"part": j, "transfer_function": {"preset": "MIP", "window": {"width": 10 + j, "level": 5}}} for j in range(9)]}
     elif k == 8:
@@ -146,7 +155,7 @@ def invalid_text(rng, i):
         m = {"id": i, "type": "open_volume", "name": rng.choice(["../../etc/passwd", "/etc/hosts", "phantom:0", "phantom:2048", "nothere.nii", "pacs:1/2"])}
     else:
         m = {"id": i, "type": "layout", "layout": {"select": {"part": 1, "label": 2}}}
-    return json.dumps(m)
+    return json.dumps(m), m["type"]
 
 
 class Tally:
@@ -160,7 +169,31 @@ class Tally:
 TALLY = Tally()
 
 
-def take_text(session, text):
+# Replies to check against the schema, as (text, the type of the request an ack answers): checked
+# after the run, not while it runs (the driver shares the server's two cores, and a check costs
+# more than the reply took to make); each distinct one once.
+PENDING = set()
+PENDING_MAX = 400000
+
+
+def check_replies():
+    """Checks the pending replies; returns how many failed (each failure noted in TALLY.bad)."""
+    failed = 0
+    for text, t in PENDING:
+        j = json.loads(text)
+        errs = [e.message for e in REPLY.iter_errors(j)]
+        if not errs and j.get("type") == "ack":
+            v = RESULT.get(t)
+            errs = [e.message for e in v.iter_errors(j["result"])] if v else [f"an ack of id {j['id']}, which no request of a known type had"]
+        if errs:
+            failed += 1
+            TALLY.bad.append((str(errs[0])[:200], text[:200]))
+    PENDING.clear()
+    return failed
+
+
+
+def take_text(session, text, types):
     TALLY.texts += 1
     try:
         j = json.loads(text)
@@ -168,14 +201,13 @@ def take_text(session, text):
         TALLY.invalid += 1
         TALLY.bad.append(("not JSON", text[:200]))
         return None
-    errs = list(REPLY.iter_errors(j))
-    if errs:
-        TALLY.invalid += 1
-        TALLY.bad.append((errs[0].message[:200], text[:200]))
+    PENDING.add((text, types.get(j.get("id")) if j.get("type") == "ack" else None))
+    if len(PENDING) >= PENDING_MAX:  # a long run: check what has come so far
+        TALLY.invalid += check_replies()
     if j.get("type") == "error" and j.get("id") is None and j.get("field") not in ("message", "id", "type"):
         # Errors of no request's (a frame's failure, say): one cause told a few times at most.
         TALLY.causes[(session, j.get("code"), j.get("field"), j.get("message"))] += 1
-    if j.get("type") == "error" and j.get("field") == "frame":
+    if j.get("type") == "error" and j.get("field") == "frame" and j.get("id") is None:
         TALLY.frame_errors[(j.get("code"), j.get("message"))] += 1
     return j
 
@@ -183,7 +215,8 @@ def take_text(session, text):
 async def chaos_session(n, rng, url, stop_at):
     """One chaotic client: connects with a session key, misbehaves, drops, comes back."""
     key = f"chaos{n}-{rng.randrange(10 ** 9)}"
-    i = 0
+    i = 100  # past the fixed ids below
+    types = {0: "frame_ack"}
     while time.monotonic() < stop_at:
         TALLY.conns += 1
         try:
@@ -198,19 +231,25 @@ async def chaos_session(n, rng, url, stop_at):
                             if rng.random() < ack_p:
                                 await ws.send(json.dumps({"id": 0, "type": "frame_ack", "frame": struct.unpack_from("<Q", m, 8)[0]}))
                         else:
-                            take_text(key, m)
+                            take_text(key, m, types)
 
                 rt = asyncio.ensure_future(reader())
-                await ws.send(json.dumps({"id": 1, "type": "hello", "version": 1}))
-                await ws.send(json.dumps({"id": 2, "type": "size", "width": 64, "height": 64}))
-                await ws.send(json.dumps({"id": 3, "type": "open_volume", "name": rng.choice(VOLUMES)}))
+                for m in ({"id": 1, "type": "hello", "version": 1}, {"id": 2, "type": "size", "width": 64, "height": 64},
+                          {"id": 3, "type": "open_volume", "name": rng.choice(VOLUMES)}):
+                    types[m["id"]] = m["type"]
+                    await ws.send(json.dumps(m))
                 life = time.monotonic() + rng.uniform(0.5, 15)
                 while time.monotonic() < min(life, stop_at) and not rt.done():
                     i += 1
                     burst = rng.random() < 0.05
                     for _ in range(rng.randint(20, 120) if burst else 1):
                         i += 1
-                        await ws.send(invalid_text(rng, i) if rng.random() < 0.3 else json.dumps(valid_request(rng, i)))
+                        if rng.random() < 0.3:
+                            text, types[i] = invalid_text(rng, i)
+                        else:
+                            m = valid_request(rng, i)
+                            text, types[i] = json.dumps(m), m["type"]
+                        await ws.send(text)
                     await asyncio.sleep(rng.choice([0, 0.001, 0.01, 0.05, 0.2]))
                 if rng.random() < 0.5:
                     TALLY.drops += 1
@@ -229,6 +268,7 @@ async def victim(url, seconds, lat):
         await ws.send(json.dumps({"id": 3, "type": "open_volume", "name": "phantom:64"}))
         sent = {}
         i = 10
+        types = {0: "frame_ack", 1: "hello", 2: "size", 3: "open_volume"}
 
         async def reader():
             async for m in ws:
@@ -241,7 +281,7 @@ async def victim(url, seconds, lat):
                             lat.append(now - sent[k])
                         del sent[k]
                 else:
-                    take_text("victim", m)
+                    take_text("victim", m, types)
 
         rt = asyncio.ensure_future(reader())
         await asyncio.sleep(1.0)
@@ -249,6 +289,7 @@ async def victim(url, seconds, lat):
         while time.monotonic() < end and not rt.done():
             i += 1
             sent[i] = time.monotonic()
+            types[i] = "orbit"
             await ws.send(json.dumps({"id": i, "type": "orbit", "azimuth": 2, "elevation": 0}))
             await asyncio.sleep(0.05)
         await asyncio.sleep(0.5)
@@ -289,25 +330,35 @@ async def run(port, pid, seed, seconds, sessions=4):
     return alone, together, rss
 
 
+# Frames bounded so a 2-core machine serves five sessions (--max-frame-samples): the victim's
+# frames cost ~4e6 samples, a chaos frame at most 3e7. tests/soak.py starts its server so too.
+SERVER_ARGS = ["--backend", "cpu", "--render-threads", "2", "--max-frame-samples", "3e7",
+               "--max-sessions", "16", "--gpu-memory-budget", "512", "--drain-seconds", "1"]
+# CUTAWAY_CHAOS_PORT (and _PID): drive that server instead of starting one (the soak's).
+EXTERNAL = os.environ.get("CUTAWAY_CHAOS_PORT")
+
+
 def one_seed(seed, seconds):
     print(f"== seed {seed}, {seconds:.0f} s", flush=True)
     log = f"/tmp/cutaway-chaos-{os.getpid()}-{seed}.log"
-    # Frames bounded so a 2-core machine serves five sessions (--max-frame-samples): the victim's
-    # frames cost ~4e6 samples, a chaos frame at most 3e7.
     env = dict(os.environ)
     if "ASAN_OPTIONS" in env:  # resident memory then measures the server, not ASan's quarantine
         env["ASAN_OPTIONS"] += ":quarantine_size_mb=4:thread_local_quarantine_size_kb=64"
-    p, port = start_server(SERVER, ["--backend", "cpu", "--render-threads", "2", "--max-frame-samples", "3e7",
-                                    "--max-sessions", "16", "--gpu-memory-budget", "512", "--drain-seconds", "1"], log, env=env)
-    if not check(port is not None, "the server starts"):
-        return
+    if EXTERNAL:  # the soak's server, beside its sessions: their figures are the soak's to judge
+        p, port, pid = None, int(EXTERNAL), int(os.environ["CUTAWAY_CHAOS_PID"])
+    else:
+        p, port = start_server(SERVER, SERVER_ARGS, log, env=env)
+        if not check(port is not None, "the server starts"):
+            return
+        pid = p.pid
     before = dict(texts=TALLY.texts, invalid=TALLY.invalid)
     TALLY.causes.clear()
     TALLY.frame_errors.clear()
-    alone, together, rss = asyncio.run(run(port, p.pid, seed, seconds))
-    check(p.poll() is None and http_status(port, "/healthz") == 200, "the server is up and healthy after the chaos")
+    alone, together, rss = asyncio.run(run(port, pid, seed, seconds))
+    TALLY.invalid += check_replies()
+    check((p is None or p.poll() is None) and http_status(port, "/healthz") == 200, "the server is up and healthy after the chaos")
     check(TALLY.texts > before["texts"] and TALLY.invalid == before["invalid"],
-          f"every text message is JSON the schema accepts ({TALLY.texts - before['texts']} messages, "
+          f"every text message is JSON the schema accepts, every ack's result its request's ({TALLY.texts - before['texts']} messages, "
           f"{TALLY.invalid - before['invalid']} not){': ' + str(TALLY.bad[-1]) if TALLY.bad else ''}")
     worst = TALLY.causes.most_common(1)
     check(not worst or worst[0][1] <= CAUSE_LIMIT,
@@ -322,21 +373,22 @@ def one_seed(seed, seconds):
     # Below 10 ms the scheduler's and the OS's jitter, not the others, sets a p99: the bound is 2x
     # the victim's p99 alone or 20 ms, whichever is larger.
     a, t = p99(alone), p99(together)
-    timed = os.environ.get("CUTAWAY_CHAOS_TIMING", "1") != "0"  # 0 under the sanitizers: a slowed server
+    timed = os.environ.get("CUTAWAY_CHAOS_TIMING", "1") != "0" and not EXTERNAL  # 0 under the sanitizers: a slowed server
     check(len(alone) > 20 and len(together) > 30 and (t <= 2 * max(a, 0.010) or not timed),
           f"the victim's p99 command-to-frame latency stays within 2x of alone: {1000 * a:.1f} ms alone "
           f"({len(alone)} frames), {1000 * t:.1f} ms beside the chaos ({len(together)} frames)"
           + ("" if timed else " (not judged: CUTAWAY_CHAOS_TIMING=0)"))
     # No growth (a leak) from a quarter in to the end, and no peak past 512 MiB (a frame's
     # buffers and the allocator's per-thread arenas come and go).
-    check(rss and rss[-1] <= 1.5 * rss[len(rss) // 4] + 64 * 1024 and max(rss) < 512 * 1024,
+    check(EXTERNAL or (rss and rss[-1] <= 1.5 * rss[len(rss) // 4] + 64 * 1024 and max(rss) < 512 * 1024),
           f"resident memory bounded: {rss[len(rss) // 4] // 1024 if rss else 0} MiB at a quarter, "
           f"{max(rss) // 1024 if rss else 0} MiB at most, {rss[-1] // 1024 if rss else 0} MiB at the end")
     print(f"     {TALLY.conns} connections, {TALLY.drops} dropped mid-stream, {TALLY.frames} chaos frames", flush=True)
-    stop_server(p)
+    if p:
+        stop_server(p)
     if check.failures:
-        print(f"chaos: seed {seed} failed; keep it in tests/chaos_seeds.txt once fixed (log: {log})")
-    else:
+        print(f"chaos: seed {seed} failed; keep it in tests/chaos_seeds.txt once fixed" + ("" if EXTERNAL else f" (log: {log})"))
+    elif not EXTERNAL:
         os.unlink(log)
 
 
@@ -345,6 +397,6 @@ kept = os.path.join(HERE, "chaos_seeds.txt")
 regressions = [int(l.split()[0]) for l in open(kept) if l.strip() and not l.startswith("#")] if os.path.exists(kept) else []
 for s in seeds:
     one_seed(s, SECONDS)
-for s in regressions if len(sys.argv) <= 3 else []:
+for s in regressions if len(sys.argv) <= 3 and not EXTERNAL else []:
     one_seed(s, 20)
 check.finish("chaos")

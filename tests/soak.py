@@ -6,7 +6,9 @@ threads, GPU memory (where /metrics has it) and latency after every round. After
 quarter of the rounds (warm-up: allocator pools, caches, the volume's load), each figure must
 stay within TOLERANCE of its value then: no growth, no leak of sessions, descriptors or threads.
 Usage: soak.py SERVER LOAD [--seconds 120] [--sessions 2] [--backend cpu] [--size 64x64]
-[--quality interactive] [--volume phantom:48] [--json FILE]."""
+[--quality interactive] [--volume phantom:48] [--json FILE] [--chaos SEED]. With --chaos the chaos
+driver (tests/chaos.py: four misbehaving sessions and a victim) runs against the same server for
+the whole soak, and must pass; its sessions are the only ones left between rounds."""
 import argparse
 import json
 import os
@@ -31,6 +33,7 @@ ap.add_argument("--volume", default="phantom:48")
 ap.add_argument("--data", default="")
 ap.add_argument("--tolerance", type=float, default=0.05)
 ap.add_argument("--json", default="")
+ap.add_argument("--chaos", type=int, default=None, help="run tests/chaos.py with this seed beside the rounds")
 a = ap.parse_args()
 check = Checks()
 TOL = a.tolerance
@@ -48,12 +51,23 @@ def sample(pid, port):
 
 
 tmp = tempfile.mkdtemp(prefix="cutaway-soak-")
-args = ["--backend", a.backend, "--max-connections-per-ip", "0", "--max-sessions", str(max(16, 2 * a.sessions))]
+args = ["--backend", a.backend, "--max-connections-per-ip", "0", "--max-sessions", str(max(16, 2 * a.sessions + 8))]
+CHAOS_SESSIONS = 0
+if a.chaos is not None:
+    # The chaos driver's frame bound (a 2-core machine stays responsive whatever it asks for).
+    args += ["--render-threads", "2", "--max-frame-samples", "3e7", "--gpu-memory-budget", "512"]
+    CHAOS_SESSIONS = 5  # four chaos sessions (one key each) and the victim
 if a.data:
     args += ["--data", a.data]
 proc, port = start_server(a.server, args, os.path.join(tmp, "server.log"))
 rounds = []
+chaos = None
 try:
+    if port is not None and a.chaos is not None:
+        env = dict(os.environ, CUTAWAY_CHAOS_PORT=str(port), CUTAWAY_CHAOS_PID=str(proc.pid))
+        chaos_log = open(os.path.join(tmp, "chaos.txt"), "w")
+        chaos = subprocess.Popen([sys.executable, os.path.join(os.path.dirname(os.path.abspath(__file__)), "chaos.py"), a.server,
+                                  str(a.seconds), str(a.chaos)], env=env, stdout=chaos_log, stderr=subprocess.STDOUT)
     if check(port is not None, "the server starts"):
         n = max(4, int(a.seconds / a.round))
         for i in range(n):
@@ -72,24 +86,37 @@ try:
         base = rounds[max(1, n // 4) - 1]
         last = rounds[-1]
         check(all(r["errors"] == 0 for r in rounds), "no round saw an error")
-        check(all(r["sessions"] == 0 for r in rounds), "every round's sessions are gone after it (none leaks)")
+        check(all(r["sessions"] <= CHAOS_SESSIONS for r in rounds),
+              f"every round's sessions are gone after it (none leaks; at most {CHAOS_SESSIONS} chaos sessions remain)")
+        # Flat: the last quarter's peak within TOL of the second quarter's (a peak, not one sample:
+        # a frame's buffers and, beside the chaos driver, its sessions' come and go; a leak grows
+        # every peak).
+        q = max(1, n // 4)
         for key, what in (("rss", "resident memory"), ("fds", "open descriptors"), ("threads", "threads")):
-            check(max(r[key] for r in rounds[n // 4:]) <= base[key] * (1 + TOL) + (2 if key != "rss" else 0),
-                  f"{what} flat within {TOL:.0%} after warm-up ({base[key]} -> max {max(r[key] for r in rounds[n // 4:])}, last {last[key]})")
+            early, late = max(r[key] for r in rounds[q:2 * q]), max(r[key] for r in rounds[-q:])
+            check(late <= early * (1 + TOL) + (2 if key != "rss" else 0),
+                  f"{what} flat within {TOL:.0%} after warm-up (peak {early} in the second quarter, {late} in the last; last {last[key]})")
         if base["gpu_used"]:
             check(last["gpu_used"] <= base["gpu_used"] * (1 + TOL), f"GPU memory flat ({base['gpu_used']:.0f} -> {last['gpu_used']:.0f})")
         p50s = sorted(r["p50_ms"] for r in rounds[n // 4:])
         med = p50s[len(p50s) // 2]
         # Latency on a shared machine wanders; the check is on the trend: the last quarter's median
         # against the second quarter's.
-        q = max(1, n // 4)
         early = sorted(r["p50_ms"] for r in rounds[q:2 * q])[len(rounds[q:2 * q]) // 2]
         late = sorted(r["p50_ms"] for r in rounds[-q:])[len(rounds[-q:]) // 2]
         check(late <= early * 1.25 + 1.0, f"latency does not grow (median p50 {early:.2f} ms early, {late:.2f} ms late; all {med:.2f})")
         if a.json:
-            json.dump({"seconds": a.seconds, "sessions": a.sessions, "backend": a.backend, "size": a.size, "quality": a.quality,
+            json.dump({"seconds": a.seconds, "sessions": a.sessions, "chaos_seed": a.chaos, "backend": a.backend, "size": a.size, "quality": a.quality,
                        "volume": a.volume, "rounds": rounds}, open(a.json, "w"), indent=1)
+        if chaos:
+            rc = chaos.wait(timeout=a.seconds + 120)
+            chaos_log.close()
+            text = open(os.path.join(tmp, "chaos.txt")).read()
+            print("chaos driver:\n" + "\n".join("  " + l for l in text.strip().splitlines()[-12:]), flush=True)
+            check(rc == 0, f"the chaos driver beside the soak passes (exit {rc})")
 finally:
+    if chaos and chaos.poll() is None:
+        chaos.kill()
     if port:
         stop_server(proc)
     shutil.rmtree(tmp, ignore_errors=True)

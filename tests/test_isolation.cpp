@@ -108,12 +108,12 @@ TEST(Isolation, AFrameTooCostlyIsRefusedAtReceiptNamingTheLimit) {
   const json q = f.send(
       {{"id", 3}, {"type", "quality"}, {"still", {{"preset", "reference"}, {"step", 0.01}}}});
   ASSERT_EQ(q["type"], "error") << q.dump();
-  EXPECT_EQ(q["field"], "quality");
+  EXPECT_EQ(q["field"], "");  // the request as a whole: its qualities at this size
   EXPECT_NE(q["message"].get<std::string>().find("limit of 4e+09 per frame"), std::string::npos)
       << q["message"];
   const json z = f.send({{"id", 4}, {"type", "size"}, {"width", 8192}, {"height", 8192}});
   ASSERT_EQ(z["type"], "error") << z.dump();
-  EXPECT_EQ(z["field"], "size");
+  EXPECT_EQ(z["field"], "");
   // Unchanged: the next frame is 512 x 512 at the interactive quality.
   FrameJob job = f.s.take_frame(f.now + 10'000'000);
   EXPECT_EQ(job.scene.width, 512);
@@ -128,7 +128,7 @@ TEST(Isolation, AFrameTooCostlyIsRefusedAtReceiptNamingTheLimit) {
             "ack");
   const json o = f.send({{"id", 8}, {"type", "open_volume"}, {"name", "phantom:64x64x2048"}});
   EXPECT_EQ(o["type"], "error") << o.dump();
-  EXPECT_EQ(o["field"], "open_volume.name");
+  EXPECT_EQ(o["field"], "name");
   // hello tells a client the limit before it meets it.
   const json h = f.send({{"id", 9}, {"type", "hello"}, {"version", 1}});
   EXPECT_EQ(h["result"]["limits"]["max_frame_samples"], 4e9);

@@ -156,29 +156,29 @@ TEST(Messages, BadInputNamesTheFieldAndKeepsTheId) {
       {"[1,2]", -1, "message"},
       {"\"text\"", -1, "message"},
       {R"({"type":"hello","version":1})", -1, "id"},
-      {R"({"id":7,"type":"pacs_search","level":"series"})", 7, "pacs_search.study"},
-      {R"({"id":7,"type":"pacs_search","level":"patients"})", 7, "pacs_search.level"},
-      {R"({"id":7,"type":"pacs_search","study":"1.2/../x"})", 7, "pacs_search.study"},
-      {R"({"id":7,"type":"pacs_search","date":"yesterday"})", 7, "pacs_search.date"},
+      {R"({"id":7,"type":"pacs_search","level":"series"})", 7, "study"},
+      {R"({"id":7,"type":"pacs_search","level":"patients"})", 7, "level"},
+      {R"({"id":7,"type":"pacs_search","study":"1.2/../x"})", 7, "study"},
+      {R"({"id":7,"type":"pacs_search","date":"yesterday"})", 7, "date"},
       {R"({"id":-4,"type":"hello","version":1})", -1, "id"},
       {R"({"id":1.5,"type":"hello","version":1})", -1, "id"},
       {R"({"id":"7","type":"hello","version":1})", -1, "id"},
       {R"({"id":7})", 7, "type"},
       {R"({"id":7,"type":"explode_everything"})", 7, "type"},
-      {R"({"id":7,"type":"hello"})", 7, "hello.version"},
-      {R"({"id":7,"type":"hello","version":1,"extra":true})", 7, "hello.extra"},
-      {R"({"id":7,"type":"zoom","factor":"2"})", 7, "zoom.factor"},
-      {R"({"id":7,"type":"zoom","factor":1e308})", 7, "zoom.factor"},
-      {R"({"id":7,"type":"zoom","factor":0})", 7, "zoom.factor"},
+      {R"({"id":7,"type":"hello"})", 7, "version"},
+      {R"({"id":7,"type":"hello","version":1,"extra":true})", 7, "extra"},
+      {R"({"id":7,"type":"zoom","factor":"2"})", 7, "factor"},
+      {R"({"id":7,"type":"zoom","factor":1e308})", 7, "factor"},
+      {R"({"id":7,"type":"zoom","factor":0})", 7, "factor"},
       {R"({"id":7,"type":"orbit","azimuth":1e400})", -1, "message"},  // not JSON (overflow)
-      {R"({"id":7,"type":"size","width":100000,"height":10})", 7, "size.width"},
-      {R"({"id":7,"type":"size","width":5000,"height":10,"device_pixel_ratio":4})", 7, "size.device_pixel_ratio"},
-      {R"({"id":7,"type":"cut","cut":{"slabs":{"axis":"q","count":2}}})", 7, "cut.cut.slabs.axis"},
-      {R"({"id":7,"type":"layout","layout":{"factor":3}})", 7, "layout.layout.factor"},
-      {R"({"id":7,"type":"quality","still":{"step":-1}})", 7, "quality.still.step"},
+      {R"({"id":7,"type":"size","width":100000,"height":10})", 7, "width"},
+      {R"({"id":7,"type":"size","width":5000,"height":10,"device_pixel_ratio":4})", 7, "device_pixel_ratio"},
+      {R"({"id":7,"type":"cut","cut":{"slabs":{"axis":"q","count":2}}})", 7, "cut.slabs.axis"},
+      {R"({"id":7,"type":"layout","layout":{"factor":3}})", 7, "layout.factor"},
+      {R"({"id":7,"type":"quality","still":{"step":-1}})", 7, "still.step"},
       {R"({"id":7,"type":"set_scene","scene":{"size":[0,1]}})", 7, "scene.size[0]"},
-      {R"({"id":7,"type":"open_volume","name":""})", 7, "open_volume.name"},
-      {R"({"id":7,"type":"frame_ack","frame":-1})", 7, "frame_ack.frame"},
+      {R"({"id":7,"type":"open_volume","name":""})", 7, "name"},
+      {R"({"id":7,"type":"frame_ack","frame":-1})", 7, "frame"},
   };
   for (const Bad& c : cases) {
     try {
@@ -200,10 +200,10 @@ TEST(Messages, BadInputNamesTheFieldAndKeepsTheId) {
 }
 
 TEST(Messages, RepliesCarryIdFieldAndMessage) {
-  const json e = error_reply(7, "zoom.factor", "must be in [0.001, 1000]");
+  const json e = error_reply(7, "factor", "must be in [0.001, 1000]");
   EXPECT_EQ(e["type"], "error");
   EXPECT_EQ(e["id"], 7);
-  EXPECT_EQ(e["field"], "zoom.factor");
+  EXPECT_EQ(e["field"], "factor");
   EXPECT_TRUE(error_reply(-1, "message", "x")["id"].is_null());
   EXPECT_EQ(ack(3)["type"], "ack");
   EXPECT_EQ(event("progress", {{"fraction", 0.5}})["event"], "progress");
@@ -248,6 +248,18 @@ TEST(Messages, FrameHeaderBytes) {
   auto wrong = b;
   wrong[0] = 'X';
   EXPECT_THROW(decode_frame_header(wrong.data(), 64), ProtocolError);
+}
+
+// A number past a double is refused as invalid JSON in the protocol's words, not the JSON
+// library's ("[json.exception.out_of_range.406] number overflow ...").
+TEST(Messages, ANumberBeyondADoubleIsInvalidJsonInOurWords) {
+  try {
+    (void)parse_request(R"({"id": 1, "type": "zoom", "factor": 1e999})");
+    FAIL() << "accepted 1e999";
+  } catch (const RequestError& e) {
+    EXPECT_EQ(e.field(), "message");
+    EXPECT_EQ(std::string(e.message()), "not valid JSON (a number beyond a double's range)");
+  }
 }
 
 }  // namespace

@@ -54,7 +54,7 @@ try:
             c.zoom(0)
             check(False, "zoom(0) is refused")
         except CutawayError as e:
-            check(e.field == "zoom.factor" and e.code == "invalid" and "0.001" in e.message, f"zoom(0) raises CutawayError naming the field ({e})")
+            check(e.field == "factor" and e.code == "invalid" and "0.001" in e.message, f"zoom(0) raises CutawayError naming the field ({e})")
         check(c.cut({"slabs": {"axis": "z", "count": 3}}) == 3, "cut into 3 slabs")
         c.layout(factor=1, animation=0)
         scene = c.get_scene()

@@ -192,19 +192,19 @@ TEST(Server, BadInputGetsItsReplyWhileOtherSessionsAreServed) {
   good.reply(2);
   const std::vector<std::pair<std::string, std::string>> cases = {
       {"{nope", "message"},
-      {R"({"id":1,"type":"zoom","factor":"x"})", "zoom.factor"},
-      {R"({"id":2,"type":"open_volume","name":"../../etc/passwd"})", "open_volume"},
+      {R"({"id":1,"type":"zoom","factor":"x"})", "factor"},
+      {R"({"id":2,"type":"open_volume","name":"../../etc/passwd"})", "name"},
       {R"({"id":3,"type":"warp"})", "type"},
-      {R"({"id":4,"type":"size","width":1e9,"height":1})", "size.width"},
+      {R"({"id":4,"type":"size","width":1e9,"height":1})", "width"},
       {R"({"id":5,"type":"zoom","factor":NaN})", "message"},
       {R"({"id":6,"type":"zoom","factor":Infinity})", "message"},
       {R"({"id":7,"type":"zoom","factor":1e400})", "message"},
-      {R"({"id":8,"type":"zoom","factor":2,"speed":1})", "zoom.speed"},
-      {R"({"id":9,"type":"orbit","azimuth":[1]})", "orbit.azimuth"},
+      {R"({"id":8,"type":"zoom","factor":2,"speed":1})", "speed"},
+      {R"({"id":9,"type":"orbit","azimuth":[1]})", "azimuth"},
       {R"({"id":"x","type":"still"})", "id"},
       {R"([1,2,3])", "message"},
-      {R"({"id":10,"type":"open_volume","name":"/etc/passwd"})", "open_volume"},
-      {R"({"id":11,"type":"set_scene","scene":{"volume":"phantom:99999"}})", "set_scene"},
+      {R"({"id":10,"type":"open_volume","name":"/etc/passwd"})", "name"},
+      {R"({"id":11,"type":"set_scene","scene":{"volume":"phantom:99999"}})", "scene.volume"},
   };
   for (const auto& [text, field] : cases) {
     bad.ws.text(true);

@@ -43,7 +43,7 @@ TEST(Session, HelloAnnouncesVersionAndCapabilities) {
   EXPECT_FALSE(a["result"]["capabilities"].empty());
   const json e = f.send({{"id", 1}, {"type", "hello"}, {"version", 2}});
   EXPECT_EQ(e["type"], "error");
-  EXPECT_EQ(e["field"], "hello.version");
+  EXPECT_EQ(e["field"], "version");
 }
 
 TEST(Session, LatestWinsAndFramesCarryTheLastCommand) {
@@ -73,7 +73,7 @@ TEST(Session, FlowControlHoldsFramesUntilAcknowledged) {
   f.send({{"id", 3}, {"type", "orbit"}, {"azimuth", 1}});
   EXPECT_EQ(f.s.in_flight(), 2);
   EXPECT_FALSE(f.s.frame_due(f.now));  // two unacknowledged: wait
-  EXPECT_EQ(f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 9}})["field"], "frame_ack.frame");  // never sent
+  EXPECT_EQ(f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 9}})["field"], "frame");  // never sent
   f.send({{"id", 5}, {"type", "frame_ack"}, {"frame", 1}});
   ASSERT_TRUE(f.s.frame_due(f.now));
   EXPECT_EQ(f.s.take_frame(f.now).header.last_command, 3);
@@ -194,7 +194,7 @@ TEST(Session, CutsLayoutAndPartsAnimateAndSaveRestore) {
   EXPECT_EQ(f.send({{"id", 2}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}}})["result"]["parts"], 4);
   f.send({{"id", 3}, {"type", "layout"}, {"layout", {{"factor", 1}}}, {"animation", 0.5}});
   f.send({{"id", 4}, {"type", "parts"}, {"parts", {{{"part", 0}, {"visible", false}}}}});
-  EXPECT_EQ(f.send({{"id", 5}, {"type", "parts"}, {"parts", {{{"part", 9}}}}})["field"], "parts.parts[0].part");
+  EXPECT_EQ(f.send({{"id", 5}, {"type", "parts"}, {"parts", {{{"part", 9}}}}})["field"], "parts[0].part");
   const FrameJob a = f.s.take_frame(f.now);
   ASSERT_EQ(a.scene.parts.size(), 4u);
   EXPECT_FALSE(a.scene.parts[0].visible);
@@ -244,7 +244,7 @@ TEST(Session, PickThenSelectThePartUnderThePointer) {
   EXPECT_EQ(p["name"].get<std::string>().empty(), false);
   // The corner of the view shows background.
   EXPECT_EQ(f.send({{"id", 5}, {"type", "pick"}, {"x", 0.0}, {"y", 0.0}})["result"]["part"], -1);
-  EXPECT_EQ(f.send({{"id", 6}, {"type", "pick"}, {"x", 2}, {"y", 0}})["field"], "pick.x");
+  EXPECT_EQ(f.send({{"id", 6}, {"type", "pick"}, {"x", 2}, {"y", 0}})["field"], "x");
   EXPECT_EQ(f.send({{"id", 7}, {"type", "layout"}, {"layout", {{"factor", 1}, {"select", {{"part", p["part"]}}}}}})["type"], "ack");
 }
 
@@ -266,10 +266,10 @@ TEST(Session, BoxAndBlockCutsFromJson) {
   const json tilted = f.send({{"id", 5}, {"type", "cut"}, {"cut", {{"box", {{"center", {0, 0, 0}}, {"size", {10, 10, 10}},
                                                                       {"axes", {{0.6, 0.8, 0}, {-0.8, 0.6, 0}, {0, 0, 1}}}}}}}});
   EXPECT_EQ(tilted["result"]["parts"], 7);
-  EXPECT_EQ(f.send({{"id", 6}, {"type", "cut"}, {"cut", {{"box", {{"center", {0, 0, 0}}, {"size", {10, -1, 10}}}}}}})["field"], "cut.cut.box.size[1]");
+  EXPECT_EQ(f.send({{"id", 6}, {"type", "cut"}, {"cut", {{"box", {{"center", {0, 0, 0}}, {"size", {10, -1, 10}}}}}}})["field"], "cut.box.size[1]");
   EXPECT_EQ(f.send({{"id", 7}, {"type", "cut"}, {"cut", {{"box", {{"center", {0, 0, 0}}, {"size", {1, 1, 1}},
-                                                                   {"axes", {{1, 0, 0}, {1, 0, 0}, {0, 0, 1}}}}}}}})["field"], "cut.cut.box.axes");
-  EXPECT_EQ(f.send({{"id", 8}, {"type", "cut"}, {"cut", {{"block", {{"start", {0.5, 0, 0}}, {"size", {8, 8, 8}}}}}}})["field"], "cut.cut.block");
+                                                                   {"axes", {{1, 0, 0}, {1, 0, 0}, {0, 0, 1}}}}}}}})["field"], "cut.box.axes");
+  EXPECT_EQ(f.send({{"id", 8}, {"type", "cut"}, {"cut", {{"block", {{"start", {0.5, 0, 0}}, {"size", {8, 8, 8}}}}}}})["field"], "cut.block");
 }
 
 // A restored scene with a cut stays live: the layout and parts requests work on it.
@@ -509,7 +509,7 @@ TEST(Session, MoreTransferFunctionsThanAFrameHoldsAreRefusedAtReceipt) {
   json doc = {{"volume", "phantom:32"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 9}}}}}, {"parts", looks(9)}};
   const json s = f.send({{"id", 7}, {"type", "set_scene"}, {"scene", doc}});
   ASSERT_EQ(s["type"], "error") << s.dump();
-  EXPECT_EQ(s["field"], "set_scene.scene.parts");
+  EXPECT_EQ(s["field"], "scene.parts");
 }
 
 // A frame that fails for a reason not knowable at receipt is told once per cause, and the session
@@ -567,7 +567,7 @@ TEST(Session, AMoveThatWouldLeaveTheCamerasRangeIsRefused) {
     const json r = f.send({{"id", 10 + i}, {"type", "zoom"}, {"factor", 0.01}});
     if (r["type"] == "error") {
       ++refused;
-      EXPECT_EQ(r["field"], "zoom") << r.dump();
+      EXPECT_EQ(r["field"], "factor") << r.dump();
     }
   }
   EXPECT_GT(refused, 0);
@@ -596,6 +596,34 @@ TEST(Session, ACutAtRestIsOneFrameNotABurst) {
   f.s.take_frame(f.now);
   f.send({{"id", 6}, {"type", "frame_ack"}, {"frame", 3}});
   EXPECT_TRUE(f.s.frame_due(f.now + 50'000)) << "moving parts stream frames";
+}
+
+// Field paths are rooted at the request (issue 20): the parser's, the session's and the kernels'
+// errors alike, with the kernels' "cut.labels: " prefix moved from the text into the field.
+TEST(Session, ErrorFieldsAreRootedAtTheRequest) {
+  Fixture f;
+  const json none = f.send({{"id", 1}, {"type", "orbit"}, {"azimuth", 5}});
+  EXPECT_EQ(none["field"], "") << none.dump();  // no volume: the request as a whole
+  f.open();
+  const auto field = [&](json j) { return f.send(std::move(j)); };
+  json e = field({{"id", 2}, {"type", "zoom"}, {"factor", 0}});
+  EXPECT_EQ(e["field"], "factor");
+  e = field({{"id", 3}, {"type", "cut"}, {"cut", {{"labels", true}}}});
+  EXPECT_EQ(e["field"], "cut.labels") << e.dump();
+  EXPECT_EQ(e["message"], "no label map given");
+  e = field({{"id", 4}, {"type", "set_scene"}, {"scene", {{"volume", "phantom:32"}, {"cut", {{"labels", true}}}}}});
+  EXPECT_EQ(e["field"], "scene.cut.labels") << e.dump();
+  EXPECT_EQ(e["message"], "no label map given");
+  e = field({{"id", 5}, {"type", "set_scene"}, {"scene", {{"volume", "phantom:0"}}}});
+  EXPECT_EQ(e["field"], "scene.volume") << e.dump();
+  ASSERT_EQ(field({{"id", 6}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 2}}}}}})["type"], "ack");
+  e = field({{"id", 7}, {"type", "parts"},
+             {"parts", {{{"part", 1}, {"transfer_function", {{"opacity", {{0, 0}, {1, 2}}}, {"color", {{0, 1, 1, 1}}}}}}}}});
+  EXPECT_EQ(e["field"], "parts[0].transfer_function.opacity[1][1]") << e.dump();
+  e = field({{"id", 8}, {"type", "layout"}, {"layout", {{"select", {{"part", 9}}}}}});
+  EXPECT_EQ(e["field"].get<std::string>().rfind("layout", 0), 0u) << e.dump();
+  for (const json& r : {none, e})
+    EXPECT_EQ(r["message"].get<std::string>().find("layout.layout"), std::string::npos) << r.dump();
 }
 
 }  // namespace

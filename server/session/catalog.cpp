@@ -67,29 +67,29 @@ Catalog::Catalog(std::string data_dir, std::uint64_t budget_bytes) : dir_(std::m
 std::string Catalog::resolve(const std::string& name) const {
   if (name.rfind("phantom:", 0) == 0) return name;
   if (name.rfind("pacs:", 0) == 0) {
-    if (!pacs_) throw InvalidArgument("open_volume.name: this server has no PACS (start it with --pacs URL)");
+    if (!pacs_) throw PacsError("this server has no PACS (start it with --pacs URL)");
     const std::size_t slash = name.find('/');
     if (slash == std::string::npos || !is_dicom_uid(name.substr(5, slash - 5)) || !is_dicom_uid(name.substr(slash + 1)))
-      throw InvalidArgument("open_volume.name: write pacs:STUDY_UID/SERIES_UID (DICOM UIDs: digits and dots)");
+      throw InvalidArgument("write pacs:STUDY_UID/SERIES_UID (DICOM UIDs: digits and dots)");
     return name;
   }
-  if (dir_.empty()) throw InvalidArgument("open_volume.name: this server has no data directory (only phantom:N)");
-  if (name.empty() || name.find('\0') != std::string::npos) throw InvalidArgument("open_volume.name: empty or not text");
+  if (dir_.empty()) throw InvalidArgument("this server has no data directory (only phantom:N)");
+  if (name.empty() || name.find('\0') != std::string::npos) throw InvalidArgument("empty or not text");
   // "FOLDER?series=UID": one series of a DICOM folder (unless a file is named so).
   std::error_code exists_ec;
   const std::size_t q = fs::exists(on_disk(dir_, name), exists_ec) ? std::string::npos : name.find("?series=");
   const std::string series = q == std::string::npos ? std::string() : name.substr(q);
   const fs::path given = fs::path(q == std::string::npos ? name : name.substr(0, q));
-  if (given.is_absolute()) throw InvalidArgument("open_volume.name: must be relative to the data directory");
+  if (given.is_absolute()) throw InvalidArgument("must be relative to the data directory");
   const fs::path p = on_disk(dir_, given);
   // Inside the data directory after resolving "..", links and all.
   const auto within = io::path_within(dir_, p.string());
-  if (!within) throw InvalidArgument("open_volume.name: '" + name + "' is outside the data directory");
+  if (!within) throw InvalidArgument("'" + name + "' is outside the data directory");
   std::string s = *within;
   while (s.size() > 1 && s.back() == '/') s.pop_back();  // "sub/.." of a missing sub: the folder and a slash
-  if (s == dir_) throw InvalidArgument("open_volume.name: '" + name + "' is the data directory itself, not a volume in it");
+  if (s == dir_) throw InvalidArgument("'" + name + "' is the data directory itself, not a volume in it");
   if (!known_format(s) && !dicom_name(s))
-    throw InvalidArgument("open_volume.name: '" + name + "' is not a volume format this server reads");
+    throw InvalidArgument("'" + name + "' is not a volume format this server reads");
   return s + series;
 }
 

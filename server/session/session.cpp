@@ -156,6 +156,37 @@ namespace {
 // The reply to request r: an ack of what `result` returns, or the error reply its exception
 // maps to (the field for protocol errors; "volume", "pacs" or "internal" codes). Error texts name
 // files relative to the catalog's data directory: a client learns nothing of the server's folders.
+// The field, rooted at the request, that an error of the request as a whole names: its one
+// subject where it has one (`name`, `factor`, `parts`), else "" (the request itself).
+std::string subject_field(const api::Request& r) {
+  static const std::map<std::string, std::string> subject = {
+      {"open_volume", "name"}, {"camera", "camera"}, {"zoom", "factor"},
+      {"transfer_function", "transfer_function"}, {"cut", "cut"}, {"parts", "parts"},
+      {"layout", "layout"}, {"set_scene", "scene"}};
+  const auto it = subject.find(r.type);
+  return it == subject.end() ? std::string() : it->second;
+}
+
+// The field a volume's read errors name (most are the volume's; a label map's name its file).
+std::string volume_field(const api::Request& r) {
+  return r.type == "set_scene" ? "scene.volume" : subject_field(r);
+}
+
+// The kernels name the field their error is of first ("cut.labels: no label map given"). Where
+// the request's subject holds that field (a cut's `cut`, set_scene's `scene`), the reply names it
+// rooted at the request and the message loses the prefix; otherwise both stay as they are.
+std::pair<std::string, std::string> field_of(const std::string& field, const std::string& what) {
+  const std::size_t colon = what.find(": ");
+  const std::string path = colon == std::string::npos ? std::string() : what.substr(0, colon);
+  const bool is_path = !path.empty() && path.find_first_not_of("abcdefghijklmnopqrstuvwxyz_.[]0123456789") == std::string::npos;
+  if (!is_path) return {field, what};
+  const std::string head = path.substr(0, path.find_first_of(".["));
+  if (field == head) return {path, what.substr(colon + 2)};
+  if (field == "scene" || field == "scene.volume")
+    return {head == "scene" ? path : "scene." + path, what.substr(colon + 2)};
+  return {field, what};
+}
+
 template <class F>
 json reply_to(const Catalog& catalog, const api::Request& r, F&& result) {
   const auto text = [&](const char* what) { return catalog.for_client(what); };
@@ -164,13 +195,14 @@ json reply_to(const Catalog& catalog, const api::Request& r, F&& result) {
   } catch (const ProtocolError& e) {
     return api::error_reply(r.id, e.field(), catalog.for_client(e.message()));
   } catch (const InvalidArgument& e) {
-    return api::error_reply(r.id, r.type, text(e.what()));
+    const auto [field, what] = field_of(volume_field(r), text(e.what()));
+    return api::error_reply(r.id, field, what);
   } catch (const VolumeError& e) {
-    return api::error_reply(r.id, r.type, text(e.what()), "volume");
+    return api::error_reply(r.id, volume_field(r), text(e.what()), "volume");
   } catch (const PacsError& e) {
-    return api::error_reply(r.id, r.type, text(e.what()), "pacs");
+    return api::error_reply(r.id, subject_field(r), text(e.what()), "pacs");
   } catch (const std::exception& e) {
-    return api::error_reply(r.id, r.type, text(e.what()), "internal");
+    return api::error_reply(r.id, subject_field(r), text(e.what()), "internal");
   }
 }
 
@@ -234,7 +266,10 @@ void Session::check_drawable(const Scene& s, const std::string& field) {
   try {
     (void)scene_tables(s);
   } catch (const InvalidArgument& e) {
-    throw ProtocolError(field, e.what());
+    // "scene.parts: at most 8 ...": the field is the request's, the text the rest.
+    const std::string what = e.what();
+    const std::size_t colon = what.rfind("scene.", 0) == 0 ? what.find(": ") : std::string::npos;
+    throw ProtocolError(field, colon == std::string::npos ? what : what.substr(colon + 2));
   }
 }
 
@@ -261,14 +296,14 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
       validate(scene_.camera);
     } catch (const InvalidArgument& e) {
       scene_.camera = before;
-      throw ProtocolError(r.type, std::string("would leave the camera out of range (") + e.what() + ")");
+      throw ProtocolError(subject_field(r), std::string("would leave the camera out of range (") + e.what() + ")");
     }
   } else if (looks && scene_.volume) {
     const Scene before = scene_;
     const std::vector<ScenePart> parts_before = view_ ? view_->parts() : std::vector<ScenePart>{};
     try {
       handle();
-      check_drawable(current_scene(now_us), r.type);
+      check_drawable(current_scene(now_us), subject_field(r));
     } catch (...) {
       scene_ = before;
       if (view_) view_->parts() = parts_before;
@@ -291,14 +326,14 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
   return c.result;
 }
 
-void Session::need_volume(const Call& c) const {
-  if (!scene_.volume) throw ProtocolError(c.r.type, "no volume open (send open_volume first)");
+void Session::need_volume(const Call& /*c*/) const {
+  if (!scene_.volume) throw ProtocolError("", "no volume open (send open_volume first)");
 }
 
 // The handlers, one per request type (protocol/PROTOCOL.md's order).
 void Session::on(const api::Hello& b, Call& call) {
   if (b.version != api::kProtocolVersion)
-    throw ProtocolError("hello.version",
+    throw ProtocolError("version",
                         "this server speaks version " + std::to_string(api::kProtocolVersion));
   call.result = json{{"version", api::kProtocolVersion},
                      {"capabilities", capabilities()},
@@ -321,7 +356,7 @@ void Session::on(const api::ListVolumes& /*b*/, Call& call) {
 }
 
 void Session::on(const api::OpenVolume& b, Call& call) {
-  check_cost(volume(b.name).get(), interactive_, still_, width_, height_, dpr_, "open_volume.name");
+  check_cost(volume(b.name).get(), interactive_, still_, width_, height_, dpr_, "name");
   open(b.name, b.labels);
   histogram_ = histogram_of(*scene_.volume);
   call.result = volume_info(*scene_.volume, *histogram_);
@@ -329,7 +364,7 @@ void Session::on(const api::OpenVolume& b, Call& call) {
 
 void Session::on(const api::SetCamera& b, Call& call) {
   need_volume(call);
-  scene_.camera = camera_from_json(b.camera, scene_.volume->geometry(), aspect(), "camera.camera");
+  scene_.camera = camera_from_json(b.camera, scene_.volume->geometry(), aspect(), "camera");
   // With a cut, an orbit frames the parts where the layout puts them (as in a scene document).
   if (view_)
     scene_.camera = frame_parts(b.camera, scene_.camera, *scene_.volume, scene_.labels.get(),
@@ -375,7 +410,7 @@ void Session::on(const api::SetTransferFunction& b, Call& call) {
   need_volume(call);
   scene_.transfer_function = transfer_function_from_json(
       b.transfer_function, scene_.volume->min_value(), scene_.volume->max_value(),
-      "transfer_function.transfer_function");
+      "transfer_function");
 }
 
 void Session::on(const api::SetWindow& b, Call& call) {
@@ -387,7 +422,8 @@ void Session::on(const api::SetCut& b, Call& call) {
   need_volume(call);
   explicit_parts_.clear();
   if (!b.cut) {
-    view_.reset();
+    view_.reset();  // the whole volume: no parts
+    call.result = json{{"parts", 0}};
   } else {
     auto v = std::make_unique<ExplodedView>(scene_.volume, scene_.labels, *b.cut);
     v->set_layout(layout_, scene_.camera.position, double(call.now_us) * 1e-6);
@@ -399,8 +435,8 @@ void Session::on(const api::SetCut& b, Call& call) {
 void Session::on(const api::SetParts& b, Call& call) {
   need_volume(call);
   if (!b.parts.is_null()) {
-    if (!view_) throw ProtocolError("parts.parts", "no cut (send cut first)");
-    apply_part_looks(b.parts, "parts.parts", view_->parts(), *scene_.volume);
+    if (!view_) throw ProtocolError("parts", "no cut (send cut first)");
+    apply_part_looks(b.parts, "parts", view_->parts(), *scene_.volume);
   }
   if (b.context_opacity) scene_.context_opacity = *b.context_opacity;
 }
@@ -409,7 +445,7 @@ void Session::on(const api::SetLayout& b, Call& call) {
   need_volume(call);
   if (!view_) throw ProtocolError("layout", "no cut (send cut first)");
   ExplodeSpec ex = b.layout;
-  resolve_selection(ex, b.select_label, view_->parts(), "layout.layout");
+  resolve_selection(ex, b.select_label, view_->parts(), "layout");
   if (b.animation_s) view_->set_animation(*b.animation_s);
   view_->set_layout(ex, scene_.camera.position, double(call.now_us) * 1e-6);
   layout_ = ex;
@@ -417,15 +453,14 @@ void Session::on(const api::SetLayout& b, Call& call) {
 
 void Session::on(const api::SetQuality& b, Call& /*call*/) {
   check_cost(scene_.volume.get(), b.interactive.value_or(interactive_), b.still.value_or(still_),
-             width_, height_, dpr_, "quality");
+             width_, height_, dpr_, "");
   if (b.interactive) interactive_ = *b.interactive;
   if (b.still) still_ = *b.still;
   if (b.idle_s) limits_.idle_s = *b.idle_s;
 }
 
 void Session::on(const api::SetSize& b, Call& /*call*/) {
-  check_cost(scene_.volume.get(), interactive_, still_, b.width, b.height, b.device_pixel_ratio,
-             "size");
+  check_cost(scene_.volume.get(), interactive_, still_, b.width, b.height, b.device_pixel_ratio, "");
   width_ = b.width;
   height_ = b.height;
   dpr_ = b.device_pixel_ratio;
@@ -454,7 +489,7 @@ void Session::on(const api::SetScene& b, Call& call) {
   if (!d.has_quality) d.quality = still_;
   VolumePtr v = volume(d.volume);
   VolumePtr l = d.labels.empty() ? nullptr : volume(d.labels);
-  check_cost(v.get(), interactive_, d.quality, d.width, d.height, 1, "set_scene.scene");
+  check_cost(v.get(), interactive_, d.quality, d.width, d.height, 1, "scene");
   // A cut stays live (later cut, layout and parts requests work on it as after `cut`): the
   // session's view cuts and lays out, make_scene does the rest, so nothing runs twice.
   SceneDocument rest = d;
@@ -466,8 +501,8 @@ void Session::on(const api::SetScene& b, Call& call) {
   if (d.cut) {
     view = std::make_unique<ExplodedView>(v, l, *d.cut);
     ex = d.layout;
-    resolve_selection(ex, d.select_label, view->parts(), "set_scene.scene.layout");
-    if (!d.parts.is_null()) apply_part_looks(d.parts, "set_scene.scene.parts", view->parts(), *v);
+    resolve_selection(ex, d.select_label, view->parts(), "scene.layout");
+    if (!d.parts.is_null()) apply_part_looks(d.parts, "scene.parts", view->parts(), *v);
     view->set_animation(0);  // restored where it was, not animated there
     view->set_layout(ex, s.camera.position, double(call.now_us) * 1e-6);
     s.camera = frame_parts(d.camera, s.camera, *v, l.get(), view->parts_at(1e300),
@@ -476,7 +511,7 @@ void Session::on(const api::SetScene& b, Call& call) {
   {
     Scene drawn = s;
     if (view) drawn.parts = view->parts_at(1e300);
-    check_drawable(drawn, "set_scene.scene.parts");
+    check_drawable(drawn, "scene.parts");
   }
   explicit_parts_ = std::move(s.parts);
   s.parts.clear();
@@ -495,7 +530,7 @@ void Session::on(const api::SetScene& b, Call& call) {
 
 void Session::on(const api::FrameAck& b, Call& call) {
   if (b.frame > sent_)
-    throw ProtocolError("frame_ack.frame", "frame " + std::to_string(b.frame) + " was never sent");
+    throw ProtocolError("frame", "frame " + std::to_string(b.frame) + " was never sent");
   acked_ = std::max<std::uint64_t>(acked_, b.frame);
   failed_.erase(failed_.begin(), std::upper_bound(failed_.begin(), failed_.end(), acked_));
   call.changes = false;

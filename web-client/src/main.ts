@@ -164,7 +164,7 @@ function onText(text: string): void {
       void moveSession(Number(r.body?.seconds ?? 0));
     }
   } else if (r.type === "error" && (r.id === null || r.id === undefined || r.id === -1)) {
-    toast(`${r.field}: ${r.message}`);
+    toast(r.field ? `${r.field}: ${r.message}` : `${r.message}`);
   } else if (r.type === "ack" && r.id === 0 && r.result?.histogram) {
     // The server's start scene (request 0, sent for us).
     takeVolumeInfo(r.result);

@@ -78,7 +78,7 @@ export interface Reply {
 
 export class ServerError extends Error {
   constructor(public readonly reply: Reply) {
-    super(`${reply.field ?? "request"}: ${reply.message ?? "error"}`);
+    super(reply.field ? `${reply.field}: ${reply.message ?? "error"}` : reply.message ?? "error");
   }
 }
 
