@@ -227,8 +227,10 @@ Request parse_request(std::string_view text) {
     try {
       j = json::parse(text.begin(), text.end());
     } catch (const json::parse_error& e) {
-      // The position, not the JSON library's internal text.
-      throw ProtocolError("message", "not valid JSON (at byte " + std::to_string(e.byte) + " of " +
+      // The position, not the JSON library's internal text (its byte is 1-based and one past
+      // the end where the text stops short: "at byte 1 of 1" for "{").
+      const std::size_t at = std::min<std::size_t>(e.byte, text.size());
+      throw ProtocolError("message", "not valid JSON (at byte " + std::to_string(at) + " of " +
                                          std::to_string(text.size()) + ")");
     } catch (const json::out_of_range&) {
       throw ProtocolError("message", "not valid JSON (a number beyond a double's range)");

@@ -252,6 +252,19 @@ TEST(Messages, FrameHeaderBytes) {
 
 // A number past a double is refused as invalid JSON in the protocol's words, not the JSON
 // library's ("[json.exception.out_of_range.406] number overflow ...").
+TEST(Messages, AParseErrorNamesAByteOfTheMessage) {
+  for (const auto& [text, want] : {std::pair<std::string, std::string>{"{", "not valid JSON (at byte 1 of 1)"},
+                                   {R"({"id": 1,)", "not valid JSON (at byte 9 of 9)"},
+                                   {R"({"id": x})", "not valid JSON (at byte 8 of 9)"}}) {
+    try {
+      (void)parse_request(text);
+      FAIL() << "accepted " << text;
+    } catch (const RequestError& e) {
+      EXPECT_EQ(std::string(e.message()), want) << text;
+    }
+  }
+}
+
 TEST(Messages, ANumberBeyondADoubleIsInvalidJsonInOurWords) {
   try {
     (void)parse_request(R"({"id": 1, "type": "zoom", "factor": 1e999})");
