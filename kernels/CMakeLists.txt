@@ -11,7 +11,7 @@ target_link_libraries(cutaway_core PUBLIC Threads::Threads)
 target_compile_options(cutaway_core PRIVATE -Wall -Wextra)
 
 add_library(cutaway_io STATIC
-  io/io_util.cpp io/nifti.cpp io/nrrd.cpp io/metaimage.cpp io/dat.cpp io/phantom.cpp)
+  io/io_util.cpp io/nifti.cpp io/nrrd.cpp io/metaimage.cpp io/dat.cpp io/phantom.cpp io/label_table.cpp)
 add_library(cutaway::io ALIAS cutaway_io)
 target_link_libraries(cutaway_io PUBLIC cutaway::core PRIVATE ZLIB::ZLIB)
 # DICOM through GDCM, optional (the GPU machine's image has none): without it, DICOM is off and

@@ -172,8 +172,11 @@ TALLY = Tally()
 # Replies to check against the schema, as (text, the type of the request an ack answers): checked
 # after the run, not while it runs (the driver shares the server's two cores, and a check costs
 # more than the reply took to make); each distinct one once.
+# At most PENDING_MAX distinct replies are kept (a soak's hour makes more); those past it are
+# counted as unchecked, not checked while the run goes on (that would stall the sessions).
 PENDING = set()
 PENDING_MAX = 400000
+UNCHECKED = [0]
 
 
 def check_replies():
@@ -201,9 +204,10 @@ def take_text(session, text, types):
         TALLY.invalid += 1
         TALLY.bad.append(("not JSON", text[:200]))
         return None
-    PENDING.add((text, types.get(j.get("id")) if j.get("type") == "ack" else None))
-    if len(PENDING) >= PENDING_MAX:  # a long run: check what has come so far
-        TALLY.invalid += check_replies()
+    if len(PENDING) < PENDING_MAX:
+        PENDING.add((text, types.get(j.get("id")) if j.get("type") == "ack" else None))
+    else:
+        UNCHECKED[0] += 1
     if j.get("type") == "error" and j.get("id") is None and j.get("field") not in ("message", "id", "type"):
         # Errors of no request's (a frame's failure, say): one cause told a few times at most.
         TALLY.causes[(session, j.get("code"), j.get("field"), j.get("message"))] += 1
@@ -308,10 +312,20 @@ def rss_kib(pid):
     return 0
 
 
+VICTIM_LOST = []  # how the victim's connection ended early, if it did
+
+
+async def victim_kept(url, seconds, lat):
+    try:
+        await victim(url, seconds, lat)
+    except (OSError, asyncio.TimeoutError, websockets.exceptions.WebSocketException) as e:
+        VICTIM_LOST.append(f"{type(e).__name__}: {e}")
+
+
 async def run(port, pid, seed, seconds, sessions=4):
     url = f"ws://127.0.0.1:{port}/ws"
     alone = []
-    await victim(url, min(10.0, seconds / 4), alone)
+    await victim_kept(url, min(10.0, seconds / 4), alone)
     rng = random.Random(seed)
     stop_at = time.monotonic() + seconds
     rss = []
@@ -325,7 +339,7 @@ async def run(port, pid, seed, seconds, sessions=4):
     tasks = [asyncio.ensure_future(chaos_session(n, random.Random(rng.randrange(2 ** 32)), url, stop_at)) for n in range(sessions)]
     tasks.append(asyncio.ensure_future(sample()))
     await asyncio.sleep(2)  # the chaos under way
-    await victim(url, seconds - 4, together)
+    await victim_kept(url, seconds - 4, together)
     await asyncio.gather(*tasks, return_exceptions=True)
     return alone, together, rss
 
@@ -359,12 +373,14 @@ def one_seed(seed, seconds):
     check((p is None or p.poll() is None) and http_status(port, "/healthz") == 200, "the server is up and healthy after the chaos")
     check(TALLY.texts > before["texts"] and TALLY.invalid == before["invalid"],
           f"every text message is JSON the schema accepts, every ack's result its request's ({TALLY.texts - before['texts']} messages, "
-          f"{TALLY.invalid - before['invalid']} not){': ' + str(TALLY.bad[-1]) if TALLY.bad else ''}")
+          f"{TALLY.invalid - before['invalid']} not" + (f"; {UNCHECKED[0]} past the first {PENDING_MAX} distinct not checked" if UNCHECKED[0] else "") + ")" + (": " + str(TALLY.bad[-1]) if TALLY.bad else ""))
     worst = TALLY.causes.most_common(1)
     check(not worst or worst[0][1] <= CAUSE_LIMIT,
           f"no session hears one unsolicited error more than {CAUSE_LIMIT} times "
           f"(most: {worst[0][1]} x {worst[0][0][1:]})" if worst else
           f"no session hears one unsolicited error more than {CAUSE_LIMIT} times (none heard)")
+    check(not VICTIM_LOST, "the victim's connection lasts" + (f" (ended: {VICTIM_LOST[0]})" if VICTIM_LOST else ""))
+    VICTIM_LOST.clear()
     check(TALLY.conns > 5 and TALLY.frames > 100, "the chaos ran: sessions came and went and took frames")
     # The CPU backend has no device to lose and the memory is ample: a frame that fails failed for
     # a cause its request could have been refused for at receipt.

@@ -18,6 +18,8 @@
 #include <limits>
 
 #include "kernels/core/error.hpp"
+#include "kernels/core/text.hpp"
+#include "kernels/io/label_table.hpp"
 #include "kernels/io/volume_io.hpp"
 #include "tests/test_util.hpp"
 
@@ -555,6 +557,47 @@ TEST(FilesChangingWhileRead, AFileRemovedOrReplacedMeanwhileIsReadAsOpened) {
       spit(c.data, whole.data(), whole.size());
     }
   }
+}
+
+// Label tables (issue 21): the formats that come with label maps, and a hostile one bounded.
+TEST(LabelTable, ReadsTheFormatsThatComeWithLabelMaps) {
+  const io::LabelTable mricron = io::parse_label_table("1 Precentral_L 2001\n2 Precentral_R 2002\n");
+  ASSERT_EQ(mricron.size(), 2u);
+  EXPECT_EQ(mricron.at(1).name, "Precentral_L");
+  EXPECT_FALSE(mricron.at(1).color);  // 2001 is a code, not a colour
+  const io::LabelTable slicer = io::parse_label_table(
+      "# Color table file\n# 3 values\n0 Background 0 0 0 0\n17 Left-Hippocampus 220 216 20 255\n");
+  ASSERT_EQ(slicer.size(), 1u);  // 0 is the background, not a label
+  EXPECT_EQ(slicer.at(17).name, "Left-Hippocampus");
+  ASSERT_TRUE(slicer.at(17).color);
+  EXPECT_NEAR((*slicer.at(17).color)[0], 220.0 / 255, 1e-12);
+  EXPECT_NEAR((*slicer.at(17).color)[2], 20.0 / 255, 1e-12);
+  const io::LabelTable snap = io::parse_label_table(
+      "################################################\n"
+      "#    IDX   -R-  -G-  -B-  -A--  VIS MSH  LABEL\n"
+      "    0     0    0    0        0  0  0    \"Clear Label\"\n"
+      "    1   255    0    0        1  1  1    \"Left kidney # upper pole\"\n");
+  ASSERT_EQ(snap.size(), 1u);
+  EXPECT_EQ(snap.at(1).name, "Left kidney # upper pole");
+  EXPECT_NEAR((*snap.at(1).color)[0], 1.0, 1e-12);
+  // Hostile: an index out of range, a name past the bound, Latin-1 bytes, a line of noise.
+  const std::string long_name(5000, 'x');
+  const io::LabelTable bad = io::parse_label_table("70000 Big\n-3 Neg\n5 " + long_name + "\n6 Caf\xe9\nnoise here\n7\n");
+  EXPECT_EQ(bad.count(70000), 0u);
+  EXPECT_EQ(bad.count(-3), 0u);
+  EXPECT_EQ(bad.at(5).name.size(), io::kMaxLabelName);
+  EXPECT_TRUE(valid_utf8(bad.at(6).name)) << bad.at(6).name;
+  EXPECT_EQ(bad.count(7), 0u);
+}
+
+TEST(LabelTable, TheAalAtlasNamesItsRegions) {
+  const std::string aal = std::string(test::kMricron) + "aal.nii.gz";
+  CUTAWAY_REQUIRE_FILE(aal, "mricron-data");
+  const io::LabelTable t = io::read_label_table_beside(aal);  // aal.nii.txt
+  ASSERT_EQ(t.size(), 116u);
+  EXPECT_EQ(t.at(1).name, "Precentral_L");
+  EXPECT_EQ(t.at(116).name, "Vermis_10");
+  EXPECT_TRUE(io::read_label_table_beside(std::string(test::kMricron) + "ch2.nii.gz").empty());
 }
 
 }  // namespace

@@ -626,5 +626,51 @@ TEST(Session, ErrorFieldsAreRootedAtTheRequest) {
     EXPECT_EQ(r["message"].get<std::string>().find("layout.layout"), std::string::npos) << r.dump();
 }
 
+// Issue 21: a selection made among one cut's parts (or another volume's) never fails a later
+// cut ("layout.select: no part 7 (there are 4)").
+TEST(Session, AStaleSelectionNeverFailsACut) {
+  Fixture f;
+  f.open();
+  const auto slabs = [&](int id, int n) {
+    return f.send({{"id", id}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", n}}}}}});
+  };
+  ASSERT_EQ(slabs(2, 8)["result"]["parts"], 8);
+  ASSERT_EQ(f.send({{"id", 3}, {"type", "layout"}, {"layout", {{"select", {{"part", 7}}}}}})["type"], "ack");
+  const json fewer = slabs(4, 4);
+  ASSERT_EQ(fewer["type"], "ack") << fewer.dump();
+  EXPECT_FALSE(f.send({{"id", 5}, {"type", "get_scene"}})["result"]["scene"]["layout"].contains("select"));
+  ASSERT_EQ(slabs(6, 8)["type"], "ack");
+  ASSERT_EQ(f.send({{"id", 7}, {"type", "layout"}, {"layout", {{"select", {{"part", 6}}}}}})["type"], "ack");
+  ASSERT_EQ(f.send({{"id", 8}, {"type", "open_volume"}, {"name", "phantom:24"}})["type"], "ack");
+  const json after = slabs(9, 2);
+  EXPECT_EQ(after["type"], "ack") << after.dump();
+}
+
+// Issue 21: a label map's table names its parts (aal.nii.txt beside aal.nii.gz): in the scene's
+// part names and in pick; slabs of them keep their suffix.
+TEST(Session, AnAtlasTableNamesTheLabelParts) {
+  const std::string dir = test::kMricron;
+  CUTAWAY_REQUIRE_FILE(dir + "aal.nii.txt", "mricron-data");
+  Session s{std::make_shared<Catalog>(dir)};
+  std::uint64_t now = 1'000'000;
+  const auto send = [&](json j) { return s.handle_text(msg(std::move(j)), now += 1000); };
+  ASSERT_EQ(send({{"id", 1}, {"type", "open_volume"}, {"name", "ch2.nii.gz"}, {"labels", "aal.nii.gz"}})["type"], "ack");
+  ASSERT_EQ(send({{"id", 2}, {"type", "cut"}, {"cut", {{"labels", {{1, 2}, {116}}}}}})["result"]["parts"], 2);
+  json names = send({{"id", 3}, {"type", "get_scene"}})["result"]["scene"]["part_names"];
+  ASSERT_EQ(names.size(), 2u) << names.dump();
+  EXPECT_EQ(names[0]["name"], "Precentral_L, Precentral_R");
+  EXPECT_EQ(names[1]["name"], "Vermis_10");
+  ASSERT_EQ(send({{"id", 4}, {"type", "cut"}, {"cut", {{"labels", true}, {"slabs", {{"axis", "z"}, {"count", 2}}}}}})["type"], "ack");
+  names = send({{"id", 5}, {"type", "get_scene"}})["result"]["scene"]["part_names"];
+  bool slab = false;
+  for (const json& n : names) {
+    EXPECT_EQ(n["name"].get<std::string>().find("label "), std::string::npos) << n.dump();
+    slab = slab || n["name"].get<std::string>().find("Precentral_L / slab") == 0;
+  }
+  EXPECT_TRUE(slab) << names.dump();
+  // A volume opened without that label map has no table.
+  ASSERT_EQ(send({{"id", 6}, {"type", "open_volume"}, {"name", "ch2.nii.gz"}})["type"], "ack");
+}
+
 }  // namespace
 }  // namespace cutaway::server

@@ -93,6 +93,14 @@ std::string Catalog::resolve(const std::string& name) const {
   return s + series;
 }
 
+std::shared_ptr<const io::LabelTable> Catalog::label_table(const std::string& name) const {
+  if (name.empty() || name.rfind("phantom:", 0) == 0 || name.rfind("pacs:", 0) == 0) return nullptr;
+  const std::string path = resolve(name);
+  if (path.find("?series=") != std::string::npos || !fs::is_regular_file(path)) return nullptr;
+  auto t = std::make_shared<const io::LabelTable>(io::read_label_table_beside(path));
+  return t->empty() ? nullptr : t;
+}
+
 std::vector<VolumeEntry> Catalog::list() const {
   // Many sessions listing at once (every web client lists on connect) share one walk of the
   // folder: a DICOM folder costs a reader process per listing.

@@ -22,6 +22,7 @@
 
 #include "kernels/core/volume.hpp"
 #include "kernels/io/volume_io.hpp"
+#include "kernels/io/label_table.hpp"
 #include "server/session/pacs_source.hpp"
 
 namespace cutaway::server {
@@ -48,6 +49,9 @@ class Catalog {
   // `progress`, when given, hears the read's progress (fractions, on this thread) of a volume
   // not yet loaded.
   VolumePtr open(const std::string& name, const std::function<void(double)>& progress = {});
+  // The names of the labels of label map `name`, from the table beside its file
+  // (io::read_label_table_beside); null for phantoms, PACS series, DICOM and maps without one.
+  std::shared_ptr<const io::LabelTable> label_table(const std::string& name) const;
   std::uint64_t loads() const;
   // Bytes of the volumes loaded now (held by a session or kept under the budget).
   std::uint64_t resident_bytes() const;

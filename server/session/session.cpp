@@ -260,6 +260,8 @@ void Session::open(const std::string& name, const std::string& labels) {
   labels_name_ = labels;
   view_.reset();
   explicit_parts_.clear();
+  layout_.selected = -1;  // the old volume's part: a later cut must not fail on it
+  label_table_ = catalog_->label_table(labels);
 }
 
 void Session::check_drawable(const Scene& s, const std::string& field) {
@@ -324,6 +326,26 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
     last_input_us_ = now_us;
   }
   return c.result;
+}
+
+void Session::name_parts(std::vector<ScenePart>& parts, const io::LabelTable* table) const {
+  if (!table) table = label_table_.get();
+  if (!table) return;
+  for (ScenePart& p : parts) {
+    // A label part's "label 3" or "label 3,4" (and its cells': "label 3 slab 2") becomes its
+    // labels' names: "Precentral_L", "Precentral_L, Precentral_R", "Precentral_L slab 2".
+    if (p.labels.empty()) continue;
+    std::string ids = "label ", name;
+    for (int l : p.labels) {
+      if (ids.size() > 6) ids += ',';
+      ids += std::to_string(l);
+      if (!name.empty()) name += ", ";
+      const auto it = table->find(l);
+      name += it == table->end() ? "label " + std::to_string(l) : it->second.name;
+    }
+    if (p.name.rfind(ids, 0) == 0 && (p.name.size() == ids.size() || p.name[ids.size()] == ' '))
+      p.name = name + p.name.substr(ids.size());
+  }
 }
 
 void Session::need_volume(const Call& /*c*/) const {
@@ -425,7 +447,10 @@ void Session::on(const api::SetCut& b, Call& call) {
     view_.reset();  // the whole volume: no parts
     call.result = json{{"parts", 0}};
   } else {
+    // A selection is an index into the parts it was made among: a new cut's are others.
+    layout_.selected = -1;
     auto v = std::make_unique<ExplodedView>(scene_.volume, scene_.labels, *b.cut);
+    name_parts(v->parts());
     v->set_layout(layout_, scene_.camera.position, double(call.now_us) * 1e-6);
     view_ = std::move(v);
     call.result = json{{"parts", view_->parts().size()}};
@@ -498,8 +523,10 @@ void Session::on(const api::SetScene& b, Call& call) {
   Scene s = make_scene(rest, v, l);
   std::unique_ptr<ExplodedView> view;
   ExplodeSpec ex;
+  auto table = catalog_->label_table(d.labels);
   if (d.cut) {
     view = std::make_unique<ExplodedView>(v, l, *d.cut);
+    name_parts(view->parts(), table.get());
     ex = d.layout;
     resolve_selection(ex, d.select_label, view->parts(), "scene.layout");
     if (!d.parts.is_null()) apply_part_looks(d.parts, "scene.parts", view->parts(), *v);
@@ -518,6 +545,7 @@ void Session::on(const api::SetScene& b, Call& call) {
   scene_ = std::move(s);
   volume_name_ = d.volume;
   labels_name_ = d.labels;
+  label_table_ = std::move(table);
   view_ = std::move(view);
   layout_ = ex;
   width_ = scene_.width;

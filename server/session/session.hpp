@@ -105,6 +105,8 @@ class Session {
     bool changes = true;
   };
   void need_volume(const Call& c) const;  // throws ProtocolError where no volume is open
+  // Names label parts from the label map's table (`table`, or the session's).
+  void name_parts(std::vector<ScenePart>& parts, const io::LabelTable* table = nullptr) const;
   void on(const api::Hello&, Call& c);
   void on(const api::ListVolumes&, Call& c);
   void on(const api::OpenVolume&, Call& c);
@@ -145,6 +147,7 @@ class Session {
   SessionLimits limits_;
   Scene scene_;  // volume, transfer function, camera, labels, context; parts come from view_
   std::string volume_name_, labels_name_;
+  std::shared_ptr<const io::LabelTable> label_table_;  // the label map's names, where it has a table
   std::shared_ptr<const nlohmann::json> histogram_;  // the volume's, shared with other sessions
   std::unique_ptr<ExplodedView> view_;
   ExplodeSpec layout_;
