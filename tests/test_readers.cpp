@@ -598,6 +598,14 @@ TEST(LabelTable, TheAalAtlasNamesItsRegions) {
   EXPECT_EQ(t.at(1).name, "Precentral_L");
   EXPECT_EQ(t.at(116).name, "Vermis_10");
   EXPECT_TRUE(io::read_label_table_beside(std::string(test::kMricron) + "ch2.nii.gz").empty());
+  // Confined to a folder: a table that links out of it is not read.
+  const fs::path dir = fs::temp_directory_path() / ("cutaway-labels-" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  std::ofstream(dir / "atlas.nii.gz") << "x";
+  fs::create_symlink(std::string(test::kMricron) + "aal.nii.txt", dir / "atlas.nii.txt");
+  EXPECT_EQ(io::read_label_table_beside((dir / "atlas.nii.gz").string()).size(), 116u);
+  EXPECT_TRUE(io::read_label_table_beside((dir / "atlas.nii.gz").string(), dir.string()).empty());
+  fs::remove_all(dir);
 }
 
 }  // namespace

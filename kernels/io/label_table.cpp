@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "kernels/core/text.hpp"
+#include "kernels/io/io_util.hpp"
 
 namespace cutaway::io {
 namespace {
@@ -76,7 +77,7 @@ LabelTable parse_label_table(std::string_view text) {
   return table;
 }
 
-LabelTable read_label_table_beside(const std::string& path) {
+LabelTable read_label_table_beside(const std::string& path, const std::string& root) {
   namespace fs = std::filesystem;
   std::string base = path;
   if (base.size() > 3 && base.compare(base.size() - 3, 3, ".gz") == 0) base.resize(base.size() - 3);
@@ -86,6 +87,8 @@ LabelTable read_label_table_beside(const std::string& path) {
   for (const std::string& c : {base + ".txt", stem + ".txt", stem + ".ctbl", stem + ".label"}) {
     std::error_code ec;
     if (!fs::is_regular_file(c, ec)) continue;
+    if (!root.empty() && !path_within(root, fs::path(c).lexically_relative(root).string()))
+      return {};  // a link out of the data directory
     const auto size = fs::file_size(c, ec);
     if (ec || size > kMaxLabelTableBytes) return {};
     std::ifstream f(c, std::ios::binary);

@@ -31,7 +31,8 @@ LabelTable parse_label_table(std::string_view text);
 
 // The table beside a label map at `path` (for `aal.nii.gz`: `aal.nii.txt`, `aal.txt`,
 // `aal.ctbl`, `aal.label`, the first that exists; a file larger than kMaxLabelTableBytes is not
-// read). Empty where there is none.
-LabelTable read_label_table_beside(const std::string& path);
+// read). With `root`, a table whose real path (links resolved) is outside that folder is not
+// read either. Empty where there is none.
+LabelTable read_label_table_beside(const std::string& path, const std::string& root = "");
 
 }  // namespace cutaway::io

@@ -97,7 +97,7 @@ std::shared_ptr<const io::LabelTable> Catalog::label_table(const std::string& na
   if (name.empty() || name.rfind("phantom:", 0) == 0 || name.rfind("pacs:", 0) == 0) return nullptr;
   const std::string path = resolve(name);
   if (path.find("?series=") != std::string::npos || !fs::is_regular_file(path)) return nullptr;
-  auto t = std::make_shared<const io::LabelTable>(io::read_label_table_beside(path));
+  auto t = std::make_shared<const io::LabelTable>(io::read_label_table_beside(path, dir_));
   return t->empty() ? nullptr : t;
 }
 
