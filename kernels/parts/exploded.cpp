@@ -57,7 +57,8 @@ std::vector<Vec3d> label_corners(const LabelPartition& partition, const std::vec
 
 }  // namespace
 
-std::vector<ScenePart> cut_parts(const Volume& volume, const Volume* labels, const CutSpec& cut) {
+std::vector<ScenePart> cut_parts(const Volume& volume, const Volume* labels, const CutSpec& cut,
+                                 const LabelNames& label_name) {
   const VolumeGeometry& g = volume.geometry();
   std::vector<ScenePart> parts(1);
   if (cut.by_label) {
@@ -74,8 +75,11 @@ std::vector<ScenePart> cut_parts(const Volume& volume, const Volume* labels, con
       if (set.empty()) throw InvalidArgument("cut.labels: an empty label group");
       ScenePart p;
       p.labels = set;
-      p.name = "label " + std::to_string(set[0]);
-      for (std::size_t i = 1; i < set.size(); ++i) p.name += "," + std::to_string(set[i]);
+      for (std::size_t i = 0; i < set.size(); ++i) {
+        const std::string id = std::to_string(set[i]), n = label_name ? label_name(set[i]) : std::string();
+        if (!label_name) p.name += (i ? "," : "label ") + id;  // "label 3,4"
+        else p.name += (i ? ", " : "") + (n.empty() ? "label " + id : n);
+      }
       parts.push_back(std::move(p));
     }
   }
@@ -215,10 +219,10 @@ bool same_constraints(const std::vector<PartConstraint>& a, const std::vector<Pa
 }
 }  // namespace
 
-ExplodedView::ExplodedView(VolumePtr volume, VolumePtr labels, const CutSpec& cut)
+ExplodedView::ExplodedView(VolumePtr volume, VolumePtr labels, const CutSpec& cut, const LabelNames& label_name)
     : volume_(std::move(volume)), labels_(std::move(labels)), cut_(cut) {
   if (!volume_) throw InvalidArgument("exploded view: no volume");
-  parts_ = cut_parts(*volume_, labels_.get(), cut);
+  parts_ = cut_parts(*volume_, labels_.get(), cut, label_name);
   bodies_ = layout_bodies(*volume_, labels_.get(), parts_);
   from_.assign(parts_.size(), Vec3d{0, 0, 0});
   to_ = from_;

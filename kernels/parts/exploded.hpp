@@ -6,6 +6,7 @@
 // force layout, and hand the renderer its parts. What a command-line flag, a scene document or a
 // session's cut command asks for, in one place.
 
+#include <functional>
 #include <string>
 #include <array>
 #include <vector>
@@ -50,8 +51,12 @@ struct ExplodedParts {
 };
 
 // The parts of `cut` over `volume` (and `labels`, needed with by_label), first split by label,
-// then by slabs, then by planes; empty parts are dropped. Throws InvalidArgument for bad cuts.
-std::vector<ScenePart> cut_parts(const Volume& volume, const Volume* labels, const CutSpec& cut);
+// then by slabs, then by planes; empty parts are dropped. A label part is named by `label_name`
+// of its labels ("Precentral_L", a group's joined with ", "; its cells "Precentral_L / slab 2"),
+// or "label 3" where that is empty or gives "". Throws InvalidArgument for bad cuts.
+using LabelNames = std::function<std::string(int label)>;
+std::vector<ScenePart> cut_parts(const Volume& volume, const Volume* labels, const CutSpec& cut,
+                                 const LabelNames& label_name = {});
 
 // Layout bodies for parts: rest centre (the label centroid, or the centroid of the clipped box) and
 // bounding-sphere radius.
@@ -79,7 +84,7 @@ int part_with_label(const std::vector<ScenePart>& parts, int label);
 // along a smoothstep over `animation_s` seconds.
 class ExplodedView {
  public:
-  ExplodedView(VolumePtr volume, VolumePtr labels, const CutSpec& cut);
+  ExplodedView(VolumePtr volume, VolumePtr labels, const CutSpec& cut, const LabelNames& label_name = {});
 
   // New layout inputs at time now_s (seconds, any monotonic clock). True when it re-solved.
   bool set_layout(const ExplodeSpec& ex, const Vec3d& eye, double now_s);

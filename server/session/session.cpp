@@ -175,15 +175,22 @@ std::string volume_field(const api::Request& r) {
 // The kernels name the field their error is of first ("cut.labels: no label map given"). Where
 // the request's subject holds that field (a cut's `cut`, set_scene's `scene`), the reply names it
 // rooted at the request and the message loses the prefix; otherwise both stay as they are.
-std::pair<std::string, std::string> field_of(const std::string& field, const std::string& what) {
+// A kernel error's leading field and the rest: {"cut.labels", "no label map given"}; {"", what}
+// where the text names none first.
+std::pair<std::string, std::string> leading_field(const std::string& what) {
   const std::size_t colon = what.find(": ");
   const std::string path = colon == std::string::npos ? std::string() : what.substr(0, colon);
-  const bool is_path = !path.empty() && path.find_first_not_of("abcdefghijklmnopqrstuvwxyz_.[]0123456789") == std::string::npos;
-  if (!is_path) return {field, what};
+  if (path.empty() || path.find_first_not_of("abcdefghijklmnopqrstuvwxyz_.[]0123456789") != std::string::npos)
+    return {"", what};
+  return {path, what.substr(colon + 2)};
+}
+
+std::pair<std::string, std::string> field_of(const std::string& field, const std::string& what) {
+  const auto [path, rest] = leading_field(what);
   const std::string head = path.substr(0, path.find_first_of(".["));
-  if (field == head) return {path, what.substr(colon + 2)};
-  if (field == "scene" || field == "scene.volume")
-    return {head == "scene" ? path : "scene." + path, what.substr(colon + 2)};
+  if (path.empty()) return {field, what};
+  if (field == head) return {path, rest};
+  if (field == "scene" || field == "scene.volume") return {head == "scene" ? path : "scene." + path, rest};
   return {field, what};
 }
 
@@ -269,9 +276,7 @@ void Session::check_drawable(const Scene& s, const std::string& field) {
     (void)scene_tables(s);
   } catch (const InvalidArgument& e) {
     // "scene.parts: at most 8 ...": the field is the request's, the text the rest.
-    const std::string what = e.what();
-    const std::size_t colon = what.rfind("scene.", 0) == 0 ? what.find(": ") : std::string::npos;
-    throw ProtocolError(field, colon == std::string::npos ? what : what.substr(colon + 2));
+    throw ProtocolError(field, leading_field(e.what()).second);
   }
 }
 
@@ -328,24 +333,12 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
   return c.result;
 }
 
-void Session::name_parts(std::vector<ScenePart>& parts, const io::LabelTable* table) const {
-  if (!table) table = label_table_.get();
-  if (!table) return;
-  for (ScenePart& p : parts) {
-    // A label part's "label 3" or "label 3,4" (and its cells': "label 3 slab 2") becomes its
-    // labels' names: "Precentral_L", "Precentral_L, Precentral_R", "Precentral_L slab 2".
-    if (p.labels.empty()) continue;
-    std::string ids = "label ", name;
-    for (int l : p.labels) {
-      if (ids.size() > 6) ids += ',';
-      ids += std::to_string(l);
-      if (!name.empty()) name += ", ";
-      const auto it = table->find(l);
-      name += it == table->end() ? "label " + std::to_string(l) : it->second.name;
-    }
-    if (p.name.rfind(ids, 0) == 0 && (p.name.size() == ids.size() || p.name[ids.size()] == ' '))
-      p.name = name + p.name.substr(ids.size());
-  }
+LabelNames Session::label_names(const io::LabelTable* table) {
+  if (!table) return {};
+  return [table](int l) {
+    const auto it = table->find(l);
+    return it == table->end() ? std::string() : it->second.name;
+  };
 }
 
 void Session::need_volume(const Call& /*c*/) const {
@@ -449,8 +442,7 @@ void Session::on(const api::SetCut& b, Call& call) {
   } else {
     // A selection is an index into the parts it was made among: a new cut's are others.
     layout_.selected = -1;
-    auto v = std::make_unique<ExplodedView>(scene_.volume, scene_.labels, *b.cut);
-    name_parts(v->parts());
+    auto v = std::make_unique<ExplodedView>(scene_.volume, scene_.labels, *b.cut, label_names(label_table_.get()));
     v->set_layout(layout_, scene_.camera.position, double(call.now_us) * 1e-6);
     view_ = std::move(v);
     call.result = json{{"parts", view_->parts().size()}};
@@ -525,8 +517,7 @@ void Session::on(const api::SetScene& b, Call& call) {
   ExplodeSpec ex;
   auto table = catalog_->label_table(d.labels);
   if (d.cut) {
-    view = std::make_unique<ExplodedView>(v, l, *d.cut);
-    name_parts(view->parts(), table.get());
+    view = std::make_unique<ExplodedView>(v, l, *d.cut, label_names(table.get()));
     ex = d.layout;
     resolve_selection(ex, d.select_label, view->parts(), "scene.layout");
     if (!d.parts.is_null()) apply_part_looks(d.parts, "scene.parts", view->parts(), *v);

@@ -105,8 +105,8 @@ class Session {
     bool changes = true;
   };
   void need_volume(const Call& c) const;  // throws ProtocolError where no volume is open
-  // Names label parts from the label map's table (`table`, or the session's).
-  void name_parts(std::vector<ScenePart>& parts, const io::LabelTable* table = nullptr) const;
+  // The names of a label map's table for cut_parts (empty without a table).
+  static LabelNames label_names(const io::LabelTable* table);
   void on(const api::Hello&, Call& c);
   void on(const api::ListVolumes&, Call& c);
   void on(const api::OpenVolume&, Call& c);
