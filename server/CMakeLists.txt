@@ -27,7 +27,8 @@ target_compile_options(cutaway_pacs PRIVATE -Wall -Wextra)
 
 # The network side: the server and its two connection types (Boost.Beast: about 15 s each to
 # compile), routing and settings (no Beast).
-add_library(cutaway_http STATIC http/server.cpp http/http_connection.cpp http/ws_connection.cpp http/routes.cpp http/config.cpp)
+add_library(cutaway_http STATIC http/server.cpp http/http_connection.cpp http/ws_connection.cpp http/routes.cpp http/config.cpp
+  http/process_memory.cpp)
 add_library(cutaway::http ALIAS cutaway_http)
 target_link_libraries(cutaway_http PUBLIC cutaway::scheduler cutaway::session cutaway::pacs cutaway::render cutaway::encode Boost::headers spdlog::spdlog Threads::Threads)
 target_compile_options(cutaway_http PRIVATE -Wall -Wextra)

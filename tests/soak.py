@@ -47,7 +47,8 @@ def sample(pid, port):
     _, m = http_get(port, "/metrics")
     metric = lambda name: float(re.search(rf"^{name} (\S+)$", m, re.M).group(1)) if re.search(rf"^{name} ", m, re.M) else None
     return {"rss": rss, "fds": fds, "threads": threads, "sessions": metric("cutaway_sessions"),
-            "connections": metric("cutaway_connections"), "gpu_used": metric("cutaway_gpu_memory_used_bytes")}
+            "connections": metric("cutaway_connections"), "gpu_used": metric("cutaway_gpu_memory_used_bytes"),
+            "heap_in_use": metric("cutaway_heap_in_use_bytes"), "heap_free": metric("cutaway_heap_free_bytes")}
 
 
 tmp = tempfile.mkdtemp(prefix="cutaway-soak-")
@@ -81,7 +82,8 @@ try:
             s.update({"round": i, "errors": o.get("errors", -1), "p50_ms": o.get("latency_ms", {}).get("p50", 0),
                       "p99_ms": o.get("latency_ms", {}).get("p99", 0), "fps": o.get("fps", 0), "load_rc": r.returncode})
             rounds.append(s)
-            print(f"round {i}: rss {s['rss'] / 2**20:.1f} MiB, fds {s['fds']}, threads {s['threads']}, sessions {s['sessions']}, "
+            heap = f" (heap {s['heap_in_use'] / 2**20:.1f} in use, {s['heap_free'] / 2**20:.1f} free)" if s["heap_in_use"] is not None else ""
+            print(f"round {i}: rss {s['rss'] / 2**20:.1f} MiB{heap}, fds {s['fds']}, threads {s['threads']}, sessions {s['sessions']}, "
                   f"p50/p99 {s['p50_ms']:.2f}/{s['p99_ms']:.2f} ms, fps {s['fps']:.0f}, errors {s['errors']}", flush=True)
         base = rounds[max(1, n // 4) - 1]
         last = rounds[-1]
@@ -92,9 +94,14 @@ try:
         # a frame's buffers and, beside the chaos driver, its sessions' come and go; a leak grows
         # every peak).
         q = max(1, n // 4)
-        for key, what in (("rss", "resident memory"), ("fds", "open descriptors"), ("threads", "threads")):
+        # Resident memory is what an operator's limit counts; the heap in use (where the allocator
+        # reports it) is what a leak would grow, apart from the pages the allocator keeps.
+        keys = [("rss", "resident memory"), ("fds", "open descriptors"), ("threads", "threads")]
+        if all(r["heap_in_use"] is not None for r in rounds):
+            keys.append(("heap_in_use", "heap in use"))
+        for key, what in keys:
             early, late = max(r[key] for r in rounds[q:2 * q]), max(r[key] for r in rounds[-q:])
-            check(late <= early * (1 + TOL) + (2 if key != "rss" else 0),
+            check(late <= early * (1 + TOL) + (2 if key in ("fds", "threads") else 0),
                   f"{what} flat within {TOL:.0%} after warm-up (peak {early} in the second quarter, {late} in the last; last {last[key]})")
         if base["gpu_used"]:
             check(last["gpu_used"] <= base["gpu_used"] * (1 + TOL), f"GPU memory flat ({base['gpu_used']:.0f} -> {last['gpu_used']:.0f})")

@@ -329,7 +329,7 @@ TEST(Server, TokenOriginAndHttpEndpoints) {
       EXPECT_NE(res.body().find("cutaway_sessions "), std::string::npos);
       EXPECT_NE(res.body().find("cutaway_render_seconds_bucket{le=\"+Inf\"}"), std::string::npos);
       for (const char* name : {"cutaway_frames_stale_total ", "cutaway_jpeg_cpu_total ", "cutaway_volume_bytes ",
-                               "cutaway_volume_budget_bytes "})
+                               "cutaway_volume_budget_bytes ", "cutaway_resident_memory_bytes ", "cutaway_heap_trims_total "})
         EXPECT_NE(res.body().find(name), std::string::npos) << name;
     }
   }

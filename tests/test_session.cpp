@@ -654,7 +654,21 @@ TEST(Session, AnAtlasTableNamesTheLabelParts) {
   Session s{std::make_shared<Catalog>(dir)};
   std::uint64_t now = 1'000'000;
   const auto send = [&](json j) { return s.handle_text(msg(std::move(j)), now += 1000); };
-  ASSERT_EQ(send({{"id", 1}, {"type", "open_volume"}, {"name", "ch2.nii.gz"}, {"labels", "aal.nii.gz"}})["type"], "ack");
+  const json opened = send({{"id", 1}, {"type", "open_volume"}, {"name", "ch2.nii.gz"}, {"labels", "aal.nii.gz"}});
+  ASSERT_EQ(opened["type"], "ack") << opened.dump();
+  // The ack lists the map's labels with the table's names before any cut (AAL: 116 regions,
+  // 1 Precentral_L ... 116 Vermis_10; its table has no colours).
+  const json& listed = opened["result"]["labels"];
+  ASSERT_EQ(listed.size(), 116u);
+  EXPECT_EQ(listed[0]["label"], 1);
+  EXPECT_EQ(listed[0]["name"], "Precentral_L");
+  EXPECT_EQ(listed[115]["label"], 116);
+  EXPECT_EQ(listed[115]["name"], "Vermis_10");
+  for (const json& l : listed) {
+    EXPECT_GT(l["voxels"].get<long>(), 0) << l.dump();
+    EXPECT_FALSE(l.contains("color")) << l.dump();
+  }
+  EXPECT_FALSE(opened["result"].contains("labels_total"));
   ASSERT_EQ(send({{"id", 2}, {"type", "cut"}, {"cut", {{"labels", {{1, 2}, {116}}}}}})["result"]["parts"], 2);
   json names = send({{"id", 3}, {"type", "get_scene"}})["result"]["scene"]["part_names"];
   ASSERT_EQ(names.size(), 2u) << names.dump();
@@ -668,8 +682,43 @@ TEST(Session, AnAtlasTableNamesTheLabelParts) {
     slab = slab || n["name"].get<std::string>().find("Precentral_L / slab") == 0;
   }
   EXPECT_TRUE(slab) << names.dump();
-  // A volume opened without that label map has no table.
-  ASSERT_EQ(send({{"id", 6}, {"type", "open_volume"}, {"name", "ch2.nii.gz"}})["type"], "ack");
+  // A volume opened without that label map lists no labels.
+  const json plain = send({{"id", 6}, {"type", "open_volume"}, {"name", "ch2.nii.gz"}});
+  ASSERT_EQ(plain["type"], "ack");
+  EXPECT_FALSE(plain["result"].contains("labels")) << plain["result"].dump().substr(0, 300);
+}
+
+// A Slicer colour table beside a label map: the ack lists the labels the map holds (not the
+// table's others) with their voxel counts, names and colours; set_scene's ack lists them too.
+TEST(Session, TheOpenAckListsTheLabelMapsLabelsWithTheirTableColours) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("cutaway-label-list-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const std::string header = "ObjectType = Image\nNDims = 3\nDimSize = 4 4 4\nElementType = MET_UCHAR\nElementDataFile = ";
+  std::ofstream(dir / "d.mhd") << header << "d.raw\n";
+  std::ofstream(dir / "d.raw", std::ios::binary) << std::string(64, char(40));
+  std::string lab(64, char(0));
+  for (int i = 0; i < 10; ++i) lab[i] = 3;   // 10 voxels of label 3
+  for (int i = 20; i < 26; ++i) lab[i] = 7;  // 6 of label 7
+  std::ofstream(dir / "lab.mhd") << header << "lab.raw\n";
+  std::ofstream(dir / "lab.raw", std::ios::binary) << lab;
+  std::ofstream(dir / "lab.ctbl") << "# Slicer colour table\n0 background 0 0 0 0\n3 Liver 255 0 0 255\n7 Spleen 0 51 255 255\n9 Absent 1 2 3 255\n";
+  Session s{std::make_shared<Catalog>(dir.string())};
+  std::uint64_t now = 1'000'000;
+  const auto send = [&](json j) { return s.handle_text(msg(std::move(j)), now += 1000); };
+  for (const json& r : {send({{"id", 1}, {"type", "open_volume"}, {"name", "d.mhd"}, {"labels", "lab.mhd"}}),
+                        send({{"id", 2}, {"type", "set_scene"}, {"scene", {{"volume", "d.mhd"}, {"labels", "lab.mhd"}}}})}) {
+    ASSERT_EQ(r["type"], "ack") << r.dump();
+    const json& l = r["result"]["labels"];
+    ASSERT_EQ(l.size(), 2u) << l.dump();
+    EXPECT_EQ(l[0], json::parse(R"({"label": 3, "voxels": 10, "name": "Liver", "color": [1.0, 0.0, 0.0]})"));
+    EXPECT_EQ(l[1]["label"], 7);
+    EXPECT_EQ(l[1]["voxels"], 6);
+    EXPECT_EQ(l[1]["name"], "Spleen");
+    ASSERT_EQ(l[1]["color"].size(), 3u);
+    EXPECT_NEAR(l[1]["color"][1].get<double>(), 0.2, 1e-12);
+  }
+  fs::remove_all(dir);
 }
 
 }  // namespace

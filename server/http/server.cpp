@@ -136,6 +136,19 @@ std::string Server::Impl::metrics_text() {
         double(catalog->resident_bytes()));
   gauge("cutaway_volume_budget_bytes", "the volume memory budget", double(cfg.memory_budget_bytes));
   m += thread_cpu_text();
+  const ProcessMemory mem = process_memory();
+  if (mem.resident)
+    gauge("cutaway_resident_memory_bytes", "resident memory of the process (what a container's limit counts)",
+          double(mem.resident));
+  if (mem.has_heap) {
+    gauge("cutaway_heap_in_use_bytes", "bytes the allocator has handed out and not had back",
+          double(mem.heap_in_use));
+    gauge("cutaway_heap_free_bytes",
+          "bytes the allocator holds free (returned to the system every 10 s)", double(mem.heap_free));
+  }
+  line("cutaway_heap_trims_total", "times the allocator's free pages went back to the system",
+       double(trims));
+  line("cutaway_heap_trim_seconds_total", "time those took", double(trim_us) * 1e-6);
   std::uint64_t used = 0, total = 0;
   if (gpu_memory(&used, &total)) {
     gauge("cutaway_gpu_memory_used_bytes", "device memory in use on GPU 0 (all processes)",
@@ -179,6 +192,7 @@ void Server::run() {
       spdlog::info("DICOM: GDCM runs in its own process ({})", reader);
   }
   s.accept();
+  net::post(s.acceptor.get_executor(), [&s] { s.trim_tick(); });
   // Every network thread's body catches: a handler's exception is logged and the loop goes on
   // (one escaping ioc.run() on the main thread once unwound past joinable threads: terminate).
   const auto serve = [&s](const char* name) {
@@ -218,6 +232,7 @@ void Server::Impl::stop() {
     beast::error_code ec;
     acceptor.close(ec);
     drain_timer.cancel();
+    trim_timer.cancel();
     for_each_connection([](FrameSink& c) { close_going_away(c); });
     // Give the closes a moment, then stop the loop.
     auto timer = std::make_shared<net::steady_timer>(ioc, std::chrono::milliseconds(300));
@@ -252,6 +267,17 @@ void Server::Impl::drain_tick(std::chrono::steady_clock::time_point deadline) {
   drain_timer.expires_after(std::chrono::milliseconds(100));
   drain_timer.async_wait([this, deadline](beast::error_code ec) {
     if (!ec) drain_tick(deadline);
+  });
+}
+
+// On the acceptor's strand, every kTrimPeriod until the server stops.
+void Server::Impl::trim_tick() {
+  if (stopping) return;
+  trim_us += std::uint64_t(release_free_heap() * 1e6);
+  ++trims;
+  trim_timer.expires_after(kTrimPeriod);
+  trim_timer.async_wait([this](beast::error_code ec) {
+    if (!ec) trim_tick();
   });
 }
 

@@ -6,6 +6,7 @@
 // (accept, drain, stop, metrics), http_connection.cpp and ws_connection.cpp. Internal: only
 // those include it.
 
+#include "server/http/process_memory.hpp"
 #include "server/http/routes.hpp"
 #include "server/http/server.hpp"
 
@@ -60,6 +61,11 @@ struct Server::Impl {
   std::string instance;  // cfg.instance, or the host name
   net::steady_timer drain_timer{
       acceptor.get_executor()};  // the drain's clock, on the acceptor's strand
+  // Every kTrimPeriod the allocator's free pages go back to the system (process_memory.hpp):
+  // resident memory follows what is in use, not the highest it ever was.
+  static constexpr std::chrono::seconds kTrimPeriod{10};
+  net::steady_timer trim_timer{acceptor.get_executor()};
+  std::atomic<std::uint64_t> trims{0}, trim_us{0};
   // Open connections, in all and per client address; a connection holds a ticket (its count) for
   // its lifetime, HTTP and then WebSocket. Shared with the tickets, which may outlive the Impl
   // (handlers the io_context still holds as it is destroyed).
@@ -182,6 +188,7 @@ struct Server::Impl {
   void accept();
   void stop();
   void drain_tick(std::chrono::steady_clock::time_point deadline);
+  void trim_tick();
   // Calls f on the connection of every session open now (a snapshot: f runs without the lock).
   template <class F>
   std::size_t for_each_connection(F&& f) {

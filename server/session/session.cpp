@@ -58,6 +58,31 @@ json view_axes(const Camera& c) {
   return {{"right", v(right)}, {"up", v(up)}, {"forward", v(forward)}};
 }
 
+// The labels a label map holds, ascending, with their names and colours from its table where it
+// has one (a part list before any cut; a table lists labels the map may not hold: only those it
+// holds are listed). At most kMaxListedLabels; `labels_listed` says when there are more.
+constexpr std::size_t kMaxListedLabels = 4096;
+
+void add_labels(json& info, const Volume* labels, const io::LabelTable* table) {
+  if (!labels) return;
+  const auto partition = label_partition(*labels);
+  json list = json::array();
+  for (const LabelInfo& l : partition->labels) {
+    if (list.size() == kMaxListedLabels) break;
+    json e = {{"label", l.label}, {"voxels", l.voxels}};
+    if (table) {
+      const auto it = table->find(l.label);
+      if (it != table->end()) {
+        e["name"] = it->second.name;
+        if (it->second.color) e["color"] = *it->second.color;
+      }
+    }
+    list.push_back(std::move(e));
+  }
+  if (partition->labels.size() > list.size()) info["labels_total"] = partition->labels.size();
+  info["labels"] = std::move(list);
+}
+
 // What a client needs to know of the volume it shows (open_volume's and set_scene's ack).
 json volume_info(const Volume& v, const json& hist) {
   const auto& d = v.dims();
@@ -375,6 +400,7 @@ void Session::on(const api::OpenVolume& b, Call& call) {
   open(b.name, b.labels);
   histogram_ = histogram_of(*scene_.volume);
   call.result = volume_info(*scene_.volume, *histogram_);
+  add_labels(call.result, scene_.labels.get(), label_table_.get());
 }
 
 void Session::on(const api::SetCamera& b, Call& call) {
@@ -545,6 +571,7 @@ void Session::on(const api::SetScene& b, Call& call) {
   still_ = scene_.quality;
   histogram_ = histogram_of(*v);
   call.result = volume_info(*v, *histogram_);
+  add_labels(call.result, scene_.labels.get(), label_table_.get());
 }
 
 void Session::on(const api::FrameAck& b, Call& call) {
