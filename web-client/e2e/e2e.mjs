@@ -8,7 +8,7 @@ import { chromium } from "playwright-core";
 import { mkdirSync } from "node:fs";
 import path from "node:path";
 import { freePort, root, startServer as start, stopServer } from "./harness.mjs";
-import { canvasInfo } from "./view.mjs";
+import { canvasInfo, difference } from "./view.mjs";
 
 const serverBin = process.argv[2] ?? path.join(root, "build/tools/cutaway-server");
 const out = process.env.CUTAWAY_E2E_OUT ?? path.join(root, "out/e2e");
@@ -21,12 +21,6 @@ function check(cond, what) {
   if (!cond) failures++;
 }
 
-// A digest of the canvas's pixels, and the share of non-black pixels (what the view shows).
-function difference(a, b) {
-  let s = 0;
-  for (let i = 0; i < a.pixels.length; i += 4) s += Math.abs(a.pixels[i] - b.pixels[i]) + Math.abs(a.pixels[i + 1] - b.pixels[i + 1]);
-  return s / (a.pixels.length / 4) / 510;
-}
 async function settle(page, ms = 1500) {
   // Until the still frame after the last change has been drawn (or ms passed).
   const start = Date.now();
@@ -146,6 +140,8 @@ try {
   check(difference(before, after) < 0.02, `after a restart the client restores its scene (difference ${difference(before, after).toFixed(3)})`);
   const tf = await page.evaluate(async () => window.__cutaway.scene?.transfer_function?.name ?? "");
   check(/bone/i.test(tf), `the restored transfer function is the chosen preset (${tf})`);
+  const menus = await page.evaluate(() => [document.getElementById("preset").value, document.getElementById("still-quality").value]);
+  check(menus[0] === tf && menus[1] === "high", `after the reconnect the menus show the restored scene (preset ${menus[0]}, at rest ${menus[1]})`);
   check((await page.evaluate(() => window.__cutawaySession)) === key, "the session key stays the same across the reconnect");
 } finally {
   await browser.close();

@@ -19,3 +19,10 @@ export async function canvasInfo(page) {
     return { lit: lit / (d.length / 4), hash, pixels: Array.from(d) };
   });
 }
+
+// The mean difference of two canvasInfo results' red and green, in [0, 1].
+export function difference(a, b) {
+  let s = 0;
+  for (let i = 0; i < a.pixels.length; i += 4) s += Math.abs(a.pixels[i] - b.pixels[i]) + Math.abs(a.pixels[i + 1] - b.pixels[i + 1]);
+  return s / (a.pixels.length / 4) / 510;
+}

@@ -8,6 +8,7 @@ import {
   filterParts, formatBytesPerSecond, histogramBars, movePoint, orientationLabels, partsOfScene, pinchToZoom, planeFromLine,
   removePoint, wheelToZoom, SESSION_PARAM, newSessionKey, moveDelayMs,
 } from "./state.js";
+import { CT_WINDOWS, TF_PRESETS, VolumeInfo, Window, autoWindow, controlsOfScene, dragToWindow, isCt, roundWindow, windowOfTf } from "./controls.js";
 
 const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
 const canvas = $<HTMLCanvasElement>("view");
@@ -24,6 +25,8 @@ const app = {
   selected: -1,
   histogram: null as null | { bins: number[]; lo: number; hi: number },
   range: [0, 1] as [number, number],
+  units: "",
+  window: null as Window | null, // the window the scene's transfer function renders with
   opacity: [] as OpacityPoints,
   extent: [200, 200, 200] as number[],
   center: [0, 0, 0] as number[],
@@ -57,6 +60,8 @@ const sessionKey: string = (() => {
   return k;
 })();
 (window as any).__cutawaySession = sessionKey;
+// A request on the page's session, for tests and the console: what the server answers, unchanged.
+(window as any).__cutawayRequest = (type: string, fields: Record<string, Json> = {}) => api.request(type, fields);
 
 function wsUrl(): string {
   const token = new URLSearchParams(location.search).get("token");
@@ -117,7 +122,9 @@ async function onOpen(): Promise<void> {
       takeVolumeInfo(await api.request("set_scene", { scene: app.scene }));
       sendSize();
     }
-    await applyQuality();
+    // The still quality comes with the scene (the server's start scene, or the one restored); the
+    // quality while moving is the session's own, put back on a reconnect.
+    if (restoring) await change("quality", { interactive: { preset: $<HTMLSelectElement>("quality").value } });
     await refreshScene();
   } catch (e) {
     toast(`connect: ${(e as Error).message}`);
@@ -253,14 +260,27 @@ async function refreshScene(): Promise<void> {
   }
 }
 
+// Every control shows the scene as the server has it (controls.ts): after connect, reconnect,
+// restore and every change.
 function takeScene(scene: any): void {
   app.parts = partsOfScene(scene);
   const sel = scene?.layout?.select?.part;
   showSelected(typeof sel === "number" ? sel : -1);
-  if (typeof scene?.layout?.factor === "number") {
-    $<HTMLInputElement>("explode").value = String(scene.layout.factor);
-    $("explode-out").textContent = scene.layout.factor.toFixed(2);
-  }
+  const c = controlsOfScene(scene);
+  showSelect("preset", c.preset);
+  showSelect("still-quality", c.still);
+  const setRange = (id: string, v: number) => {
+    if (document.activeElement !== $(id)) $<HTMLInputElement>(id).value = String(v);
+  };
+  setRange("explode", c.factor);
+  $("explode-out").textContent = c.factor.toFixed(2);
+  setRange("k-explode", c.explode);
+  setRange("k-view", c.view);
+  setRange("k-spacing", c.spacing);
+  setRange("k-return", c.ret);
+  setRange("context", c.context);
+  app.window = c.window;
+  if (!windowDrag) showWindow(c.window);
   renderPartList();
   const tf = scene?.transfer_function;
   if (tf && Array.isArray(tf.opacity)) app.opacity = windowed(tf.opacity, tf.window);
@@ -291,7 +311,51 @@ function takeVolumeInfo(result: any): void {
   if (Array.isArray(result?.center)) app.center = result.center;
   if (result?.histogram) app.histogram = result.histogram;
   if (Array.isArray(result?.range)) app.range = [result.range[0], result.range[1]];
+  if (typeof result?.units === "string") app.units = result.units;
+  fillWindowPresets();
   drawTfEditor();
+}
+
+// A select shows `value`, adding it where the menu lacks it (a scene from a script may use any).
+function showSelect(id: string, value: string): void {
+  const sel = $<HTMLSelectElement>(id);
+  if (![...sel.options].some((o) => o.value === value)) sel.add(new Option(value, value));
+  sel.value = value;
+}
+
+// ---- window/level ---------------------------------------------------------------------------
+
+function volumeInfo(): VolumeInfo {
+  return { units: app.units, range: app.range, histogram: app.histogram };
+}
+function showWindow(w: Window | null): void {
+  if (!w) return;
+  const r = roundWindow(w, app.range);
+  for (const [id, v] of [["ww", r.width], ["wl", r.level]] as const)
+    if (document.activeElement !== $(id)) $<HTMLInputElement>(id).value = String(v);
+}
+// The window menu: an automatic window from the histogram, and for CT the usual CT windows (never
+// a CT window on MRI).
+function fillWindowPresets(): void {
+  const sel = $<HTMLSelectElement>("window-preset");
+  sel.innerHTML = "";
+  sel.add(new Option("choose…", ""));
+  sel.add(new Option("Auto (histogram)", "auto"));
+  if (isCt(volumeInfo())) for (const w of CT_WINDOWS) sel.add(new Option(`${w.name} ${w.width}/${w.level}`, w.name));
+}
+function applyWindow(w: Window): Promise<any> {
+  const width = Math.max(1e-3, w.width);
+  app.window = { width, level: w.level };
+  showWindow(app.window);
+  return change("window", { width, level: w.level });
+}
+function applyWindowFields(): void {
+  const width = +$<HTMLInputElement>("ww").value, level = +$<HTMLInputElement>("wl").value;
+  if (!(width > 0) || !Number.isFinite(level)) {
+    toast("window: the width must be a number above 0 and the level a number");
+    return;
+  }
+  void applyWindow({ width, level });
 }
 
 async function listVolumes(): Promise<void> {
@@ -339,12 +403,20 @@ function flushSoon(): void {
       api.fire("zoom", { factor: clamp(zoomAcc, 0.001, 1000) });
       zoomAcc = 1;
     }
+    const w = windowAcc.take();
+    if (w && windowDrag) {
+      windowDrag = dragToWindow(windowDrag, w.dx, w.dy, h, app.range);
+      showWindow(windowDrag);
+      api.fire("window", { width: windowDrag.width, level: windowDrag.level });
+    }
     refreshSoon();
   });
 }
 
 const pointers = new Map<number, { x: number; y: number }>();
-let dragMode: "orbit" | "pan" | "zoom" | "plane" | null = null;
+let dragMode: "orbit" | "pan" | "zoom" | "plane" | "window" | null = null;
+let windowDrag: Window | null = null; // the window a right- or ctrl-drag moves
+const windowAcc = new Coalescer();
 let downAt = { x: 0, y: 0 }, moved = 0, pinch = 0, planeTool = false;
 
 canvas.addEventListener("contextmenu", (e) => e.preventDefault());
@@ -362,7 +434,10 @@ canvas.addEventListener("pointerdown", (e) => {
   moved = 0;
   if (planeTool && e.button === 0) dragMode = "plane";
   else if (e.button === 1 || (e.button === 0 && e.shiftKey)) dragMode = "pan";
-  else if (e.button === 2) dragMode = "zoom";
+  else if (e.button === 2 || (e.button === 0 && e.ctrlKey)) {
+    dragMode = "window";
+    windowDrag = app.window ?? windowOfTf(app.scene?.transfer_function) ?? autoWindow(volumeInfo());
+  } else if (e.button === 0 && e.altKey) dragMode = "zoom";
   else dragMode = "orbit";
 });
 canvas.addEventListener("pointermove", (e) => {
@@ -380,6 +455,7 @@ canvas.addEventListener("pointermove", (e) => {
   } else if (dragMode === "orbit") orbitAcc.add(dx, dy);
   else if (dragMode === "pan") panAcc.add(dx, dy);
   else if (dragMode === "zoom") zoomAcc *= dragToZoom(dy);
+  else if (dragMode === "window") windowAcc.add(dx, dy);
   else if (dragMode === "plane") {
     const r = canvas.getBoundingClientRect();
     const line = $("cut-line");
@@ -397,6 +473,10 @@ function pointerEnd(e: PointerEvent): void {
   const mode = dragMode;
   if (pointers.size > 0) return;
   dragMode = null;
+  if (mode === "window") {
+    if (windowDrag) app.window = windowDrag;
+    windowDrag = null;
+  }
   const r = canvas.getBoundingClientRect();
   if (mode === "plane") {
     $("cut-line").setAttribute("x2", $("cut-line").getAttribute("x1") ?? "0");
@@ -496,11 +576,23 @@ function renderPartList(): void {
   }
 }
 
-for (const name of ["CT-AAA", "CT-Bone", "CT-Cardiac", "CT-Lung", "CT-Muscle", "CT-Soft-Tissue", "MR-Angio", "MR-Default", "MR-T2-Brain", "MIP", "MinIP"])
-  $<HTMLSelectElement>("preset").add(new Option(name, name));
-$<HTMLSelectElement>("preset").value = "CT-Muscle";
-$("preset").addEventListener("change", () => void change("transfer_function", { transfer_function: { preset: $<HTMLSelectElement>("preset").value } }));
-$("apply-window").addEventListener("click", () => void change("window", { width: Math.max(1e-3, +$<HTMLInputElement>("ww").value), level: +$<HTMLInputElement>("wl").value }));
+for (const name of TF_PRESETS) $<HTMLSelectElement>("preset").add(new Option(name, name));
+$("preset").addEventListener("change", () => {
+  const name = $<HTMLSelectElement>("preset").value;
+  if (TF_PRESETS.includes(name)) void change("transfer_function", { transfer_function: { preset: name } });
+});
+$("apply-window").addEventListener("click", applyWindowFields);
+for (const id of ["ww", "wl"])
+  $(id).addEventListener("keydown", (e) => {
+    if ((e as KeyboardEvent).key === "Enter") applyWindowFields();
+  });
+$("window-preset").addEventListener("change", () => {
+  const sel = $<HTMLSelectElement>("window-preset");
+  const ct = CT_WINDOWS.find((w) => w.name === sel.value);
+  if (sel.value === "auto") void applyWindow(autoWindow(volumeInfo()));
+  else if (ct) void applyWindow(ct);
+  sel.value = "";
+});
 $("open").addEventListener("click", async () => {
   const name = $<HTMLSelectElement>("volume").value, labels = $<HTMLSelectElement>("labels").value;
   const r = await change("open_volume", labels ? { name, labels } : { name });

@@ -1,0 +1,160 @@
+// SPDX-License-Identifier: Apache-2.0
+// End-to-end test of what the panel shows (issue 21) in Debian's Chromium against the real
+// cutaway-server (CPU backend): after connecting to the demo scene, after a window/level drag,
+// after typed window fields and Enter, and after opening an MRI with its atlas, every control reads
+// back as the scene get_scene returns (the expectation is computed here from that document, not
+// by the client's code); CT windows are offered for CT only; the atlas's region names are listed.
+// The MRI part needs mricron-data (/usr/share/mricron/templates) and says so where it is absent.
+// Usage: node e2e/controls.mjs [path/to/cutaway-server]
+import { chromium } from "playwright-core";
+import { existsSync, mkdirSync } from "node:fs";
+import path from "node:path";
+import { freePort, root, startServer, stopServer } from "./harness.mjs";
+import { canvasInfo, difference } from "./view.mjs";
+
+const serverBin = process.argv[2] ?? path.join(root, "build/tools/cutaway-server");
+const out = process.env.CUTAWAY_E2E_OUT ?? path.join(root, "out/e2e");
+mkdirSync(out, { recursive: true });
+const mricron = "/usr/share/mricron/templates";
+const haveMri = existsSync(path.join(mricron, "ch2.nii.gz")) && existsSync(path.join(mricron, "aal.nii.gz"));
+
+let failures = 0;
+const check = (ok, what) => {
+  console.log(`${ok ? "ok  " : "FAIL"} ${what}`);
+  if (!ok) failures++;
+};
+const near = (a, b, tol) => Math.abs(a - b) <= tol * Math.max(1, Math.abs(b));
+
+// get_scene through the page's own connection (the page's WebSocket is the session: a second
+// connection could not see its scene); the request goes out as any script's would.
+const getScene = (page) => page.evaluate(async () => (await window.__cutawayRequest("get_scene")).scene);
+
+// Every control against the scene document: the expected values from the document alone.
+async function controlsMatchScene(page, when) {
+  await page.waitForTimeout(700); // the client refreshes its copy of the scene 400 ms after a change
+  const scene = await getScene(page);
+  const tf = scene.transfer_function;
+  const pts = tf.opacity;
+  const win = tf.window ?? { width: pts[pts.length - 1][0] - pts[0][0], level: (pts[0][0] + pts[pts.length - 1][0]) / 2 };
+  const layout = scene.layout ?? { factor: 0, explode: 0.5, view: 0, spacing: 1, return: 1 };
+  const dom = await page.evaluate(() => {
+    const v = (id) => document.getElementById(id).value;
+    return { preset: v("preset"), ww: +v("ww"), wl: +v("wl"), factor: +v("explode"), explode: +v("k-explode"), view: +v("k-view"),
+      spacing: +v("k-spacing"), ret: +v("k-return"), still: v("still-quality"), context: +v("context") };
+  });
+  const wrong = [];
+  const expectEq = (name, got, want, tol = 0) => {
+    if (tol ? !near(got, want, tol) : got !== want) wrong.push(`${name} shows ${got}, the scene has ${want}`);
+  };
+  expectEq("preset", dom.preset, /^(CT|MR|MIP|MinIP)/.test(tf.name) ? tf.name : "custom");
+  // The fields round to the range's digits: within 0.5 % of the width.
+  expectEq("window", dom.ww, win.width, 0.005);
+  if (Math.abs(dom.wl - win.level) > 0.005 * win.width + 0.5) wrong.push(`level shows ${dom.wl}, the scene has ${win.level}`);
+  expectEq("explode", dom.factor, layout.factor, 0.01);
+  expectEq("explosion force", dom.explode, layout.explode, 0.03);
+  expectEq("viewing force", dom.view, layout.view, 0.01);
+  expectEq("spacing", dom.spacing, layout.spacing, 0.01);
+  expectEq("return force", dom.ret, layout.return, 0.03);
+  expectEq("still quality", dom.still, scene.quality.preset);
+  expectEq("context opacity", dom.context, scene.context?.opacity ?? 0, 0.03);
+  check(wrong.length === 0, `${when}: every control shows the scene${wrong.length ? ` (${wrong.join("; ")})` : ""}`);
+  return scene;
+}
+
+async function settle(page, ms = 1200) {
+  const start = Date.now();
+  let n = await page.evaluate(() => window.__cutaway.framesDrawn);
+  while (Date.now() - start < ms * 5) {
+    await page.waitForTimeout(ms / 3);
+    const m = await page.evaluate(() => window.__cutaway.framesDrawn);
+    if (m === n && (await page.evaluate(() => window.__cutaway.lastHeader?.still))) return;
+    n = m;
+  }
+}
+
+const port = await freePort();
+const server = await startServer(serverBin, port, haveMri ? ["--data", mricron] : []);
+const browser = await chromium.launch({ executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium", args: ["--no-sandbox"] });
+try {
+  const page = await browser.newPage({ viewport: { width: 1000, height: 700 } });
+  page.on("pageerror", (e) => {
+    console.log(`page error: ${e.message}`);
+    failures++;
+  });
+  await page.goto(`http://127.0.0.1:${port}/`);
+  await page.waitForFunction(() => window.__cutaway?.framesDrawn > 0, null, { timeout: 30000 });
+  await settle(page);
+  const demo = await controlsMatchScene(page, "the demo scene");
+  check(demo.quality.preset === "high", `connecting keeps the demo's still quality (${demo.quality.preset})`);
+  const windowPresets = () => page.evaluate(() => [...document.getElementById("window-preset").options].map((o) => o.value));
+
+  // Window/level by right-drag: the window moves, and the fields follow.
+  const box = await page.locator("#view").boundingBox();
+  const before = demo.transfer_function.window;
+  await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+  await page.mouse.down({ button: "right" });
+  for (let i = 1; i <= 8; ++i) await page.mouse.move(box.x + box.width / 2 + i * 10, box.y + box.height / 2 + i * 6);
+  await page.mouse.up({ button: "right" });
+  await settle(page);
+  const dragged = await controlsMatchScene(page, "after a right-drag");
+  const w = dragged.transfer_function.window;
+  check(w !== null && (before === null || w.width !== before.width), `a right-drag sets the window (${JSON.stringify(before)} -> ${JSON.stringify(w)})`);
+  // Typed fields apply with Enter.
+  await page.locator("#ww").fill("300");
+  await page.locator("#wl").fill("100");
+  await page.locator("#wl").press("Enter");
+  await settle(page);
+  const typed = await controlsMatchScene(page, "after typing the window and Enter");
+  check(typed.transfer_function.window?.width === 300 && typed.transfer_function.window?.level === 100,
+    `Enter applies the typed window (${JSON.stringify(typed.transfer_function.window)})`);
+  const phantomPresets = await windowPresets();
+  const units = await page.evaluate(() => window.__cutaway.units);
+  check(units === "HU" && ["auto", "Brain", "Soft tissue", "Abdomen", "Lung", "Bone"].every((w) => phantomPresets.includes(w)),
+    `CT windows and the automatic one are offered for a CT volume (the phantom, in ${units}: ${phantomPresets.join(", ")})`);
+  await page.screenshot({ path: path.join(out, "controls-1-window.png") });
+
+  if (!haveMri) {
+    console.log("skip the MRI checks: mricron-data is not installed (apt-get install mricron-data)");
+  } else {
+    // An MRI with its atlas: the modality's preset and window, no CT windows, region names.
+    await page.locator("#volume").selectOption("ch2.nii.gz");
+    await page.locator("#labels").selectOption("aal.nii.gz");
+    await page.locator("#open").click();
+    await page.waitForFunction(() => window.__cutaway.scene?.volume === "ch2.nii.gz", null, { timeout: 30000 });
+    await settle(page, 2000);
+    const mri = await controlsMatchScene(page, "after opening ch2.nii.gz with aal.nii.gz");
+    check(mri.transfer_function.name === "MR-Default", `an MRI opens with the MR preset (${mri.transfer_function.name})`);
+    const range = await page.evaluate(() => window.__cutaway.range);
+    // Apply with the fields as shown leaves the image as it is (it once applied 400/40, a CT
+    // window, and turned the head into an opaque block).
+    const shown = await canvasInfo(page);
+    await page.locator("#apply-window").click();
+    await settle(page, 2000);
+    const applied = await canvasInfo(page);
+    check(difference(shown, applied) < 0.01, `Apply with the window shown leaves the MRI as it was (difference ${difference(shown, applied).toFixed(4)})`);
+    const presets = await windowPresets();
+    check(presets.includes("auto") && !presets.includes("Brain") && !presets.includes("Lung"),
+      `no CT window on MRI (${presets.join(", ")})`);
+    await page.locator("#window-preset").selectOption("auto");
+    await settle(page, 2000);
+    const auto = await controlsMatchScene(page, "after the automatic window");
+    const aw = auto.transfer_function.window;
+    check(aw && aw.width > 0 && aw.width < range[1] - range[0] && aw.level > range[0] && aw.level < range[1],
+      `the automatic window lies within the MRI's values (${JSON.stringify(aw)})`);
+    await page.locator("#cut-labels").click();
+    await page.waitForFunction(() => window.__cutaway.parts.length > 100, null, { timeout: 60000 }).catch(() => {});
+    const names = await page.evaluate(() => window.__cutaway.parts.map((p) => p.name));
+    check(names.length === 116 && names.includes("Precentral_L") && names.includes("Vermis_10"),
+      `one part per AAL region, named from aal.nii.txt (${names.length} parts: ${names.slice(0, 3).join(", ")} ...)`);
+    const listed = await page.locator("#part-list").textContent();
+    check(listed.includes("Hippocampus_L"), "the part list shows the region names");
+    await settle(page, 3000);
+    await controlsMatchScene(page, "after the label cut");
+    await page.screenshot({ path: path.join(out, "controls-2-atlas.png") });
+  }
+} finally {
+  await browser.close();
+  await stopServer(server);
+}
+console.log(failures ? `controls e2e: ${failures} check(s) failed` : "controls e2e: all checks passed");
+process.exit(failures ? 1 : 0);
