@@ -10,7 +10,7 @@ import { chromium } from "playwright-core";
 import { existsSync, mkdirSync } from "node:fs";
 import path from "node:path";
 import { freePort, root, startServer, stopServer } from "./harness.mjs";
-import { canvasInfo, difference } from "./view.mjs";
+import { canvasInfo, difference, litPixelNearCentre } from "./view.mjs";
 
 const serverBin = process.argv[2] ?? path.join(root, "build/tools/cutaway-server");
 const out = process.env.CUTAWAY_E2E_OUT ?? path.join(root, "out/e2e");
@@ -76,15 +76,19 @@ const port = await freePort();
 const server = await startServer(serverBin, port, haveMri ? ["--data", mricron] : []);
 const browser = await chromium.launch({ executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium", args: ["--no-sandbox"] });
 try {
-  const page = await browser.newPage({ viewport: { width: 1000, height: 700 } });
+  const context = await browser.newContext({ viewport: { width: 1000, height: 700 } });
+  const page = await context.newPage();
   page.on("pageerror", (e) => {
     console.log(`page error: ${e.message}`);
     failures++;
   });
+  const missing = [];
+  page.on("response", (r) => r.status() >= 400 && missing.push(`${r.status()} ${r.url()}`));
   await page.goto(`http://127.0.0.1:${port}/`);
   await page.waitForFunction(() => window.__cutaway?.framesDrawn > 0, null, { timeout: 30000 });
   await settle(page);
   const demo = await controlsMatchScene(page, "the demo scene");
+  check(missing.length === 0, `a clean load asks for nothing the server lacks (${missing.join(", ") || "no 4xx"})`);
   check(demo.quality.preset === "high", `connecting keeps the demo's still quality (${demo.quality.preset})`);
   const windowPresets = () => page.evaluate(() => [...document.getElementById("window-preset").options].map((o) => o.value));
 
@@ -112,6 +116,59 @@ try {
   check(units === "HU" && ["auto", "Brain", "Soft tissue", "Abdomen", "Lung", "Bone"].every((w) => phantomPresets.includes(w)),
     `CT windows and the automatic one are offered for a CT volume (the phantom, in ${units}: ${phantomPresets.join(", ")})`);
   await page.screenshot({ path: path.join(out, "controls-1-window.png") });
+
+  // The part tools on the demo's 8 parts: hide all, show all, isolate the selected one (chosen by
+  // a double-click on its name, which the list keeps in sight).
+  const visibility = async () => (await getScene(page)).parts.map((p) => p.visible);
+  const toastText = () => page.evaluate(() => [document.getElementById("toast").textContent, document.getElementById("toast").title]);
+  await page.locator("#parts-isolate").click();
+  const [noSelection] = await toastText();
+  check(/select a part first/i.test(noSelection), `isolate without a selection says what to do ("${noSelection}")`);
+  await page.locator("#parts-none").click();
+  await page.waitForTimeout(500);
+  const none = await visibility();
+  check(none.length === 8 && none.every((v) => v === false), `Hide all hides every part (${none.join(" ")})`);
+  await page.locator("#parts-all").click();
+  await page.waitForTimeout(500);
+  const all = await visibility();
+  check(all.length === 8 && all.every((v) => v === true), `Show all shows every part (${all.join(" ")})`);
+  await page.locator("#part-list label").nth(5).dblclick();
+  await page.waitForFunction(() => window.__cutaway.selected === 5, null, { timeout: 10000 }).catch(() => {});
+  await page.locator("#parts-isolate").click();
+  await page.waitForTimeout(700);
+  const isolated = await visibility();
+  check(isolated.every((v, i) => v === (i === 5)), `Isolate shows the selected part alone (${isolated.join(" ")})`);
+  const inSight = await page.evaluate(() => {
+    const list = document.getElementById("part-list").getBoundingClientRect(), sel = document.querySelector("#part-list .sel");
+    if (!sel) return false;
+    const r = sel.getBoundingClientRect();
+    return r.top >= list.top - 1 && r.bottom <= list.bottom + 1;
+  });
+  check(inSight, "the selected part is highlighted in the list and in sight");
+  await page.locator("#parts-all").click();
+  await settle(page);
+  // A click on the view names what it met beside the pointer.
+  const lit = (await litPixelNearCentre(page)) ?? [0.5, 0.5];
+  await page.mouse.click(box.x + lit[0] * box.width, box.y + lit[1] * box.height);
+  await page.waitForFunction(() => !document.getElementById("pick-tip").hidden, null, { timeout: 5000 }).catch(() => {});
+  const tip = await page.evaluate(() => [document.getElementById("pick-tip").hidden, document.getElementById("pick-tip").textContent]);
+  const names = await page.evaluate(() => window.__cutaway.parts.map((p) => p.name));
+  check(!tip[0] && names.some((n) => tip[1].startsWith(n)), `a click shows the name of the part under it ("${tip[1]}")`);
+  // A server's refusal in plain words, its own text on hover.
+  await page.locator("#cut-labels").click(); // the phantom has no label map
+  await page.waitForTimeout(700);
+  const [plain, detail] = await toastText();
+  check(plain.length > 0 && !plain.includes("cut.labels") && detail.includes("cut.labels"),
+    `an error reads in plain words ("${plain}"), the server's text on hover ("${detail}")`);
+  // ?restore=1 restores this tab's scene, not another tab's: a second tab gets the start scene.
+  await page.locator("#preset").selectOption("CT-Bone");
+  await settle(page);
+  const other = await context.newPage();
+  await other.goto(`http://127.0.0.1:${port}/?restore=1`);
+  await other.waitForFunction(() => window.__cutaway?.framesDrawn > 0 && window.__cutaway.scene, null, { timeout: 30000 });
+  const otherTf = await other.evaluate(() => window.__cutaway.scene.transfer_function.name);
+  check(otherTf === demo.transfer_function.name, `a new tab with ?restore=1 does not take the other tab's scene (${otherTf})`);
+  await other.close();
 
   if (!haveMri) {
     console.log("skip the MRI checks: mricron-data is not installed (apt-get install mricron-data)");

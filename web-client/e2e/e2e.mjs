@@ -8,7 +8,7 @@ import { chromium } from "playwright-core";
 import { mkdirSync } from "node:fs";
 import path from "node:path";
 import { freePort, root, startServer as start, stopServer } from "./harness.mjs";
-import { canvasInfo, difference } from "./view.mjs";
+import { canvasInfo, difference, litPixelNearCentre } from "./view.mjs";
 
 const serverBin = process.argv[2] ?? path.join(root, "build/tools/cutaway-server");
 const out = process.env.CUTAWAY_E2E_OUT ?? path.join(root, "out/e2e");
@@ -93,24 +93,7 @@ try {
   await page.screenshot({ path: path.join(out, "5-preset.png") });
 
   // Click a part: the lit pixel nearest the centre.
-  const target = await page.evaluate(() => {
-    const c = document.getElementById("view");
-    const g = document.createElement("canvas");
-    g.width = c.width;
-    g.height = c.height;
-    const x = g.getContext("2d");
-    x.drawImage(c, 0, 0);
-    const d = x.getImageData(0, 0, g.width, g.height).data;
-    let best = null, bd = 1e18;
-    for (let y = 0; y < g.height; y += 4)
-      for (let xx = 0; xx < g.width; xx += 4) {
-        const i = (y * g.width + xx) * 4;
-        if (d[i] + d[i + 1] + d[i + 2] < 200) continue;
-        const dd = (xx - g.width / 2) ** 2 + (y - g.height / 2) ** 2;
-        if (dd < bd) (bd = dd), (best = [xx / g.width, y / g.height]);
-      }
-    return best;
-  });
+  const target = await litPixelNearCentre(page);
   check(target !== null, "a lit pixel to click");
   if (target) {
     await page.mouse.click(box.x + target[0] * box.width, box.y + target[1] * box.height);
@@ -132,10 +115,24 @@ try {
   check(Date.now() - t0 < 10000 && old.log.includes("drained: 0 session(s) left"),
     `the drain ends once the client has moved (${((Date.now() - t0) / 1000).toFixed(1)} s of 15)`);
   await page.waitForFunction(() => !window.__cutaway.connected, null, { timeout: 10000 });
+  await page.waitForTimeout(300);
+  const offline = await page.evaluate(() => ({
+    banner: !document.getElementById("offline").hidden && document.getElementById("offline").textContent,
+    dimmed: document.body.classList.contains("offline"),
+    disabled: [...document.querySelectorAll("#controls fieldset")].every((f) => f.disabled),
+  }));
+  check(offline.banner && offline.dimmed && offline.disabled,
+    `while the server is away: a banner ("${offline.banner}"), the view dimmed, the controls disabled`);
+  await page.locator("#view").press("ArrowLeft");
+  const refused = await page.evaluate(() => document.getElementById("toast").textContent);
+  check(/not connected/i.test(refused), `a key pressed while offline is refused visibly ("${refused}")`);
   server = await startServer(port);
   await page.waitForFunction(() => window.__cutaway.connected && window.__cutaway.reconnects >= 1, null, { timeout: 30000 });
   await settle(page, 2500);
   const after = await canvasInfo(page);
+  const back = await page.evaluate(() => document.getElementById("offline").hidden && !document.body.classList.contains("offline") &&
+    [...document.querySelectorAll("#controls fieldset")].every((f) => !f.disabled));
+  check(back, "once reconnected the banner is gone and the controls work again");
   await page.screenshot({ path: path.join(out, "7-reconnected.png") });
   check(difference(before, after) < 0.02, `after a restart the client restores its scene (difference ${difference(before, after).toFixed(3)})`);
   const tf = await page.evaluate(async () => window.__cutaway.scene?.transfer_function?.name ?? "");

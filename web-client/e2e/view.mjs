@@ -26,3 +26,25 @@ export function difference(a, b) {
   for (let i = 0; i < a.pixels.length; i += 4) s += Math.abs(a.pixels[i] - b.pixels[i]) + Math.abs(a.pixels[i + 1] - b.pixels[i + 1]);
   return s / (a.pixels.length / 4) / 510;
 }
+
+// The lit pixel nearest the view's centre, as fractions of the view (null where none is lit).
+export async function litPixelNearCentre(page) {
+  return page.evaluate(() => {
+    const c = document.getElementById("view");
+    const g = document.createElement("canvas");
+    g.width = c.width;
+    g.height = c.height;
+    const x = g.getContext("2d");
+    x.drawImage(c, 0, 0);
+    const d = x.getImageData(0, 0, g.width, g.height).data;
+    let best = null, bd = 1e18;
+    for (let y = 0; y < g.height; y += 4)
+      for (let xx = 0; xx < g.width; xx += 4) {
+        const i = (y * g.width + xx) * 4;
+        if (d[i] + d[i + 1] + d[i + 2] < 200) continue;
+        const dd = (xx - g.width / 2) ** 2 + (y - g.height / 2) ** 2;
+        if (dd < bd) (bd = dd), (best = [xx / g.width, y / g.height]);
+      }
+    return best;
+  });
+}

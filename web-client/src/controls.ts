@@ -119,3 +119,26 @@ export function controlsOfScene(scene: any): Controls {
     context: num(scene?.context?.opacity, 0),
   };
 }
+
+// An error as the panel says it: plain words for the user, the server's own text (field and
+// message) as the detail shown on hover. Codes as PROTOCOL.md's error-code table.
+export function plainError(code: string | undefined, field: string | undefined, message: string | undefined): { text: string; detail: string } {
+  const m = String(message ?? "");
+  const detail = field ? `${field}: ${m}` : m;
+  let text: string;
+  if (code === "invalid") {
+    if (/no cut/.test(m)) text = "Cut the volume first (Cut slabs, Cut box or One part per label).";
+    else if (/no volume open/.test(m)) text = "Open a volume first.";
+    else if (/cost|samples|limit|at most/.test(m)) text = "That is more than this server renders: choose a smaller size, a lower quality or fewer parts.";
+    else if (/no label map/.test(m)) text = "This volume has no label map: choose one under Label map and open the volume again.";
+    else if (/no part|no label/.test(m)) text = "That part or label is not in the current cut.";
+    else text = "The server refused that setting.";
+  } else if (code === "volume") text = "The volume could not be opened (unreadable, or too large for the server's memory).";
+  else if (code === "pacs") text = "The PACS could not be reached or refused the request.";
+  else if (code === "rate_limited") text = "Too many changes at once: some were dropped.";
+  else if (code === "unavailable") text = "The server is full or restarting; the client will try again.";
+  else if (code === "render" || code === "encode") text = "A frame could not be drawn; the last good view stays.";
+  else if (code === "internal") text = "The server hit a defect (its log has the details).";
+  else text = m || "Something went wrong.";
+  return { text, detail };
+}

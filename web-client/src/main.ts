@@ -8,7 +8,7 @@ import {
   filterParts, formatBytesPerSecond, histogramBars, movePoint, orientationLabels, partsOfScene, pinchToZoom, planeFromLine,
   removePoint, wheelToZoom, SESSION_PARAM, newSessionKey, moveDelayMs,
 } from "./state.js";
-import { CT_WINDOWS, TF_PRESETS, VolumeInfo, Window, autoWindow, controlsOfScene, dragToWindow, isCt, roundWindow, windowOfTf } from "./controls.js";
+import { CT_WINDOWS, TF_PRESETS, VolumeInfo, Window, autoWindow, controlsOfScene, dragToWindow, isCt, plainError, roundWindow, windowOfTf } from "./controls.js";
 
 const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
 const canvas = $<HTMLCanvasElement>("view");
@@ -73,12 +73,38 @@ function setConn(text: string): void {
   $("st-conn").textContent = text;
 }
 
-function toast(text: string): void {
+// A message at the view's foot: plain words, the server's own text on hover.
+let toastTimer = 0;
+function toast(text: string, detail = ""): void {
   const t = $("toast");
   t.textContent = text;
+  t.title = detail;
   t.hidden = false;
-  app.errors.push(text);
-  window.setTimeout(() => (t.hidden = true), 4000);
+  app.errors.push(detail ? `${text} (${detail})` : text);
+  window.clearTimeout(toastTimer);
+  toastTimer = window.setTimeout(() => (t.hidden = true), 5000);
+}
+// An error of a request, said plainly (a server's error by its code; a dropped connection as such).
+function say(e: unknown, what = ""): void {
+  if (e instanceof ServerError) {
+    const p = plainError(e.reply.code, e.reply.field, e.reply.message);
+    toast(p.text, what ? `${what}: ${p.detail}` : p.detail);
+  } else toast(`${what ? what + ": " : ""}${(e as Error).message}`);
+}
+
+// Offline: a banner, the view dimmed, every control disabled; gestures and keys are refused with
+// a word rather than dropped silently.
+function setOffline(text: string | null): void {
+  document.body.classList.toggle("offline", text !== null);
+  const b = $("offline");
+  b.hidden = text === null;
+  b.textContent = text ?? "";
+  for (const f of document.querySelectorAll<HTMLFieldSetElement>("#controls fieldset")) f.disabled = text !== null;
+}
+function refuseOffline(): boolean {
+  if (app.connected) return false;
+  toast("Not connected: nothing is sent until the connection is back.");
+  return true;
 }
 
 function connect(): void {
@@ -102,6 +128,7 @@ function connect(): void {
     if (moving) attempt = Math.max(attempt, 1); // counted as a reconnect
     moving = false;
     setConn(`disconnected; retry in ${(delay / 1000).toFixed(1)} s`);
+    setOffline(moving ? "Moving the session to another server…" : `Connection lost: reconnecting (try ${attempt}). The view is paused; changes are not sent until it is back.`);
     window.setTimeout(connect, delay);
   };
 }
@@ -115,6 +142,7 @@ async function onOpen(): Promise<void> {
     if (attempt > 0) app.reconnects++;
     attempt = 0;
     setConn("connected");
+    setOffline(null);
     $("pacs").hidden = !(hello.capabilities ?? []).includes("pacs");
     sendSize();
     await listVolumes();
@@ -127,7 +155,7 @@ async function onOpen(): Promise<void> {
     if (restoring) await change("quality", { interactive: { preset: $<HTMLSelectElement>("quality").value } });
     await refreshScene();
   } catch (e) {
-    toast(`connect: ${(e as Error).message}`);
+    say(e, "connect");
   }
 }
 
@@ -171,7 +199,8 @@ function onText(text: string): void {
       void moveSession(Number(r.body?.seconds ?? 0));
     }
   } else if (r.type === "error" && (r.id === null || r.id === undefined || r.id === -1)) {
-    toast(r.field ? `${r.field}: ${r.message}` : `${r.message}`);
+    const p = plainError(r.code, r.field, r.message); // unsolicited (a frame failed): said once per cause
+    toast(p.text, p.detail);
   } else if (r.type === "ack" && r.id === 0 && r.result?.histogram) {
     // The server's start scene (request 0, sent for us).
     takeVolumeInfo(r.result);
@@ -203,11 +232,23 @@ async function onFrame(buf: ArrayBuffer): Promise<void> {
   if (h.frame > app.lastFrame) {
     app.lastFrame = h.frame;
     app.lastHeader = h;
-    ctx.drawImage(bmp, 0, 0, canvas.width, canvas.height);
+    drawFitted(bmp);
     app.framesDrawn++;
   }
   bmp.close();
   api.fire("frame_ack", { frame: h.frame });
+}
+
+// A frame of another aspect than the canvas (the first, rendered before the server had our
+// size) is drawn whole and centred, not stretched.
+function drawFitted(bmp: ImageBitmap): void {
+  const k = Math.min(canvas.width / bmp.width, canvas.height / bmp.height);
+  const w = bmp.width * k, h = bmp.height * k;
+  if (Math.abs(w - canvas.width) > 1 || Math.abs(h - canvas.height) > 1) {
+    ctx.fillStyle = "#000";
+    ctx.fillRect(0, 0, canvas.width, canvas.height);
+  }
+  ctx.drawImage(bmp, (canvas.width - w) / 2, (canvas.height - h) / 2, w, h);
 }
 
 function updateStatus(): void {
@@ -249,14 +290,14 @@ async function refreshScene(): Promise<void> {
     const r = await api.request("get_scene");
     app.scene = r.scene;
     try {
-      localStorage.setItem("cutaway.scene", JSON.stringify(r.scene));
+      sessionStorage.setItem("cutaway.scene", JSON.stringify(r.scene)); // this tab's, not the browser's
     } catch {
       /* storage may be off */
     }
     takeScene(r.scene);
   } catch (e) {
     // Before any volume is open (a server without a start scene) there is no scene to keep.
-    if (e instanceof ServerError && !e.message.includes("no volume open")) toast(e.message);
+    if (e instanceof ServerError && !e.message.includes("no volume open")) say(e);
   }
 }
 
@@ -352,7 +393,7 @@ function applyWindow(w: Window): Promise<any> {
 function applyWindowFields(): void {
   const width = +$<HTMLInputElement>("ww").value, level = +$<HTMLInputElement>("wl").value;
   if (!(width > 0) || !Number.isFinite(level)) {
-    toast("window: the width must be a number above 0 and the level a number");
+    toast("The window's width must be a number above 0, and its level a number.");
     return;
   }
   void applyWindow({ width, level });
@@ -374,12 +415,13 @@ async function listVolumes(): Promise<void> {
 
 // Sends a request that changes the view, then refreshes the kept scene.
 async function change(type: string, fields: Record<string, Json> = {}): Promise<any> {
+  if (refuseOffline()) return null;
   try {
     const r = await api.request(type, fields);
     refreshSoon();
     return r;
   } catch (e) {
-    toast((e as Error).message);
+    say(e, type);
     return null;
   }
 }
@@ -421,6 +463,7 @@ let downAt = { x: 0, y: 0 }, moved = 0, pinch = 0, planeTool = false;
 
 canvas.addEventListener("contextmenu", (e) => e.preventDefault());
 canvas.addEventListener("pointerdown", (e) => {
+  if (refuseOffline()) return;
   canvas.setPointerCapture(e.pointerId);
   canvas.focus();
   pointers.set(e.pointerId, { x: e.clientX, y: e.clientY });
@@ -501,10 +544,30 @@ async function resetCamera(): Promise<void> {
 async function pickAt(x: number, y: number): Promise<void> {
   try {
     const r = await api.request("pick", { x: clamp(x, 0, 1), y: clamp(y, 0, 1) });
+    showPickTip(x, y, r);
     if (r.part >= 0) await select(r.part);
   } catch (e) {
-    toast((e as Error).message);
+    say(e, "pick");
   }
+}
+
+// The name of what a click met, beside the pointer for a few seconds.
+let tipTimer = 0;
+function showPickTip(x: number, y: number, r: any): void {
+  const tip = $("pick-tip");
+  const name = r.part >= 0 ? String(r.name ?? `part ${r.part}`) : "";
+  const labels = Array.isArray(r.labels) && r.labels.length ? ` (label ${r.labels.slice(0, 4).join(", ")}${r.labels.length > 4 ? ", …" : ""})` : "";
+  if (!name) {
+    tip.hidden = true;
+    return;
+  }
+  tip.textContent = name + labels;
+  const pane = $("view-pane").getBoundingClientRect(), v = canvas.getBoundingClientRect();
+  tip.style.left = `${Math.min(v.width - 40, x * v.width + 12) + v.left - pane.left}px`;
+  tip.style.top = `${y * v.height + 12 + v.top - pane.top}px`;
+  tip.hidden = false;
+  window.clearTimeout(tipTimer);
+  tipTimer = window.setTimeout(() => (tip.hidden = true), 3000);
 }
 
 function showSelected(part: number): void {
@@ -574,7 +637,23 @@ function renderPartList(): void {
     label.addEventListener("dblclick", () => void select(p.part));
     list.append(label);
   }
+  list.querySelector(".sel")?.scrollIntoView({ block: "nearest" });
 }
+
+// Show all, hide all, isolate the selected part: one `parts` request for every part.
+function setVisibility(visible: (part: number) => boolean): void {
+  if (!app.parts.length) {
+    toast("Cut the volume first (Cut slabs, Cut box or One part per label).");
+    return;
+  }
+  void change("parts", { parts: app.parts.map((p) => ({ part: p.part, visible: visible(p.part) })) });
+}
+$("parts-all").addEventListener("click", () => setVisibility(() => true));
+$("parts-none").addEventListener("click", () => setVisibility(() => false));
+$("parts-isolate").addEventListener("click", () => {
+  if (app.selected < 0) toast("Select a part first: click it in the view or double-click its name.");
+  else setVisibility((p) => p === app.selected);
+});
 
 for (const name of TF_PRESETS) $<HTMLSelectElement>("preset").add(new Option(name, name));
 $("preset").addEventListener("change", () => {
@@ -631,11 +710,11 @@ $("pacs-search").addEventListener("click", async () => {
               if (v) takeVolumeInfo(v);
             });
         } catch (e) {
-          toast(`series: ${(e as Error).message}`);
+          say(e, "series");
         }
       });
   } catch (e) {
-    toast(`PACS: ${(e as Error).message}`);
+    say(e, "PACS");
   }
 });
 $("cut-none").addEventListener("click", async () => {
@@ -684,7 +763,7 @@ $("restore").addEventListener("change", async () => {
     sendSize();
     await refreshScene();
   } catch (e) {
-    toast(`restore: ${(e as Error).message}`);
+    say(e, "restore");
   }
 });
 const help = $<HTMLDialogElement>("help");
@@ -695,6 +774,10 @@ window.addEventListener("keydown", (e) => {
   if (t && (t.tagName === "INPUT" || t.tagName === "SELECT" || t.tagName === "TEXTAREA") && t !== canvas) return;
   const step = 5;
   const k = e.key;
+  if (k !== "?" && k !== "Escape" && k !== "Tab" && !app.connected) {
+    refuseOffline();
+    return;
+  }
   if (k === "?") help.open ? help.close() : help.showModal();
   else if (k.startsWith("Arrow")) {
     const dx = k === "ArrowLeft" ? -1 : k === "ArrowRight" ? 1 : 0, dy = k === "ArrowUp" ? -1 : k === "ArrowDown" ? 1 : 0;
@@ -803,11 +886,11 @@ tf.addEventListener("keydown", (e) => {
   }
 });
 
-// A scene from an earlier visit is restored on first connect only when asked (?restore=1);
+// This tab's scene from before a reload is restored on first connect only when asked (?restore=1);
 // reconnects always restore the session's scene.
 if (new URLSearchParams(location.search).get("restore") === "1") {
   try {
-    const s = localStorage.getItem("cutaway.scene");
+    const s = sessionStorage.getItem("cutaway.scene");
     if (s) app.scene = JSON.parse(s);
   } catch {
     /* ignore */

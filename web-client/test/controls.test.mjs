@@ -2,7 +2,7 @@
 // Unit tests of what the controls show and of window/level (node --test, compiled modules).
 import { test } from "node:test";
 import assert from "node:assert/strict";
-import { CT_WINDOWS, autoWindow, controlsOfScene, dragToWindow, isCt, roundWindow, windowOfTf } from "../public/js/controls.js";
+import { CT_WINDOWS, autoWindow, controlsOfScene, dragToWindow, isCt, plainError, roundWindow, windowOfTf } from "../public/js/controls.js";
 
 test("a transfer function's window is its own where set, else its opacity points' span", () => {
   assert.deepEqual(windowOfTf({ opacity: [[-100, 0], [50, 0.2], [300, 1]], window: null }), { width: 400, level: 100 });
@@ -64,4 +64,16 @@ test("every control's value comes from the scene document", () => {
   const plain = controlsOfScene({ transfer_function: { name: "edited", opacity: [[0, 0], [1, 1]] }, quality: { preset: "standard" } });
   assert.equal(plain.preset, "custom");
   assert.deepEqual([plain.factor, plain.explode, plain.view, plain.spacing, plain.ret, plain.context], [0, 0.5, 0, 1, 1, 0]);
+});
+
+test("errors read in plain words by code, the server's text kept as the detail", () => {
+  const noCut = plainError("invalid", "parts", "no cut (send cut first)");
+  assert.match(noCut.text, /^Cut the volume first/);
+  assert.equal(noCut.detail, "parts: no cut (send cut first)");
+  assert.match(plainError("invalid", "cut.labels", "no label map given").text, /no label map/);
+  assert.match(plainError("volume", "name", "x.nii: not found").text, /could not be opened/);
+  assert.match(plainError("rate_limited", "message", "over 200 requests/s").text, /Too many/);
+  assert.equal(plainError(undefined, undefined, "connection closed").text, "connection closed");
+  for (const code of ["invalid", "volume", "pacs", "rate_limited", "unavailable", "render", "encode", "internal"])
+    assert.ok(!/[a-z_]+\.[a-z_]+:/.test(plainError(code, "a.b", "a.b: raw").text), code); // no field paths in the words
 });
