@@ -23,6 +23,8 @@ step "web client in Chromium against the server (CPU backend)"
 CUTAWAY_E2E_OUT="$PWD/out/e2e" node web-client/e2e/e2e.mjs build/tools/cutaway-server 2>&1 | grep -v '^\[server\] \[20'
 step "web client: every control shows the scene; window/level; the atlas's names (Chromium)"
 CUTAWAY_E2E_OUT="$PWD/out/e2e" node web-client/e2e/controls.mjs build/tools/cutaway-server 2>&1 | grep -v '^\[server\] \[20'
+step "web client: layout at 1280x800, 800x600 and 390x844 (Chromium)"
+CUTAWAY_E2E_OUT="$PWD/out/e2e" node web-client/e2e/layout.mjs build/tools/cutaway-server 2>&1 | grep -v '^\[server\] \[20'
 step "browser monkey (${CUTAWAY_MONKEY_SECONDS:-45} s, seed 20; docs/RELIABILITY.md has the 5-minute runs)"
 CUTAWAY_E2E_OUT="$PWD/out/e2e" node web-client/e2e/monkey.mjs build/tools/cutaway-server "${CUTAWAY_MONKEY_SECONDS:-45}" 20 2>&1 |
   grep -v '^\[server\] \[20'

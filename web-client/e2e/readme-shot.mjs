@@ -32,7 +32,8 @@ try {
   await page.waitForTimeout(1000);
   await page.locator("#view").focus();
   await page.keyboard.press("r"); // reset the camera: frames the exploded parts
-  await page.locator("#part-search").fill("label 3");
+  await page.locator("#part-search").fill("hippocampus");
+  await page.locator("#part-list label").first().dblclick(); // selects Hippocampus_L: highlighted in the list
   await page.waitForTimeout(1500);
   await page.waitForFunction(() => window.__cutaway.lastHeader?.still, null, { timeout: 60000 });
   await page.waitForTimeout(2500);

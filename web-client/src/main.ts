@@ -562,7 +562,7 @@ function showPickTip(x: number, y: number, r: any): void {
     return;
   }
   tip.textContent = name + labels;
-  const pane = $("view-pane").getBoundingClientRect(), v = canvas.getBoundingClientRect();
+  const pane = $("view-wrap").getBoundingClientRect(), v = canvas.getBoundingClientRect();
   tip.style.left = `${Math.min(v.width - 40, x * v.width + 12) + v.left - pane.left}px`;
   tip.style.top = `${y * v.height + 12 + v.top - pane.top}px`;
   tip.hidden = false;
@@ -766,6 +766,14 @@ $("restore").addEventListener("change", async () => {
     say(e, "restore");
   }
 });
+// The panel folds away (by default on a phone-sized window, where it then opens over the view).
+function setPanel(open: boolean): void {
+  $("app").classList.toggle("collapsed", !open);
+  $("panel-toggle").setAttribute("aria-expanded", String(open));
+}
+setPanel(!window.matchMedia("(max-width: 700px)").matches);
+$("panel-toggle").addEventListener("click", () => setPanel($("app").classList.contains("collapsed")));
+
 const help = $<HTMLDialogElement>("help");
 $("help-button").addEventListener("click", () => help.showModal());
 
