@@ -16,7 +16,7 @@ using namespace json_checks;
 
 const std::vector<RequestSpec>& request_specs() {
   static const std::vector<RequestSpec> s = {
-      {"hello", {"version", "client"}, {"version"}},
+      {"hello", {"version", "client", "scene_events"}, {"version"}},
       {"list_volumes", {}, {}},
       {"open_volume", {"name", "labels"}, {"name"}},
       {"camera", {"camera"}, {"camera"}},
@@ -73,6 +73,7 @@ Body parse_body(const std::string& type, const json& j) {
     Hello h;
     h.version = int(integer(need("version"), "version", 1, 1000));
     if (j.contains("client")) h.client = string(j["client"], "client").substr(0, 200);
+    if (j.contains("scene_events")) h.scene_events = boolean(j["scene_events"], "scene_events");
     return h;
   }
   if (type == "list_volumes") {

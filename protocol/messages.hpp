@@ -28,6 +28,7 @@ inline constexpr int kMaxNesting = 32;
 struct Hello {
   int version = kProtocolVersion;
   std::string client;  // free text, for logs (never a patient identifier)
+  bool scene_events = false;  // push a `scene` event after changes (Session::scene_event)
 };
 struct ListVolumes {};
 struct OpenVolume {

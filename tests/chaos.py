@@ -59,7 +59,7 @@ def valid_request(rng, i):
                     "still", "get_scene", "set_scene", "frame_ack", "pick", "pacs_search"])
     m = {"id": i, "type": t}
     if t == "hello":
-        m.update(version=1, client="chaos")
+        m.update(version=1, client="chaos", scene_events=r() < 0.5)  # the pushed scene too
     elif t == "open_volume":
         m["name"] = rng.choice(VOLUMES)
     elif t == "camera":

@@ -14,6 +14,7 @@
 #include <atomic>
 #include <thread>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 
@@ -719,6 +720,58 @@ TEST(Session, TheOpenAckListsTheLabelMapsLabelsWithTheirTableColours) {
     EXPECT_NEAR(l[1]["color"][1].get<double>(), 0.2, 1e-12);
   }
   fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace cutaway::server
+
+namespace cutaway::server {
+namespace {
+
+// Scene events: only for a session that asked; at once after a change, then not again within
+// 250 ms of changes unless the scene settled; each holds the scene get_scene returns then, and a
+// revision that grows with the changes; none where nothing changed.
+TEST(Session, SceneEventsFollowChangesAtMostFourTimesASecondAndOnceSettled) {
+  Fixture quiet;
+  quiet.open();
+  ASSERT_EQ(quiet.send({{"id", 2}, {"type", "orbit"}, {"azimuth", 10}})["type"], "ack");
+  EXPECT_FALSE(quiet.s.scene_event(quiet.now, true)) << "a session that did not ask hears none";
+
+  Fixture f;
+  const json hello = f.send({{"id", 0}, {"type", "hello"}, {"version", 1}, {"scene_events", true}});
+  ASSERT_EQ(hello["type"], "ack");
+  EXPECT_NE(std::find(hello["result"]["capabilities"].begin(), hello["result"]["capabilities"].end(), "scene_events"),
+            hello["result"]["capabilities"].end());
+  EXPECT_FALSE(f.s.scene_event(f.now, true)) << "no volume: no scene";
+  f.open();
+  const auto e1 = f.s.scene_event(f.now, false);
+  ASSERT_TRUE(e1);
+  EXPECT_EQ((*e1)["type"], "event");
+  EXPECT_EQ((*e1)["event"], "scene");
+  const std::uint64_t r1 = (*e1)["body"]["revision"];
+  EXPECT_EQ((*e1)["body"]["scene"], f.send({{"id", 9}, {"type", "get_scene"}})["result"]["scene"]);
+  EXPECT_FALSE(f.s.scene_event(f.now, true)) << "nothing changed since (get_scene changes nothing)";
+  // A drag: changes every millisecond; one event per 250 ms, and the settled one at the end.
+  int events = 0;
+  std::uint64_t last = r1;
+  for (int i = 0; i < 600; ++i) {  // 600 orbits over 0.6 s
+    ASSERT_EQ(f.send({{"id", 10 + i}, {"type", "orbit"}, {"azimuth", 1}})["type"], "ack");
+    if (const auto e = f.s.scene_event(f.now, false)) {
+      ++events;
+      EXPECT_GT((*e)["body"]["revision"].get<std::uint64_t>(), last);
+      last = (*e)["body"]["revision"];
+    }
+  }
+  EXPECT_GE(events, 2);
+  EXPECT_LE(events, 3);  // 0.6 s at one per 250 ms
+  const auto settled = f.s.scene_event(f.now + 5000, true);
+  ASSERT_TRUE(settled) << "the last changes are always told once settled";
+  EXPECT_EQ((*settled)["body"]["revision"], f.s.version());
+  EXPECT_EQ((*settled)["body"]["scene"]["camera"], f.send({{"id", 999}, {"type", "get_scene"}})["result"]["scene"]["camera"]);
+  EXPECT_FALSE(f.s.scene_event(f.now + 10'000'000, true));
+  // One lost on the way (a stale still) is told again.
+  f.s.scene_event_unsent();
+  EXPECT_TRUE(f.s.scene_event(f.now + 10'000'000, true));
 }
 
 }  // namespace

@@ -302,11 +302,14 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
     send_text(reply);
     bool closed;
     std::uint64_t version;
+    std::optional<nlohmann::json> scene;  // the scene event the change calls for, after its ack
     {
       std::lock_guard<std::mutex> lock(slot_->mutex);
       closed = slot_->session.closed();
       version = slot_->session.version();
+      scene = slot_->session.scene_event(now_us(), false);
     }
+    if (scene) send_text(*scene);
     if (version != version_)
       srv_.scheduler.changed(slot_);  // a still rendering now is stale
     else

@@ -256,13 +256,19 @@ void Scheduler::failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t f
 // needs no acknowledgement: acknowledgements are cumulative, and the newer frame's covers it.
 void Scheduler::deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h,
                         const std::vector<std::uint8_t>& jpeg) {
+  std::optional<nlohmann::json> scene;  // a still: the settled scene's event, after the frame
   {
     std::lock_guard<std::mutex> sl(slot->mutex);
     slot->session.frame_delivered();
+    if (h.flags & 1) scene = slot->session.scene_event(steady_us(), true);
   }
   std::lock_guard<std::mutex> order(slot->send_mutex);
   if (h.frame <= slot->last_sent_frame) {
     ++metrics_.frames_stale;
+    if (scene) {  // not sent: the next chance sends it
+      std::lock_guard<std::mutex> sl(slot->mutex);
+      slot->session.scene_event_unsent();
+    }
     return;
   }
   slot->last_sent_frame = h.frame;
@@ -274,7 +280,10 @@ void Scheduler::deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHead
   metrics_.encode.add(double(h.encode_end_us - h.render_end_us) * 1e-3);
   if (h.received_us) metrics_.latency.add(double(h.send_us - h.received_us) * 1e-3);
   ++metrics_.frames;
-  if (auto sink = slot->sink.lock()) sink->send(msg, true);
+  if (auto sink = slot->sink.lock()) {
+    sink->send(msg, true);
+    if (scene) sink->send(std::make_shared<std::string>(api::dump(*scene)), false);
+  }
 }
 
 }  // namespace cutaway::server

@@ -159,7 +159,7 @@ void Session::check_cost(const Volume* v, const Quality& interactive, const Qual
 
 json Session::capabilities() const {
   json c = {"jpeg",         "parts", "labels",    "layout", "still",
-            "flow_control", "pick",  "histogram", "dicom"};
+            "flow_control", "pick",  "histogram", "scene_events", "dicom"};
   if (!dicom_supported()) c.erase(c.size() - 1);
   if (catalog_->pacs()) c.push_back("pacs");
   return c;
@@ -251,6 +251,14 @@ json Session::handle(const api::Request& r, std::uint64_t now_us) {
     }
     return result;
   });
+}
+
+std::optional<json> Session::scene_event(std::uint64_t now_us, bool settled) {
+  if (!scene_events_ || !scene_.volume || version_ == evented_version_) return std::nullopt;
+  if (!settled && evented_us_ != 0 && now_us - evented_us_ < kSceneEventGapUs) return std::nullopt;
+  evented_version_ = version_;
+  evented_us_ = now_us;
+  return api::event("scene", {{"revision", version_}, {"scene", scene_document(now_us)}});
 }
 
 json Session::handle_loaded(const api::Request& r, std::uint64_t now_us,
@@ -375,6 +383,7 @@ void Session::on(const api::Hello& b, Call& call) {
   if (b.version != api::kProtocolVersion)
     throw ProtocolError("version",
                         "this server speaks version " + std::to_string(api::kProtocolVersion));
+  scene_events_ = b.scene_events;
   call.result = json{{"version", api::kProtocolVersion},
                      {"capabilities", capabilities()},
                      {"max_in_flight", limits_.max_in_flight},

@@ -85,6 +85,14 @@ class Session {
   // A frame reached the client: the next failure is news again.
   void frame_delivered() { told_cause_.clear(); }
 
+  // Scene events (hello's `scene_events`): a `scene` event, the scene document and its revision
+  // (version()), where the scene changed since the last one: at once after a change, then at most
+  // every kSceneEventGapUs while changes stream in, and once `settled` (its still frame went out),
+  // so a client's panel follows the server's scene without asking for it. Nothing otherwise.
+  static constexpr std::uint64_t kSceneEventGapUs = 250'000;
+  std::optional<nlohmann::json> scene_event(std::uint64_t now_us, bool settled);
+  void scene_event_unsent() { evented_version_ = 0; }  // the event went nowhere: send it again
+
   bool closed() const { return closed_; }
   bool has_volume() const { return bool(scene_.volume); }
   // Frames taken and neither acknowledged nor failed.
@@ -159,6 +167,8 @@ class Session {
   bool closed_ = false;
   // Change tracking: every applied request bumps `version_`; a frame renders one version.
   std::uint64_t version_ = 0, rendered_version_ = 0;
+  bool scene_events_ = false;                            // hello asked for them
+  std::uint64_t evented_version_ = 0, evented_us_ = 0;  // the last scene event's
   bool still_rendered_ = true;
   bool still_now_ = false;  // a `still` request: the still frame is due without the idle wait
   std::uint64_t paused_version_ = ~std::uint64_t(0);  // a failed frame's version: none until new input

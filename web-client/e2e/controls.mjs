@@ -147,6 +147,15 @@ try {
   check(inSight, "the selected part is highlighted in the list and in sight");
   await page.locator("#parts-all").click();
   await settle(page);
+  // A change the panel did not make (a script on the same session) shows in the panel: the
+  // server pushes the scene (scene events); the client does not poll.
+  await page.evaluate(() => window.__cutawayRequest("layout", { layout: { factor: 0.42, spacing: 2.5 } }));
+  await page.waitForFunction(() => Math.abs(+document.getElementById("explode").value - 0.42) < 0.006, null, { timeout: 10000 }).catch(() => {});
+  const pushed = await page.evaluate(() => [+document.getElementById("explode").value, +document.getElementById("k-spacing").value, window.__cutaway.revision]);
+  check(Math.abs(pushed[0] - 0.42) < 0.006 && Math.abs(pushed[1] - 2.5) < 0.01 && pushed[2] > 0,
+    `a change made elsewhere shows in the panel, pushed by the server (explode ${pushed[0]}, spacing ${pushed[1]}, revision ${pushed[2]})`);
+  await settle(page);
+  await controlsMatchScene(page, "after a change made elsewhere");
   // A click on the view names what it met beside the pointer.
   const lit = (await litPixelNearCentre(page)) ?? [0.5, 0.5];
   await page.mouse.click(box.x + lit[0] * box.width, box.y + lit[1] * box.height);

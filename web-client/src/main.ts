@@ -26,6 +26,8 @@ const app = {
   histogram: null as null | { bins: number[]; lo: number; hi: number },
   range: [0, 1] as [number, number],
   units: "",
+  revision: 0, // the last scene event's (a new session starts again)
+  restoring: false, // a reconnect's set_scene is under way: scene events wait
   window: null as Window | null, // the window the scene's transfer function renders with
   opacity: [] as OpacityPoints,
   extent: [200, 200, 200] as number[],
@@ -112,6 +114,7 @@ function connect(): void {
   const sock = new WebSocket(wsUrl());
   sock.binaryType = "arraybuffer";
   app.lastFrame = 0; // frame numbers start again with each session
+  app.revision = 0; // and scene revisions
   ws = sock;
   api = new Requests((text) => sock.readyState === WebSocket.OPEN && sock.send(text));
   sock.onopen = () => void onOpen();
@@ -134,9 +137,14 @@ function connect(): void {
 }
 
 async function onOpen(): Promise<void> {
-  const restoring = app.scene !== null; // a reconnect: put the scene back as it was
+  // A reconnect puts the scene back as it was: the one kept now (the new session's start scene,
+  // told in a scene event before the restore, must not replace it; `restoring` holds events off).
+  const keep = app.scene;
+  const restoring = keep !== null;
+  app.restoring = restoring;
   try {
-    const hello = await api.request("hello", { version: PROTOCOL_VERSION, client: "cutaway-web 0.1" });
+    const hello = await api.request("hello", { version: PROTOCOL_VERSION, client: "cutaway-web 0.1", scene_events: true });
+    sceneEvents = (hello.capabilities ?? []).includes("scene_events");
     app.connected = true;
     app.instance = hello.instance ?? "";
     if (attempt > 0) app.reconnects++;
@@ -147,14 +155,16 @@ async function onOpen(): Promise<void> {
     sendSize();
     await listVolumes();
     if (restoring) {
-      takeVolumeInfo(await api.request("set_scene", { scene: app.scene }));
+      takeVolumeInfo(await api.request("set_scene", { scene: keep }));
       sendSize();
     }
+    app.restoring = false;
     // The still quality comes with the scene (the server's start scene, or the one restored); the
     // quality while moving is the session's own, put back on a reconnect.
     if (restoring) await change("quality", { interactive: { preset: $<HTMLSelectElement>("quality").value } });
     await refreshScene();
   } catch (e) {
+    app.restoring = false;
     say(e, "connect");
   }
 }
@@ -197,6 +207,12 @@ function onText(text: string): void {
       hideLoad();
     } else if (r.event === "draining") {
       void moveSession(Number(r.body?.seconds ?? 0));
+    } else if (r.event === "scene" && r.body?.scene && !app.restoring) {
+      // Revisions only grow within a session; a reconnect starts a new one.
+      if (!(Number(r.body.revision) < app.revision)) {
+        app.revision = Number(r.body.revision);
+        keepScene(r.body.scene);
+      }
     }
   } else if (r.type === "error" && (r.id === null || r.id === undefined || r.id === -1)) {
     const p = plainError(r.code, r.field, r.message); // unsolicited (a frame failed): said once per cause
@@ -279,8 +295,12 @@ new ResizeObserver(() => {
 
 // ---- the scene as the server has it -------------------------------------------------------
 
+// The server pushes the scene after each change (`scene` events, asked for in hello); a server
+// without them is asked for it 400 ms after a change.
+let sceneEvents = false;
 let refreshTimer = 0;
 function refreshSoon(): void {
+  if (sceneEvents) return;
   window.clearTimeout(refreshTimer);
   refreshTimer = window.setTimeout(() => void refreshScene(), 400);
 }
@@ -288,13 +308,7 @@ function refreshSoon(): void {
 async function refreshScene(): Promise<void> {
   try {
     const r = await api.request("get_scene");
-    app.scene = r.scene;
-    try {
-      sessionStorage.setItem("cutaway.scene", JSON.stringify(r.scene)); // this tab's, not the browser's
-    } catch {
-      /* storage may be off */
-    }
-    takeScene(r.scene);
+    keepScene(r.scene);
   } catch (e) {
     // Before any volume is open (a server without a start scene) there is no scene to keep.
     if (e instanceof ServerError && !e.message.includes("no volume open")) say(e);
@@ -303,6 +317,16 @@ async function refreshScene(): Promise<void> {
 
 // Every control shows the scene as the server has it (controls.ts): after connect, reconnect,
 // restore and every change.
+function keepScene(scene: any): void {
+  app.scene = scene;
+  try {
+    sessionStorage.setItem("cutaway.scene", JSON.stringify(scene)); // this tab's, not the browser's
+  } catch {
+    /* storage may be off */
+  }
+  takeScene(scene);
+}
+
 function takeScene(scene: any): void {
   app.parts = partsOfScene(scene);
   const sel = scene?.layout?.select?.part;
