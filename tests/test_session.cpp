@@ -774,5 +774,18 @@ TEST(Session, SceneEventsFollowChangesAtMostFourTimesASecondAndOnceSettled) {
   EXPECT_TRUE(f.s.scene_event(f.now + 10'000'000, true));
 }
 
+// Every capability hello announces is one the schema knows (a client validating the ack would
+// refuse it otherwise; the chaos test found "scene_events" missing from the schema's list).
+TEST(Session, HellosCapabilitiesAreTheSchemas) {
+  std::ifstream in(std::string(CUTAWAY_SOURCE_DIR) + "/protocol/cutaway-protocol.schema.json");
+  ASSERT_TRUE(in);
+  const json known = json::parse(in)["$defs"]["result_hello"]["properties"]["capabilities"]["items"]["enum"];
+  ASSERT_TRUE(known.is_array());
+  Fixture f;
+  const json caps = f.send({{"id", 0}, {"type", "hello"}, {"version", 1}})["result"]["capabilities"];
+  ASSERT_FALSE(caps.empty());
+  for (const json& c : caps) EXPECT_NE(std::find(known.begin(), known.end(), c), known.end()) << c;
+}
+
 }  // namespace
 }  // namespace cutaway::server
