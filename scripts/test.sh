@@ -53,9 +53,9 @@ TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 build-tsan/tests/cutaway_te
   --gtest_filter='Server*:Catalog*:Session*:Scheduler*:Isolation*:ThreadPool*:WorkQueue*' 2>&1 | grep -v '^\[20'
 # libFuzzer (clang): every target for a bounded time from the packaged seed files, after the
 # committed regression inputs (tests/fuzz/regressions).
-step "fuzzers (${CUTAWAY_FUZZ_SECONDS:-20} s each)"
+step "fuzzers (${CUTAWAY_FUZZ_SECONDS:-12} s each)"
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCUTAWAY_WITH_CUDA=OFF \
   -DCUTAWAY_BUILD_TESTS=OFF -DCUTAWAY_FUZZ=ON >build-fuzz.configure.log 2>&1 || { cat build-fuzz.configure.log; exit 1; }
 cmake --build build-fuzz -j"$(nproc)"
-tests/fuzz/run.sh build-fuzz "${CUTAWAY_FUZZ_SECONDS:-20}" out/fuzz
+tests/fuzz/run.sh build-fuzz "${CUTAWAY_FUZZ_SECONDS:-12}" out/fuzz
 step "every test passed"

@@ -156,6 +156,24 @@ try {
     `a change made elsewhere shows in the panel, pushed by the server (explode ${pushed[0]}, spacing ${pushed[1]}, revision ${pushed[2]})`);
   await settle(page);
   await controlsMatchScene(page, "after a change made elsewhere");
+  // The six standard views and the reset: the letters on the view's edges and the orientation
+  // cube's front face are what each view must show (radiological convention: seen from the
+  // front, the patient's left is on the screen's right).
+  const letters = () => page.evaluate(() => ["left", "right", "top", "bottom"].map((e) => document.getElementById(`orient-${e}`).textContent).join(" "));
+  for (const [view, want, front] of [["A", "R L S I", "A"], ["P", "L R S I", "P"], ["L", "A P S I", "L"], ["R", "P A S I", "R"]]) {
+    await page.locator(`#views [data-view="${view}"]`).click();
+    await page.waitForTimeout(400);
+    const got = await letters(), cube = await page.evaluate(() => window.__cutaway.cubeFront);
+    check(got === want && cube === front, `the ${view} view: edges ${got} (want ${want}), the cube's front face ${cube}`);
+  }
+  await page.locator('#views [data-view="S"]').click();
+  await page.waitForTimeout(400);
+  check((await page.evaluate(() => window.__cutaway.cubeFront)) === "S", "the superior view: the cube shows S");
+  await page.locator("#view-reset").click();
+  await page.waitForTimeout(400);
+  const reset = await letters();
+  check(reset.split(" ").some((l) => l.length > 1), `Reset returns to the oblique start view (${reset})`);
+  await settle(page);
   // A click on the view names what it met beside the pointer.
   const lit = (await litPixelNearCentre(page)) ?? [0.5, 0.5];
   await page.mouse.click(box.x + lit[0] * box.width, box.y + lit[1] * box.height);

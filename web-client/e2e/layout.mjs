@@ -32,7 +32,7 @@ const boxes = (page) => page.evaluate(() => {
     const b = document.getElementById(id).getBoundingClientRect();
     return { id, x0: b.left, y0: b.top, x1: b.right, y1: b.bottom };
   };
-  const all = ["status", "toast", "offline", "orient-top", "orient-bottom", "orient-left", "orient-right"].map(r);
+  const all = ["status", "toast", "offline", "orient-top", "orient-bottom", "orient-left", "orient-right", "orient-cube"].map(r);
   toast.hidden = offline.hidden = true;
   return all;
 });

@@ -6,6 +6,7 @@ import { FrameHeader, Json, Requests, ServerError, frameJpeg, parseFrameHeader, 
 import {
   Coalescer, FrameStats, LabelEntry, OpacityPoints, addPoint, backoffMs, clamp, dragToOrbit, dragToPan, dragToZoom,
   filterParts, formatBytesPerSecond, histogramBars, movePoint, orientationLabels, partsOfScene, pinchToZoom, planeFromLine,
+  RESET_VIEW, STANDARD_VIEWS, cubeFaces,
   removePoint, wheelToZoom, SESSION_PARAM, newSessionKey, moveDelayMs,
 } from "./state.js";
 import { CT_WINDOWS, TF_PRESETS, VolumeInfo, Window, autoWindow, controlsOfScene, dragToWindow, isCt, plainError, roundWindow, windowOfTf } from "./controls.js";
@@ -28,6 +29,7 @@ const app = {
   units: "",
   revision: 0, // the last scene event's (a new session starts again)
   restoring: false, // a reconnect's set_scene is under way: scene events wait
+  cubeFront: "", // the orientation cube's face most turned to the viewer
   window: null as Window | null, // the window the scene's transfer function renders with
   opacity: [] as OpacityPoints,
   extent: [200, 200, 200] as number[],
@@ -366,9 +368,37 @@ function windowed(points: number[][], w: { width: number; level: number } | null
 }
 
 // Patient-orientation letters on the view's edges, following the camera.
-function showOrientation(view: { right: number[]; up: number[] }): void {
+function showOrientation(view: { right: number[]; up: number[]; forward: number[] }): void {
   const l = orientationLabels(view);
   for (const edge of ["left", "right", "top", "bottom"] as const) $(`orient-${edge}`).textContent = l[edge];
+  drawCube(view);
+}
+
+// The orientation cube in the view's corner: the patient's faces turned as the camera sees them.
+function drawCube(view: { right: number[]; up: number[]; forward: number[] }): void {
+  if (!Array.isArray(view.forward)) return;
+  const c = $<HTMLCanvasElement>("orient-cube");
+  const g = c.getContext("2d")!;
+  const s = c.width / 2;
+  g.clearRect(0, 0, c.width, c.height);
+  const faces = cubeFaces(view);
+  for (const f of faces) {
+    g.beginPath();
+    f.corners.forEach(([x, y], i) => (i ? g.lineTo(s + x * s, s - y * s) : g.moveTo(s + x * s, s - y * s)));
+    g.closePath();
+    g.fillStyle = `rgba(40, 60, 85, ${0.55 + 0.4 * f.facing})`;
+    g.fill();
+    g.strokeStyle = "#9fb3c8";
+    g.stroke();
+    if (f.facing > 0.2) {
+      g.fillStyle = "#ffd35f";
+      g.font = `bold ${Math.round(9 + 8 * f.facing)}px system-ui, sans-serif`;
+      g.textAlign = "center";
+      g.textBaseline = "middle";
+      g.fillText(f.label, s + f.centre[0] * s, s - f.centre[1] * s);
+    }
+  }
+  app.cubeFront = faces.length ? faces[faces.length - 1].label : "";
 }
 
 function takeVolumeInfo(result: any): void {
@@ -562,8 +592,15 @@ canvas.addEventListener("wheel", (e) => {
 canvas.addEventListener("dblclick", () => void resetCamera());
 
 async function resetCamera(): Promise<void> {
-  await change("camera", { camera: { orbit: { azimuth: 35, elevation: 20 } } });
+  await change("camera", { camera: { orbit: RESET_VIEW } });
 }
+async function standardView(id: string): Promise<void> {
+  const v = STANDARD_VIEWS.find((w) => w.id === id);
+  if (v) await change("camera", { camera: { orbit: { azimuth: v.azimuth, elevation: v.elevation } } });
+}
+for (const b of document.querySelectorAll<HTMLButtonElement>("#views [data-view]"))
+  b.addEventListener("click", () => void standardView(b.dataset.view ?? ""));
+$("view-reset").addEventListener("click", () => void resetCamera());
 
 async function pickAt(x: number, y: number): Promise<void> {
   try {
@@ -818,7 +855,8 @@ window.addEventListener("keydown", (e) => {
     refreshSoon();
   } else if (k === "+" || k === "=") api.fire("zoom", { factor: 1.1 });
   else if (k === "-" || k === "_") api.fire("zoom", { factor: 1 / 1.1 });
-  else if (k === "r" || k === "R") void resetCamera();
+  else if (k === "r" || k === "R" || k === "0") void resetCamera();
+  else if (k >= "1" && k <= "6") void standardView(STANDARD_VIEWS[+k - 1].id);
   else if (k === "e" || k === "E") {
     const el = $<HTMLInputElement>("explode");
     el.value = String(clamp(+el.value + (e.shiftKey ? -0.1 : 0.1), 0, 1));

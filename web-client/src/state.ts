@@ -240,3 +240,44 @@ export function orientationLabels(view: { right: number[]; up: number[] }): { le
     bottom: orientationLetters(neg(view.up)),
   };
 }
+
+// The six standard views and the reset, as orbit angles (SCENE.md: azimuth 0, elevation 0 looks
+// at the patient's front, head up; positive azimuth moves the camera to the patient's left,
+// positive elevation toward the head).
+export const STANDARD_VIEWS: { id: string; name: string; azimuth: number; elevation: number }[] = [
+  { id: "A", name: "Anterior", azimuth: 0, elevation: 0 },
+  { id: "P", name: "Posterior", azimuth: 180, elevation: 0 },
+  { id: "L", name: "Left", azimuth: 90, elevation: 0 },
+  { id: "R", name: "Right", azimuth: -90, elevation: 0 },
+  { id: "S", name: "Superior", azimuth: 0, elevation: 90 },
+  { id: "I", name: "Inferior", azimuth: 0, elevation: -90 },
+];
+export const RESET_VIEW = { azimuth: 35, elevation: 20 };
+
+// The orientation cube: the patient's six faces (LPS normals, as the letters name them) seen
+// through a view (screen right, up and the viewing direction forward, in patient space, as a
+// camera request's reply says). Returns the faces turned to the viewer, farthest first (to paint
+// in order), each with its corners and centre on a screen of half-size 1 (+x right, +y up).
+export interface CubeFace {
+  label: string;
+  facing: number; // the cosine between the face's normal and the direction to the viewer
+  corners: [number, number][];
+  centre: [number, number];
+}
+export function cubeFaces(view: { right: number[]; up: number[]; forward: number[] }): CubeFace[] {
+  const faces: [string, number[]][] = [["L", [1, 0, 0]], ["R", [-1, 0, 0]], ["P", [0, 1, 0]], ["A", [0, -1, 0]], ["S", [0, 0, 1]], ["I", [0, 0, -1]]];
+  const d3 = (a: number[], b: number[]) => a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+  const k = 0.55; // a unit cube's half-size on that screen (its diagonal fits)
+  const project = (p: number[]): [number, number] => [k * d3(p, view.right), k * d3(p, view.up)];
+  const out: CubeFace[] = [];
+  for (const [label, n] of faces) {
+    const facing = -d3(n, view.forward);
+    if (facing <= 1e-6) continue;
+    // Two axes across the face.
+    const a = n[0] !== 0 ? [0, 1, 0] : [1, 0, 0];
+    const b = [n[1] * a[2] - n[2] * a[1], n[2] * a[0] - n[0] * a[2], n[0] * a[1] - n[1] * a[0]];
+    const corner = (s: number, t: number) => project([n[0] + s * a[0] + t * b[0], n[1] + s * a[1] + t * b[1], n[2] + s * a[2] + t * b[2]]);
+    out.push({ label, facing, corners: [corner(-1, -1), corner(1, -1), corner(1, 1), corner(-1, 1)], centre: project(n) });
+  }
+  return out.sort((p, q) => p.facing - q.facing);
+}

@@ -5,7 +5,7 @@ import assert from "node:assert/strict";
 import {
   dragToOrbit, dragToPan, wheelToZoom, pinchToZoom, backoffMs, Coalescer, filterParts, partsOfScene, movePoint,
   addPoint, removePoint, histogramBars, FrameStats, planeFromLine, orientationLetters, orientationLabels,
-  newSessionKey, moveDelayMs, SESSION_PARAM,
+  newSessionKey, moveDelayMs, SESSION_PARAM, cubeFaces, STANDARD_VIEWS,
 } from "../public/js/state.js";
 
 test("a drag of half the view's height turns 180 degrees, against the pointer", () => {
@@ -112,4 +112,27 @@ test("orientation letters: LPS directions by size, oblique ones in two or three 
   assert.equal(orientationLetters([0.7, -0.7, 0.1]), "LA"); // 45 degrees; the small z left out
   assert.equal(orientationLetters([0.5, 0.4, -0.77]), "ILP");
   assert.equal(orientationLetters([0, 0, 0]), "");
+});
+
+test("the orientation cube shows the faces turned to the viewer, the nearest last", () => {
+  // From the front, head up: only the anterior face, a square about the centre.
+  const front = cubeFaces({ right: [1, 0, 0], up: [0, 0, 1], forward: [0, 1, 0] });
+  assert.deepEqual(front.map((f) => f.label), ["A"]);
+  assert.deepEqual(front[0].centre.map((v) => Math.abs(v)), [0, 0]);
+  for (const [x, y] of front[0].corners) assert.ok(Math.abs(Math.abs(x) - 0.55) < 1e-12 && Math.abs(Math.abs(y) - 0.55) < 1e-12);
+  // 45 degrees toward the patient's left, looking down 30 degrees: anterior, left and superior
+  // faces; the anterior and left equally turned, the top less.
+  const c = Math.cos(Math.PI / 6), s = Math.sin(Math.PI / 6), h = Math.SQRT1_2;
+  const forward = [-h * c, h * c, -s];
+  const right = [h, h, 0];
+  const up = [right[1] * forward[2] - right[2] * forward[1], right[2] * forward[0] - right[0] * forward[2], right[0] * forward[1] - right[1] * forward[0]];
+  const oblique = cubeFaces({ right, up, forward });
+  assert.deepEqual(oblique.map((f) => f.label).sort(), ["A", "L", "S"]);
+  assert.equal(oblique[0].label, "S"); // the least turned, painted first
+  assert.ok(Math.abs(oblique.find((f) => f.label === "A").facing - h * c) < 1e-12);
+});
+
+test("the six standard views are the orbit angles SCENE.md gives", () => {
+  const by = Object.fromEntries(STANDARD_VIEWS.map((v) => [v.id, [v.azimuth, v.elevation]]));
+  assert.deepEqual(by, { A: [0, 0], P: [180, 0], L: [90, 0], R: [-90, 0], S: [0, 90], I: [0, -90] });
 });
