@@ -769,9 +769,6 @@ TEST(Session, SceneEventsFollowChangesAtMostFourTimesASecondAndOnceSettled) {
   EXPECT_EQ((*settled)["body"]["revision"], f.s.version());
   EXPECT_EQ((*settled)["body"]["scene"]["camera"], f.send({{"id", 999}, {"type", "get_scene"}})["result"]["scene"]["camera"]);
   EXPECT_FALSE(f.s.scene_event(f.now + 10'000'000, true));
-  // One lost on the way (a stale still) is told again.
-  f.s.scene_event_unsent();
-  EXPECT_TRUE(f.s.scene_event(f.now + 10'000'000, true));
 }
 
 // Every capability hello announces is one the schema knows (a client validating the ack would

@@ -256,19 +256,16 @@ void Scheduler::failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t f
 // needs no acknowledgement: acknowledgements are cumulative, and the newer frame's covers it.
 void Scheduler::deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h,
                         const std::vector<std::uint8_t>& jpeg) {
-  std::optional<nlohmann::json> scene;  // a still: the settled scene's event, after the frame
+  std::lock_guard<std::mutex> order(slot->send_mutex);  // then the session's lock, never the other way
+  const bool stale = h.frame <= slot->last_sent_frame;
+  std::optional<nlohmann::json> scene;  // a still that goes out: the settled scene's event, after it
   {
     std::lock_guard<std::mutex> sl(slot->mutex);
     slot->session.frame_delivered();
-    if (h.flags & 1) scene = slot->session.scene_event(steady_us(), true);
+    if (!stale && (h.flags & 1)) scene = slot->session.scene_event(steady_us(), true);
   }
-  std::lock_guard<std::mutex> order(slot->send_mutex);
-  if (h.frame <= slot->last_sent_frame) {
+  if (stale) {
     ++metrics_.frames_stale;
-    if (scene) {  // not sent: the next chance sends it
-      std::lock_guard<std::mutex> sl(slot->mutex);
-      slot->session.scene_event_unsent();
-    }
     return;
   }
   slot->last_sent_frame = h.frame;

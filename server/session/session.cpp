@@ -60,7 +60,7 @@ json view_axes(const Camera& c) {
 
 // The labels a label map holds, ascending, with their names and colours from its table where it
 // has one (a part list before any cut; a table lists labels the map may not hold: only those it
-// holds are listed). At most kMaxListedLabels; `labels_listed` says when there are more.
+// holds are listed). At most kMaxListedLabels; `labels_total` counts them where there are more.
 constexpr std::size_t kMaxListedLabels = 4096;
 
 void add_labels(json& info, const Volume* labels, const io::LabelTable* table) {
@@ -366,6 +366,13 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
   return c.result;
 }
 
+json Session::shown_volume_info() {
+  histogram_ = histogram_of(*scene_.volume);
+  json info = volume_info(*scene_.volume, *histogram_);
+  add_labels(info, scene_.labels.get(), label_table_.get());
+  return info;
+}
+
 LabelNames Session::label_names(const io::LabelTable* table) {
   if (!table) return {};
   return [table](int l) {
@@ -407,9 +414,7 @@ void Session::on(const api::ListVolumes& /*b*/, Call& call) {
 void Session::on(const api::OpenVolume& b, Call& call) {
   check_cost(volume(b.name).get(), interactive_, still_, width_, height_, dpr_, "name");
   open(b.name, b.labels);
-  histogram_ = histogram_of(*scene_.volume);
-  call.result = volume_info(*scene_.volume, *histogram_);
-  add_labels(call.result, scene_.labels.get(), label_table_.get());
+  call.result = shown_volume_info();
 }
 
 void Session::on(const api::SetCamera& b, Call& call) {
@@ -578,9 +583,7 @@ void Session::on(const api::SetScene& b, Call& call) {
   height_ = scene_.height;
   dpr_ = 1;
   still_ = scene_.quality;
-  histogram_ = histogram_of(*v);
-  call.result = volume_info(*v, *histogram_);
-  add_labels(call.result, scene_.labels.get(), label_table_.get());
+  call.result = shown_volume_info();
 }
 
 void Session::on(const api::FrameAck& b, Call& call) {

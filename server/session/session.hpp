@@ -91,7 +91,6 @@ class Session {
   // so a client's panel follows the server's scene without asking for it. Nothing otherwise.
   static constexpr std::uint64_t kSceneEventGapUs = 250'000;
   std::optional<nlohmann::json> scene_event(std::uint64_t now_us, bool settled);
-  void scene_event_unsent() { evented_version_ = 0; }  // the event went nowhere: send it again
 
   bool closed() const { return closed_; }
   bool has_volume() const { return bool(scene_.volume); }
@@ -115,6 +114,8 @@ class Session {
   void need_volume(const Call& c) const;  // throws ProtocolError where no volume is open
   // The names of a label map's table for cut_parts (empty without a table).
   static LabelNames label_names(const io::LabelTable* table);
+  // The ack of open_volume and set_scene: the shown volume (its histogram, kept) and its labels.
+  nlohmann::json shown_volume_info();
   void on(const api::Hello&, Call& c);
   void on(const api::ListVolumes&, Call& c);
   void on(const api::OpenVolume&, Call& c);

@@ -10,7 +10,7 @@ import { chromium } from "playwright-core";
 import { existsSync, mkdirSync } from "node:fs";
 import path from "node:path";
 import { freePort, root, startServer, stopServer } from "./harness.mjs";
-import { canvasInfo, difference, litPixelNearCentre } from "./view.mjs";
+import { canvasInfo, difference, litPixelNearCentre, settle } from "./view.mjs";
 
 const serverBin = process.argv[2] ?? path.join(root, "build/tools/cutaway-server");
 const out = process.env.CUTAWAY_E2E_OUT ?? path.join(root, "out/e2e");
@@ -61,16 +61,6 @@ async function controlsMatchScene(page, when) {
   return scene;
 }
 
-async function settle(page, ms = 1200) {
-  const start = Date.now();
-  let n = await page.evaluate(() => window.__cutaway.framesDrawn);
-  while (Date.now() - start < ms * 5) {
-    await page.waitForTimeout(ms / 3);
-    const m = await page.evaluate(() => window.__cutaway.framesDrawn);
-    if (m === n && (await page.evaluate(() => window.__cutaway.lastHeader?.still))) return;
-    n = m;
-  }
-}
 
 const port = await freePort();
 const server = await startServer(serverBin, port, haveMri ? ["--data", mricron] : []);

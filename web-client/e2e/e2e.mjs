@@ -8,7 +8,7 @@ import { chromium } from "playwright-core";
 import { mkdirSync } from "node:fs";
 import path from "node:path";
 import { freePort, root, startServer as start, stopServer } from "./harness.mjs";
-import { canvasInfo, difference, litPixelNearCentre } from "./view.mjs";
+import { canvasInfo, difference, litPixelNearCentre, settle } from "./view.mjs";
 
 const serverBin = process.argv[2] ?? path.join(root, "build/tools/cutaway-server");
 const out = process.env.CUTAWAY_E2E_OUT ?? path.join(root, "out/e2e");
@@ -21,19 +21,6 @@ function check(cond, what) {
   if (!cond) failures++;
 }
 
-async function settle(page, ms = 1500) {
-  // Until the still frame after the last change has been drawn (or ms passed).
-  const start = Date.now();
-  let n = await page.evaluate(() => window.__cutaway.framesDrawn);
-  await page.waitForTimeout(300);
-  while (Date.now() - start < ms * 4) {
-    await page.waitForTimeout(ms / 3);
-    const m = await page.evaluate(() => window.__cutaway.framesDrawn);
-    const still = await page.evaluate(() => window.__cutaway.lastHeader?.still);
-    if (m === n && still) return;
-    n = m;
-  }
-}
 
 const port = await freePort();
 let server = await startServer(port);

@@ -48,3 +48,17 @@ export async function litPixelNearCentre(page) {
     return best;
   });
 }
+
+// Until the still frame after the last change has been drawn (or four times ms have passed).
+export async function settle(page, ms = 1500) {
+  const start = Date.now();
+  let n = await page.evaluate(() => window.__cutaway.framesDrawn);
+  await page.waitForTimeout(300);
+  while (Date.now() - start < ms * 4) {
+    await page.waitForTimeout(ms / 3);
+    const m = await page.evaluate(() => window.__cutaway.framesDrawn);
+    const still = await page.evaluate(() => window.__cutaway.lastHeader?.still);
+    if (m === n && still) return;
+    n = m;
+  }
+}

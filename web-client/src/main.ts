@@ -30,7 +30,6 @@ const app = {
   revision: 0, // the last scene event's (a new session starts again)
   restoring: false, // a reconnect's set_scene is under way: scene events wait
   cubeFront: "", // the orientation cube's face most turned to the viewer
-  window: null as Window | null, // the window the scene's transfer function renders with
   opacity: [] as OpacityPoints,
   extent: [200, 200, 200] as number[],
   center: [0, 0, 0] as number[],
@@ -131,9 +130,9 @@ function connect(): void {
     // A move (the server drains) reconnects at once; a lost connection backs off.
     const delay = moving ? 0 : backoffMs(attempt++, Math.random());
     if (moving) attempt = Math.max(attempt, 1); // counted as a reconnect
+    setOffline(moving ? "Moving the session to another server…" : `Connection lost: reconnecting (try ${attempt}). The view is paused; changes are not sent until it is back.`);
     moving = false;
     setConn(`disconnected; retry in ${(delay / 1000).toFixed(1)} s`);
-    setOffline(moving ? "Moving the session to another server…" : `Connection lost: reconnecting (try ${attempt}). The view is paused; changes are not sent until it is back.`);
     window.setTimeout(connect, delay);
   };
 }
@@ -346,7 +345,6 @@ function takeScene(scene: any): void {
   setRange("k-spacing", c.spacing);
   setRange("k-return", c.ret);
   setRange("context", c.context);
-  app.window = c.window;
   if (!windowDrag) showWindow(c.window);
   renderPartList();
   const tf = scene?.transfer_function;
@@ -440,8 +438,7 @@ function fillWindowPresets(): void {
 }
 function applyWindow(w: Window): Promise<any> {
   const width = Math.max(1e-3, w.width);
-  app.window = { width, level: w.level };
-  showWindow(app.window);
+  showWindow({ width, level: w.level });
   return change("window", { width, level: w.level });
 }
 function applyWindowFields(): void {
@@ -533,7 +530,7 @@ canvas.addEventListener("pointerdown", (e) => {
   else if (e.button === 1 || (e.button === 0 && e.shiftKey)) dragMode = "pan";
   else if (e.button === 2 || (e.button === 0 && e.ctrlKey)) {
     dragMode = "window";
-    windowDrag = app.window ?? windowOfTf(app.scene?.transfer_function) ?? autoWindow(volumeInfo());
+    windowDrag = windowOfTf(app.scene?.transfer_function) ?? autoWindow(volumeInfo());
   } else if (e.button === 0 && e.altKey) dragMode = "zoom";
   else dragMode = "orbit";
 });
@@ -570,10 +567,7 @@ function pointerEnd(e: PointerEvent): void {
   const mode = dragMode;
   if (pointers.size > 0) return;
   dragMode = null;
-  if (mode === "window") {
-    if (windowDrag) app.window = windowDrag;
-    windowDrag = null;
-  }
+  if (mode === "window") windowDrag = null; // the scene, pushed after the last change, has it
   const r = canvas.getBoundingClientRect();
   if (mode === "plane") {
     $("cut-line").setAttribute("x2", $("cut-line").getAttribute("x1") ?? "0");
@@ -591,15 +585,17 @@ canvas.addEventListener("wheel", (e) => {
 }, { passive: false });
 canvas.addEventListener("dblclick", () => void resetCamera());
 
+// The camera to one of the standard views or the reset (framing the parts).
+function orbitTo(v: { azimuth: number; elevation: number }): Promise<any> {
+  return change("camera", { camera: { orbit: { azimuth: v.azimuth, elevation: v.elevation } } });
+}
 async function resetCamera(): Promise<void> {
-  await change("camera", { camera: { orbit: RESET_VIEW } });
+  await orbitTo(RESET_VIEW);
 }
-async function standardView(id: string): Promise<void> {
-  const v = STANDARD_VIEWS.find((w) => w.id === id);
-  if (v) await change("camera", { camera: { orbit: { azimuth: v.azimuth, elevation: v.elevation } } });
+for (const b of document.querySelectorAll<HTMLButtonElement>("#views [data-view]")) {
+  const v = STANDARD_VIEWS.find((w) => w.id === b.dataset.view);
+  if (v) b.addEventListener("click", () => void orbitTo(v));
 }
-for (const b of document.querySelectorAll<HTMLButtonElement>("#views [data-view]"))
-  b.addEventListener("click", () => void standardView(b.dataset.view ?? ""));
 $("view-reset").addEventListener("click", () => void resetCamera());
 
 async function pickAt(x: number, y: number): Promise<void> {
@@ -843,10 +839,7 @@ window.addEventListener("keydown", (e) => {
   if (t && (t.tagName === "INPUT" || t.tagName === "SELECT" || t.tagName === "TEXTAREA") && t !== canvas) return;
   const step = 5;
   const k = e.key;
-  if (k !== "?" && k !== "Escape" && k !== "Tab" && !app.connected) {
-    refuseOffline();
-    return;
-  }
+  if (k !== "?" && k !== "Escape" && k !== "Tab" && refuseOffline()) return;
   if (k === "?") help.open ? help.close() : help.showModal();
   else if (k.startsWith("Arrow")) {
     const dx = k === "ArrowLeft" ? -1 : k === "ArrowRight" ? 1 : 0, dy = k === "ArrowUp" ? -1 : k === "ArrowDown" ? 1 : 0;
@@ -856,7 +849,7 @@ window.addEventListener("keydown", (e) => {
   } else if (k === "+" || k === "=") api.fire("zoom", { factor: 1.1 });
   else if (k === "-" || k === "_") api.fire("zoom", { factor: 1 / 1.1 });
   else if (k === "r" || k === "R" || k === "0") void resetCamera();
-  else if (k >= "1" && k <= "6") void standardView(STANDARD_VIEWS[+k - 1].id);
+  else if (/^[1-6]$/.test(k)) void orbitTo(STANDARD_VIEWS[+k - 1]);
   else if (k === "e" || k === "E") {
     const el = $<HTMLInputElement>("explode");
     el.value = String(clamp(+el.value + (e.shiftKey ? -0.1 : 0.1), 0, 1));
