@@ -146,7 +146,7 @@ json to_json(const Camera& c) {
 
 Quality quality_from_json(const json& j, const std::string& field) {
   only_keys(j, field, {"preset", "step", "resolution_scale", "shading", "jitter", "interpolation", "termination",
-                       "empty_space_skipping", "lut_size"});
+                       "empty_space_skipping", "lut_size", "target_fps"});
   Quality q = quality_preset("standard");
   if (j.contains("preset")) {
     const std::string name = string(j["preset"], field + ".preset");
@@ -165,11 +165,12 @@ Quality quality_from_json(const json& j, const std::string& field) {
   if (j.contains("termination")) q.termination_opacity = number(j["termination"], field + ".termination", 0.5, 1);
   if (j.contains("empty_space_skipping")) q.empty_space_skipping = boolean(j["empty_space_skipping"], field + ".empty_space_skipping");
   if (j.contains("lut_size")) q.lut_size = int(integer(j["lut_size"], field + ".lut_size", 2, 65536));
+  if (j.contains("target_fps")) q.target_fps = number(j["target_fps"], field + ".target_fps", 0, 240);
   return q;
 }
 
 json to_json(const Quality& q) {
-  return {{"preset", q.name},
+  json j = {{"preset", q.name},
           {"step", q.step_voxels},
           {"resolution_scale", q.resolution_scale},
           {"shading", q.shading},
@@ -178,6 +179,8 @@ json to_json(const Quality& q) {
           {"termination", q.termination_opacity},
           {"empty_space_skipping", q.empty_space_skipping},
           {"lut_size", q.lut_size}};
+  if (q.target_fps > 0) j["target_fps"] = q.target_fps;  // absent when off: documents stay as they were
+  return j;
 }
 
 namespace {

@@ -128,6 +128,49 @@ TEST(Session, AStillFrameFollowsIdleInput) {
   EXPECT_TRUE(f.s.frame_due(f.now));
 }
 
+// target_fps against a frame whose time is a fixed part plus a part growing with the rays (the
+// scale squared), as a ray caster's: the scale settles where a frame takes kFrameBudget of the
+// period, within the floor and the quality's own scale; the still is never scaled.
+TEST(Session, TargetFpsChoosesTheScaleThatHoldsTheFrameRate) {
+  Fixture f;
+  f.open();
+  ASSERT_EQ(f.send({{"id", 2}, {"type", "quality"}, {"interactive", {{"preset", "interactive"}, {"target_fps", 10}}},
+                    {"still", {{"preset", "high"}}}, {"idle", 0.3}})["type"], "ack");
+  const auto frame_time = [](double scale, double fixed, double full) { return fixed + full * scale * scale; };
+  // Settles at sqrt((0.085 - 0.005) / 1.0) = 0.283 from the preset's 0.5, and stays.
+  const auto settle = [&](double fixed, double full, int frames) {
+    double scale = 0;
+    for (int i = 0; i < frames; ++i) {
+      f.send({{"id", 100 + i}, {"type", "orbit"}, {"azimuth", 1}});
+      const FrameJob j = f.s.take_frame(f.now);
+      EXPECT_EQ(j.header.flags & 1, 0);
+      EXPECT_EQ(j.header.resolution_percent, std::lround(j.scene.quality.resolution_scale * 100));
+      scale = j.scene.quality.resolution_scale;
+      f.s.frame_rendered(j.scene.quality, false, frame_time(scale, fixed, full));
+      f.send({{"id", 99}, {"type", "frame_ack"}, {"frame", j.header.frame}});
+    }
+    return scale;
+  };
+  const double budget = Session::kFrameBudget / 10;
+  EXPECT_NEAR(settle(0.005, 1.0, 12), std::sqrt((budget - 0.005) / 1.0), 0.01);
+  // A lighter scene: back up to the quality's own scale, never past it.
+  EXPECT_DOUBLE_EQ(settle(0.002, 0.01, 20), 0.5);
+  // A scene too heavy for the rate: the floor.
+  EXPECT_DOUBLE_EQ(settle(0.01, 1000, 8), kMinAdaptiveScale);
+  // The still renders at its own scale, and its time moves nothing.
+  const FrameJob still = f.s.take_frame(f.now + 400'000);
+  ASSERT_EQ(still.header.flags & 1, 1);
+  EXPECT_DOUBLE_EQ(still.scene.quality.resolution_scale, 1.0);
+  f.s.frame_rendered(still.scene.quality, true, 100.0);
+  EXPECT_DOUBLE_EQ(f.s.interactive_scale(), kMinAdaptiveScale);
+  // Off: the quality's own scale, whatever the frames took.
+  f.send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", "interactive"}}}});
+  EXPECT_DOUBLE_EQ(f.s.interactive_scale(), 0.5);
+  const json bad = f.send({{"id", 4}, {"type", "quality"}, {"interactive", {{"target_fps", 500}}}});
+  EXPECT_EQ(bad["type"], "error");
+  EXPECT_EQ(bad["field"], "interactive.target_fps");
+}
+
 TEST(Session, BadRequestsChangeNothing) {
   Fixture f;
   f.open();

@@ -51,6 +51,7 @@ void validate(const Quality& q) {
   if (!(q.termination_opacity >= 0.5 && q.termination_opacity <= 1))
     throw InvalidArgument("quality.termination: must be in [0.5, 1]");
   if (q.lut_size < 2 || q.lut_size > 65536) throw InvalidArgument("quality.lut_size: must be in [2, 65536]");
+  if (!(q.target_fps >= 0 && q.target_fps <= 240)) throw InvalidArgument("quality.target_fps: must be in [0, 240]");
 }
 
 }  // namespace cutaway

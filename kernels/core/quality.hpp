@@ -23,7 +23,14 @@ struct Quality {
   bool empty_space_skipping = true;
   int lut_size = 2048;            // transfer-function table entries, in [2, 65536]
   bool double_precision = false;  // the reference renderer's arithmetic
+  // Frames per second to hold while moving (0: off). A session's interactive frames then render
+  // at the resolution scale that its measured frame time says holds this rate, between
+  // kMinAdaptiveScale and resolution_scale; the still never does.
+  double target_fps = 0;
 };
+
+// The smallest resolution scale a target_fps may choose: 1/16 of the output's rays per axis.
+inline constexpr double kMinAdaptiveScale = 1.0 / 16;
 
 // interactive, standard, high, reference. Throws InvalidArgument for an unknown name.
 Quality quality_preset(const std::string& name);

@@ -227,6 +227,12 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
         }
       });
     }
+    // The frame time that target_fps holds: the render's (with the device's encode, where it
+    // encodes; the CPU's encode overlaps the next render).
+    const double took_s = double(std::max(job.header.render_end_us, job.header.encode_end_us) -
+                                 job.header.render_start_us) * 1e-6;
+    std::lock_guard<std::mutex> sl(slot->mutex);
+    slot->session.frame_rendered(job.scene.quality, (job.header.flags & 1) != 0, took_s);
   } catch (const FrameCancelled&) {
     ++metrics_.frames_cancelled;
     failed(slot, job.header.frame, {}, nullptr);

@@ -693,12 +693,31 @@ bool Session::frame_failed(std::uint64_t frame, const std::string& cause) {
   return true;
 }
 
+double Session::interactive_scale() const {
+  if (interactive_.target_fps <= 0 || adaptive_scale_ <= 0) return interactive_.resolution_scale;
+  return std::clamp(adaptive_scale_, std::min(kMinAdaptiveScale, interactive_.resolution_scale),
+                    interactive_.resolution_scale);
+}
+
+void Session::frame_rendered(const Quality& q, bool still, double seconds) {
+  if (still || interactive_.target_fps <= 0 || !(seconds > 0)) return;
+  // A frame's time grows about as its rays, the scale squared, plus a part that does not
+  // (upscaling, the layout, encoding): the square root of the budget's ratio to the time, damped
+  // (the exponent 0.4, not 0.5) and at most halving or growing a fifth a frame, settles in a few
+  // frames without overshoot, whatever that fixed part is.
+  const double budget = kFrameBudget / interactive_.target_fps;
+  const double k = std::clamp(std::pow(budget / seconds, 0.4), 0.5, 1.2);
+  adaptive_scale_ = std::clamp(q.resolution_scale * k, std::min(kMinAdaptiveScale, interactive_.resolution_scale),
+                               interactive_.resolution_scale);
+}
+
 FrameJob Session::take_frame(std::uint64_t now_us) {
   FrameJob job;
   job.scene = current_scene(now_us);
   const bool animating = view_ && view_->animating(double(now_us) * 1e-6);
   const bool still = version_ == rendered_version_ && !animating && idle_done(now_us);
   job.scene.quality = still ? still_ : interactive_;
+  if (!still) job.scene.quality.resolution_scale = interactive_scale();
   api::FrameHeader& h = job.header;
   h.frame = ++sent_;
   h.last_command = last_command_;

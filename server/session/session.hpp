@@ -84,6 +84,14 @@ class Session {
   bool frame_failed(std::uint64_t frame, const std::string& cause = {});
   // A frame reached the client: the next failure is news again.
   void frame_delivered() { told_cause_.clear(); }
+  // Frame `frame` (taken with quality q) took `seconds` to render (and, where the device encodes,
+  // to encode). With the interactive quality's target_fps, the next interactive frame's
+  // resolution scale follows from it: the scale at which a frame takes kFrameBudget of the
+  // frame period, between kMinAdaptiveScale and the quality's resolution_scale.
+  void frame_rendered(const Quality& q, bool still, double seconds);
+  static constexpr double kFrameBudget = 0.85;
+  // The resolution scale the next interactive frame renders at.
+  double interactive_scale() const;
 
   // Scene events (hello's `scene_events`): a `scene` event, the scene document and its revision
   // (version()), where the scene changed since the last one: at once after a change, then at most
@@ -163,6 +171,7 @@ class Session {
   int select_label_ = -1;
   std::vector<ScenePart> explicit_parts_;  // set_scene with explicit parts (no cut)
   Quality interactive_ = quality_preset("interactive"), still_ = quality_preset("standard");
+  double adaptive_scale_ = 0;  // target_fps's choice for the next interactive frame (0: none measured)
   int width_ = 512, height_ = 512;
   double dpr_ = 1;
   bool closed_ = false;

@@ -225,6 +225,43 @@ try {
     await settle(page, 3000);
     await controlsMatchScene(page, "after the label cut");
     await page.screenshot({ path: path.join(out, "controls-2-atlas.png") });
+
+    // The heavy scene, exploded and dragged: the server lowers the resolution below the preset's
+    // 50 % to hold the panel's frame rate, the view says it is refining, and the still (100 %)
+    // replaces the drafts when the drag ends.
+    check(await page.locator("#target-fps").inputValue() === "15", "the panel holds 15 frames/s while moving by default");
+    await page.locator("#explode").fill("1");
+    await settle(page, 3000);
+    const box = await page.locator("#view").boundingBox();
+    const cx = box.x + box.width / 2, cy = box.y + box.height / 2;
+    await page.evaluate(() => {
+      window.__drag = [];
+      window.__dragTimer = setInterval(() => {
+        const h = window.__cutaway.lastHeader;
+        window.__drag.push({ still: h.still, percent: h.resolutionPercent, refining: !document.getElementById("refining").hidden });
+      }, 50);
+    });
+    await page.mouse.move(cx, cy);
+    await page.mouse.down();
+    for (let i = 1; i <= 60; ++i) {
+      await page.mouse.move(cx + 120 * Math.sin(i / 10), cy + 20 * Math.cos(i / 10));
+      await page.waitForTimeout(33);
+    }
+    await page.mouse.up();
+    const drag = await page.evaluate(() => {
+      clearInterval(window.__dragTimer);
+      return window.__drag;
+    });
+    const moving = drag.filter((d) => !d.still);
+    const lowest = Math.min(...moving.map((d) => d.percent));
+    check(moving.length > 0 && lowest < 50, `dragging the 116 exploded regions renders below 50 % to hold the rate (lowest ${lowest} %)`);
+    check(moving.some((d) => d.refining) && moving.every((d) => d.refining), "the view says 'refining' over every draft frame");
+    // The drag's last moves may still be in flight at mouse-up: their draft comes, then their still.
+    await settle(page, 5000);
+    const stillCame = await page.evaluate(() => window.__cutaway.lastHeader.still);
+    const end = await page.evaluate(() => [window.__cutaway.lastHeader.resolutionPercent, document.getElementById("refining").hidden]);
+    check(stillCame && end[0] === 100 && end[1], `the still follows at full resolution and the hint goes (${end[0]} %, hint hidden: ${end[1]})`);
+    await page.screenshot({ path: path.join(out, "controls-3-atlas-exploded.png") });
   }
 } finally {
   await browser.close();

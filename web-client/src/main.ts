@@ -161,8 +161,9 @@ async function onOpen(): Promise<void> {
     }
     app.restoring = false;
     // The still quality comes with the scene (the server's start scene, or the one restored); the
-    // quality while moving is the session's own, put back on a reconnect.
-    if (restoring) await change("quality", { interactive: { preset: $<HTMLSelectElement>("quality").value } });
+    // quality while moving is the session's own: the panel's, on every connect (a new session's
+    // default holds no frame rate).
+    await change("quality", { interactive: interactiveQuality() });
     await refreshScene();
   } catch (e) {
     app.restoring = false;
@@ -250,6 +251,8 @@ async function onFrame(buf: ArrayBuffer): Promise<void> {
     app.lastFrame = h.frame;
     app.lastHeader = h;
     drawFitted(bmp);
+    // A frame while moving is a draft: the still replaces it when the input stops.
+    $("refining").hidden = h.still;
     app.framesDrawn++;
   }
   bmp.close();
@@ -670,9 +673,18 @@ function sendLayout(): Promise<any> {
   return change("layout", { layout, animation: 0.3 });
 }
 
+// The quality while moving: its preset, and the frame rate the server holds by lowering the
+// resolution (the quality's target_fps; 0 keeps the preset's fixed scale).
+function interactiveQuality(): { preset: string; target_fps?: number } {
+  const q: { preset: string; target_fps?: number } = { preset: $<HTMLSelectElement>("quality").value };
+  const fps = +$<HTMLSelectElement>("target-fps").value;
+  if (fps > 0) q.target_fps = fps;
+  return q;
+}
+
 function applyQuality(): Promise<any> {
   return change("quality", {
-    interactive: { preset: $<HTMLSelectElement>("quality").value },
+    interactive: interactiveQuality(),
     still: { preset: $<HTMLSelectElement>("still-quality").value },
   });
 }
@@ -797,6 +809,7 @@ for (const id of ["explode", "k-explode", "k-view", "k-spacing", "k-return"])
 $("deselect").addEventListener("click", () => void select(-1));
 $("quality").addEventListener("change", () => void applyQuality());
 $("still-quality").addEventListener("change", () => void applyQuality());
+$("target-fps").addEventListener("change", () => void applyQuality());
 $("plane-tool").addEventListener("click", () => togglePlaneTool());
 function togglePlaneTool(): void {
   planeTool = !planeTool;
