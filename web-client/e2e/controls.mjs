@@ -215,6 +215,35 @@ try {
     const aw = auto.transfer_function.window;
     check(aw && aw.width > 0 && aw.width < range[1] - range[0] && aw.level > range[0] && aw.level < range[1],
       `the automatic window lies within the MRI's values (${JSON.stringify(aw)})`);
+    // Measure across the head in the anterior view: the distance shown is that between the two
+    // points the server picks at the clicks (asked again here), and it is a head's width.
+    await page.keyboard.press("Escape");
+    await page.locator("#view").focus();
+    await page.keyboard.press("1");
+    await settle(page, 2000);
+    await page.locator("#measure-tool").click();
+    const vb = await page.locator("#view").boundingBox();
+    const at = [[0.3, 0.5], [0.7, 0.5]];
+    for (const [fx, fy] of at) {
+      await page.mouse.click(vb.x + fx * vb.width, vb.y + fy * vb.height);
+      await page.waitForTimeout(400);
+    }
+    const shownMm = parseFloat(await page.locator("#measure-out").textContent());
+    const picks = await page.evaluate((at) => Promise.all(at.map(([x, y]) => window.__cutawayRequest("pick", { x, y }))), at);
+    const [p0, p1] = picks.map((r) => r.point);
+    const expectMm = p0 && p1 ? Math.hypot(p0[0] - p1[0], p0[1] - p1[1], p0[2] - p1[2]) : NaN;
+    check(Math.abs(shownMm - expectMm) < 0.06 && expectMm > 40 && expectMm < 200 && Math.abs(p0[0] - p1[0]) > 0.9 * expectMm,
+      `measure: two clicks across the head in the A view read ${shownMm} mm, the picked points' distance ${expectMm.toFixed(2)} mm (left-right ${Math.abs(p0?.[0] - p1?.[0]).toFixed(1)} mm)`);
+    const marks = async () => page.evaluate(() => document.getElementById("measure-marks").getAttribute("visibility"));
+    check(await marks() === "visible", "measure: the two marks and their line show on the view");
+    await page.screenshot({ path: path.join(out, "controls-measure.png") });
+    await page.locator("#view").focus();
+    await page.keyboard.press("2");
+    await settle(page, 2000);
+    check(await marks() === "hidden" && (await page.locator("#measure-out").textContent()).includes("mm"),
+      "measure: the marks go when the camera moves, the distance stays in the panel");
+    await page.keyboard.press("Escape");
+    check(await page.locator("#measure-tool").getAttribute("aria-pressed") === "false", "measure: Escape ends the tool");
     await page.locator("#cut-labels").click();
     await page.waitForFunction(() => window.__cutaway.parts.length > 100, null, { timeout: 60000 }).catch(() => {});
     const names = await page.evaluate(() => window.__cutaway.parts.map((p) => p.name));

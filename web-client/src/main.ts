@@ -6,7 +6,7 @@ import { FrameHeader, Json, Requests, ServerError, frameJpeg, parseFrameHeader, 
 import {
   Coalescer, FrameStats, LabelEntry, OpacityPoints, addPoint, backoffMs, clamp, dragToOrbit, dragToPan, dragToZoom,
   filterParts, formatBytesPerSecond, histogramBars, movePoint, orientationLabels, partsOfScene, pinchToZoom, planeFromLine,
-  RESET_VIEW, STANDARD_VIEWS, cubeFaces,
+  RESET_VIEW, STANDARD_VIEWS, cubeFaces, Measurement, MeasurePoint, measureClick, measuredMm, formatMm,
   removePoint, wheelToZoom, SESSION_PARAM, newSessionKey, moveDelayMs,
 } from "./state.js";
 import { CT_WINDOWS, TF_PRESETS, VolumeInfo, Window, autoWindow, controlsOfScene, dragToWindow, isCt, plainError, roundWindow, windowOfTf } from "./controls.js";
@@ -333,6 +333,7 @@ function keepScene(scene: any): void {
 
 function takeScene(scene: any): void {
   app.parts = partsOfScene(scene);
+  if (measurement.a && JSON.stringify(scene?.camera ?? null) !== measureCamera) showMeasureMarks(false);
   const sel = scene?.layout?.select?.part;
   showSelected(typeof sel === "number" ? sel : -1);
   const c = controlsOfScene(scene);
@@ -576,7 +577,8 @@ function pointerEnd(e: PointerEvent): void {
     $("cut-line").setAttribute("x2", $("cut-line").getAttribute("x1") ?? "0");
     void cutAlongLine([downAt.x - r.left, downAt.y - r.top], [e.clientX - r.left, e.clientY - r.top], r);
   } else if (mode === "orbit" && moved < 4 && e.type === "pointerup") {
-    void pickAt((e.clientX - r.left) / r.width, (e.clientY - r.top) / r.height);
+    const x = (e.clientX - r.left) / r.width, y = (e.clientY - r.top) / r.height;
+    void (measureTool ? measureAt(x, y) : pickAt(x, y));
   }
 }
 canvas.addEventListener("pointerup", pointerEnd);
@@ -600,6 +602,49 @@ for (const b of document.querySelectorAll<HTMLButtonElement>("#views [data-view]
   if (v) b.addEventListener("click", () => void orbitTo(v));
 }
 $("view-reset").addEventListener("click", () => void resetCamera());
+
+// The measuring tool (M): each click is picked; two give the distance between the points the
+// rays met (patient space, the parts at rest). The marks stand where the clicks were and go
+// when the camera moves (they would point elsewhere); the distance stays in the panel.
+let measureTool = false, measurement: Measurement = { a: null, b: null }, measureCamera = "";
+function toggleMeasureTool(on = !measureTool): void {
+  measureTool = on;
+  $("measure-tool").setAttribute("aria-pressed", String(on));
+  canvas.classList.toggle("measure-tool", on);
+  if (!on) showMeasureMarks(false);
+}
+async function measureAt(x: number, y: number): Promise<void> {
+  try {
+    const r = await api.request("pick", { x: clamp(x, 0, 1), y: clamp(y, 0, 1) });
+    if (!Array.isArray(r.point) || !(r.opacity > 0)) {
+      toast("Nothing there to measure: click on the volume or a part.");
+      return;
+    }
+    measurement = measureClick(measurement, { at: [x, y], point: r.point });
+    measureCamera = JSON.stringify(app.scene?.camera ?? null);
+    const d = measuredMm(measurement);
+    $("measure-out").textContent = d === null ? "click the second point" : formatMm(d);
+    showMeasureMarks(true);
+  } catch (e) {
+    say(e, "pick");
+  }
+}
+function showMeasureMarks(on: boolean): void {
+  const marks = $("measure-marks");
+  marks.setAttribute("visibility", on && measurement.a ? "visible" : "hidden");
+  if (!on || !measurement.a) return;
+  const v = canvas.getBoundingClientRect(), pane = $("view-wrap").getBoundingClientRect();
+  const px = (p: MeasurePoint) => [p.at[0] * v.width + v.left - pane.left, p.at[1] * v.height + v.top - pane.top];
+  const [ax, ay] = px(measurement.a), [bx, by] = measurement.b ? px(measurement.b) : [ax, ay];
+  for (const [id, x, y] of [["measure-a", ax, ay], ["measure-b", bx, by]] as const) {
+    $(id).setAttribute("cx", String(x));
+    $(id).setAttribute("cy", String(y));
+  }
+  $("measure-b").setAttribute("visibility", measurement.b ? "visible" : "hidden");
+  const line = $("measure-line");
+  line.setAttribute("x1", String(ax)), line.setAttribute("y1", String(ay));
+  line.setAttribute("x2", String(bx)), line.setAttribute("y2", String(by));
+}
 
 async function pickAt(x: number, y: number): Promise<void> {
   try {
@@ -810,6 +855,7 @@ $("deselect").addEventListener("click", () => void select(-1));
 $("quality").addEventListener("change", () => void applyQuality());
 $("still-quality").addEventListener("change", () => void applyQuality());
 $("target-fps").addEventListener("change", () => void applyQuality());
+$("measure-tool").addEventListener("click", () => toggleMeasureTool());
 $("plane-tool").addEventListener("click", () => togglePlaneTool());
 function togglePlaneTool(): void {
   planeTool = !planeTool;
@@ -868,6 +914,8 @@ window.addEventListener("keydown", (e) => {
     el.value = String(clamp(+el.value + (e.shiftKey ? -0.1 : 0.1), 0, 1));
     el.dispatchEvent(new Event("input"));
   } else if (k === "p" || k === "P") togglePlaneTool();
+  else if (k === "m" || k === "M") toggleMeasureTool();
+  else if (k === "Escape" && measureTool) toggleMeasureTool(false);
   else if (k === "s" || k === "S") api.fire("still");
   else return;
   e.preventDefault();

@@ -281,3 +281,27 @@ export function cubeFaces(view: { right: number[]; up: number[]; forward: number
   }
   return out.sort((p, q) => p.facing - q.facing);
 }
+
+// The measuring tool: two clicks on the view, each picked by the server (its `point`, the first
+// opaque sample in patient space, mm, at the part's rest position: an exploded view measures the
+// anatomy, not the explosion). A third click starts again. `at` is where on the view (fractions).
+export interface MeasurePoint {
+  at: [number, number];
+  point: [number, number, number];
+}
+export interface Measurement {
+  a: MeasurePoint | null;
+  b: MeasurePoint | null;
+}
+export function measureClick(m: Measurement, p: MeasurePoint): Measurement {
+  return m.a && !m.b ? { a: m.a, b: p } : { a: p, b: null };
+}
+export function measuredMm(m: Measurement): number | null {
+  if (!m.a || !m.b) return null;
+  const [a, b] = [m.a.point, m.b.point];
+  return Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+}
+// 0.42 mm, 23.4 mm, 123 mm: three significant figures at most, as a ruler is read.
+export function formatMm(d: number): string {
+  return `${d < 10 ? d.toFixed(2) : d < 100 ? d.toFixed(1) : d.toFixed(0)} mm`;
+}

@@ -5,7 +5,7 @@ import assert from "node:assert/strict";
 import {
   dragToOrbit, dragToPan, wheelToZoom, pinchToZoom, backoffMs, Coalescer, filterParts, partsOfScene, movePoint,
   addPoint, removePoint, histogramBars, FrameStats, planeFromLine, orientationLetters, orientationLabels,
-  newSessionKey, moveDelayMs, SESSION_PARAM, cubeFaces, STANDARD_VIEWS,
+  newSessionKey, moveDelayMs, SESSION_PARAM, cubeFaces, STANDARD_VIEWS, measureClick, measuredMm, formatMm,
 } from "../public/js/state.js";
 
 test("a drag of half the view's height turns 180 degrees, against the pointer", () => {
@@ -135,4 +135,18 @@ test("the orientation cube shows the faces turned to the viewer, the nearest las
 test("the six standard views are the orbit angles SCENE.md gives", () => {
   const by = Object.fromEntries(STANDARD_VIEWS.map((v) => [v.id, [v.azimuth, v.elevation]]));
   assert.deepEqual(by, { A: [0, 0], P: [180, 0], L: [90, 0], R: [-90, 0], S: [0, 90], I: [0, -90] });
+});
+
+test("a measurement: two clicks give the distance between their points, a third starts again", () => {
+  const p = (x, point) => ({ at: [x, 0.5], point });
+  let m = { a: null, b: null };
+  m = measureClick(m, p(0.2, [0, 0, 0]));
+  assert.equal(measuredMm(m), null);
+  m = measureClick(m, p(0.8, [3, 4, 12]));
+  assert.equal(measuredMm(m), 13); // the 3-4-12 box's diagonal
+  m = measureClick(m, p(0.5, [1, 1, 1]));
+  assert.deepEqual([m.a.at, m.b], [[0.5, 0.5], null]);
+  assert.equal(formatMm(0.4242), "0.42 mm");
+  assert.equal(formatMm(23.44), "23.4 mm");
+  assert.equal(formatMm(123.4), "123 mm");
 });
