@@ -30,7 +30,7 @@ const std::vector<RequestSpec>& request_specs() {
       {"layout", {"layout", "animation"}, {"layout"}},
       {"quality", {"interactive", "still", "idle"}, {}},
       {"size", {"width", "height", "device_pixel_ratio"}, {"width", "height"}},
-      {"still", {}, {}},
+      {"still", {"width", "height", "format"}, {}},
       {"get_scene", {}, {}},
       {"set_scene", {"scene"}, {"scene"}},
       {"frame_ack", {"frame"}, {"frame"}},
@@ -189,7 +189,19 @@ Body parse_body(const std::string& type, const json& j) {
   }
   if (type == "still") {
     keys();
-    return RequestStill{};
+    RequestStill r;
+    if (j.contains("width") != j.contains("height")) bad(j.contains("width") ? "height" : "width", "required with the other (an export's size)");
+    r.exports = j.contains("width") || j.contains("format");
+    if (j.contains("width")) {
+      r.width = int(integer(j["width"], "width", 1, 8192));
+      r.height = int(integer(j["height"], "height", 1, 8192));
+    }
+    if (j.contains("format")) {
+      const std::string f = string(j["format"], "format");
+      if (f != "jpeg" && f != "png") bad("format", "must be jpeg or png");
+      r.png = f == "png";
+    }
+    return r;
   }
   if (type == "get_scene") {
     keys();
@@ -281,6 +293,9 @@ json to_json(const Request& r) {
           j["dx"] = b.dx, j["dy"] = b.dy;
         } else if constexpr (std::is_same_v<T, Zoom>) {
           j["factor"] = b.factor;
+        } else if constexpr (std::is_same_v<T, RequestStill>) {
+          if (b.width) j["width"] = b.width, j["height"] = b.height;
+          if (b.exports) j["format"] = b.png ? "png" : "jpeg";
         } else if constexpr (std::is_same_v<T, Pick>) {
           j["x"] = b.x, j["y"] = b.y;
         } else if constexpr (std::is_same_v<T, PacsSearch>) {

@@ -75,7 +75,13 @@ struct SetSize {
   int width = 512, height = 512;
   double device_pixel_ratio = 1;
 };
-struct RequestStill {};
+// `still`: the still frame now; with a size or format "png", an export instead: one frame of the
+// scene as it is, at the still quality, at that size (the view's without one), sent once.
+struct RequestStill {
+  bool exports = false;       // a size or a format was given
+  int width = 0, height = 0;  // 0: the view's size (times its device pixel ratio)
+  bool png = false;
+};
 struct GetScene {};
 struct SetScene {
   SceneDocument document;
@@ -152,7 +158,9 @@ struct FrameHeader {
   static constexpr std::uint32_t kMagic = 0x46574143;  // "CAWF" as bytes C A W F
   static constexpr std::size_t kBytes = 64;
   std::uint16_t version = kProtocolVersion;
-  std::uint16_t flags = 0;  // bit 0: still (full quality); bit 1: the last command is applied
+  std::uint16_t flags = 0;  // bit 0: still (full quality); bit 1: the last command is applied;
+                            // bit 2: an export (`still` with a size or format): not the view's frame;
+                            // bit 3: its payload is a PNG, not a JPEG
   std::uint64_t frame = 0;  // 1, 2, 3, ... per session, never repeated or reordered
   std::int64_t last_command = -1;  // id of the last request the frame reflects, -1 for none
   // Server clock (microseconds, steady): the last command's receipt, render start and end,

@@ -6,6 +6,7 @@ typed exception, save and restore, and the orbit example. Usage: test_python_cli
 Exit 77 (skip) without python3-websockets unless CUTAWAY_REQUIRE_DATA is set."""
 import os
 import re
+import struct
 import subprocess
 import sys
 import tempfile
@@ -50,6 +51,11 @@ try:
         check(f.header.still and f.header.width == 96 and f.header.height == 64, f"a still frame of 96x64 ({f.header})")
         check(f.jpeg[:2] == b"\xff\xd8" and f.jpeg[-2:] == b"\xff\xd9", "its JPEG is whole")
         check(f.header.last_command >= 1, "its header names the last command applied")
+        e = c.export(192, 128)
+        check(e.header.exported and e.header.png and (e.header.width, e.header.height) == (192, 128)
+              and e.jpeg[:8] == b"\x89PNG\r\n\x1a\n" and struct.unpack(">II", e.jpeg[16:24]) == (192, 128),
+              f"export(192, 128): a PNG of that size, its IHDR says so ({e.header})")
+        check(c.still().header.width == 96, "the view's still is still the view's size after an export")
         try:
             c.zoom(0)
             check(False, "zoom(0) is refused")

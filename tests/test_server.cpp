@@ -166,6 +166,74 @@ TEST(Server, HandshakeOpenOrbitAndFramesThatMatchTheCommands) {
   EXPECT_EQ(h.last_command, 5);
 }
 
+// An export is the scene the view shows, at another size or format: the PNG at twice the view's
+// size, averaged down 2x2, matches the view's still (JPEG 92); the JPEG at the view's size is
+// that still; neither is taken for the view's frame; one past max_export_pixels is refused.
+TEST(Server, AnExportIsTheViewsSceneAtItsOwnSizeAndFormat) {
+  ServerConfig cfg;
+  cfg.max_queued_bytes = std::uint64_t(1) << 20;  // max_export_pixels 262144
+  Running srv(cfg);
+  Client c(srv.port());
+  c.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
+  EXPECT_EQ(c.reply(1)["result"]["limits"]["max_export_pixels"], 262144);
+  c.send({{"id", 2}, {"type", "size"}, {"width", 96}, {"height", 64}});
+  c.send({{"id", 3}, {"type", "quality"}, {"still", {{"preset", "standard"}}}, {"idle", 0}});
+  c.send({{"id", 4}, {"type", "open_volume"}, {"name", "phantom:32"}});
+  ASSERT_EQ(c.reply(4)["type"], "ack");
+  std::string view_still;
+  for (int i = 0; i < 20 && view_still.empty(); ++i) {
+    const std::string f = c.frame();
+    const api::FrameHeader h = header_of(f);
+    c.send({{"id", 10 + i}, {"type", "frame_ack"}, {"frame", h.frame}});
+    if ((h.flags & 1) && h.last_command == 4) view_still = f;
+  }
+  ASSERT_FALSE(view_still.empty());
+  const Image still = jpeg_of(view_still);
+
+  c.send({{"id", 40}, {"type", "still"}, {"width", 192}, {"height", 128}, {"format", "png"}});
+  ASSERT_EQ(c.reply(40)["type"], "ack");
+  const std::string ef = c.frame();
+  const api::FrameHeader eh = header_of(ef);
+  EXPECT_EQ(eh.flags & 15, 1 | 2 | 4 | 8);
+  EXPECT_EQ(eh.width, 192);
+  EXPECT_EQ(eh.height, 128);
+  const Image png = decode_png(std::vector<std::uint8_t>(ef.begin() + api::FrameHeader::kBytes, ef.end()));
+  ASSERT_EQ(png.width, 192);
+  ASSERT_EQ(png.height, 128);
+  double diff = 0;
+  for (int y = 0; y < 64; ++y)
+    for (int x = 0; x < 96; ++x)
+      for (int k = 0; k < 3; ++k) {
+        double m = 0;
+        for (int dy = 0; dy < 2; ++dy)
+          for (int dx = 0; dx < 2; ++dx) m += png.pixel(2 * x + dx, 2 * y + dy)[k] / 4.0;
+        diff += std::abs(m - still.pixel(x, y)[k]);
+      }
+  diff /= 96.0 * 64 * 3;
+  EXPECT_LT(diff, 4.0) << "the export averaged down against the view's still, mean |difference| in levels";
+  c.send({{"id", 41}, {"type", "frame_ack"}, {"frame", eh.frame}});
+
+  c.send({{"id", 42}, {"type", "still"}, {"format", "jpeg"}});
+  ASSERT_EQ(c.reply(42)["type"], "ack");
+  const std::string jf = c.frame();
+  const api::FrameHeader jh = header_of(jf);
+  EXPECT_EQ(jh.flags & 15, 1 | 2 | 4);
+  const Image jpeg = jpeg_of(jf);
+  ASSERT_EQ(jpeg.width, 96);
+  double same = 0;
+  for (std::size_t i = 0; i < jpeg.rgba.size(); ++i) same += std::abs(int(jpeg.rgba[i]) - int(still.rgba[i]));
+  EXPECT_LT(same / double(jpeg.rgba.size()), 0.5) << "a JPEG export at the view's size is the view's still";
+  c.send({{"id", 43}, {"type", "frame_ack"}, {"frame", jh.frame}});
+
+  c.send({{"id", 44}, {"type", "still"}, {"width", 600}, {"height", 600}, {"format", "png"}});
+  const json refused = c.reply(44);
+  EXPECT_EQ(refused["type"], "error");
+  EXPECT_EQ(refused["field"], "width");
+  EXPECT_NE(refused["message"].get<std::string>().find("262144"), std::string::npos) << refused.dump();
+  c.send({{"id", 45}, {"type", "still"}, {"width", 512}});
+  EXPECT_EQ(c.reply(45)["field"], "height");
+}
+
 TEST(Server, FlowControlSendsNoMoreThanTheWindow) {
   ServerConfig cfg;
   cfg.max_in_flight = 2;

@@ -171,6 +171,31 @@ TEST(Session, TargetFpsChoosesTheScaleThatHoldsTheFrameRate) {
   EXPECT_EQ(bad["field"], "interactive.target_fps");
 }
 
+// An export renders before anything owed and leaves the view's frames as they were: the still
+// the view is owed is still owed after it, at the view's size.
+TEST(Session, AnExportLeavesTheViewsFramesAsTheyWere) {
+  Fixture f;
+  EXPECT_EQ(f.send({{"id", 1}, {"type", "still"}, {"format", "png"}})["type"], "error");  // nothing open
+  f.open();
+  f.send({{"id", 2}, {"type", "size"}, {"width", 80}, {"height", 60}, {"device_pixel_ratio", 2}});
+  const FrameJob draft = f.s.take_frame(f.now);
+  EXPECT_EQ(draft.header.flags & 1, 0);
+  f.send({{"id", 3}, {"type", "frame_ack"}, {"frame", draft.header.frame}});
+  ASSERT_EQ(f.send({{"id", 4}, {"type", "still"}, {"format", "png"}})["type"], "ack");
+  ASSERT_TRUE(f.s.frame_due(f.now));
+  const FrameJob e = f.s.take_frame(f.now);
+  EXPECT_EQ(e.header.flags & 15, 1 | 2 | 4 | 8);
+  EXPECT_EQ(e.scene.width, 160);  // the view's size times its ratio
+  EXPECT_EQ(e.scene.height, 120);
+  EXPECT_EQ(e.scene.quality.name, "standard");
+  f.send({{"id", 5}, {"type", "frame_ack"}, {"frame", e.header.frame}});
+  EXPECT_FALSE(f.s.frame_due(f.now + 1000));  // one export, once
+  ASSERT_TRUE(f.s.frame_due(f.now + 400'000));  // and the view's still is still owed
+  const FrameJob still = f.s.take_frame(f.now + 400'000);
+  EXPECT_EQ(still.header.flags & 15, 1 | 2);
+  EXPECT_EQ(still.scene.width, 160);
+}
+
 TEST(Session, BadRequestsChangeNothing) {
   Fixture f;
   f.open();

@@ -93,6 +93,7 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
     SessionLimits limits;
     limits.max_in_flight = srv_.cfg.max_in_flight;
     limits.max_frame_samples = srv_.cfg.max_frame_samples;
+    limits.max_export_pixels = double(srv_.cfg.max_queued_bytes) / 4;
     slot_ = std::make_shared<SessionSlot>(srv_.catalog, limits, srv_.scheduler.retired());
     slot_->sink = std::static_pointer_cast<FrameSink>(shared_from_this());
     id_ = ++srv_.next_session;

@@ -191,7 +191,9 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
       std::lock_guard<std::mutex> sl(slot->mutex);
       job = slot->session.take_frame(t);
     }
-    slot->rendering_still = (job.header.flags & 1) != 0;
+    // New input makes a still stale (it is cancelled), never an export: that was asked for.
+    const bool exporting = (job.header.flags & 4) != 0;
+    slot->rendering_still = (job.header.flags & 1) != 0 && !exporting;
     std::lock_guard<std::mutex> rl(slot->renderer_mutex);
     Renderer& renderer = slot->renderer_for(cfg_.backend);
     renderer.set_control(&slot->control);
@@ -202,7 +204,7 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
     job.header.render_start_us = steady_us();
     FrameStats st;
     std::vector<std::uint8_t> jpeg;
-    if (cfg_.jpeg != "cpu" &&
+    if (cfg_.jpeg != "cpu" && !(job.header.flags & 8) &&
         renderer.render_jpeg(job.scene, job.header.jpeg_quality, &jpeg, &st)) {
       // Rendered and encoded on the device: only the JPEG came back.
       job.header.encode_end_us = steady_us();
@@ -211,6 +213,16 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
                    job.header.encode_end_us - std::uint64_t(st.encode_ms * 1000));
       ++metrics_.gpu_encodes;
       deliver(slot, job.header, jpeg);
+    } else if (exporting) {
+      // Encoded here, not on the encode threads: the export goes out before this session's next
+      // frame is taken, so frame numbers stay in order and it is never dropped as stale.
+      const Image img = renderer.render(job.scene, &st);
+      job.header.render_end_us = steady_us();
+      const std::vector<std::uint8_t> bytes =
+          (job.header.flags & 8) ? encode_png(img) : encode_jpeg(img, job.header.jpeg_quality);
+      job.header.encode_end_us = steady_us();
+      ++metrics_.cpu_encodes;
+      deliver(slot, job.header, bytes);
     } else {
       auto img = std::make_shared<Image>(renderer.render(job.scene, &st));
       job.header.render_end_us = steady_us();
@@ -268,7 +280,7 @@ void Scheduler::deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHead
   {
     std::lock_guard<std::mutex> sl(slot->mutex);
     slot->session.frame_delivered();
-    if (!stale && (h.flags & 1)) scene = slot->session.scene_event(steady_us(), true);
+    if (!stale && (h.flags & 5) == 1) scene = slot->session.scene_event(steady_us(), true);
   }
   if (stale) {
     ++metrics_.frames_stale;

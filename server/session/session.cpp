@@ -399,7 +399,8 @@ void Session::on(const api::Hello& b, Call& call) {
                        {"max_message_bytes", api::kMaxMessageBytes},
                        {"max_nesting", api::kMaxNesting},
                        {"max_parts", kMaxParts},
-                       {"max_cut_candidates", kMaxCutCandidates}}}};
+                       {"max_cut_candidates", kMaxCutCandidates},
+                       {"max_export_pixels", std::floor(limits_.max_export_pixels)}}}};
   call.changes = false;
 }
 
@@ -523,7 +524,21 @@ void Session::on(const api::SetSize& b, Call& /*call*/) {
   dpr_ = b.device_pixel_ratio;
 }
 
-void Session::on(const api::RequestStill& /*b*/, Call& call) {
+void Session::on(const api::RequestStill& b, Call& call) {
+  call.changes = false;
+  if (b.exports) {
+    need_volume(call);
+    api::RequestStill e = b;
+    if (!e.width) e.width = std::max(1, int(std::lround(width_ * dpr_))), e.height = std::max(1, int(std::lround(height_ * dpr_)));
+    if (double(e.width) * e.height > limits_.max_export_pixels)
+      throw ProtocolError(b.width ? "width" : "", "an export of " + std::to_string(e.width) + "x" + std::to_string(e.height) +
+                                                      " pixels is over this server's limit of " +
+                                                      std::to_string(std::int64_t(limits_.max_export_pixels)) +
+                                                      " pixels (max_export_pixels): choose a smaller size");
+    check_cost(scene_.volume.get(), still_, still_, e.width, e.height, 1, "");
+    export_ = e;
+    return;
+  }
   still_rendered_ = false;
   still_now_ = true;  // no idle wait, whatever `idle` is
   call.changes = false;
@@ -666,6 +681,7 @@ bool Session::idle_done(std::uint64_t now_us) const {
 
 bool Session::frame_due(std::uint64_t now_us) const {
   if (closed_ || !scene_.volume || in_flight() >= limits_.max_in_flight) return false;
+  if (export_) return true;
   if (paused_version_ == version_) return false;  // its last frame failed: wait for new input
   if (version_ != rendered_version_) return true;
   if (view_ && view_->animating(double(now_us) * 1e-6)) return true;
@@ -714,6 +730,24 @@ void Session::frame_rendered(const Quality& q, bool still, double seconds) {
 FrameJob Session::take_frame(std::uint64_t now_us) {
   FrameJob job;
   job.scene = current_scene(now_us);
+  if (export_) {
+    // The scene as it is now, at the still quality and the export's size; the view's frames
+    // (what is owed, the still) are as they were.
+    job.scene.quality = still_;
+    job.scene.width = export_->width;
+    job.scene.height = export_->height;
+    api::FrameHeader& h = job.header;
+    h.frame = ++sent_;
+    h.last_command = last_command_;
+    h.received_us = last_received_us_;
+    h.flags = std::uint16_t(1 | 2 | 4 | (export_->png ? 8 : 0));
+    h.jpeg_quality = std::uint8_t(export_->png ? 0 : limits_.jpeg_still);
+    h.resolution_percent = std::uint8_t(std::lround(still_.resolution_scale * 100));
+    h.width = std::uint16_t(export_->width);
+    h.height = std::uint16_t(export_->height);
+    export_.reset();
+    return job;
+  }
   const bool animating = view_ && view_->animating(double(now_us) * 1e-6);
   const bool still = version_ == rendered_version_ && !animating && idle_done(now_us);
   job.scene.quality = still ? still_ : interactive_;

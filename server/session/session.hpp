@@ -32,6 +32,10 @@ struct SessionLimits {
   // session's interactive or still frames cost more is refused at receipt, naming the limit, so
   // no frame can hold a render thread for long (--max-frame-samples).
   double max_frame_samples = 4e9;
+  // The most pixels an export (`still` with a size or format) may have: its PNG, at worst its
+  // raw RGB, must fit in three quarters of the replies a connection may leave unread
+  // (max_queued_bytes / 4: 2048x2048 at the default 16 MiB).
+  double max_export_pixels = double(std::uint64_t(16) << 20) / 4;
 };
 
 // A frame's nominal cost: the internal image's pixels times the samples of a ray through the
@@ -181,6 +185,9 @@ class Session {
   std::uint64_t evented_version_ = 0, evented_us_ = 0;  // the last scene event's
   bool still_rendered_ = true;
   bool still_now_ = false;  // a `still` request: the still frame is due without the idle wait
+  // A `still` with a size or format: one export frame owed (the latest request's), rendered
+  // before anything else, that leaves the view's frames as they were.
+  std::optional<api::RequestStill> export_;
   std::uint64_t paused_version_ = ~std::uint64_t(0);  // a failed frame's version: none until new input
   std::string told_cause_;                            // the last failure the client heard of
   std::int64_t last_command_ = -1;

@@ -5,7 +5,7 @@
 // reconnects with its scene. Screenshots go to $CUTAWAY_E2E_OUT (default ../out/e2e).
 // Usage: node e2e/e2e.mjs [path/to/cutaway-server]
 import { chromium } from "playwright-core";
-import { mkdirSync } from "node:fs";
+import { mkdirSync, readFileSync } from "node:fs";
 import path from "node:path";
 import { freePort, root, startServer as start, stopServer } from "./harness.mjs";
 import { canvasInfo, difference, litPixelNearCentre, settle } from "./view.mjs";
@@ -90,6 +90,24 @@ try {
     await settle(page);
     await page.screenshot({ path: path.join(out, "6-selected.png") });
   }
+
+  // Save image: the server renders the scene at twice the view's pixels as a PNG; it downloads
+  // and is never drawn (the view's frame stays the view's size).
+  const sizes = await page.locator("#export-size option").evaluateAll((os) => os.map((o) => o.value));
+  const canvasPx = await page.evaluate(() => [document.getElementById("view").width, document.getElementById("view").height]);
+  check(sizes[0] === `${canvasPx[0]}x${canvasPx[1]}` && sizes.includes(`${2 * canvasPx[0]}x${2 * canvasPx[1]}`),
+    `Save image offers the view's size and twice it (${sizes.join(", ")})`);
+  await page.locator("#export-size").selectOption(`${2 * canvasPx[0]}x${2 * canvasPx[1]}`);
+  await page.locator("#export-format").selectOption("png");
+  const [download] = await Promise.all([page.waitForEvent("download", { timeout: 60000 }), page.locator("#export").click()]);
+  const file = path.join(out, "export.png");
+  await download.saveAs(file);
+  const png = readFileSync(file);
+  const ihdr = png.length > 24 ? [png.readUInt32BE(16), png.readUInt32BE(20)] : [];
+  check(png.subarray(0, 8).equals(Buffer.from([0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a])) && ihdr[0] === 2 * canvasPx[0] && ihdr[1] === 2 * canvasPx[1],
+    `Save image downloads a PNG of ${ihdr.join("x")} (${download.suggestedFilename()}, ${png.length} bytes)`);
+  const viewAfter = await page.evaluate(() => [window.__cutaway.lastHeader.width, window.__cutaway.lastHeader.exported]);
+  check(viewAfter[0] === canvasPx[0] && !viewAfter[1], "the export is not drawn: the view's frame is still the view's size");
 
   // Restart the server: SIGTERM drains it; the client, told so, moves its session (it closes
   // itself, so the drain ends early), reconnects to the new server and restores its scene.

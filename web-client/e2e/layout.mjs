@@ -24,7 +24,9 @@ const check = (ok, what) => {
 // longest (their layout is what is tested, not what triggers them).
 const boxes = (page) => page.evaluate(() => {
   const toast = document.getElementById("toast"), offline = document.getElementById("offline");
+  const refining = document.getElementById("refining");
   toast.hidden = false;
+  refining.hidden = false;
   toast.textContent = "That is more than this server renders: choose a smaller size, a lower quality or fewer parts.";
   offline.hidden = false;
   offline.textContent = "Connection lost: reconnecting (try 3). The view is paused; changes are not sent until it is back.";
@@ -32,8 +34,8 @@ const boxes = (page) => page.evaluate(() => {
     const b = document.getElementById(id).getBoundingClientRect();
     return { id, x0: b.left, y0: b.top, x1: b.right, y1: b.bottom };
   };
-  const all = ["status", "toast", "offline", "orient-top", "orient-bottom", "orient-left", "orient-right", "orient-cube"].map(r);
-  toast.hidden = offline.hidden = true;
+  const all = ["status", "toast", "offline", "refining", "orient-top", "orient-bottom", "orient-left", "orient-right", "orient-cube"].map(r);
+  toast.hidden = offline.hidden = refining.hidden = true;
   return all;
 });
 const overlaps = (a, b) => a.x0 < b.x1 && b.x0 < a.x1 && a.y0 < b.y1 && b.y0 < a.y1;

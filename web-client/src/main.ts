@@ -6,7 +6,7 @@ import { FrameHeader, Json, Requests, ServerError, frameJpeg, parseFrameHeader, 
 import {
   Coalescer, FrameStats, LabelEntry, OpacityPoints, addPoint, backoffMs, clamp, dragToOrbit, dragToPan, dragToZoom,
   filterParts, formatBytesPerSecond, histogramBars, movePoint, orientationLabels, partsOfScene, pinchToZoom, planeFromLine,
-  RESET_VIEW, STANDARD_VIEWS, cubeFaces, Measurement, MeasurePoint, measureClick, measuredMm, formatMm,
+  RESET_VIEW, STANDARD_VIEWS, cubeFaces, exportSizes, Measurement, MeasurePoint, measureClick, measuredMm, formatMm,
   removePoint, wheelToZoom, SESSION_PARAM, newSessionKey, moveDelayMs,
 } from "./state.js";
 import { CT_WINDOWS, TF_PRESETS, VolumeInfo, Window, autoWindow, controlsOfScene, dragToWindow, isCt, plainError, roundWindow, windowOfTf } from "./controls.js";
@@ -148,6 +148,7 @@ async function onOpen(): Promise<void> {
     sceneEvents = (hello.capabilities ?? []).includes("scene_events");
     app.connected = true;
     app.instance = hello.instance ?? "";
+    maxExportPixels = +(hello.limits?.max_export_pixels ?? 0) || 4096 * 4096;
     if (attempt > 0) app.reconnects++;
     attempt = 0;
     setConn("connected");
@@ -235,6 +236,11 @@ async function onFrame(buf: ArrayBuffer): Promise<void> {
     toast((e as Error).message);
     return;
   }
+  if (h.exported) {
+    saveExport(h, frameJpeg(buf));
+    api.fire("frame_ack", { frame: h.frame });
+    return;
+  }
   const now = performance.now();
   stats.add(now, buf.byteLength);
   const sent = api.sentAt.get(h.lastCommand);
@@ -290,6 +296,7 @@ function sendSize(): void {
   // Resizing clears the canvas: only when the size really changes.
   if (canvas.width !== Math.round(w * dpr)) canvas.width = Math.round(w * dpr);
   if (canvas.height !== Math.round(h * dpr)) canvas.height = Math.round(h * dpr);
+  fillExportSizes();
   if (app.connected || ws?.readyState === WebSocket.OPEN) api.fire("size", { width: Math.min(w, 8192), height: Math.min(h, 8192), device_pixel_ratio: dpr });
 }
 new ResizeObserver(() => {
@@ -861,6 +868,41 @@ function togglePlaneTool(): void {
   planeTool = !planeTool;
   $("plane-tool").setAttribute("aria-pressed", String(planeTool));
   canvas.classList.toggle("plane-tool", planeTool);
+}
+// Save image: the server renders the scene at the still quality at the chosen size (an export,
+// PROTOCOL.md `still`), sent as one frame that is saved, never drawn.
+let maxExportPixels = 4096 * 4096;
+function fillExportSizes(): void {
+  const sel = $<HTMLSelectElement>("export-size");
+  const keep = sel.selectedIndex;
+  sel.innerHTML = "";
+  for (const o of exportSizes(canvas.width, canvas.height, maxExportPixels)) {
+    const opt = document.createElement("option");
+    opt.value = `${o.width}x${o.height}`;
+    opt.textContent = o.label;
+    sel.append(opt);
+  }
+  sel.selectedIndex = Math.max(0, Math.min(keep, sel.options.length - 1));
+}
+$("export").addEventListener("click", async () => {
+  if (refuseOffline()) return;
+  const [width, height] = $<HTMLSelectElement>("export-size").value.split("x").map(Number);
+  try {
+    $("export").setAttribute("aria-busy", "true");
+    await api.request("still", { width, height, format: $<HTMLSelectElement>("export-format").value });
+  } catch (e) {
+    $("export").removeAttribute("aria-busy");
+    say(e, "export");
+  }
+});
+function saveExport(h: FrameHeader, bytes: Uint8Array): void {
+  $("export").removeAttribute("aria-busy");
+  const name = String(app.scene?.volume ?? "cutaway").split(/[\\/]/).pop()!.replace(/\.(nii|nrrd|mha|mhd|dcm)(\.gz)?$/i, "").replace(/[^\w.-]+/g, "_");
+  const a = document.createElement("a");
+  a.href = URL.createObjectURL(new Blob([bytes as BlobPart], { type: h.png ? "image/png" : "image/jpeg" }));
+  a.download = `${name || "cutaway"}-${h.width}x${h.height}.${h.png ? "png" : "jpg"}`;
+  a.click();
+  window.setTimeout(() => URL.revokeObjectURL(a.href), 1000);
 }
 $("save").addEventListener("click", async () => {
   const s = await api.request("get_scene");

@@ -11,6 +11,8 @@ export interface FrameHeader {
   version: number;
   still: boolean; // full quality
   applied: boolean; // every command up to lastCommand is applied
+  exported: boolean; // an export (`still` with a size or format): not the view's frame
+  png: boolean; // its payload is a PNG, not a JPEG
   frame: number;
   lastCommand: number; // -1: none
   receivedUs: number; // server steady clock
@@ -40,6 +42,8 @@ export function parseFrameHeader(buf: ArrayBuffer): FrameHeader {
     version,
     still: (flags & 1) !== 0,
     applied: (flags & 2) !== 0,
+    exported: (flags & 4) !== 0,
+    png: (flags & 8) !== 0,
     frame: Number(v.getBigUint64(8, true)),
     lastCommand: Number(v.getBigInt64(16, true)),
     receivedUs: Number(v.getBigUint64(24, true)),

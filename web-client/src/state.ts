@@ -305,3 +305,16 @@ export function measuredMm(m: Measurement): number | null {
 export function formatMm(d: number): string {
   return `${d < 10 ? d.toFixed(2) : d < 100 ? d.toFixed(1) : d.toFixed(0)} mm`;
 }
+
+// The sizes an image export offers: the view's pixels times 1 to 4, each side at most 8192 and
+// the whole within the server's max_export_pixels (hello's limits); always the view's own size,
+// however large (the server then refuses it with its limit, in words).
+export function exportSizes(width: number, height: number, maxPixels: number): { label: string; width: number; height: number }[] {
+  const out: { label: string; width: number; height: number }[] = [];
+  for (const k of [1, 2, 3, 4]) {
+    const w = Math.round(width * k), h = Math.round(height * k);
+    if (k > 1 && (w > 8192 || h > 8192 || w * h > maxPixels)) break;
+    out.push({ label: `${w}×${h}${k > 1 ? ` (${k}×)` : ""}`, width: w, height: h });
+  }
+  return out;
+}

@@ -5,7 +5,7 @@ import assert from "node:assert/strict";
 import {
   dragToOrbit, dragToPan, wheelToZoom, pinchToZoom, backoffMs, Coalescer, filterParts, partsOfScene, movePoint,
   addPoint, removePoint, histogramBars, FrameStats, planeFromLine, orientationLetters, orientationLabels,
-  newSessionKey, moveDelayMs, SESSION_PARAM, cubeFaces, STANDARD_VIEWS, measureClick, measuredMm, formatMm,
+  newSessionKey, moveDelayMs, SESSION_PARAM, cubeFaces, STANDARD_VIEWS, measureClick, measuredMm, formatMm, exportSizes,
 } from "../public/js/state.js";
 
 test("a drag of half the view's height turns 180 degrees, against the pointer", () => {
@@ -149,4 +149,12 @@ test("a measurement: two clicks give the distance between their points, a third 
   assert.equal(formatMm(0.4242), "0.42 mm");
   assert.equal(formatMm(23.44), "23.4 mm");
   assert.equal(formatMm(123.4), "123 mm");
+});
+
+test("image export sizes: the view's times 1 to 4, within 8192 a side and the server's pixel limit", () => {
+  assert.deepEqual(exportSizes(950, 800, 2796202).map((o) => [o.width, o.height]), [[950, 800]]); // 2x: 3.04 M pixels
+  assert.deepEqual(exportSizes(950, 800, 8e6).map((o) => [o.width, o.height]), [[950, 800], [1900, 1600], [2850, 2400]]);
+  assert.equal(exportSizes(950, 800, 8e6)[1].label, "1900×1600 (2×)");
+  assert.deepEqual(exportSizes(3000, 2000, 1e9).map((o) => o.width), [3000, 6000]); // 9000 > 8192
+  assert.deepEqual(exportSizes(4000, 3000, 1000).map((o) => o.width), [4000]); // the view's own, always
 });

@@ -69,6 +69,8 @@ class FrameHeader:
     height: int
     jpeg_quality: int
     resolution_percent: int
+    exported: bool = False  # an export (`still` with a size or format): not the view's frame
+    png: bool = False       # its payload is a PNG
 
     @staticmethod
     def parse(data: bytes) -> "FrameHeader":
@@ -79,7 +81,8 @@ class FrameHeader:
             raise ValueError("not a Cutaway frame (bad magic)")
         if version != PROTOCOL_VERSION:
             raise ValueError(f"frame version {version}, expected {PROTOCOL_VERSION}")
-        return FrameHeader(version, bool(flags & 1), bool(flags & 2), frame, last, recv, rs, re, ee, se, w, h, q, res)
+        return FrameHeader(version, bool(flags & 1), bool(flags & 2), frame, last, recv, rs, re, ee, se, w, h, q, res,
+                           bool(flags & 4), bool(flags & 8))
 
 
 @dataclass
@@ -88,7 +91,7 @@ class Frame:
     jpeg: bytes
 
     def save(self, path: str) -> None:
-        """Writes the JPEG as it came."""
+        """Writes the image as it came (a JPEG; a PNG for a PNG export)."""
         with open(path, "wb") as f:
             f.write(self.jpeg)
 
@@ -404,9 +407,22 @@ class Client:
         self.request("still")
         want = self._last_change
         for f in self.frames():
-            if f.header.still and f.header.last_command >= want:
+            if f.header.still and not f.header.exported and f.header.last_command >= want:
                 return f
         raise TimeoutError(f"no still frame within {self.timeout} s")
+
+    def export(self, width: Optional[int] = None, height: Optional[int] = None, format: str = "png") -> Frame:
+        """The scene as it is, rendered at the still quality at width x height (the view's size
+        without them) as a PNG (or "jpeg"): an export, not the view's frame. `frame.jpeg` holds
+        the file's bytes; `frame.save("view.png")` writes them."""
+        fields: Dict[str, Any] = {"format": format}
+        if width is not None or height is not None:
+            fields.update(width=width, height=height)
+        self.request("still", **fields)
+        for f in self.frames():
+            if f.header.exported:
+                return f
+        raise TimeoutError(f"no export within {self.timeout} s")
 
     def close(self) -> None:
         if self._closed:
