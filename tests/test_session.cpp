@@ -16,6 +16,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <map>
 #include <fstream>
 
 #include "server/session/session.hpp"
@@ -713,6 +714,38 @@ TEST(Session, AStaleSelectionNeverFailsACut) {
   ASSERT_EQ(f.send({{"id", 8}, {"type", "open_volume"}, {"name", "phantom:24"}})["type"], "ack");
   const json after = slabs(9, 2);
   EXPECT_EQ(after["type"], "ack") << after.dump();
+}
+
+// Issue 21: list_volumes tells label maps from images: mricron's atlases by their NIfTI intent
+// (NIFTI_INTENT_LABEL, also HarvardOxford's with no table beside it), any file by a table beside
+// it (an NRRD here), the MRI templates and the phantoms as volumes.
+TEST(Session, ListVolumesTellsLabelMapsFromImages) {
+  namespace fs = std::filesystem;
+  const std::string dir = test::kMricron;
+  CUTAWAY_REQUIRE_FILE(dir + "HarvardOxford-cort-maxprob-thr0-1mm.nii.gz", "mricron-data");
+  Session s{std::make_shared<Catalog>(dir)};
+  const json list = s.handle_text(msg({{"id", 1}, {"type", "list_volumes"}}), 1000)["result"]["volumes"];
+  std::map<std::string, std::string> kind;
+  for (const json& v : list) kind[v["name"]] = v["kind"];
+  for (const char* atlas : {"aal.nii.gz", "AICHAmc.nii.gz", "brodmann.nii.gz", "HarvardOxford-cort-maxprob-thr0-1mm.nii.gz",
+                            "JHU-WhiteMatter-labels-1mm.nii.gz", "inia19-NeuroMaps.nii.gz", "jhu189.nii.gz"})
+    EXPECT_EQ(kind[atlas], "labels") << atlas;
+  for (const char* image : {"ch2.nii.gz", "ch2better.nii.gz", "inia19-t1-brain.nii.gz", "phantom:128"})
+    EXPECT_EQ(kind[image], "volume") << image;
+
+  const fs::path dir2 = fs::temp_directory_path() / ("cutaway-kinds-" + std::to_string(::getpid()));
+  fs::remove_all(dir2);
+  fs::create_directories(dir2);
+  const std::string nrrd = "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n\n" + std::string(8, '\1');
+  for (const char* name : {"seg.nrrd", "mri.nrrd"}) std::ofstream(dir2 / name, std::ios::binary) << nrrd;
+  std::ofstream(dir2 / "seg.txt") << "1 Liver 200 100 50 255\n";
+  Session t{std::make_shared<Catalog>(dir2.string())};
+  kind.clear();
+  const json listed2 = t.handle_text(msg({{"id", 1}, {"type", "list_volumes"}}), 1000);
+  for (const json& v : listed2["result"]["volumes"]) kind[v["name"]] = v["kind"];
+  EXPECT_EQ(kind["seg.nrrd"], "labels") << listed2.dump();
+  EXPECT_EQ(kind["mri.nrrd"], "volume");
+  fs::remove_all(dir2);
 }
 
 // Issue 21: a label map's table names its parts (aal.nii.txt beside aal.nii.gz): in the scene's

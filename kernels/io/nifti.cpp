@@ -86,6 +86,7 @@ struct Header {
   double quatern[3]{}, qoffset[3]{};
   double srow[3][4]{};
   int xyzt_units = 0;
+  int intent = 0;     // intent_code: 1002 (NIFTI_INTENT_LABEL) marks a label map
   bool pair = false;  // "ni1"/"ni2": voxels in a separate .img
 };
 
@@ -101,6 +102,7 @@ Header parse_header(const std::string& path, const unsigned char* h, std::size_t
       fail(Kind::BadHeader, path, "NIfTI-1 magic missing (ANALYZE 7.5 is not supported)");
     r.pair = h[345] == 'i';
     for (int i = 0; i < 8; ++i) r.dim[i] = get<std::int16_t>(h, 40 + 2 * i, r.swap);
+    r.intent = get<std::int16_t>(h, 68, r.swap);
     r.datatype = get<std::int16_t>(h, 70, r.swap);
     for (int i = 0; i < 8; ++i) r.pixdim[i] = get<float>(h, 76 + 4 * i, r.swap);
     r.vox_offset = get<float>(h, 108, r.swap);
@@ -135,6 +137,7 @@ Header parse_header(const std::string& path, const unsigned char* h, std::size_t
     for (int row = 0; row < 3; ++row)
       for (int c = 0; c < 4; ++c) r.srow[row][c] = get<double>(h, 400 + 32 * row + 8 * c, r.swap);
     r.xyzt_units = get<std::int32_t>(h, 500, r.swap);
+    r.intent = get<std::int32_t>(h, 504, r.swap);
     return r;
   }
   fail(Kind::BadHeader, path, "not a NIfTI file (sizeof_hdr is neither 348 nor 540)");
@@ -228,6 +231,18 @@ VolumeGeometry geometry(const std::string& path, const Header& h, const std::arr
 }
 
 }  // namespace
+
+bool nifti_is_label_map(const std::string& path) {
+  try {
+    unsigned char hdr[540]{};
+    GzFile f(path);
+    if (!f.f) return false;
+    const std::uint64_t got = f.read(path, hdr, sizeof hdr);
+    return parse_header(path, hdr, std::size_t(got)).intent == 1002;
+  } catch (const std::exception&) {
+    return false;  // not a NIfTI file that reads: the open will say why
+  }
+}
 
 VolumePtr read_nifti(const std::string& path, const ReadOptions& opts) {
   io::file_size(path);  // NotFound before zlib's vaguer errors

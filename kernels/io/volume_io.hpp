@@ -86,6 +86,9 @@ class ReadSources {
 VolumePtr read_volume(const std::string& path, const ReadOptions& opts = {});
 
 VolumePtr read_nifti(const std::string& path, const ReadOptions& opts = {});
+// Whether a NIfTI file's header calls it a label map (intent_code NIFTI_INTENT_LABEL, 1002), as
+// FSL's and mricron's atlases do; reads the header alone. False for anything that does not read.
+bool nifti_is_label_map(const std::string& path);
 VolumePtr read_nrrd(const std::string& path, const ReadOptions& opts = {});
 VolumePtr read_metaimage(const std::string& path, const ReadOptions& opts = {});
 VolumePtr read_dat(const std::string& path, const ReadOptions& opts = {});

@@ -12,6 +12,7 @@
 #include "kernels/io/dicom.hpp"
 #include "kernels/io/io_util.hpp"
 #include "kernels/io/volume_io.hpp"
+#include "kernels/io/label_table.hpp"
 
 namespace cutaway::server {
 
@@ -127,8 +128,12 @@ std::vector<VolumeEntry> Catalog::walk() const {
       if (!io::path_within(dir_, rel)) continue;
       // Names that read as the built-in ones cannot be opened as files: not offered.
       if (rel.rfind("phantom:", 0) == 0 || rel.rfind("pacs:", 0) == 0) continue;
-      if (known_format(rel) && rel.find(".img") == std::string::npos)
-        out.push_back({to_utf8(rel), std::uint64_t(it->file_size(ec))});
+      if (known_format(rel) && rel.find(".img") == std::string::npos) {
+        const std::string path = it->path().string();
+        const bool nifti = rel.find(".nii") != std::string::npos || rel.find(".hdr") != std::string::npos;
+        const bool labels = (nifti && nifti_is_label_map(path)) || !io::read_label_table_beside(path, dir_).empty();
+        out.push_back({to_utf8(rel), std::uint64_t(it->file_size(ec)), labels ? "labels" : "volume"});
+      }
       else if (dicom_supported() && is_dicom_image_file(it->path().string()))
         dicom[it->path().parent_path().lexically_relative(dir_).string()] += std::uint64_t(it->file_size(ec));
     }

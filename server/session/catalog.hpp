@@ -30,6 +30,9 @@ namespace cutaway::server {
 struct VolumeEntry {
   std::string name;  // relative to the data directory, or phantom:N
   std::uint64_t bytes = 0;  // file size (0 for the phantom)
+  // "labels": a label map (a NIfTI whose header's intent says so, or any file with a label
+  // table beside it); "volume" otherwise (intensities: MRI, CT, a DICOM series, the phantoms).
+  std::string kind = "volume";
 };
 
 class Catalog {

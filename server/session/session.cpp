@@ -407,7 +407,7 @@ void Session::on(const api::Hello& b, Call& call) {
 void Session::on(const api::ListVolumes& /*b*/, Call& call) {
   json list = json::array();
   for (const VolumeEntry& e : catalog_->list())
-    list.push_back({{"name", e.name}, {"bytes", e.bytes}});
+    list.push_back({{"name", e.name}, {"bytes", e.bytes}, {"kind", e.kind}});
   call.result = json{{"volumes", list}};
   call.changes = false;
 }

@@ -190,6 +190,14 @@ try {
   if (!haveMri) {
     console.log("skip the MRI checks: mricron-data is not installed (apt-get install mricron-data)");
   } else {
+    // The menus tell atlases from images (list_volumes' kind): mricron's MRI templates under
+    // Images, its atlases under Label maps, and the Label map menu offers the atlases first.
+    const groups = (id) => page.evaluate((id) => [...document.getElementById(id).querySelectorAll("optgroup")].map((g) =>
+      [g.label, [...g.querySelectorAll("option")].map((o) => o.value)]), id);
+    const vg = Object.fromEntries(await groups("volume")), lg = await groups("labels");
+    check(vg.Images?.includes("ch2.nii.gz") && !vg.Images?.includes("aal.nii.gz") && vg["Label maps"]?.includes("aal.nii.gz") &&
+      vg["Label maps"]?.includes("HarvardOxford-cort-maxprob-thr0-1mm.nii.gz") && lg[0]?.[0] === "Label maps" && !lg[0][1].includes("ch2.nii.gz"),
+      `the menus group images and label maps (Images: ${vg.Images?.length}, Label maps: ${vg["Label maps"]?.length}; the label menu opens with ${lg[0]?.[0]})`);
     // An MRI with its atlas: the modality's preset and window, no CT windows, region names.
     await page.locator("#volume").selectOption("ch2.nii.gz");
     await page.locator("#labels").selectOption("aal.nii.gz");

@@ -6,7 +6,7 @@ import { FrameHeader, Json, Requests, ServerError, frameJpeg, parseFrameHeader, 
 import {
   Coalescer, FrameStats, LabelEntry, OpacityPoints, addPoint, backoffMs, clamp, dragToOrbit, dragToPan, dragToZoom,
   filterParts, formatBytesPerSecond, histogramBars, movePoint, orientationLabels, partsOfScene, pinchToZoom, planeFromLine,
-  RESET_VIEW, STANDARD_VIEWS, cubeFaces, exportSizes, Measurement, MeasurePoint, measureClick, measuredMm, formatMm,
+  RESET_VIEW, STANDARD_VIEWS, cubeFaces, exportSizes, volumeMenus, VolumeListing, Measurement, MeasurePoint, measureClick, measuredMm, formatMm,
   removePoint, wheelToZoom, SESSION_PARAM, newSessionKey, moveDelayMs,
 } from "./state.js";
 import { CT_WINDOWS, TF_PRESETS, VolumeInfo, Window, autoWindow, controlsOfScene, dragToWindow, isCt, plainError, roundWindow, windowOfTf } from "./controls.js";
@@ -467,10 +467,14 @@ async function listVolumes(): Promise<void> {
   const keepV = vsel.value, keepL = lsel.value;
   vsel.innerHTML = "";
   lsel.innerHTML = '<option value="">none</option>';
-  for (const v of r.volumes as { name: string; bytes: number }[]) {
-    vsel.add(new Option(v.name, v.name));
-    if (!v.name.startsWith("phantom")) lsel.add(new Option(v.name, v.name));
-  }
+  const menus = volumeMenus(r.volumes as VolumeListing[]);
+  for (const [sel, groups] of [[vsel, menus.volumes], [lsel, menus.labels]] as const)
+    for (const g of groups) {
+      const og = document.createElement("optgroup");
+      og.label = g.label;
+      for (const it of g.items) og.append(new Option(it.text, it.value));
+      sel.append(og);
+    }
   if (keepV) vsel.value = keepV;
   if (keepL) lsel.value = keepL;
 }

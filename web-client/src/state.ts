@@ -318,3 +318,32 @@ export function exportSizes(width: number, height: number, maxPixels: number): {
   }
   return out;
 }
+
+// The Volume and Label map menus from list_volumes: intensity images first and label maps
+// (atlases) after them under their own heading in the Volume menu (an atlas can be looked at
+// alone); label maps first in the Label map menu and other images after them. Each entry reads
+// its name and size; a server without `kind` (older) lists everything as a volume.
+export interface VolumeListing {
+  name: string;
+  bytes: number;
+  kind?: string;
+}
+export interface MenuGroup {
+  label: string;
+  items: { value: string; text: string }[];
+}
+export function formatFileSize(b: number): string {
+  return b >= 1 << 30 ? `${(b / (1 << 30)).toFixed(1)} GB` : b >= 1 << 20 ? `${(b / (1 << 20)).toFixed(1)} MB` : b > 0 ? `${Math.max(1, Math.round(b / 1024))} kB` : "";
+}
+export function volumeMenus(list: VolumeListing[]): { volumes: MenuGroup[]; labels: MenuGroup[] } {
+  const entry = (v: VolumeListing) => ({ value: v.name, text: v.bytes > 0 ? `${v.name} — ${formatFileSize(v.bytes)}` : v.name });
+  const phantom = (v: VolumeListing) => v.name.startsWith("phantom:");
+  const images = list.filter((v) => v.kind !== "labels" && !phantom(v)).map(entry);
+  const atlases = list.filter((v) => v.kind === "labels").map(entry);
+  const phantoms = list.filter(phantom).map(entry);
+  const groups = (gs: MenuGroup[]) => gs.filter((g) => g.items.length > 0);
+  return {
+    volumes: groups([{ label: "Images", items: images }, { label: "Label maps", items: atlases }, { label: "Phantoms", items: phantoms }]),
+    labels: groups([{ label: "Label maps", items: atlases }, { label: "Other images", items: images }]),
+  };
+}

@@ -5,7 +5,7 @@ import assert from "node:assert/strict";
 import {
   dragToOrbit, dragToPan, wheelToZoom, pinchToZoom, backoffMs, Coalescer, filterParts, partsOfScene, movePoint,
   addPoint, removePoint, histogramBars, FrameStats, planeFromLine, orientationLetters, orientationLabels,
-  newSessionKey, moveDelayMs, SESSION_PARAM, cubeFaces, STANDARD_VIEWS, measureClick, measuredMm, formatMm, exportSizes,
+  newSessionKey, moveDelayMs, SESSION_PARAM, cubeFaces, STANDARD_VIEWS, measureClick, measuredMm, formatMm, exportSizes, volumeMenus,
 } from "../public/js/state.js";
 
 test("a drag of half the view's height turns 180 degrees, against the pointer", () => {
@@ -157,4 +157,17 @@ test("image export sizes: the view's times 1 to 4, within 8192 a side and the se
   assert.equal(exportSizes(950, 800, 8e6)[1].label, "1900×1600 (2×)");
   assert.deepEqual(exportSizes(3000, 2000, 1e9).map((o) => o.width), [3000, 6000]); // 9000 > 8192
   assert.deepEqual(exportSizes(4000, 3000, 1000).map((o) => o.width), [4000]); // the view's own, always
+});
+
+test("the volume menus: images first, atlases under their own heading; label maps first for labels", () => {
+  const m = volumeMenus([
+    { name: "aal.nii.gz", bytes: 185905, kind: "labels" }, { name: "ch2.nii.gz", bytes: 3276442, kind: "volume" },
+    { name: "phantom:128", bytes: 0, kind: "volume" }, { name: "old.nrrd", bytes: 2048 },
+  ]);
+  assert.deepEqual(m.volumes.map((g) => [g.label, g.items.map((i) => i.value)]),
+    [["Images", ["ch2.nii.gz", "old.nrrd"]], ["Label maps", ["aal.nii.gz"]], ["Phantoms", ["phantom:128"]]]);
+  assert.deepEqual(m.labels.map((g) => [g.label, g.items.map((i) => i.value)]),
+    [["Label maps", ["aal.nii.gz"]], ["Other images", ["ch2.nii.gz", "old.nrrd"]]]);
+  assert.equal(m.volumes[0].items[0].text, "ch2.nii.gz — 3.1 MB");
+  assert.equal(m.volumes[2].items[0].text, "phantom:128");
 });
