@@ -392,6 +392,8 @@ TEST(Dicom, TheCatalogOffersAndOpensSeries) {
   std::set<std::string> names;
   for (const auto& e : catalog.list()) names.insert(e.name);
   EXPECT_TRUE(names.count("ct5n"));
+  for (const auto& e : catalog.list())
+    if (e.name == "ct5n") EXPECT_TRUE(e.modality == "CT" && e.slices == 5 && e.kind == "volume") << e.modality << " " << e.slices;
   EXPECT_TRUE(names.count("ct5n_jpegls"));
   EXPECT_TRUE(names.count("two_series/a"));  // one series per folder: the folder's name
   EXPECT_TRUE(names.count("ct5n_beyond"));   // listed: opening it says why it is refused

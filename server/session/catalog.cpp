@@ -143,7 +143,8 @@ std::vector<VolumeEntry> Catalog::walk() const {
     try {
       const std::vector<DicomSeriesInfo> series = list_dicom_series((fs::path(dir_) / folder).string());
       for (const DicomSeriesInfo& info : series)
-        out.push_back({to_utf8(series.size() == 1 ? folder : folder + "?series=" + info.uid), bytes / series.size()});
+        out.push_back({to_utf8(series.size() == 1 ? folder : folder + "?series=" + info.uid), bytes / series.size(), "volume",
+                       to_utf8(info.modality), to_utf8(info.description), info.slices});
     } catch (const VolumeError&) {
       // Files that make no series are not offered.
     }

@@ -33,6 +33,9 @@ struct VolumeEntry {
   // "labels": a label map (a NIfTI whose header's intent says so, or any file with a label
   // table beside it); "volume" otherwise (intensities: MRI, CT, a DICOM series, the phantoms).
   std::string kind = "volume";
+  // A DICOM series: its modality, description and slice count (empty and 0 for other files).
+  std::string modality, description;
+  int slices = 0;
 };
 
 class Catalog {

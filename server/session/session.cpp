@@ -406,8 +406,13 @@ void Session::on(const api::Hello& b, Call& call) {
 
 void Session::on(const api::ListVolumes& /*b*/, Call& call) {
   json list = json::array();
-  for (const VolumeEntry& e : catalog_->list())
-    list.push_back({{"name", e.name}, {"bytes", e.bytes}, {"kind", e.kind}});
+  for (const VolumeEntry& e : catalog_->list()) {
+    json v = {{"name", e.name}, {"bytes", e.bytes}, {"kind", e.kind}};
+    if (!e.modality.empty()) v["modality"] = e.modality;
+    if (!e.description.empty()) v["description"] = e.description;
+    if (e.slices > 0) v["slices"] = e.slices;
+    list.push_back(std::move(v));
+  }
   call.result = json{{"volumes", list}};
   call.changes = false;
 }

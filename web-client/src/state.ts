@@ -327,6 +327,9 @@ export interface VolumeListing {
   name: string;
   bytes: number;
   kind?: string;
+  modality?: string; // a DICOM series'
+  description?: string;
+  slices?: number;
 }
 export interface MenuGroup {
   label: string;
@@ -336,7 +339,11 @@ export function formatFileSize(b: number): string {
   return b >= 1 << 30 ? `${(b / (1 << 30)).toFixed(1)} GB` : b >= 1 << 20 ? `${(b / (1 << 20)).toFixed(1)} MB` : b > 0 ? `${Math.max(1, Math.round(b / 1024))} kB` : "";
 }
 export function volumeMenus(list: VolumeListing[]): { volumes: MenuGroup[]; labels: MenuGroup[] } {
-  const entry = (v: VolumeListing) => ({ value: v.name, text: v.bytes > 0 ? `${v.name} — ${formatFileSize(v.bytes)}` : v.name });
+  // A DICOM series reads as its folder, modality, description and slices (the series UID of a
+  // folder of several is left to the value).
+  const title = (v: VolumeListing) =>
+    v.modality ? [v.name.split("?series=")[0], v.modality, v.description, v.slices ? `${v.slices} slices` : ""].filter(Boolean).join(" · ") : v.name;
+  const entry = (v: VolumeListing) => ({ value: v.name, text: v.bytes > 0 ? `${title(v)} — ${formatFileSize(v.bytes)}` : title(v) });
   const phantom = (v: VolumeListing) => v.name.startsWith("phantom:");
   const images = list.filter((v) => v.kind !== "labels" && !phantom(v)).map(entry);
   const atlases = list.filter((v) => v.kind === "labels").map(entry);

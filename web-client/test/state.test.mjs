@@ -170,4 +170,7 @@ test("the volume menus: images first, atlases under their own heading; label map
     [["Label maps", ["aal.nii.gz"]], ["Other images", ["ch2.nii.gz", "old.nrrd"]]]);
   assert.equal(m.volumes[0].items[0].text, "ch2.nii.gz — 3.1 MB");
   assert.equal(m.volumes[2].items[0].text, "phantom:128");
+  const d = volumeMenus([{ name: "study1?series=1.2.3", bytes: 3 << 20, kind: "volume", modality: "CT", description: "Abdomen 5mm", slices: 120 }]);
+  assert.equal(d.volumes[0].items[0].text, "study1 · CT · Abdomen 5mm · 120 slices — 3.0 MB");
+  assert.equal(d.volumes[0].items[0].value, "study1?series=1.2.3");
 });
