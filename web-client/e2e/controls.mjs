@@ -107,6 +107,24 @@ try {
     `CT windows and the automatic one are offered for a CT volume (the phantom, in ${units}: ${phantomPresets.join(", ")})`);
   await page.screenshot({ path: path.join(out, "controls-1-window.png") });
 
+  // The opacity editor: a double-click adds a point where it is (value and opacity from the
+  // canvas's axes), Delete on the selected point removes it; each edit reaches the scene.
+  const opacityOf = async () => (await page.evaluate(() => window.__cutawayRequest("get_scene"))).scene.transfer_function.opacity;
+  const pointsBefore = await opacityOf();
+  const tfBox = await page.locator("#tf-editor").boundingBox();
+  const range = await page.evaluate(() => window.__cutaway.range);
+  await page.mouse.dblclick(tfBox.x + 0.5 * tfBox.width, tfBox.y + 0.5 * tfBox.height);
+  await settle(page);
+  const pointsAdded = await opacityOf();
+  const mid = (range[0] + range[1]) / 2;
+  const added = pointsAdded.find((p) => !pointsBefore.some((q) => q[0] === p[0] && q[1] === p[1]));
+  check(pointsAdded.length === pointsBefore.length + 1 && added && Math.abs(added[0] - mid) < 0.02 * (range[1] - range[0]) && Math.abs(added[1] - 0.5) < 0.05,
+    `a double-click in the opacity editor adds a point there (${pointsBefore.length} -> ${pointsAdded.length} points, ${JSON.stringify(added)}, want [${mid.toFixed(0)}, 0.5])`);
+  await page.mouse.click(tfBox.x + 0.5 * tfBox.width, tfBox.y + 0.5 * tfBox.height);
+  await page.locator("#tf-editor").press("Delete");
+  await settle(page);
+  check((await opacityOf()).length === pointsBefore.length, "Delete removes the selected point");
+
   // The part tools on the demo's 8 parts: hide all, show all, isolate the selected one (chosen by
   // a double-click on its name, which the list keeps in sight).
   const visibility = async () => (await getScene(page)).parts.map((p) => p.visible);

@@ -4,11 +4,12 @@
 
 import { FrameHeader, Json, Requests, ServerError, frameJpeg, parseFrameHeader, PROTOCOL_VERSION } from "./protocol.js";
 import {
-  Coalescer, FrameStats, LabelEntry, OpacityPoints, addPoint, backoffMs, clamp, dragToOrbit, dragToPan, dragToZoom,
-  filterParts, formatBytesPerSecond, histogramBars, movePoint, orientationLabels, partsOfScene, pinchToZoom, planeFromLine,
+  Coalescer, FrameStats, LabelEntry, OpacityPoints, backoffMs, clamp, dragToOrbit, dragToPan, dragToZoom,
+  filterParts, formatBytesPerSecond, orientationLabels, partsOfScene, pinchToZoom, planeFromLine,
   RESET_VIEW, STANDARD_VIEWS, cubeFaces, exportSizes, volumeMenus, VolumeListing, Measurement, MeasurePoint, measureClick, measuredMm, formatMm,
-  removePoint, wheelToZoom, SESSION_PARAM, newSessionKey, moveDelayMs,
+  wheelToZoom, SESSION_PARAM, newSessionKey, moveDelayMs,
 } from "./state.js";
+import { OpacityEditor } from "./tf-editor.js";
 import { CT_WINDOWS, TF_PRESETS, VolumeInfo, Window, autoWindow, controlsOfScene, dragToWindow, isCt, plainError, roundWindow, windowOfTf } from "./controls.js";
 
 const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
@@ -967,94 +968,16 @@ window.addEventListener("keydown", (e) => {
   e.preventDefault();
 });
 
-// ---- transfer-function editor: opacity points over the histogram -------------------------
+// ---- transfer-function editor (tf-editor.ts): its points are the session's opacity ------------
 
-const tf = $<HTMLCanvasElement>("tf-editor");
-const tctx = tf.getContext("2d")!;
-let dragPoint = -1, selectedPoint = -1;
-function tfXY(p: [number, number]): [number, number] {
-  const [lo, hi] = app.range;
-  return [((p[0] - lo) / Math.max(1e-12, hi - lo)) * tf.width, (1 - p[1]) * (tf.height - 8) + 4];
-}
-function tfValue(x: number, y: number): [number, number] {
-  const [lo, hi] = app.range;
-  return [lo + (x / tf.width) * (hi - lo), clamp(1 - (y - 4) / (tf.height - 8), 0, 1)];
-}
-function drawTfEditor(): void {
-  tctx.clearRect(0, 0, tf.width, tf.height);
-  if (app.histogram) {
-    const bars = histogramBars(app.histogram.bins);
-    const w = tf.width / bars.length;
-    tctx.fillStyle = "#34404e";
-    bars.forEach((b, i) => tctx.fillRect(i * w, tf.height - b * tf.height, Math.ceil(w), b * tf.height));
-  }
-  if (app.opacity.length) {
-    tctx.strokeStyle = "#ffd35f";
-    tctx.beginPath();
-    app.opacity.forEach((p, i) => {
-      const [x, y] = tfXY(p);
-      if (i === 0) tctx.moveTo(x, y);
-      else tctx.lineTo(x, y);
-    });
-    tctx.stroke();
-    app.opacity.forEach((p, i) => {
-      const [x, y] = tfXY(p);
-      tctx.fillStyle = i === selectedPoint ? "#ffffff" : "#ffd35f";
-      tctx.fillRect(x - 3, y - 3, 6, 6);
-    });
-  }
-}
-function tfEvent(e: MouseEvent): [number, number] {
-  const r = tf.getBoundingClientRect();
-  return [((e.clientX - r.left) / r.width) * tf.width, ((e.clientY - r.top) / r.height) * tf.height];
-}
-function nearestPoint(x: number, y: number): number {
-  let best = -1, bd = 10;
-  app.opacity.forEach((p, i) => {
-    const [px, py] = tfXY(p);
-    const d = Math.hypot(px - x, py - y);
-    if (d < bd) (bd = d), (best = i);
-  });
-  return best;
-}
-function sendOpacity(): void {
+const tfEditor = new OpacityEditor($<HTMLCanvasElement>("tf-editor"), app, () => {
   const cur = app.scene?.transfer_function;
   if (!cur) return;
   void change("transfer_function", { transfer_function: { ...cur, opacity: app.opacity, window: null } });
+});
+function drawTfEditor(): void {
+  tfEditor.draw();
 }
-tf.addEventListener("pointerdown", (e) => {
-  const [x, y] = tfEvent(e);
-  dragPoint = selectedPoint = nearestPoint(x, y);
-  if (dragPoint >= 0) tf.setPointerCapture(e.pointerId);
-  drawTfEditor();
-});
-tf.addEventListener("pointermove", (e) => {
-  if (dragPoint < 0) return;
-  const [x, y] = tfEvent(e);
-  const [v, a] = tfValue(x, y);
-  app.opacity = movePoint(app.opacity, dragPoint, v, a, app.range[0], app.range[1]);
-  drawTfEditor();
-});
-tf.addEventListener("pointerup", () => {
-  if (dragPoint >= 0) sendOpacity();
-  dragPoint = -1;
-});
-tf.addEventListener("dblclick", (e) => {
-  const [x, y] = tfEvent(e);
-  const [v, a] = tfValue(x, y);
-  app.opacity = addPoint(app.opacity, v, a);
-  drawTfEditor();
-  sendOpacity();
-});
-tf.addEventListener("keydown", (e) => {
-  if ((e.key === "Delete" || e.key === "Backspace") && selectedPoint >= 0) {
-    app.opacity = removePoint(app.opacity, selectedPoint);
-    selectedPoint = -1;
-    drawTfEditor();
-    sendOpacity();
-    e.preventDefault();
-  }
-});
 
 // This tab's scene from before a reload is restored on first connect only when asked (?restore=1);
 // reconnects always restore the session's scene.
