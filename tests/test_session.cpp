@@ -696,6 +696,35 @@ TEST(Session, ErrorFieldsAreRootedAtTheRequest) {
     EXPECT_EQ(r["message"].get<std::string>().find("layout.layout"), std::string::npos) << r.dump();
 }
 
+// The selected part is drawn tinted (its colours a third of the way to amber) in the frames, and
+// only there: the scene document keeps the look the client set; deselecting drops the tint.
+TEST(Session, TheSelectedPartIsTintedInTheFramesOnly) {
+  Fixture f;
+  f.open();
+  ASSERT_EQ(f.send({{"id", 2}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 3}}}}}})["result"]["parts"], 3);
+  ASSERT_EQ(f.send({{"id", 3}, {"type", "layout"}, {"layout", {{"factor", 1}, {"select", {{"part", 1}}}}}, {"animation", 0}})["type"], "ack");
+  const FrameJob j = f.s.take_frame(f.now);
+  ASSERT_EQ(j.scene.parts.size(), 3u);
+  EXPECT_FALSE(j.scene.parts[0].transfer_function);
+  EXPECT_FALSE(j.scene.parts[2].transfer_function);
+  ASSERT_TRUE(j.scene.parts[1].transfer_function);
+  const TransferFunction& base = j.scene.transfer_function;
+  const TransferFunction& tinted = *j.scene.parts[1].transfer_function;
+  ASSERT_EQ(tinted.color.size(), base.color.size());
+  for (std::size_t i = 0; i < base.color.size(); ++i) {
+    const Vec3d want = base.color[i].rgb * (2.0 / 3) + Vec3d{1.0, 0.78, 0.25} * (1.0 / 3);
+    EXPECT_NEAR(tinted.color[i].rgb.x, want.x, 1e-12);
+    EXPECT_NEAR(tinted.color[i].rgb.z, want.z, 1e-12);
+  }
+  EXPECT_EQ(tinted.opacity.size(), base.opacity.size());  // the same opacity: only the colour
+  const json doc = f.send({{"id", 4}, {"type", "get_scene"}})["result"]["scene"];
+  EXPECT_EQ(doc.dump().find("(selected)"), std::string::npos) << doc["parts"].dump();
+  f.send({{"id", 5}, {"type", "frame_ack"}, {"frame", j.header.frame}});
+  ASSERT_EQ(f.send({{"id", 6}, {"type", "layout"}, {"layout", {{"factor", 1}}}, {"animation", 0}})["type"], "ack");
+  const FrameJob k = f.s.take_frame(f.now);
+  for (const ScenePart& p : k.scene.parts) EXPECT_FALSE(p.transfer_function);
+}
+
 // Issue 21: a selection made among one cut's parts (or another volume's) never fails a later
 // cut ("layout.select: no part 7 (there are 4)").
 TEST(Session, AStaleSelectionNeverFailsACut) {

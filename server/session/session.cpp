@@ -680,6 +680,27 @@ Scene Session::current_scene(std::uint64_t now_us) {
   return s;
 }
 
+Scene Session::frame_scene(std::uint64_t now_us) {
+  Scene s = current_scene(now_us);
+  // The selected part is drawn tinted, its colours a third of the way to amber, so the image
+  // shows what the panel selects. Where the scene already draws with kMaxTables different
+  // transfer functions the tint would be one too many: it is left out.
+  if (view_ && layout_.selected >= 0 && std::size_t(layout_.selected) < s.parts.size()) {
+    ScenePart& p = s.parts[std::size_t(layout_.selected)];
+    const std::optional<TransferFunction> own = p.transfer_function;
+    TransferFunction tf = own.value_or(s.transfer_function);
+    for (ColorPoint& c : tf.color) c.rgb = c.rgb * (1 - kHighlightMix) + kHighlightColor * kHighlightMix;
+    tf.name += " (selected)";
+    p.transfer_function = std::move(tf);
+    try {
+      (void)scene_tables(s);
+    } catch (const InvalidArgument&) {
+      p.transfer_function = own;
+    }
+  }
+  return s;
+}
+
 bool Session::idle_done(std::uint64_t now_us) const {
   return still_now_ || double(now_us - std::min(now_us, last_input_us_)) * 1e-6 >= limits_.idle_s;
 }
@@ -734,7 +755,7 @@ void Session::frame_rendered(const Quality& q, bool still, double seconds) {
 
 FrameJob Session::take_frame(std::uint64_t now_us) {
   FrameJob job;
-  job.scene = current_scene(now_us);
+  job.scene = frame_scene(now_us);
   if (export_) {
     // The scene as it is now, at the still quality and the export's size; the view's frames
     // (what is owed, the still) are as they were.

@@ -94,6 +94,9 @@ class Session {
   // frame period, between kMinAdaptiveScale and the quality's resolution_scale.
   void frame_rendered(const Quality& q, bool still, double seconds);
   static constexpr double kFrameBudget = 0.85;
+  // The selected part's tint in the image: its colours mixed this far toward this colour.
+  static constexpr double kHighlightMix = 1.0 / 3;
+  static constexpr Vec3d kHighlightColor{1.0, 0.78, 0.25};
   // The resolution scale the next interactive frame renders at.
   double interactive_scale() const;
 
@@ -152,6 +155,8 @@ class Session {
   void open(const std::string& name, const std::string& labels);
   VolumePtr volume(const std::string& name);  // the preloaded one, else the catalog's
   Scene current_scene(std::uint64_t now_us);
+  // What a frame draws: the current scene with the selected part tinted (kHighlightColor).
+  Scene frame_scene(std::uint64_t now_us);
   // Throws ProtocolError(field) where a frame of volume v at this size and these qualities
   // would cost more than limits_.max_frame_samples.
   void check_cost(const Volume* v, const Quality& interactive, const Quality& still, int width, int height, double dpr,
