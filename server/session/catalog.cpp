@@ -132,7 +132,7 @@ std::vector<VolumeEntry> Catalog::walk() const {
         const std::string path = it->path().string();
         const bool nifti = rel.find(".nii") != std::string::npos || rel.find(".hdr") != std::string::npos;
         const bool labels = (nifti && nifti_is_label_map(path)) || !io::read_label_table_beside(path, dir_).empty();
-        out.push_back({to_utf8(rel), std::uint64_t(it->file_size(ec)), labels ? "labels" : "volume"});
+        out.push_back({to_utf8(rel), std::uint64_t(it->file_size(ec)), labels ? "labels" : "volume", {}, {}, 0});
       }
       else if (dicom_supported() && is_dicom_image_file(it->path().string()))
         dicom[it->path().parent_path().lexically_relative(dir_).string()] += std::uint64_t(it->file_size(ec));
@@ -150,7 +150,7 @@ std::vector<VolumeEntry> Catalog::walk() const {
     }
   }
   std::sort(out.begin(), out.end(), [](const VolumeEntry& a, const VolumeEntry& b) { return a.name < b.name; });
-  for (const char* p : {"phantom:128", "phantom:256"}) out.push_back({p, 0});
+  for (const char* p : {"phantom:128", "phantom:256"}) out.push_back({p, 0, "volume", {}, {}, 0});
   return out;
 }
 
