@@ -213,31 +213,15 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
                    job.header.encode_end_us - std::uint64_t(st.encode_ms * 1000));
       ++metrics_.gpu_encodes;
       deliver(slot, job.header, jpeg);
-    } else if (exporting) {
-      // Encoded here, not on the encode threads: the export goes out before this session's next
-      // frame is taken, so frame numbers stay in order and it is never dropped as stale.
-      const Image img = renderer.render(job.scene, &st);
-      job.header.render_end_us = steady_us();
-      const std::vector<std::uint8_t> bytes =
-          (job.header.flags & 8) ? encode_png(img) : encode_jpeg(img, job.header.jpeg_quality);
-      job.header.encode_end_us = steady_us();
-      ++metrics_.cpu_encodes;
-      deliver(slot, job.header, bytes);
     } else {
       auto img = std::make_shared<Image>(renderer.render(job.scene, &st));
       job.header.render_end_us = steady_us();
-      encoders_->submit([this, slot, header = job.header, img]() mutable {
-        try {
-          const std::vector<std::uint8_t> bytes = encode_jpeg(*img, header.jpeg_quality);
-          header.encode_end_us = steady_us();
-          ++metrics_.cpu_encodes;
-          deliver(slot, header, bytes);
-        } catch (const std::exception& e) {
-          failed(slot, header.frame, e.what(), "encode");
-        } catch (...) {
-          failed(slot, header.frame, "an unknown exception", "encode");
-        }
-      });
+      // An export is encoded here, not on the encode threads: it goes out before this session's
+      // next frame is taken, so frame numbers stay in order and it is never dropped as stale.
+      if (exporting)
+        encode_and_deliver(slot, job.header, *img);
+      else
+        encoders_->submit([this, slot, header = job.header, img] { encode_and_deliver(slot, header, *img); });
     }
     // The frame time that target_fps holds: the render's (with the device's encode, where it
     // encodes; the CPU's encode overlaps the next render).
@@ -252,6 +236,19 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
     failed(slot, job.header.frame, e.what(), "render");
   }
   slot->rendering_still = false;
+}
+
+void Scheduler::encode_and_deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h, const Image& img) {
+  try {
+    const std::vector<std::uint8_t> bytes = (h.flags & 8) ? encode_png(img) : encode_jpeg(img, h.jpeg_quality);
+    h.encode_end_us = steady_us();
+    ++metrics_.cpu_encodes;
+    deliver(slot, h, bytes);
+  } catch (const std::exception& e) {
+    failed(slot, h.frame, e.what(), "encode");
+  } catch (...) {
+    failed(slot, h.frame, "an unknown exception", "encode");
+  }
 }
 
 // The frame never reaches the client: it stops counting against the flow-control window, and

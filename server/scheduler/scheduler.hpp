@@ -121,6 +121,9 @@ class Scheduler {
               const std::string& what, const char* code);
   void deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h,
                const std::vector<std::uint8_t>& jpeg);
+  // Encodes a rendered frame on the CPU (JPEG, or PNG for a PNG export) and delivers it; an
+  // encoder's failure fails the frame with code "encode".
+  void encode_and_deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h, const Image& img);
 
   SchedulerConfig cfg_;
   Metrics& metrics_;

@@ -546,7 +546,6 @@ void Session::on(const api::RequestStill& b, Call& call) {
   }
   still_rendered_ = false;
   still_now_ = true;  // no idle wait, whatever `idle` is
-  call.changes = false;
 }
 
 void Session::on(const api::GetScene& /*b*/, Call& call) {
@@ -684,19 +683,14 @@ Scene Session::frame_scene(std::uint64_t now_us) {
   Scene s = current_scene(now_us);
   // The selected part is drawn tinted, its colours a third of the way to amber, so the image
   // shows what the panel selects. Where the scene already draws with kMaxTables different
-  // transfer functions the tint would be one too many: it is left out.
-  if (view_ && layout_.selected >= 0 && std::size_t(layout_.selected) < s.parts.size()) {
+  // transfer functions (a scene is checked against that at receipt) the tint could be one too
+  // many: it is left out.
+  if (view_ && layout_.selected >= 0 && std::size_t(layout_.selected) < s.parts.size() &&
+      scene_tables(s).size() < std::size_t(kMaxTables)) {
     ScenePart& p = s.parts[std::size_t(layout_.selected)];
-    const std::optional<TransferFunction> own = p.transfer_function;
-    TransferFunction tf = own.value_or(s.transfer_function);
+    TransferFunction tf = p.transfer_function.value_or(s.transfer_function);
     for (ColorPoint& c : tf.color) c.rgb = c.rgb * (1 - kHighlightMix) + kHighlightColor * kHighlightMix;
-    tf.name += " (selected)";
     p.transfer_function = std::move(tf);
-    try {
-      (void)scene_tables(s);
-    } catch (const InvalidArgument&) {
-      p.transfer_function = own;
-    }
   }
   return s;
 }
@@ -747,48 +741,40 @@ void Session::frame_rendered(const Quality& q, bool still, double seconds) {
   // (upscaling, the layout, encoding): the square root of the budget's ratio to the time, damped
   // (the exponent 0.4, not 0.5) and at most halving or growing a fifth a frame, settles in a few
   // frames without overshoot, whatever that fixed part is.
+  // The scale it renders at is interactive_scale()'s clamp of this.
   const double budget = kFrameBudget / interactive_.target_fps;
-  const double k = std::clamp(std::pow(budget / seconds, 0.4), 0.5, 1.2);
-  adaptive_scale_ = std::clamp(q.resolution_scale * k, std::min(kMinAdaptiveScale, interactive_.resolution_scale),
-                               interactive_.resolution_scale);
+  adaptive_scale_ = q.resolution_scale * std::clamp(std::pow(budget / seconds, 0.4), 0.5, 1.2);
 }
 
 FrameJob Session::take_frame(std::uint64_t now_us) {
   FrameJob job;
   job.scene = frame_scene(now_us);
+  api::FrameHeader& h = job.header;
   if (export_) {
     // The scene as it is now, at the still quality and the export's size; the view's frames
     // (what is owed, the still) are as they were.
     job.scene.quality = still_;
     job.scene.width = export_->width;
     job.scene.height = export_->height;
-    api::FrameHeader& h = job.header;
-    h.frame = ++sent_;
-    h.last_command = last_command_;
-    h.received_us = last_received_us_;
     h.flags = std::uint16_t(1 | 2 | 4 | (export_->png ? 8 : 0));
     h.jpeg_quality = std::uint8_t(export_->png ? 0 : limits_.jpeg_still);
-    h.resolution_percent = std::uint8_t(std::lround(still_.resolution_scale * 100));
-    h.width = std::uint16_t(export_->width);
-    h.height = std::uint16_t(export_->height);
     export_.reset();
-    return job;
+  } else {
+    const bool animating = view_ && view_->animating(double(now_us) * 1e-6);
+    const bool still = version_ == rendered_version_ && !animating && idle_done(now_us);
+    job.scene.quality = still ? still_ : interactive_;
+    if (!still) job.scene.quality.resolution_scale = interactive_scale();
+    h.flags = std::uint16_t((still ? 1 : 0) | 2);
+    h.jpeg_quality = std::uint8_t(still ? limits_.jpeg_still : limits_.jpeg_interactive);
+    rendered_version_ = version_;
+    if (still) still_rendered_ = true, still_now_ = false;
   }
-  const bool animating = view_ && view_->animating(double(now_us) * 1e-6);
-  const bool still = version_ == rendered_version_ && !animating && idle_done(now_us);
-  job.scene.quality = still ? still_ : interactive_;
-  if (!still) job.scene.quality.resolution_scale = interactive_scale();
-  api::FrameHeader& h = job.header;
   h.frame = ++sent_;
   h.last_command = last_command_;
   h.received_us = last_received_us_;
-  h.flags = std::uint16_t((still ? 1 : 0) | 2);
-  h.jpeg_quality = std::uint8_t(still ? limits_.jpeg_still : limits_.jpeg_interactive);
   h.resolution_percent = std::uint8_t(std::lround(job.scene.quality.resolution_scale * 100));
   h.width = std::uint16_t(job.scene.width);
   h.height = std::uint16_t(job.scene.height);
-  rendered_version_ = version_;
-  if (still) still_rendered_ = true, still_now_ = false;
   return job;
 }
 

@@ -365,7 +365,7 @@ function takeScene(scene: any): void {
     const vsel = $<HTMLSelectElement>("volume");
     if ([...vsel.options].some((o) => o.value === scene.volume)) vsel.value = scene.volume;
   }
-  drawTfEditor();
+  tfEditor.draw();
 }
 
 // Opacity points in data values: the window (when set) maps the points' span onto its own.
@@ -418,7 +418,7 @@ function takeVolumeInfo(result: any): void {
   if (Array.isArray(result?.range)) app.range = [result.range[0], result.range[1]];
   if (typeof result?.units === "string") app.units = result.units;
   fillWindowPresets();
-  drawTfEditor();
+  tfEditor.draw();
 }
 
 // A select shows `value`, adding it where the menu lacks it (a scene from a script may use any).
@@ -526,7 +526,18 @@ const pointers = new Map<number, { x: number; y: number }>();
 let dragMode: "orbit" | "pan" | "zoom" | "plane" | "window" | null = null;
 let windowDrag: Window | null = null; // the window a right- or ctrl-drag moves
 const windowAcc = new Coalescer();
-let downAt = { x: 0, y: 0 }, moved = 0, pinch = 0, planeTool = false;
+let downAt = { x: 0, y: 0 }, moved = 0, pinch = 0;
+// The view's tool, one at a time: the plane tool (P: a drag cuts) or the measuring tool (M: a
+// click measures); none: a drag turns, a click picks.
+let tool: "plane" | "measure" | null = null;
+function setTool(t: typeof tool): void {
+  if (tool === "measure" && t !== "measure") showMeasureMarks(false);
+  tool = t;
+  for (const name of ["plane", "measure"] as const) {
+    $(`${name}-tool`).setAttribute("aria-pressed", String(tool === name));
+    canvas.classList.toggle(`${name}-tool`, tool === name);
+  }
+}
 
 canvas.addEventListener("contextmenu", (e) => e.preventDefault());
 canvas.addEventListener("pointerdown", (e) => {
@@ -542,7 +553,7 @@ canvas.addEventListener("pointerdown", (e) => {
   }
   downAt = { x: e.clientX, y: e.clientY };
   moved = 0;
-  if (planeTool && e.button === 0) dragMode = "plane";
+  if (tool === "plane" && e.button === 0) dragMode = "plane";
   else if (e.button === 1 || (e.button === 0 && e.shiftKey)) dragMode = "pan";
   else if (e.button === 2 || (e.button === 0 && e.ctrlKey)) {
     dragMode = "window";
@@ -590,7 +601,7 @@ function pointerEnd(e: PointerEvent): void {
     void cutAlongLine([downAt.x - r.left, downAt.y - r.top], [e.clientX - r.left, e.clientY - r.top], r);
   } else if (mode === "orbit" && moved < 4 && e.type === "pointerup") {
     const x = (e.clientX - r.left) / r.width, y = (e.clientY - r.top) / r.height;
-    void (measureTool ? measureAt(x, y) : pickAt(x, y));
+    void (tool === "measure" ? measureAt(x, y) : pickAt(x, y));
   }
 }
 canvas.addEventListener("pointerup", pointerEnd);
@@ -618,16 +629,10 @@ $("view-reset").addEventListener("click", () => void resetCamera());
 // The measuring tool (M): each click is picked; two give the distance between the points the
 // rays met (patient space, the parts at rest). The marks stand where the clicks were and go
 // when the camera moves (they would point elsewhere); the distance stays in the panel.
-let measureTool = false, measurement: Measurement = { a: null, b: null }, measureCamera = "";
-function toggleMeasureTool(on = !measureTool): void {
-  measureTool = on;
-  $("measure-tool").setAttribute("aria-pressed", String(on));
-  canvas.classList.toggle("measure-tool", on);
-  if (!on) showMeasureMarks(false);
-}
+let measurement: Measurement = { a: null, b: null }, measureCamera = "";
 async function measureAt(x: number, y: number): Promise<void> {
   try {
-    const r = await api.request("pick", { x: clamp(x, 0, 1), y: clamp(y, 0, 1) });
+    const r = await pick(x, y);
     if (!Array.isArray(r.point) || !(r.opacity > 0)) {
       toast("Nothing there to measure: click on the volume or a part.");
       return;
@@ -658,9 +663,13 @@ function showMeasureMarks(on: boolean): void {
   line.setAttribute("x2", String(bx)), line.setAttribute("y2", String(by));
 }
 
+// The server's pick at a point of the view (fractions from its top left).
+function pick(x: number, y: number): Promise<any> {
+  return api.request("pick", { x: clamp(x, 0, 1), y: clamp(y, 0, 1) });
+}
 async function pickAt(x: number, y: number): Promise<void> {
   try {
-    const r = await api.request("pick", { x: clamp(x, 0, 1), y: clamp(y, 0, 1) });
+    const r = await pick(x, y);
     showPickTip(x, y, r);
     if (r.part >= 0) await select(r.part);
   } catch (e) {
@@ -867,12 +876,15 @@ $("deselect").addEventListener("click", () => void select(-1));
 $("quality").addEventListener("change", () => void applyQuality());
 $("still-quality").addEventListener("change", () => void applyQuality());
 $("target-fps").addEventListener("change", () => void applyQuality());
-$("measure-tool").addEventListener("click", () => toggleMeasureTool());
-$("plane-tool").addEventListener("click", () => togglePlaneTool());
-function togglePlaneTool(): void {
-  planeTool = !planeTool;
-  $("plane-tool").setAttribute("aria-pressed", String(planeTool));
-  canvas.classList.toggle("plane-tool", planeTool);
+$("measure-tool").addEventListener("click", () => setTool(tool === "measure" ? null : "measure"));
+$("plane-tool").addEventListener("click", () => setTool(tool === "plane" ? null : "plane"));
+// A file the browser saves (an exported image, the scene).
+function download(blob: Blob, name: string): void {
+  const a = document.createElement("a");
+  a.href = URL.createObjectURL(blob);
+  a.download = name;
+  a.click();
+  window.setTimeout(() => URL.revokeObjectURL(a.href), 1000);
 }
 // Save image: the server renders the scene at the still quality at the chosen size (an export,
 // PROTOCOL.md `still`), sent as one frame that is saved, never drawn.
@@ -903,19 +915,11 @@ $("export").addEventListener("click", async () => {
 function saveExport(h: FrameHeader, bytes: Uint8Array): void {
   $("export").removeAttribute("aria-busy");
   const name = String(app.scene?.volume ?? "cutaway").split(/[\\/]/).pop()!.replace(/\.(nii|nrrd|mha|mhd|dcm)(\.gz)?$/i, "").replace(/[^\w.-]+/g, "_");
-  const a = document.createElement("a");
-  a.href = URL.createObjectURL(new Blob([bytes as BlobPart], { type: h.png ? "image/png" : "image/jpeg" }));
-  a.download = `${name || "cutaway"}-${h.width}x${h.height}.${h.png ? "png" : "jpg"}`;
-  a.click();
-  window.setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+  download(new Blob([bytes as BlobPart], { type: h.png ? "image/png" : "image/jpeg" }), `${name || "cutaway"}-${h.width}x${h.height}.${h.png ? "png" : "jpg"}`);
 }
 $("save").addEventListener("click", async () => {
   const s = await api.request("get_scene");
-  const a = document.createElement("a");
-  a.href = URL.createObjectURL(new Blob([JSON.stringify(s.scene, null, 2)], { type: "application/json" }));
-  a.download = "cutaway-scene.json";
-  a.click();
-  URL.revokeObjectURL(a.href);
+  download(new Blob([JSON.stringify(s.scene, null, 2)], { type: "application/json" }), "cutaway-scene.json");
 });
 $("restore").addEventListener("change", async () => {
   const file = $<HTMLInputElement>("restore").files?.[0];
@@ -960,9 +964,9 @@ window.addEventListener("keydown", (e) => {
     const el = $<HTMLInputElement>("explode");
     el.value = String(clamp(+el.value + (e.shiftKey ? -0.1 : 0.1), 0, 1));
     el.dispatchEvent(new Event("input"));
-  } else if (k === "p" || k === "P") togglePlaneTool();
-  else if (k === "m" || k === "M") toggleMeasureTool();
-  else if (k === "Escape" && measureTool) toggleMeasureTool(false);
+  } else if (k === "p" || k === "P") setTool(tool === "plane" ? null : "plane");
+  else if (k === "m" || k === "M") setTool(tool === "measure" ? null : "measure");
+  else if (k === "Escape" && tool) setTool(null);
   else if (k === "s" || k === "S") api.fire("still");
   else return;
   e.preventDefault();
@@ -975,9 +979,6 @@ const tfEditor = new OpacityEditor($<HTMLCanvasElement>("tf-editor"), app, () =>
   if (!cur) return;
   void change("transfer_function", { transfer_function: { ...cur, opacity: app.opacity, window: null } });
 });
-function drawTfEditor(): void {
-  tfEditor.draw();
-}
 
 // This tab's scene from before a reload is restored on first connect only when asked (?restore=1);
 // reconnects always restore the session's scene.
