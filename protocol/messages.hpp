@@ -160,7 +160,8 @@ struct FrameHeader {
   std::uint16_t version = kProtocolVersion;
   std::uint16_t flags = 0;  // bit 0: still (full quality); bit 1: the last command is applied;
                             // bit 2: an export (`still` with a size or format): not the view's frame;
-                            // bit 3: its payload is a PNG, not a JPEG
+                            // bit 3: its payload is a PNG, not a JPEG; bit 4: a preview of
+                            // a slow still (the standard preset; the still follows)
   std::uint64_t frame = 0;  // 1, 2, 3, ... per session, never repeated or reordered
   std::int64_t last_command = -1;  // id of the last request the frame reflects, -1 for none
   // Server clock (microseconds, steady): the last command's receipt, render start and end,

@@ -10,8 +10,9 @@ One run per --target-fps value (0: the interactive preset's fixed resolution sca
 interactive quality's target_fps, the server choosing the scale). Each run measures, over the
 drag after its first second: frames delivered per second, the latency from an orbit's send to
 the first frame showing it, the resolution scale and the render time the frame headers report;
-then the time from the last orbit to the still frame (the web client's qualities: interactive
-while moving, `high` for the still, idle 0.3 s). Prints a table; --json writes the figures.
+then the time from the last orbit to the preview (a still predicted over 2 s is preceded by one
+at the standard preset) and to the still frame (the web client's qualities: interactive while
+moving, `high` for the still, idle 0.3 s). Prints a table; --json writes the figures.
 """
 import argparse
 import asyncio
@@ -67,7 +68,7 @@ async def run(port, size, target_fps, seconds, still_quality):
                 if isinstance(m, bytes):
                     (magic, _v, flags, frame, last, _rx, r0, r1, _e, _s, fw, fh, _q, res) = struct.unpack_from(
                         "<4sHHQqQIIIIHHBB", m, 0)
-                    frames.append((now, {"frame": frame, "still": bool(flags & 1), "last": last,
+                    frames.append((now, {"frame": frame, "still": bool(flags & 1), "preview": bool(flags & 16), "last": last,
                                          "render_ms": (r1 - r0) / 1000, "res": res, "w": fw, "h": fh}))
                     if flags & 1:
                         still_seen.set()
@@ -104,9 +105,10 @@ async def run(port, size, target_fps, seconds, still_quality):
         still_seen.clear()
         await asyncio.wait_for(still_seen.wait(), 60)
         still_at, still = next((t, f) for t, f in frames if f["still"] and f["last"] == last_orbit)
+        preview = next(((t, f) for t, f in frames if f["preview"] and f["last"] == last_orbit), None)
         task.cancel()
 
-    window = [(t, f) for t, f in frames if start + 1 <= t <= end and not f["still"]]
+    window = [(t, f) for t, f in frames if start + 1 <= t <= end and not f["still"] and not f["preview"]]
     latency = []
     shown = set()
     for t, f in frames:
@@ -123,6 +125,7 @@ async def run(port, size, target_fps, seconds, still_quality):
         "render_ms_p50": pct([f["render_ms"] for _, f in window], 0.5),
         "still_after_s": still_at - end,
         "still_render_ms": still["render_ms"],
+        "preview_after_s": preview[0] - end if preview else None,
         "frames": len(window),
     }
 
@@ -153,11 +156,12 @@ def main():
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     print(f"heavy scene: ch2.nii.gz + 116 AAL regions exploded, {a.size}, backend {a.backend}, "
           f"{os.cpu_count()} cores, commit {commit}, drag {a.seconds:g} s at 60 orbits/s, still {a.still}")
-    print("| target fps | fps | latency p50 ms | latency p95 ms | scale p50 % | scale min % | render p50 ms | still after s | still render ms |")
-    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print("| target fps | fps | latency p50 ms | latency p95 ms | scale p50 % | scale min % | render p50 ms | preview after s | still after s | still render ms |")
+    print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in results:
+        preview = "-" if r["preview_after_s"] is None else f"{r['preview_after_s']:.2f}"
         print(f"| {r['target_fps'] or 'off'} | {r['fps']:.1f} | {r['latency_ms_p50']:.0f} | {r['latency_ms_p95']:.0f} | "
-              f"{r['resolution_percent_p50']} | {r['resolution_percent_min']} | {r['render_ms_p50']:.1f} | {r['still_after_s']:.2f} | {r['still_render_ms']:.0f} |")
+              f"{r['resolution_percent_p50']} | {r['resolution_percent_min']} | {r['render_ms_p50']:.1f} | {preview} | {r['still_after_s']:.2f} | {r['still_render_ms']:.0f} |")
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"date": time.strftime("%Y-%m-%d"), "machine": platform.node(), "cores": os.cpu_count(),

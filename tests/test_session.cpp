@@ -147,7 +147,7 @@ TEST(Session, TargetFpsChoosesTheScaleThatHoldsTheFrameRate) {
       EXPECT_EQ(j.header.flags & 1, 0);
       EXPECT_EQ(j.header.resolution_percent, std::lround(j.scene.quality.resolution_scale * 100));
       scale = j.scene.quality.resolution_scale;
-      f.s.frame_rendered(j.scene.quality, false, frame_time(scale, fixed, full));
+      f.s.frame_rendered(j, frame_time(scale, fixed, full));
       f.send({{"id", 99}, {"type", "frame_ack"}, {"frame", j.header.frame}});
     }
     return scale;
@@ -162,7 +162,7 @@ TEST(Session, TargetFpsChoosesTheScaleThatHoldsTheFrameRate) {
   const FrameJob still = f.s.take_frame(f.now + 400'000);
   ASSERT_EQ(still.header.flags & 1, 1);
   EXPECT_DOUBLE_EQ(still.scene.quality.resolution_scale, 1.0);
-  f.s.frame_rendered(still.scene.quality, true, 100.0);
+  f.s.frame_rendered(still, 100.0);
   EXPECT_DOUBLE_EQ(f.s.interactive_scale(), kMinAdaptiveScale);
   // Off: the quality's own scale, whatever the frames took.
   f.send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", "interactive"}}}});
@@ -170,6 +170,70 @@ TEST(Session, TargetFpsChoosesTheScaleThatHoldsTheFrameRate) {
   const json bad = f.send({{"id", 4}, {"type", "quality"}, {"interactive", {{"target_fps", 500}}}});
   EXPECT_EQ(bad["type"], "error");
   EXPECT_EQ(bad["field"], "interactive.target_fps");
+}
+
+// A still that took long (per pixel) is preceded next time by a preview at the standard preset,
+// at the still's resolution and JPEG quality, not flagged still: the still stays owed and follows
+// at once. A fast still, or a still at the standard preset however slow, has none.
+TEST(Session, ASlowStillIsPrecededByAPreview) {
+  Fixture f;
+  f.open();
+  f.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "high"}}}, {"idle", 0.25}});
+  f.send({{"id", 3}, {"type", "size"}, {"width", 200}, {"height", 100}});
+  std::int64_t id = 10;
+  // Input, its draft frame, then idle: the frames taken until none is due, each acknowledged.
+  const auto frames_after_input = [&](double still_seconds) {
+    f.send({{"id", id++}, {"type", "orbit"}, {"azimuth", 1}});
+    std::vector<FrameJob> out;
+    for (int i = 0; i < 5; ++i) {
+      if (!f.s.frame_due(f.now)) f.now += 300'000;  // idle
+      if (!f.s.frame_due(f.now)) break;
+      FrameJob j = f.s.take_frame(f.now);
+      f.s.frame_rendered(j, (j.header.flags & 1) ? still_seconds : 0.01);
+      f.send({{"id", id++}, {"type", "frame_ack"}, {"frame", j.header.frame}});
+      out.push_back(std::move(j));
+    }
+    return out;
+  };
+  // No still measured yet: draft, still.
+  auto fr = frames_after_input(5.0);
+  ASSERT_EQ(fr.size(), 2u);
+  EXPECT_EQ(fr[1].header.flags & (1 | 16), 1);
+  // That still took 5 s (20,000 pixels): the next one is predicted slow.
+  fr = frames_after_input(0.1);
+  ASSERT_EQ(fr.size(), 3u);
+  EXPECT_EQ(fr[0].header.flags & (1 | 16), 0);  // the drag's draft
+  const FrameJob& preview = fr[1];
+  EXPECT_EQ(preview.header.flags & (1 | 16), 16);
+  EXPECT_EQ(preview.scene.quality.name, "standard");
+  EXPECT_EQ(preview.header.resolution_percent, 100);
+  EXPECT_EQ(preview.header.jpeg_quality, fr[2].header.jpeg_quality);
+  EXPECT_EQ(fr[2].header.flags & (1 | 16), 1);
+  EXPECT_EQ(fr[2].scene.quality.name, "high");
+  // That still took 0.1 s: none.
+  fr = frames_after_input(10.0);
+  ASSERT_EQ(fr.size(), 2u);
+  EXPECT_EQ(fr[1].header.flags & (1 | 16), 1);
+  // 10 s, but the still is the standard preset: a preview would cost as much.
+  f.send({{"id", id++}, {"type", "quality"}, {"still", {{"preset", "standard"}}}});
+  fr = frames_after_input(10.0);
+  ASSERT_EQ(fr.size(), 2u);
+  EXPECT_EQ(fr[1].header.flags & (1 | 16), 1);
+  // New input after a preview: the still and its preview start again.
+  f.send({{"id", id++}, {"type", "quality"}, {"still", {{"preset", "high"}}}});
+  frames_after_input(10.0);  // measures the high still: slow
+  f.send({{"id", id++}, {"type", "orbit"}, {"azimuth", 1}});
+  const FrameJob draft = f.s.take_frame(f.now);
+  f.send({{"id", id++}, {"type", "frame_ack"}, {"frame", draft.header.frame}});
+  f.now += 300'000;
+  ASSERT_TRUE(f.s.frame_due(f.now));
+  const FrameJob p1 = f.s.take_frame(f.now);
+  EXPECT_EQ(p1.header.flags & 16, 16);
+  f.send({{"id", id++}, {"type", "frame_ack"}, {"frame", p1.header.frame}});
+  fr = frames_after_input(10.0);
+  ASSERT_EQ(fr.size(), 3u);
+  EXPECT_EQ(fr[1].header.flags & (1 | 16), 16);
+  EXPECT_EQ(fr[2].header.flags & (1 | 16), 1);
 }
 
 // An export renders before anything owed and leaves the view's frames as they were: the still

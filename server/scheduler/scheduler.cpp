@@ -191,9 +191,10 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
       std::lock_guard<std::mutex> sl(slot->mutex);
       job = slot->session.take_frame(t);
     }
-    // New input makes a still stale (it is cancelled), never an export: that was asked for.
+    // New input makes a still (or its preview) stale: it is cancelled. Never an export: that was
+    // asked for.
     const bool exporting = (job.header.flags & 4) != 0;
-    slot->rendering_still = (job.header.flags & 1) != 0 && !exporting;
+    slot->rendering_still = (job.header.flags & (1 | 16)) != 0 && !exporting;
     std::lock_guard<std::mutex> rl(slot->renderer_mutex);
     Renderer& renderer = slot->renderer_for(cfg_.backend);
     renderer.set_control(&slot->control);
@@ -228,7 +229,7 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
     const double took_s = double(std::max(job.header.render_end_us, job.header.encode_end_us) -
                                  job.header.render_start_us) * 1e-6;
     std::lock_guard<std::mutex> sl(slot->mutex);
-    slot->session.frame_rendered(job.scene.quality, (job.header.flags & 1) != 0, took_s);
+    slot->session.frame_rendered(job, took_s);
   } catch (const FrameCancelled&) {
     ++metrics_.frames_cancelled;
     failed(slot, job.header.frame, {}, nullptr);

@@ -360,6 +360,7 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
   if (c.changes) {
     ++version_;
     still_rendered_ = false;
+    preview_rendered_ = false;
     still_now_ = false;
     last_input_us_ = now_us;
   }
@@ -545,6 +546,7 @@ void Session::on(const api::RequestStill& b, Call& call) {
     return;
   }
   still_rendered_ = false;
+  preview_rendered_ = false;
   still_now_ = true;  // no idle wait, whatever `idle` is
 }
 
@@ -735,8 +737,31 @@ double Session::interactive_scale() const {
                     interactive_.resolution_scale);
 }
 
-void Session::frame_rendered(const Quality& q, bool still, double seconds) {
-  if (still || interactive_.target_fps <= 0 || !(seconds > 0)) return;
+namespace {
+// The pixels a frame of scene s renders (its rays).
+double rendered_pixels(const Scene& s) {
+  const double k = s.quality.resolution_scale;
+  return std::max(1.0, double(s.width) * k) * std::max(1.0, double(s.height) * k);
+}
+}  // namespace
+
+bool Session::wants_preview(const Scene& s) const {
+  if (still_s_per_pixel_ <= 0 || still_s_per_pixel_ * rendered_pixels(s) <= kPreviewAfter) return false;
+  const Quality p = quality_preset("standard");
+  return still_.step_voxels < p.step_voxels || (still_.shading && !p.shading) || still_.double_precision ||
+         still_.lut_size > p.lut_size;
+}
+
+void Session::frame_rendered(const FrameJob& job, double seconds) {
+  if (!(seconds > 0)) return;
+  const std::uint16_t flags = job.header.flags;
+  if (flags & 4) return;  // an export: another size, and not the view's
+  if (flags & 1) {
+    still_s_per_pixel_ = seconds / rendered_pixels(job.scene);
+    return;
+  }
+  if (flags & 16 || interactive_.target_fps <= 0) return;  // a preview is not what the drag renders
+  const Quality& q = job.scene.quality;
   // A frame's time grows about as its rays, the scale squared, plus a part that does not
   // (upscaling, the layout, encoding): the square root of the budget's ratio to the time, damped
   // (the exponent 0.4, not 0.5) and at most halving or growing a fifth a frame, settles in a few
@@ -761,11 +786,20 @@ FrameJob Session::take_frame(std::uint64_t now_us) {
     export_.reset();
   } else {
     const bool animating = view_ && view_->animating(double(now_us) * 1e-6);
-    const bool still = version_ == rendered_version_ && !animating && idle_done(now_us);
+    bool still = version_ == rendered_version_ && !animating && idle_done(now_us);
     job.scene.quality = still ? still_ : interactive_;
     if (!still) job.scene.quality.resolution_scale = interactive_scale();
-    h.flags = std::uint16_t((still ? 1 : 0) | 2);
-    h.jpeg_quality = std::uint8_t(still ? limits_.jpeg_still : limits_.jpeg_interactive);
+    // A still predicted slow comes after a preview at the standard preset (full resolution, the
+    // still's JPEG quality), a draft frame: the still stays owed.
+    const bool preview = still && !preview_rendered_ && wants_preview(job.scene);
+    preview_rendered_ = preview_rendered_ || still;
+    if (preview) {
+      job.scene.quality = quality_preset("standard");
+      job.scene.quality.resolution_scale = still_.resolution_scale;
+      still = false;
+    }
+    h.flags = std::uint16_t((still ? 1 : 0) | 2 | (preview ? 16 : 0));
+    h.jpeg_quality = std::uint8_t(still || preview ? limits_.jpeg_still : limits_.jpeg_interactive);
     rendered_version_ = version_;
     if (still) still_rendered_ = true, still_now_ = false;
   }

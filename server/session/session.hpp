@@ -88,12 +88,16 @@ class Session {
   bool frame_failed(std::uint64_t frame, const std::string& cause = {});
   // A frame reached the client: the next failure is news again.
   void frame_delivered() { told_cause_.clear(); }
-  // Frame `frame` (taken with quality q) took `seconds` to render (and, where the device encodes,
-  // to encode). With the interactive quality's target_fps, the next interactive frame's
-  // resolution scale follows from it: the scale at which a frame takes kFrameBudget of the
-  // frame period, between kMinAdaptiveScale and the quality's resolution_scale.
-  void frame_rendered(const Quality& q, bool still, double seconds);
+  // Frame `job` took `seconds` to render (and, where the device encodes, to encode). With the
+  // interactive quality's target_fps, the next interactive frame's resolution scale follows from
+  // it: the scale at which a frame takes kFrameBudget of the frame period, between
+  // kMinAdaptiveScale and the quality's resolution_scale. A still's time, per pixel, predicts
+  // the next still's: one predicted to take longer than kPreviewAfter seconds is preceded by a
+  // preview (a frame at the `standard` preset, flag bit 4), so that a sharp image follows the
+  // input within about that long and the still refines it.
+  void frame_rendered(const FrameJob& job, double seconds);
   static constexpr double kFrameBudget = 0.85;
+  static constexpr double kPreviewAfter = 2.0;
   // The selected part's tint in the image: its colours mixed this far toward this colour.
   static constexpr double kHighlightMix = 1.0 / 3;
   static constexpr Vec3d kHighlightColor{1.0, 0.78, 0.25};
@@ -166,6 +170,7 @@ class Session {
   // different transfer functions than a frame holds): refused at receipt, never at render time.
   static void check_drawable(const Scene& s, const std::string& field);
   bool idle_done(std::uint64_t now_us) const;  // a still is due by now (idle long enough, or asked for)
+  bool wants_preview(const Scene& s) const;    // the still owed is predicted slow, and a preview is cheaper
   double aspect() const { return double(width_) / double(height_); }
 
   std::shared_ptr<Catalog> catalog_;
@@ -189,6 +194,8 @@ class Session {
   bool scene_events_ = false;                            // hello asked for them
   std::uint64_t evented_version_ = 0, evented_us_ = 0;  // the last scene event's
   bool still_rendered_ = true;
+  bool preview_rendered_ = false;  // the still owed has had its preview (or needs none)
+  double still_s_per_pixel_ = 0;   // the last still's render time per pixel rendered (0: none yet)
   bool still_now_ = false;  // a `still` request: the still frame is due without the idle wait
   // A `still` with a size or format: one export frame owed (the latest request's), rendered
   // before anything else, that leaves the view's frames as they were.

@@ -13,6 +13,7 @@ export interface FrameHeader {
   applied: boolean; // every command up to lastCommand is applied
   exported: boolean; // an export (`still` with a size or format): not the view's frame
   png: boolean; // its payload is a PNG, not a JPEG
+  preview: boolean; // a preview of a slow still (the standard preset): the still follows
   frame: number;
   lastCommand: number; // -1: none
   receivedUs: number; // server steady clock
@@ -44,6 +45,7 @@ export function parseFrameHeader(buf: ArrayBuffer): FrameHeader {
     applied: (flags & 2) !== 0,
     exported: (flags & 4) !== 0,
     png: (flags & 8) !== 0,
+    preview: (flags & 16) !== 0,
     frame: Number(v.getBigUint64(8, true)),
     lastCommand: Number(v.getBigInt64(16, true)),
     receivedUs: Number(v.getBigUint64(24, true)),

@@ -71,6 +71,7 @@ class FrameHeader:
     resolution_percent: int
     exported: bool = False  # an export (`still` with a size or format): not the view's frame
     png: bool = False       # its payload is a PNG
+    preview: bool = False   # a preview of a slow still (the still follows)
 
     @staticmethod
     def parse(data: bytes) -> "FrameHeader":
@@ -82,7 +83,7 @@ class FrameHeader:
         if version != PROTOCOL_VERSION:
             raise ValueError(f"frame version {version}, expected {PROTOCOL_VERSION}")
         return FrameHeader(version, bool(flags & 1), bool(flags & 2), frame, last, recv, rs, re, ee, se, w, h, q, res,
-                           bool(flags & 4), bool(flags & 8))
+                           bool(flags & 4), bool(flags & 8), bool(flags & 16))
 
 
 @dataclass
