@@ -105,6 +105,11 @@ def main():
     shutil.copytree(CT2, os.path.join(two, "b"))
     with open(os.path.join(out, "series_uids.txt"), "w") as f:
         f.write(slices(CT5N)[0].SeriesInstanceUID + "\n" + slices(CT2)[0].SeriesInstanceUID + "\n")
+    # Their studies, one field a line: CT5N's StudyInstanceUID and StudyDate, then CT2's
+    # StudyInstanceUID, StudyDate and StudyDescription (the catalog groups series by them).
+    with open(os.path.join(out, "study_fields.txt"), "w") as f:
+        a, b = slices(CT5N)[0], slices(CT2)[0]
+        f.write("\n".join([a.StudyInstanceUID, a.StudyDate, b.StudyInstanceUID, b.StudyDate, b.StudyDescription]) + "\n")
 
     # Compressed copies (lossless), where libgdcm-tools is installed.
     if shutil.which("gdcmconv"):

@@ -47,6 +47,18 @@ const std::string kFixtures = CUTAWAY_DICOM_FIXTURES;
 
 std::string fixture(const std::string& name) { return kFixtures + "/" + name; }
 
+// The studies of the fixtures' two source series, as make_dicom_fixtures.py read them with pydicom.
+struct StudyFields {
+  std::string ct5n_uid, ct5n_date, ct2_uid, ct2_date, ct2_description;
+};
+StudyFields study_fields() {
+  std::ifstream in(fixture("study_fields.txt"));
+  StudyFields f;
+  for (std::string* s : {&f.ct5n_uid, &f.ct5n_date, &f.ct2_uid, &f.ct2_date, &f.ct2_description}) std::getline(in, *s);
+  EXPECT_FALSE(f.ct5n_uid.empty() || f.ct2_uid.empty() || f.ct5n_uid == f.ct2_uid) << "study_fields.txt";
+  return f;
+}
+
 VolumeError::Kind error_kind(const std::string& path, const ReadOptions& o = {}) {
   try {
     read_dicom(path, o);
@@ -269,6 +281,9 @@ TEST(Dicom, AFileThatStopsGdcmIsThatLoadsErrorNotTheProcesss) {
     EXPECT_EQ(listed[i].uid, here[i].uid);
     EXPECT_EQ(listed[i].slices, here[i].slices);
     EXPECT_EQ(listed[i].rows, here[i].rows);
+    EXPECT_EQ(listed[i].study_uid, here[i].study_uid);
+    EXPECT_EQ(listed[i].study_date, here[i].study_date);
+    EXPECT_EQ(listed[i].study_description, here[i].study_description);
   }
   std::vector<double> seen;
   {
@@ -286,12 +301,17 @@ TEST(Dicom, SeveralSeriesInAFolderMustBeChosen) {
   std::string ct5n, ct2;
   std::getline(uids, ct5n);
   std::getline(uids, ct2);
+  const StudyFields study = study_fields();
   const std::vector<DicomSeriesInfo> list = list_dicom_series(fixture("two_series"));
   ASSERT_EQ(list.size(), 2u);
   for (const DicomSeriesInfo& s : list) {
     EXPECT_EQ(s.modality, "CT");
     EXPECT_EQ(s.columns, 16);
     EXPECT_EQ(s.slices, s.uid == ct5n ? 5 : 4);
+    // Each series with its own study (pydicom's two folders are two patients' studies).
+    EXPECT_EQ(s.study_uid, s.uid == ct5n ? study.ct5n_uid : study.ct2_uid);
+    EXPECT_EQ(s.study_date, s.uid == ct5n ? study.ct5n_date : study.ct2_date);
+    if (s.uid != ct5n) EXPECT_EQ(s.study_description, study.ct2_description);
   }
   const std::string why = error_text(fixture("two_series"));
   EXPECT_NE(why.find("2 series"), std::string::npos) << why;
@@ -392,8 +412,16 @@ TEST(Dicom, TheCatalogOffersAndOpensSeries) {
   std::set<std::string> names;
   for (const auto& e : catalog.list()) names.insert(e.name);
   EXPECT_TRUE(names.count("ct5n"));
-  for (const auto& e : catalog.list())
+  const StudyFields study = study_fields();
+  for (const auto& e : catalog.list()) {
     if (e.name == "ct5n") EXPECT_TRUE(e.modality == "CT" && e.slices == 5 && e.kind == "volume") << e.modality << " " << e.slices;
+    // The catalog tells each series' study: the copies made from CT5N keep its study.
+    if (e.name == "ct5n" || e.name == "ct5n_within" || e.name == "two_series/a")
+      EXPECT_TRUE(e.study_uid == study.ct5n_uid && e.study_date == study.ct5n_date) << e.name << ": " << e.study_uid;
+    if (e.name == "two_series/b")
+      EXPECT_TRUE(e.study_uid == study.ct2_uid && e.study_description == study.ct2_description) << e.study_description;
+    if (e.name.rfind("phantom:", 0) == 0) EXPECT_TRUE(e.study_uid.empty());
+  }
   EXPECT_TRUE(names.count("ct5n_jpegls"));
   EXPECT_TRUE(names.count("two_series/a"));  // one series per folder: the folder's name
   EXPECT_TRUE(names.count("ct5n_beyond"));   // listed: opening it says why it is refused

@@ -262,6 +262,7 @@ struct Plane {
   std::string file;
   int frame = 0;
   std::string series, modality, description;
+  std::string study, study_date, study_description;
   Vec3d position{0, 0, 0};
   double iop[6] = {1, 0, 0, 0, 1, 0};
   double row_spacing = 1, col_spacing = 1;  // PixelSpacing: between rows, between columns
@@ -318,6 +319,7 @@ std::optional<gdcm::DataSet> first_item(const gdcm::DataSet& ds, gdcm::Tag seq) 
   return sq->GetItem(1).GetNestedDataSet();
 }
 
+const gdcm::Tag kStudyUid(0x0020, 0x000d), kStudyDate(0x0008, 0x0020), kStudyDescription(0x0008, 0x1030);
 const gdcm::Tag kSeriesUid(0x0020, 0x000e), kModality(0x0008, 0x0060), kSeriesDescription(0x0008, 0x103e),
     kPosition(0x0020, 0x0032), kOrientation(0x0020, 0x0037), kPixelSpacing(0x0028, 0x0030),
     kThickness(0x0018, 0x0050), kFrames(0x0028, 0x0008), kRows(0x0028, 0x0010), kCols(0x0028, 0x0011),
@@ -383,6 +385,9 @@ std::vector<Plane> planes_of(const std::string& file) {
   base.series = text_of(ds, kSeriesUid);
   base.modality = text_of(ds, kModality);
   base.description = text_of(ds, kSeriesDescription);
+  base.study = text_of(ds, kStudyUid);
+  base.study_date = text_of(ds, kStudyDate);
+  base.study_description = text_of(ds, kStudyDescription);
   base.rows = whole(sf.ToString(kRows));
   base.cols = whole(sf.ToString(kCols));
   if (base.series.empty() || base.rows <= 0 || base.cols <= 0) return {};
@@ -486,7 +491,18 @@ DicomSeriesInfo info_of(const std::string& uid, const SeriesGroup& g) {
   std::set<std::string> files;
   for (const Plane& p : g.planes) files.insert(p.file);
   const Plane& p = g.planes.front();
-  return {uid, p.modality, p.description, int(g.planes.size()), int(files.size()), p.cols, p.rows};
+  DicomSeriesInfo info;
+  info.uid = uid;
+  info.modality = p.modality;
+  info.description = p.description;
+  info.study_uid = p.study;
+  info.study_date = p.study_date;
+  info.study_description = p.study_description;
+  info.slices = int(g.planes.size());
+  info.files = int(files.size());
+  info.columns = p.cols;
+  info.rows = p.rows;
+  return info;
 }
 
 std::string describe_choices(const std::map<std::string, SeriesGroup>& groups) {

@@ -17,6 +17,9 @@ bool dicom_supported();
 // What a viewer needs to tell series apart; no patient attribute.
 struct DicomSeriesInfo {
   std::string uid, modality, description;
+  // Its study: StudyInstanceUID, StudyDate (YYYYMMDD as written) and StudyDescription; empty
+  // where the files lack them.
+  std::string study_uid, study_date, study_description;
   int slices = 0, files = 0, columns = 0, rows = 0;
 };
 

@@ -375,6 +375,9 @@ std::vector<DicomSeriesInfo> list_dicom_series(const std::string& path) {
       s.uid = in.str();
       s.modality = in.str();
       s.description = in.str();
+      s.study_uid = in.str();
+      s.study_date = in.str();
+      s.study_description = in.str();
       s.slices = int(in.u64());
       s.files = int(in.u64());
       s.columns = int(in.u64());
@@ -470,6 +473,9 @@ int dicom_child::reader_main(int argc, char** argv) {
         o.str(s.uid);
         o.str(s.modality);
         o.str(s.description);
+        o.str(s.study_uid);
+        o.str(s.study_date);
+        o.str(s.study_description);
         o.u64(std::uint64_t(s.slices));
         o.u64(std::uint64_t(s.files));
         o.u64(std::uint64_t(s.columns));

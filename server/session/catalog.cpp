@@ -132,7 +132,7 @@ std::vector<VolumeEntry> Catalog::walk() const {
         const std::string path = it->path().string();
         const bool nifti = rel.find(".nii") != std::string::npos || rel.find(".hdr") != std::string::npos;
         const bool labels = (nifti && nifti_is_label_map(path)) || !io::read_label_table_beside(path, dir_).empty();
-        out.push_back({to_utf8(rel), std::uint64_t(it->file_size(ec)), labels ? "labels" : "volume", {}, {}, 0});
+        out.push_back({to_utf8(rel), std::uint64_t(it->file_size(ec)), labels ? "labels" : "volume", {}, {}, 0, {}, {}, {}});
       }
       else if (dicom_supported() && is_dicom_image_file(it->path().string()))
         dicom[it->path().parent_path().lexically_relative(dir_).string()] += std::uint64_t(it->file_size(ec));
@@ -144,13 +144,14 @@ std::vector<VolumeEntry> Catalog::walk() const {
       const std::vector<DicomSeriesInfo> series = list_dicom_series((fs::path(dir_) / folder).string());
       for (const DicomSeriesInfo& info : series)
         out.push_back({to_utf8(series.size() == 1 ? folder : folder + "?series=" + info.uid), bytes / series.size(), "volume",
-                       to_utf8(info.modality), to_utf8(info.description), info.slices});
+                       to_utf8(info.modality), to_utf8(info.description), info.slices, to_utf8(info.study_uid),
+                       to_utf8(info.study_date), to_utf8(info.study_description)});
     } catch (const VolumeError&) {
       // Files that make no series are not offered.
     }
   }
   std::sort(out.begin(), out.end(), [](const VolumeEntry& a, const VolumeEntry& b) { return a.name < b.name; });
-  for (const char* p : {"phantom:128", "phantom:256"}) out.push_back({p, 0, "volume", {}, {}, 0});
+  for (const char* p : {"phantom:128", "phantom:256"}) out.push_back({p, 0, "volume", {}, {}, 0, {}, {}, {}});
   return out;
 }
 

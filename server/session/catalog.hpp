@@ -36,6 +36,9 @@ struct VolumeEntry {
   // A DICOM series: its modality, description and slice count (empty and 0 for other files).
   std::string modality, description;
   int slices = 0;
+  // Its study (StudyInstanceUID, StudyDate YYYYMMDD, StudyDescription; empty where absent), by
+  // which clients group series.
+  std::string study_uid, study_date, study_description;
 };
 
 class Catalog {

@@ -412,6 +412,8 @@ void Session::on(const api::ListVolumes& /*b*/, Call& call) {
     if (!e.modality.empty()) v["modality"] = e.modality;
     if (!e.description.empty()) v["description"] = e.description;
     if (e.slices > 0) v["slices"] = e.slices;
+    if (!e.study_uid.empty())
+      v["study"] = {{"uid", e.study_uid}, {"date", e.study_date}, {"description", e.study_description}};
     list.push_back(std::move(v));
   }
   call.result = json{{"volumes", list}};

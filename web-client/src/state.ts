@@ -330,6 +330,7 @@ export interface VolumeListing {
   modality?: string; // a DICOM series'
   description?: string;
   slices?: number;
+  study?: { uid: string; date: string; description: string }; // a DICOM series' study
 }
 export interface MenuGroup {
   label: string;
@@ -337,6 +338,10 @@ export interface MenuGroup {
 }
 export function formatFileSize(b: number): string {
   return b >= 1 << 30 ? `${(b / (1 << 30)).toFixed(1)} GB` : b >= 1 << 20 ? `${(b / (1 << 20)).toFixed(1)} MB` : b > 0 ? `${Math.max(1, Math.round(b / 1024))} kB` : "";
+}
+// A DICOM date (YYYYMMDD) as YYYY-MM-DD; anything else as it is.
+export function formatDicomDate(d: string): string {
+  return /^\d{8}$/.test(d) ? `${d.slice(0, 4)}-${d.slice(4, 6)}-${d.slice(6)}` : d;
 }
 export function volumeMenus(list: VolumeListing[]): { volumes: MenuGroup[]; labels: MenuGroup[] } {
   // A DICOM series reads as its folder, modality, description and slices (the series UID of a
@@ -349,8 +354,17 @@ export function volumeMenus(list: VolumeListing[]): { volumes: MenuGroup[]; labe
   const atlases = list.filter((v) => v.kind === "labels").map(entry);
   const phantoms = list.filter(phantom).map(entry);
   const groups = (gs: MenuGroup[]) => gs.filter((g) => g.items.length > 0);
+  // DICOM series under their study (date, then description; in the listing's order), the other
+  // images under "Images".
+  const studies = new Map<string, MenuGroup>();
+  for (const v of list.filter((v) => v.kind !== "labels" && v.study?.uid)) {
+    const s = v.study!;
+    if (!studies.has(s.uid)) studies.set(s.uid, { label: `Study ${[formatDicomDate(s.date), s.description].filter(Boolean).join(" · ") || "(no date)"}`, items: [] });
+    studies.get(s.uid)!.items.push(entry(v));
+  }
+  const plain = list.filter((v) => v.kind !== "labels" && !phantom(v) && !v.study?.uid).map(entry);
   return {
-    volumes: groups([{ label: "Images", items: images }, { label: "Label maps", items: atlases }, { label: "Phantoms", items: phantoms }]),
+    volumes: groups([...studies.values(), { label: "Images", items: plain }, { label: "Label maps", items: atlases }, { label: "Phantoms", items: phantoms }]),
     labels: groups([{ label: "Label maps", items: atlases }, { label: "Other images", items: images }]),
   };
 }

@@ -28,13 +28,16 @@ function header({ frame = 7, last = 41, flags = 3 } = {}) {
 test("frame headers decode field by field", () => {
   const h = parseFrameHeader(header());
   assert.deepEqual(h, {
-    version: 1, still: true, applied: true, exported: false, png: false, frame: 7, lastCommand: 41, receivedUs: 123456789, renderStartUs: 10,
+    version: 1, still: true, applied: true, exported: false, png: false, preview: false, frame: 7, lastCommand: 41, receivedUs: 123456789, renderStartUs: 10,
     renderEndUs: 2010, encodeEndUs: 2500, sendUs: 2600, width: 1024, height: 768, jpegQuality: 75, resolutionPercent: 50,
   });
   assert.equal(parseFrameHeader(header({ last: -1, flags: 0 })).lastCommand, -1);
   const e = parseFrameHeader(header({ flags: 1 | 2 | 4 | 8 }));
   assert.deepEqual([e.still, e.exported, e.png], [true, true, true]); // a PNG export
   assert.deepEqual([parseFrameHeader(header({ flags: 1 | 2 | 4 })).png, parseFrameHeader(header({ flags: 3 })).exported], [false, false]);
+  const p = parseFrameHeader(header({ flags: 2 | 16 })); // a preview: a draft, the still follows
+  assert.deepEqual([p.preview, p.still, p.exported], [true, false, false]);
+  assert.equal(parseFrameHeader(header({ flags: 1 | 2 })).preview, false);
   assert.deepEqual([...frameJpeg(header())], [0xff, 0xd8, 0xff]);
 });
 

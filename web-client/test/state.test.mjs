@@ -173,4 +173,14 @@ test("the volume menus: images first, atlases under their own heading; label map
   const d = volumeMenus([{ name: "study1?series=1.2.3", bytes: 3 << 20, kind: "volume", modality: "CT", description: "Abdomen 5mm", slices: 120 }]);
   assert.equal(d.volumes[0].items[0].text, "study1 · CT · Abdomen 5mm · 120 slices — 3.0 MB");
   assert.equal(d.volumes[0].items[0].value, "study1?series=1.2.3");
+  // Series grouped by study, each study's heading its date and description; other images after.
+  const s = volumeMenus([
+    { name: "a", bytes: 1, kind: "volume", modality: "CT", study: { uid: "1.1", date: "20010101", description: "" } },
+    { name: "ch2.nii.gz", bytes: 1, kind: "volume" },
+    { name: "b?series=2.1", bytes: 1, kind: "volume", modality: "CT", study: { uid: "1.2", date: "19950903", description: "HEAD" } },
+    { name: "b?series=2.2", bytes: 1, kind: "volume", modality: "MR", study: { uid: "1.2", date: "19950903", description: "HEAD" } },
+    { name: "c", bytes: 1, kind: "volume", modality: "US", study: { uid: "1.3", date: "", description: "" } },
+  ]);
+  assert.deepEqual(s.volumes.map((g) => [g.label, g.items.map((i) => i.value)]),
+    [["Study 2001-01-01", ["a"]], ["Study 1995-09-03 · HEAD", ["b?series=2.1", "b?series=2.2"]], ["Study (no date)", ["c"]], ["Images", ["ch2.nii.gz"]]]);
 });
