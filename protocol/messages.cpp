@@ -26,7 +26,7 @@ const std::vector<RequestSpec>& request_specs() {
       {"transfer_function", {"transfer_function"}, {"transfer_function"}},
       {"window", {"width", "level"}, {"width", "level"}},
       {"cut", {"cut"}, {"cut"}},
-      {"parts", {"parts", "context_opacity"}, {}},
+      {"parts", {"parts", "context_opacity", "colors"}, {}},
       {"layout", {"layout", "animation"}, {"layout"}},
       {"quality", {"interactive", "still", "idle"}, {}},
       {"size", {"width", "height", "device_pixel_ratio"}, {"width", "height"}},
@@ -160,6 +160,10 @@ Body parse_body(const std::string& type, const json& j) {
       p.parts = j["parts"];
     }
     if (j.contains("context_opacity")) p.context_opacity = number(j["context_opacity"], "context_opacity", 0, 10);
+    if (j.contains("colors")) {
+      p.colors = string(j["colors"], "colors");
+      if (*p.colors != "table" && *p.colors != "none") bad("colors", "must be \"table\" or \"none\"");
+    }
     return p;
   }
   if (type == "layout") {
@@ -316,6 +320,7 @@ json to_json(const Request& r) {
         } else if constexpr (std::is_same_v<T, SetParts>) {
           if (!b.parts.is_null()) j["parts"] = b.parts;
           if (b.context_opacity) j["context_opacity"] = *b.context_opacity;
+          if (b.colors) j["colors"] = *b.colors;
         } else if constexpr (std::is_same_v<T, SetLayout>) {
           j["layout"] = layout_to_json(b.layout, b.select_label);
           if (b.animation_s) j["animation"] = *b.animation_s;

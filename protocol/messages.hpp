@@ -59,8 +59,12 @@ struct SetCut {
   std::optional<CutSpec> cut;  // none: back to the whole volume
 };
 struct SetParts {
-  nlohmann::json parts;  // the look of parts: [{"part" | "label", "visible", "opacity", "transfer_function"}]
+  nlohmann::json parts;  // the look of parts: [{"part" | "label", "visible", "opacity", "transfer_function", "color"}]
   std::optional<double> context_opacity;
+  // "table": every part takes its labels' colour from the label table (a palette colour where
+  // the table gives none, or for parts without labels); "none": every part its table's colours.
+  // Applied before `parts`.
+  std::optional<std::string> colors;
 };
 struct SetLayout {
   ExplodeSpec layout;

@@ -280,16 +280,20 @@ HalfSpace half_space_from_json(const json& j, const std::string& f) {
   return h;
 }
 
-// The look of a part: visibility, opacity, transfer function.
+// The look of a part: visibility, opacity, transfer function, colour (null: the table's again).
 void part_look_from_json(const json& j, const std::string& f, ScenePart& p, const Volume& v) {
   if (j.contains("visible")) p.visible = boolean(j["visible"], f + ".visible");
   if (j.contains("opacity")) p.opacity = number(j["opacity"], f + ".opacity", 0, 10);
+  if (j.contains("color")) {
+    if (j["color"].is_null()) p.color.reset();
+    else p.color = vec3(j["color"], f + ".color", 0, 1);
+  }
   if (j.contains("transfer_function") && !j["transfer_function"].is_null())
     p.transfer_function = transfer_function_from_json(j["transfer_function"], v.min_value(), v.max_value(), f + ".transfer_function");
 }
 
 ScenePart part_from_json(const json& j, const std::string& f, const Volume& v) {
-  only_keys(j, f, {"name", "region", "labels", "offset", "rotation", "pivot", "visible", "opacity", "transfer_function"});
+  only_keys(j, f, {"name", "region", "labels", "offset", "rotation", "pivot", "visible", "opacity", "transfer_function", "color"});
   ScenePart p;
   if (j.contains("name")) p.name = string(j["name"], f + ".name");
   if (j.contains("region")) {
@@ -362,7 +366,7 @@ void apply_part_looks(const json& looks, const std::string& field, std::vector<S
   for (std::size_t i = 0; i < looks.size(); ++i) {
     const json& o = looks[i];
     const std::string f = field + "[" + std::to_string(i) + "]";
-    only_keys(o, f, {"part", "label", "visible", "opacity", "transfer_function"});
+    only_keys(o, f, {"part", "label", "visible", "opacity", "transfer_function", "color"});
     int at = -1;
     if (o.contains("part") && o.contains("label")) bad(f, "names its part by index or by label, not both");
     if (o.contains("part")) at = int(integer(o["part"], f + ".part", 0, double(out.size()) - 1));
@@ -533,6 +537,7 @@ json to_json(const Scene& s, const std::string& volume_name, const std::string& 
         q["pivot"] = vec3_json(p.pivot);
       }
       if (p.transfer_function) q["transfer_function"] = to_json(*p.transfer_function);
+      if (p.color) q["color"] = vec3_json(*p.color);
       parts.push_back(q);
     }
     j["parts"] = parts;

@@ -172,6 +172,10 @@ TEST(CudaParts, AgreeWithTheCpu) {
     scenes.push_back({"AAL exploded", test::aal_scene(160, 1.0, 0.1)});
     scenes.push_back({"AAL at rest", test::aal_scene(160, 0.0, 1.0)});
     scenes.push_back({"AAL half", test::aal_scene(160, 0.3, 0.0)});
+    Scene colored = test::aal_scene(160, 1.0, 0.1);  // every region its own colour
+    for (std::size_t i = 0; i < colored.parts.size(); ++i)
+      colored.parts[i].color = Vec3d{double(i % 5) / 4, double(i % 7) / 6, double(i % 3) / 2};
+    scenes.push_back({"AAL exploded, part colours", colored});
   } else if (std::getenv("CUTAWAY_REQUIRE_DATA")) {
     FAIL() << "mricron-data missing";
   }

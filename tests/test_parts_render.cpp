@@ -193,6 +193,41 @@ TEST(PartsRender, OpacityMultiplierScalesExtinction) {
   EXPECT_NEAR(t.render().x, a2, 1e-4);
 }
 
+// A part's own colour replaces its table's and leaves its opacity: the front slab (its table
+// red) drawn blue, the back one still green behind it.
+TEST(PartsRender, APartsOwnColourReplacesItsTables) {
+  TwoSlabs t;
+  t.s.parts[0].color = Vec3d{0, 0, 1};
+  Vec3d c = t.render();
+  EXPECT_NEAR(c.x, 0, 1e-9);
+  EXPECT_NEAR(c.y, (1 - t.a) * t.a, 1e-4);
+  EXPECT_NEAR(c.z, t.a, 1e-4);
+  t.s.parts[1].color = Vec3d{0.5, 0.25, 0};
+  c = t.render();
+  EXPECT_NEAR(c.x, (1 - t.a) * t.a * 0.5, 1e-4);
+  EXPECT_NEAR(c.y, (1 - t.a) * t.a * 0.25, 1e-4);
+  // The float CPU renderer: the same within an 8-bit level.
+  const Image img = make_renderer("cpu")->render(t.s);
+  EXPECT_NEAR(img.rgba[0], 255 * (1 - t.a) * t.a * 0.5, 1.0);
+  EXPECT_NEAR(img.rgba[2], 255 * t.a, 1.0);
+}
+
+// Label parts take their colour per sample (the label picks the part): every AAL region
+// coloured c, the context off, is the image of the scene whose transfer function's colour is c.
+TEST(PartsRender, LabelPartsTakeTheirOwnColours) {
+  CUTAWAY_REQUIRE_FILE(std::string(test::kMricron) + "aal.nii.gz", "mricron-data");
+  Scene s = test::aal_scene(96, 0.5, 0.0);
+  const Vec3d c{0.9, 0.3, 0.1};
+  Scene colored = s;
+  for (ScenePart& p : colored.parts) p.color = c;
+  Scene tinted = s;
+  for (ColorPoint& p : tinted.transfer_function.color) p.rgb = c;
+  auto r = make_renderer("cpu");
+  const Image a = r->render(colored), b = r->render(tinted);
+  EXPECT_LE(compare(a, b).max_abs_err, 1);
+  EXPECT_GT(compare(a, r->render(s)).max_abs_err, 20);  // and it is another image than the uncoloured one
+}
+
 TEST(PartsRender, BadPartsAreRefused) {
   TwoSlabs t;
   auto r = make_renderer("cpu");

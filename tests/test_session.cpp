@@ -913,7 +913,63 @@ TEST(Session, TheOpenAckListsTheLabelMapsLabelsWithTheirTableColours) {
     ASSERT_EQ(l[1]["color"].size(), 3u);
     EXPECT_NEAR(l[1]["color"][1].get<double>(), 0.2, 1e-12);
   }
+  // The parts take the table's colours (colors: "table"), one its own, then the tables' again.
+  EXPECT_EQ(send({{"id", 3}, {"type", "parts"}, {"colors", "table"}})["field"], "colors");  // no cut yet
+  ASSERT_EQ(send({{"id", 4}, {"type", "cut"}, {"cut", {{"labels", true}}}})["type"], "ack");
+  const auto part_colors = [&] {
+    std::map<std::string, json> out;
+    const json sc = send({{"id", 5}, {"type", "get_scene"}})["result"]["scene"];
+    for (std::size_t i = 0; i < sc["parts"].size(); ++i)
+      out[sc["part_names"][i]["name"].get<std::string>()] = sc["parts"][i].value("color", json());
+    return out;
+  };
+  ASSERT_EQ(send({{"id", 6}, {"type", "parts"}, {"colors", "table"}})["type"], "ack");
+  auto c = part_colors();
+  ASSERT_EQ(c.size(), 2u);
+  EXPECT_EQ(c["Liver"], json::parse("[1.0, 0.0, 0.0]"));
+  ASSERT_EQ(c["Spleen"].size(), 3u);
+  EXPECT_NEAR(c["Spleen"][1].get<double>(), 0.2, 1e-12);
+  // The selected part's frames tint its own colour (the scene keeps it).
+  ASSERT_EQ(send({{"id", 7}, {"type", "layout"}, {"layout", {{"select", {{"label", 3}}}}}})["type"], "ack");
+  const Scene framed = s.take_frame(now).scene;
+  for (const ScenePart& p : framed.parts)
+    if (p.name == "Liver") {
+      ASSERT_TRUE(p.color);
+      EXPECT_NEAR(p.color->x, 1.0, 1e-12);
+      EXPECT_NEAR(p.color->y, Session::kHighlightMix * Session::kHighlightColor.y, 1e-12);
+      EXPECT_FALSE(p.transfer_function) << "no table more for the tint";
+    }
+  EXPECT_EQ(part_colors()["Liver"], json::parse("[1.0, 0.0, 0.0]"));
+  ASSERT_EQ(send({{"id", 8}, {"type", "parts"}, {"parts", {{{"label", 7}, {"color", {0.0, 1.0, 0.0}}}}}})["type"], "ack");
+  EXPECT_EQ(part_colors()["Spleen"], json::parse("[0.0, 1.0, 0.0]"));
+  EXPECT_EQ(send({{"id", 9}, {"type", "parts"}, {"parts", {{{"label", 7}, {"color", {2.0, 0.0, 0.0}}}}}})["field"], "parts[0].color[0]");
+  EXPECT_EQ(send({{"id", 10}, {"type", "parts"}, {"colors", "rainbow"}})["field"], "colors");
+  ASSERT_EQ(send({{"id", 11}, {"type", "parts"}, {"parts", {{{"label", 7}, {"color", nullptr}}}}})["type"], "ack");
+  EXPECT_TRUE(part_colors()["Spleen"].is_null());
+  ASSERT_EQ(send({{"id", 12}, {"type", "parts"}, {"colors", "none"}})["type"], "ack");
+  EXPECT_TRUE(part_colors()["Liver"].is_null());
   fs::remove_all(dir);
+}
+
+// A label the table gives no colour (or a map without a table) takes a palette colour, distinct
+// from its neighbours', the same every time.
+TEST(Session, PartsWithoutATableColourTakeAPaletteColour) {
+  Fixture f;
+  ASSERT_EQ(f.send({{"id", 1}, {"type", "open_volume"}, {"name", "phantom:32"}})["type"], "ack");
+  ASSERT_EQ(f.send({{"id", 2}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 3}}}}}})["type"], "ack");
+  ASSERT_EQ(f.send({{"id", 3}, {"type", "parts"}, {"colors", "table"}})["type"], "ack");
+  const json parts = f.send({{"id", 4}, {"type", "get_scene"}})["result"]["scene"]["parts"];
+  ASSERT_EQ(parts.size(), 3u);
+  std::vector<Vec3d> c;
+  for (const json& p : parts) {
+    ASSERT_EQ(p["color"].size(), 3u) << p.dump();
+    c.push_back({p["color"][0].get<double>(), p["color"][1].get<double>(), p["color"][2].get<double>()});
+    for (int k = 0; k < 3; ++k) EXPECT_TRUE(c.back()[k] >= 0 && c.back()[k] <= 1);
+  }
+  EXPECT_GT(length(c[0] - c[1]), 0.2);
+  EXPECT_GT(length(c[1] - c[2]), 0.2);
+  ASSERT_EQ(f.send({{"id", 5}, {"type", "parts"}, {"colors", "table"}})["type"], "ack");
+  EXPECT_EQ(f.send({{"id", 6}, {"type", "get_scene"}})["result"]["scene"]["parts"], parts);
 }
 
 }  // namespace

@@ -27,6 +27,9 @@ struct ScenePart {
   bool visible = true;
   double opacity = 1;  // scales the extinction, in [0, 10]
   std::optional<TransferFunction> transfer_function;  // replaces the scene's for this part
+  // Replaces its transfer function's colour (RGB in [0, 1]; the opacity stays the table's): a
+  // label's colour from its table, say.
+  std::optional<Vec3d> color;
 
   // Where the part is drawn: x -> rotation (x - pivot) + pivot + offset (rest frame to patient).
   Affine<double> motion() const { return {rotation, pivot + offset - rotation * pivot}; }

@@ -22,6 +22,9 @@ struct RenderPart {
   R opacity;   // multiplies the table's extinction
   int group;   // the group it is drawn in
   int slot;    // its label set in label_slot, or -1: no label test
+  // Its own colour, which replaces the table's where color_mix is 1 (0: the table's colour).
+  Vec3<R> color;
+  R color_mix;
 };
 
 // A cut plane in a group's index space: the group keeps dot(n, p) <= c (< c when strict).
@@ -89,6 +92,7 @@ struct FrameParams {
   int group_count;
   const RenderPlane<R>* planes;
   const RenderPart<R>* parts;
+  int part_colors;  // some part has its own colour (RenderPart::color_mix)
   // Label map (same grid as the volume; nearest lookup): label -> slot (its label set), and
   // label -> part (-1 where planes tell the parts of its set apart, or none draws it).
   const std::uint16_t* labels;

@@ -384,13 +384,18 @@ CompiledParts<R> compile_parts(const Scene& s) {
     c.groups.push_back(G);
     return int(c.groups.size()) - 1;
   };
-  auto add_part = [&](int table, double opacity, int group, int slot) {
+  auto add_part = [&](int table, double opacity, int group, int slot, const std::optional<Vec3d>& color = {}) {
     RenderPart<R> P;
     std::memset(static_cast<void*>(&P), 0, sizeof P);
     P.lut = table;
     P.opacity = R(opacity);
     P.group = group;
     P.slot = slot;
+    if (color) {
+      P.color = Vec3<R>(*color);
+      P.color_mix = R(1);
+      c.colored = true;
+    }
     c.parts.push_back(P);
     c.groups[std::size_t(group)].tf_mask |= 1u << table;
     return int(c.parts.size()) - 1;
@@ -461,7 +466,7 @@ CompiledParts<R> compile_parts(const Scene& s) {
       return true;
     };
     auto draw = [&](const std::vector<HalfSpace>& region, int slot, const Vec3d& llo, const Vec3d& lhi,
-                    const Affine<double>& rigid, int table, double opacity) {
+                    const Affine<double>& rigid, int table, double opacity, const std::optional<Vec3d>& color) {
       Vec3d lo = box_lo, hi = box_hi;
       if (slot >= 0)
         for (int a = 0; a < 3; ++a) lo[a] = std::max(lo[a], llo[a]), hi[a] = std::min(hi[a], lhi[a]);
@@ -477,12 +482,12 @@ CompiledParts<R> compile_parts(const Scene& s) {
           RenderGroup<R>& G = c.groups[std::size_t(gi)];
           for (int a = 0; a < 3; ++a) G.lo[a] = std::min(G.lo[a], R(lo[a])), G.hi[a] = std::max(G.hi[a], R(hi[a]));
         }
-        c.slot_part[std::size_t(slot)] = add_part(table, opacity, gi, slot);
+        c.slot_part[std::size_t(slot)] = add_part(table, opacity, gi, slot, color);
         grow_box(c.lo, c.hi, lo, hi, compose(rigid, i2p));
         return;
       }
       const int gi = add_group(rigid, lo, hi, int(c.parts.size()), slot >= 0);
-      add_part(table, opacity, gi, slot);
+      add_part(table, opacity, gi, slot, color);
       ConvexPolyhedron shape = ConvexPolyhedron::volume_box(g);
       for (const HalfSpace& h : region) {
         shape.clip(h);
@@ -510,7 +515,7 @@ CompiledParts<R> compile_parts(const Scene& s) {
       if (slot_of[i] >= 0) label_box(slot_sets[std::size_t(slot_of[i])], llo, lhi);
       const Drawn d{&p, ghost};
       draw(p.region, slot_of[i], llo, lhi, ghost ? Affine<double>{} : p.motion(), table_index(tables, table_of(s, d)),
-           ghost ? s.context_opacity : p.opacity);
+           ghost ? s.context_opacity : p.opacity, ghost ? std::nullopt : p.color);
     }
     if (draws_label_context(s)) {
       // Label 0 and every label no part lists: one more slot, drawn at rest.
@@ -520,7 +525,7 @@ CompiledParts<R> compile_parts(const Scene& s) {
       slot_sets.push_back({});
       slot_owner.push_back(-1);
       c.slot_part.push_back(-1);
-      draw({}, slot, box_lo, box_hi, Affine<double>{}, table_index(tables, context_table(s)), s.context_opacity);
+      draw({}, slot, box_lo, box_hi, Affine<double>{}, table_index(tables, context_table(s)), s.context_opacity, std::nullopt);
     }
     if (c.groups.empty()) {
       // Nothing drawn: one empty group keeps the arrays valid (its box is empty, no ray hits it).
@@ -546,7 +551,7 @@ CompiledParts<R> compile_parts(const Scene& s) {
       if (H.medium < 0) continue;
       const RenderPart<R>& Q = c.parts[std::size_t(H.part)];
       if (std::memcmp(&G.to_index, &H.to_index, sizeof G.to_index) == 0 && P.lut == Q.lut && P.opacity == Q.opacity &&
-          G.tf_mask == H.tf_mask)
+          P.color_mix == Q.color_mix && std::memcmp(&P.color, &Q.color, sizeof P.color) == 0 && G.tf_mask == H.tf_mask)
         G.medium = H.medium;
     }
     if (G.medium < 0) G.medium = int(i);
@@ -576,6 +581,7 @@ void set_parts(FrameParams<R>& fp, const CompiledParts<R>& c, const RenderGroup<
   fp.group_count = int(c.groups.size());
   fp.planes = planes;
   fp.parts = parts;
+  fp.part_colors = c.colored ? 1 : 0;
   fp.labels = labels;
   fp.label_slot = label_slot;
   fp.label_count = int(c.label_slot.size());

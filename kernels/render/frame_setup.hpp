@@ -65,6 +65,7 @@ struct CompiledParts {
   std::shared_ptr<const std::vector<std::uint16_t>> label_voxels;  // null without a label map
   std::uint64_t key = 0;  // digest of the arrays above (not of the label voxels: see labels_id)
   std::uint64_t labels_id = 0;
+  bool colored = false;  // some drawn part has its own colour
   // The drawn parts' extent in patient space (empty when lo > hi).
   Vec3d lo{0, 0, 0}, hi{-1, -1, -1};
 };

@@ -264,8 +264,9 @@ template <bool kLabels, class R>
 CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, const RayState<R>& s, Vec3<R> p, R v, LutEntry<R>& e) {
   const LutEntry<R>* lut = s.lut;
   R opacity = s.opacity;
+  int part = s.part;
   if (kLabels && s.labeled) {
-    const int part = part_at(fp, s.group, s.part, p);
+    part = part_at(fp, s.group, s.part, p);
     if (part < 0) return false;
     const RenderPart<R>& rp = fp.parts[part];
     lut = fp.lut + rp.lut * fp.lut_size;
@@ -273,6 +274,13 @@ CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, const RayState<R>& s, Vec3<
   }
   e = classify(fp, lut, v);
   e.sigma = e.sigma * opacity;
+  // A part's own colour replaces the table's (uniform per frame: no cost where no part has one).
+  if (fp.part_colors && part >= 0) {
+    const RenderPart<R>& rp = fp.parts[part];
+    e.r = e.r + (rp.color.x - e.r) * rp.color_mix;
+    e.g = e.g + (rp.color.y - e.g) * rp.color_mix;
+    e.b = e.b + (rp.color.z - e.b) * rp.color_mix;
+  }
   return true;
 }
 

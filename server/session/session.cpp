@@ -498,8 +498,39 @@ void Session::on(const api::SetCut& b, Call& call) {
   }
 }
 
+namespace {
+// Distinct colours for parts the label table gives none: hues a golden-ratio turn apart
+// (k = 1, 2, ...), saturation 0.6, value 0.95.
+Vec3d palette_color(int k) {
+  const double h = std::fmod(0.13 + 0.6180339887498949 * k, 1.0) * 6, s = 0.6, v = 0.95;
+  const int i = int(h) % 6;
+  const double f = h - std::floor(h), p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
+  const Vec3d c[6] = {{v, t, p}, {q, v, p}, {p, v, t}, {p, q, v}, {t, p, v}, {v, p, q}};
+  return c[i];
+}
+}  // namespace
+
 void Session::on(const api::SetParts& b, Call& call) {
   need_volume(call);
+  if (b.colors) {
+    if (!view_) throw ProtocolError("colors", "no cut (send cut first)");
+    std::vector<ScenePart>& parts = view_->parts();
+    for (std::size_t i = 0; i < parts.size(); ++i) {
+      ScenePart& p = parts[i];
+      p.color.reset();
+      if (*b.colors != "table") continue;
+      // The first of its labels the table colours; else a palette colour by label (by part
+      // where it has no labels).
+      for (int l : p.labels)
+        if (label_table_)
+          if (auto it = label_table_->find(l); it != label_table_->end() && it->second.color) {
+            const auto& rgb = *it->second.color;
+            p.color = Vec3d{rgb[0], rgb[1], rgb[2]};
+            break;
+          }
+      if (!p.color) p.color = palette_color(p.labels.empty() ? int(i) + 1 : p.labels.front());
+    }
+  }
   if (!b.parts.is_null()) {
     if (!view_) throw ProtocolError("parts", "no cut (send cut first)");
     apply_part_looks(b.parts, "parts", view_->parts(), *scene_.volume);
@@ -661,6 +692,7 @@ json Session::scene_document(std::uint64_t now_us) {
     json look = {{"part", i}, {"visible", parts[i].visible}, {"opacity", parts[i].opacity}};
     if (parts[i].transfer_function)
       look["transfer_function"] = cutaway::to_json(*parts[i].transfer_function);
+    if (parts[i].color) look["color"] = {parts[i].color->x, parts[i].color->y, parts[i].color->z};
     looks.push_back(look);
   }
   doc["parts"] = looks;
@@ -689,8 +721,13 @@ Scene Session::frame_scene(std::uint64_t now_us) {
   // shows what the panel selects. Where the scene already draws with kMaxTables different
   // transfer functions (a scene is checked against that at receipt) the tint could be one too
   // many: it is left out.
+  // A part with its own colour is tinted in that colour (no table more).
   if (view_ && layout_.selected >= 0 && std::size_t(layout_.selected) < s.parts.size() &&
-      scene_tables(s).size() < std::size_t(kMaxTables)) {
+      s.parts[std::size_t(layout_.selected)].color) {
+    Vec3d& c = *s.parts[std::size_t(layout_.selected)].color;
+    c = c * (1 - kHighlightMix) + kHighlightColor * kHighlightMix;
+  } else if (view_ && layout_.selected >= 0 && std::size_t(layout_.selected) < s.parts.size() &&
+             scene_tables(s).size() < std::size_t(kMaxTables)) {
     ScenePart& p = s.parts[std::size_t(layout_.selected)];
     TransferFunction tf = p.transfer_function.value_or(s.transfer_function);
     for (ColorPoint& c : tf.color) c.rgb = c.rgb * (1 - kHighlightMix) + kHighlightColor * kHighlightMix;

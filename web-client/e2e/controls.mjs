@@ -281,19 +281,48 @@ try {
     await controlsMatchScene(page, "after the label cut");
     await page.screenshot({ path: path.join(out, "controls-2-atlas.png") });
 
+    // Colour parts by label: every region its own colour (aal.nii.txt has none: the palette),
+    // a swatch beside each name, the image in colour; unticked, the transfer function's again.
+    const chroma = (info) => {
+      let s = 0, n = 0;
+      for (let i = 0; i < info.pixels.length; i += 4) {
+        const [r, g, b] = [info.pixels[i], info.pixels[i + 1], info.pixels[i + 2]];
+        if (r + g + b > 60) s += Math.max(r, g, b) - Math.min(r, g, b), n++;
+      }
+      return n ? s / n : 0;
+    };
+    const grey = chroma(await canvasInfo(page));
+    await page.locator("#part-colors").check();
+    await page.waitForFunction(() => (window.__cutaway.scene?.parts ?? []).every((p) => Array.isArray(p.color)), null, { timeout: 20000 }).catch(() => {});
+    await settle(page, 3000);
+    const colours = await page.evaluate(() => window.__cutaway.scene.parts.map((p) => (p.color ?? []).join(",")));
+    const swatches = await page.locator("#part-list .swatch").count();
+    const coloured = chroma(await canvasInfo(page));
+    check(colours.length === 116 && new Set(colours).size > 50 && swatches === 116 && coloured > grey + 20,
+      `Colour parts by label: ${new Set(colours).size} colours over 116 parts, ${swatches} swatches, the image's chroma ${grey.toFixed(0)} -> ${coloured.toFixed(0)}`);
+    await page.screenshot({ path: path.join(out, "controls-2-atlas-coloured.png") });
+    await page.locator("#part-colors").uncheck();
+    await page.waitForFunction(() => (window.__cutaway.scene?.parts ?? []).every((p) => p.color === undefined), null, { timeout: 20000 }).catch(() => {});
+    await settle(page, 3000);
+    check(chroma(await canvasInfo(page)) < grey + 5 && !(await page.locator("#part-colors").isChecked()),
+      "unticked, the parts take the transfer function's colours again");
+
     // The heavy scene, exploded and dragged: the server lowers the resolution below the preset's
     // 50 % to hold the panel's frame rate, the view says it is refining, and the still (100 %)
     // replaces the drafts when the drag ends.
     check(await page.locator("#target-fps").inputValue() === "15", "the panel holds 15 frames/s while moving by default");
     await page.locator("#explode").fill("1");
     await settle(page, 3000);
+    // The still before the drag: over 2.5 s, the still after it is previewed; under 1.5 s, not.
+    const stillMs = await page.evaluate(() => (window.__cutaway.lastHeader.renderEndUs - window.__cutaway.lastHeader.renderStartUs) / 1000);
     const box = await page.locator("#view").boundingBox();
     const cx = box.x + box.width / 2, cy = box.y + box.height / 2;
     await page.evaluate(() => {
       window.__drag = [];
       window.__dragTimer = setInterval(() => {
         const h = window.__cutaway.lastHeader;
-        window.__drag.push({ still: h.still, percent: h.resolutionPercent, refining: !document.getElementById("refining").hidden });
+        window.__drag.push({ still: h.still, preview: h.preview, percent: h.resolutionPercent, up: !!window.__up,
+          refining: !document.getElementById("refining").hidden, status: document.getElementById("st-quality").textContent });
       }, 50);
     });
     await page.mouse.move(cx, cy);
@@ -303,16 +332,24 @@ try {
       await page.waitForTimeout(33);
     }
     await page.mouse.up();
-    const drag = await page.evaluate(() => {
-      clearInterval(window.__dragTimer);
-      return window.__drag;
-    });
-    const moving = drag.filter((d) => !d.still);
+    await page.evaluate(() => (window.__up = true));
+    const drag = await page.evaluate(() => window.__drag.slice());
+    const moving = drag.filter((d) => !d.still && !d.preview);
     const lowest = Math.min(...moving.map((d) => d.percent));
     check(moving.length > 0 && lowest < 50, `dragging the 116 exploded regions renders below 50 % to hold the rate (lowest ${lowest} %)`);
     check(moving.some((d) => d.refining) && moving.every((d) => d.refining), "the view says 'refining' over every draft frame");
     // The drag's last moves may still be in flight at mouse-up: their draft comes, then their still.
     await settle(page, 5000);
+    const after = await page.evaluate(() => {
+      clearInterval(window.__dragTimer);
+      return window.__drag.filter((d) => d.up);
+    });
+    const previews = after.filter((d) => d.preview);
+    if (stillMs > 2500)
+      check(previews.length > 0 && previews.every((d) => d.percent === 100 && d.refining && d.status.startsWith("preview")),
+        `a still of ${(stillMs / 1000).toFixed(1)} s is previewed at full resolution, 'refining' and 'preview' shown (${previews.length} samples)`);
+    else if (stillMs < 1500) check(previews.length === 0, `a still of ${(stillMs / 1000).toFixed(1)} s has no preview`);
+    else console.log(`note: the still took ${(stillMs / 1000).toFixed(1)} s, near the 2-s preview bar: ${previews.length} preview samples, not checked`);
     const stillCame = await page.evaluate(() => window.__cutaway.lastHeader.still);
     const end = await page.evaluate(() => [window.__cutaway.lastHeader.resolutionPercent, document.getElementById("refining").hidden]);
     check(stillCame && end[0] === 100 && end[1], `the still follows at full resolution and the hint goes (${end[0]} %, hint hidden: ${end[1]})`);

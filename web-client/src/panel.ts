@@ -38,6 +38,8 @@ onScene((scene) => {
   setRange("k-spacing", c.spacing);
   setRange("k-return", c.ret);
   setRange("context", c.context);
+  // Checked where the parts have their own colours (`colors: "table"`, or a script's).
+  $<HTMLInputElement>("part-colors").checked = Array.isArray(scene?.parts) && scene.parts.some((p: any) => Array.isArray(p?.color));
   if (!app.windowDragging) showWindow(c.window);
   renderPartList();
   if (scene?.volume) {
@@ -76,7 +78,15 @@ function renderPartList(): void {
     box.type = "checkbox";
     box.checked = looks[p.part]?.visible !== false;
     box.addEventListener("change", () => void change("parts", { parts: [{ part: p.part, visible: box.checked }] }));
-    label.append(box, ` ${p.name}`);
+    label.append(box, " ");
+    const rgb = looks[p.part]?.color;
+    if (Array.isArray(rgb)) {
+      const sw = document.createElement("span");
+      sw.className = "swatch";
+      sw.style.background = `rgb(${rgb.map((v: number) => Math.round(255 * v)).join(",")})`;
+      label.append(sw);
+    }
+    label.append(p.name);
     if (p.part === app.selected) label.classList.add("sel");
     label.addEventListener("dblclick", () => void select(p.part));
     list.append(label);
@@ -249,6 +259,15 @@ function setVisibility(visible: (part: number) => boolean): void {
   }
   void change("parts", { parts: app.parts.map((p) => ({ part: p.part, visible: visible(p.part) })) });
 }
+$("part-colors").addEventListener("change", () => {
+  const box = $<HTMLInputElement>("part-colors");
+  if (!app.parts.length) {
+    box.checked = false;
+    toast("Cut the volume first (Cut slabs, Cut box or One part per label).");
+    return;
+  }
+  void change("parts", { colors: box.checked ? "table" : "none" });
+});
 $("parts-all").addEventListener("click", () => setVisibility(() => true));
 $("parts-none").addEventListener("click", () => setVisibility(() => false));
 $("parts-isolate").addEventListener("click", () => {
