@@ -63,8 +63,12 @@ try:
             check(e.field == "factor" and e.code == "invalid" and "0.001" in e.message, f"zoom(0) raises CutawayError naming the field ({e})")
         check(c.cut({"slabs": {"axis": "z", "count": 3}}) == 3, "cut into 3 slabs")
         c.layout(factor=1, animation=0)
+        c.parts(colors="table", parts=[{"part": 1, "color": [0, 0.5, 1]}])
         scene = c.get_scene()
         check(scene["cut"]["slabs"]["count"] == 3, "get_scene keeps the cut")
+        colors = [p.get("color") for p in scene["parts"]]
+        check(len(colors) == 3 and colors[1] == [0, 0.5, 1] and all(isinstance(x, list) and len(x) == 3 for x in colors),
+              f"parts(colors='table') colours every slab (a palette: slabs have no labels), one its own ({colors})")
     with Client(url) as d:
         d.set_scene(scene)
         d.size(96, 64)

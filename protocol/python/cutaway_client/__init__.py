@@ -345,12 +345,18 @@ class Client:
         """layout(factor=1, explode=0.5, select={"part": 2}, animation=0.4)."""
         self.request("layout", layout=layout, **({"animation": animation} if animation is not None else {}))
 
-    def parts(self, parts: Optional[List[Dict[str, Any]]] = None, context_opacity: Optional[float] = None) -> None:
+    def parts(self, parts: Optional[List[Dict[str, Any]]] = None, context_opacity: Optional[float] = None,
+              colors: Optional[str] = None) -> None:
+        """The look of parts: parts=[{"label": 37, "visible": False}, {"part": 2, "color": [1, 0, 0]}];
+        colors="table" gives every part its label table's colour (a palette colour where it has none),
+        colors="none" takes the colours away."""
         fields: Dict[str, Any] = {}
         if parts is not None:
             fields["parts"] = parts
         if context_opacity is not None:
             fields["context_opacity"] = context_opacity
+        if colors is not None:
+            fields["colors"] = colors
         self.request("parts", **fields)
 
     def quality(self, interactive: Optional[str] = None, still: Optional[str] = None, idle: Optional[float] = None) -> None:
