@@ -1,6 +1,6 @@
 // SPDX-License-Identifier: Apache-2.0
 // The README's screenshot: the web client showing AAL (116 labels) over Colin27 (mricron-data),
-// one part per label, exploded, driven through the controls as a user would.
+// one part per label, coloured by label, exploded, driven through the controls as a user would.
 // Usage: node e2e/readme-shot.mjs [cutaway-server] [out.png]
 import { chromium } from "playwright-core";
 import { spawn } from "node:child_process";
@@ -26,6 +26,7 @@ try {
   await page.locator("#preset").selectOption("MR-Default");
   await page.locator("#cut-labels").click();
   await page.waitForFunction(() => window.__cutaway.parts.length > 100, null, { timeout: 60000 });
+  await page.locator("#part-colors").check(); // every region its own colour (the palette: aal.nii.txt has none)
   await page.locator("#context").fill("0.15");
   await page.locator("#context").dispatchEvent("change");
   await page.locator("#explode").fill("0.8");

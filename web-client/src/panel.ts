@@ -42,12 +42,18 @@ onScene((scene) => {
   $<HTMLInputElement>("part-colors").checked = Array.isArray(scene?.parts) && scene.parts.some((p: any) => Array.isArray(p?.color));
   if (!app.windowDragging) showWindow(c.window);
   renderPartList();
-  if (scene?.volume) {
+  // The Volume menu follows the scene's volume when that changes, not on every scene: a choice
+  // the user is making there (before Open) is not taken back by a scene event.
+  if (scene?.volume && scene.volume !== shownVolume) {
     const vsel = $<HTMLSelectElement>("volume");
-    if ([...vsel.options].some((o) => o.value === scene.volume)) vsel.value = scene.volume;
+    if ([...vsel.options].some((o) => o.value === scene.volume)) {
+      vsel.value = scene.volume;
+      shownVolume = scene.volume;
+    }
   }
   tfEditor.draw();
 });
+let shownVolume = "";
 onVolume(() => {
   fillWindowPresets();
   tfEditor.draw();
