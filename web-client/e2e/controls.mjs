@@ -181,6 +181,20 @@ try {
   await page.waitForTimeout(400);
   const reset = await letters();
   check(reset.split(" ").some((l) => l.length > 1), `Reset returns to the oblique start view (${reset})`);
+  // The help over a tool: Escape closes the help (not the tool), and keys do not reach the view
+  // behind it; a second Escape ends the tool.
+  await page.locator("#view").focus();
+  await page.keyboard.press("p");
+  await page.keyboard.press("?");
+  const helpOpen = await page.evaluate(() => document.getElementById("help").open);
+  await page.keyboard.press("m"); // behind the modal: no tool change
+  await page.keyboard.press("Escape");
+  const afterEsc = await page.evaluate(() => [document.getElementById("help").open, document.getElementById("plane-tool").getAttribute("aria-pressed"),
+    document.getElementById("measure-tool").getAttribute("aria-pressed")]);
+  await page.keyboard.press("Escape");
+  const toolAfter = await page.locator("#plane-tool").getAttribute("aria-pressed");
+  check(helpOpen && afterEsc.join(" ") === "false true false" && toolAfter === "false",
+    `? opens the help over the plane tool, keys stay out of the view, Escape closes the help, a second ends the tool (${helpOpen} ${afterEsc.join(" ")} ${toolAfter})`);
   await settle(page);
   // A click on the view names what it met beside the pointer.
   const lit = (await litPixelNearCentre(page)) ?? [0.5, 0.5];

@@ -59,10 +59,13 @@ try {
         const mods = pick([[], [], ["Shift"], ["Control"]]);
         for (const m of mods) await page.keyboard.down(m);
         await page.mouse.move(x, y);
-        await page.mouse.down({ button: pick(["left", "left", "right", "middle"]) });
+        // The button pressed is the one released: a middle or right button left down made every
+        // later left press a chord (no pointerdown), as no user's hand does for long.
+        const button = pick(["left", "left", "right", "middle"]);
+        await page.mouse.down({ button });
         const n = 2 + Math.floor(random() * 12);
         for (let i = 1; i <= n; ++i) await page.mouse.move(x + (random() - 0.5) * 300, y + (random() - 0.5) * 300);
-        await page.mouse.up();
+        await page.mouse.up({ button });
         for (const m of mods) await page.keyboard.up(m);
       } else if (what === "wheel") {
         const [x, y] = at();

@@ -239,12 +239,21 @@ const help = $<HTMLDialogElement>("help");
 $("help-button").addEventListener("click", () => help.showModal());
 
 window.addEventListener("keydown", (e) => {
+  // While the help is open (a modal: the view behind it takes no input) only "?" acts, closing
+  // it; Escape is the dialog's own (it closes it), never a tool's.
+  if (help.open) {
+    if (e.key === "?") {
+      help.close();
+      e.preventDefault();
+    }
+    return;
+  }
   const t = e.target as HTMLElement;
   if (t && (t.tagName === "INPUT" || t.tagName === "SELECT" || t.tagName === "TEXTAREA") && t !== canvas) return;
   const step = 5;
   const k = e.key;
   if (k !== "?" && k !== "Escape" && k !== "Tab" && refuseOffline()) return;
-  if (k === "?") help.open ? help.close() : help.showModal();
+  if (k === "?") help.showModal();
   else if (k.startsWith("Arrow")) {
     const dx = k === "ArrowLeft" ? -1 : k === "ArrowRight" ? 1 : 0, dy = k === "ArrowUp" ? -1 : k === "ArrowDown" ? 1 : 0;
     if (e.shiftKey) api.fire("pan", { dx: dx * 0.05, dy: -dy * 0.05 });
