@@ -74,8 +74,21 @@ try:
                 check(http_get(port, path)[0] == 200, f"{path} answers 200")
             status, body = http_get(port, "/")
             check(status == 200 and "<canvas" in body, "the web client is served at /")
-            status, body = http_get(port, "/js/main.js")
-            check(status == 200 and "WebSocket" in body, "its script is served")
+            # Its script and every module that imports, transitively (main.js wires the others).
+            served, todo, missing, text = set(), ["main.js"], [], ""
+            while todo:
+                name = todo.pop()
+                if name in served:
+                    continue
+                served.add(name)
+                status, body = http_get(port, "/js/" + name)
+                if status != 200:
+                    missing.append(f"{name} {status}")
+                    continue
+                text += body
+                todo += re.findall(r'(?:from|import)\s*"\./([\w.-]+\.js)"', body)
+            check(not missing and len(served) > 1 and "new WebSocket" in text,
+                  f"its script and the {len(served)} modules it imports are served ({', '.join(missing) or 'all 200'})")
             sys.path.insert(0, os.path.join(root, "protocol", "python"))
             try:
                 from cutaway_client import Client
