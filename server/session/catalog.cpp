@@ -113,6 +113,16 @@ std::vector<VolumeEntry> Catalog::list() const {
   return *listed_;
 }
 
+namespace {
+VolumeEntry entry(std::string name, std::uint64_t bytes, std::string kind) {
+  VolumeEntry e;
+  e.name = std::move(name);
+  e.bytes = bytes;
+  e.kind = std::move(kind);
+  return e;
+}
+}  // namespace
+
 std::vector<VolumeEntry> Catalog::walk() const {
   std::vector<VolumeEntry> out;
   std::map<std::string, std::uint64_t> dicom;  // folders holding DICOM files, their bytes
@@ -132,7 +142,7 @@ std::vector<VolumeEntry> Catalog::walk() const {
         const std::string path = it->path().string();
         const bool nifti = rel.find(".nii") != std::string::npos || rel.find(".hdr") != std::string::npos;
         const bool labels = (nifti && nifti_is_label_map(path)) || !io::read_label_table_beside(path, dir_).empty();
-        out.push_back({to_utf8(rel), std::uint64_t(it->file_size(ec)), labels ? "labels" : "volume", {}, {}, 0, {}, {}, {}});
+        out.push_back(entry(to_utf8(rel), std::uint64_t(it->file_size(ec)), labels ? "labels" : "volume"));
       }
       else if (dicom_supported() && is_dicom_image_file(it->path().string()))
         dicom[it->path().parent_path().lexically_relative(dir_).string()] += std::uint64_t(it->file_size(ec));
@@ -142,16 +152,22 @@ std::vector<VolumeEntry> Catalog::walk() const {
   for (const auto& [folder, bytes] : dicom) {
     try {
       const std::vector<DicomSeriesInfo> series = list_dicom_series((fs::path(dir_) / folder).string());
-      for (const DicomSeriesInfo& info : series)
-        out.push_back({to_utf8(series.size() == 1 ? folder : folder + "?series=" + info.uid), bytes / series.size(), "volume",
-                       to_utf8(info.modality), to_utf8(info.description), info.slices, to_utf8(info.study_uid),
-                       to_utf8(info.study_date), to_utf8(info.study_description)});
+      for (const DicomSeriesInfo& info : series) {
+        VolumeEntry e = entry(to_utf8(series.size() == 1 ? folder : folder + "?series=" + info.uid), bytes / series.size(), "volume");
+        e.modality = to_utf8(info.modality);
+        e.description = to_utf8(info.description);
+        e.slices = info.slices;
+        e.study_uid = to_utf8(info.study_uid);
+        e.study_date = to_utf8(info.study_date);
+        e.study_description = to_utf8(info.study_description);
+        out.push_back(std::move(e));
+      }
     } catch (const VolumeError&) {
       // Files that make no series are not offered.
     }
   }
   std::sort(out.begin(), out.end(), [](const VolumeEntry& a, const VolumeEntry& b) { return a.name < b.name; });
-  for (const char* p : {"phantom:128", "phantom:256"}) out.push_back({p, 0, "volume", {}, {}, 0, {}, {}, {}});
+  for (const char* p : {"phantom:128", "phantom:256"}) out.push_back(entry(p, 0, "volume"));
   return out;
 }
 

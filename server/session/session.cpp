@@ -12,6 +12,7 @@
 #include "kernels/core/error.hpp"
 #include "kernels/render/frame_setup.hpp"
 #include "kernels/render/pick.hpp"
+#include "protocol/json_checks.hpp"
 
 namespace cutaway::server {
 
@@ -514,22 +515,18 @@ void Session::on(const api::SetParts& b, Call& call) {
   need_volume(call);
   if (b.colors) {
     if (!view_) throw ProtocolError("colors", "no cut (send cut first)");
+    // The first of a part's labels the table colours; else a palette colour by label (by part
+    // where it has no labels).
+    const auto table_color = [&](const ScenePart& p, int index) -> Vec3d {
+      if (label_table_)
+        for (int l : p.labels)
+          if (auto it = label_table_->find(l); it != label_table_->end() && it->second.color)
+            return {(*it->second.color)[0], (*it->second.color)[1], (*it->second.color)[2]};
+      return palette_color(p.labels.empty() ? index + 1 : p.labels.front());
+    };
     std::vector<ScenePart>& parts = view_->parts();
-    for (std::size_t i = 0; i < parts.size(); ++i) {
-      ScenePart& p = parts[i];
-      p.color.reset();
-      if (*b.colors != "table") continue;
-      // The first of its labels the table colours; else a palette colour by label (by part
-      // where it has no labels).
-      for (int l : p.labels)
-        if (label_table_)
-          if (auto it = label_table_->find(l); it != label_table_->end() && it->second.color) {
-            const auto& rgb = *it->second.color;
-            p.color = Vec3d{rgb[0], rgb[1], rgb[2]};
-            break;
-          }
-      if (!p.color) p.color = palette_color(p.labels.empty() ? int(i) + 1 : p.labels.front());
-    }
+    for (std::size_t i = 0; i < parts.size(); ++i)
+      parts[i].color = *b.colors == "table" ? std::optional<Vec3d>(table_color(parts[i], int(i))) : std::nullopt;
   }
   if (!b.parts.is_null()) {
     if (!view_) throw ProtocolError("parts", "no cut (send cut first)");
@@ -692,7 +689,7 @@ json Session::scene_document(std::uint64_t now_us) {
     json look = {{"part", i}, {"visible", parts[i].visible}, {"opacity", parts[i].opacity}};
     if (parts[i].transfer_function)
       look["transfer_function"] = cutaway::to_json(*parts[i].transfer_function);
-    if (parts[i].color) look["color"] = {parts[i].color->x, parts[i].color->y, parts[i].color->z};
+    if (parts[i].color) look["color"] = json_checks::vec3_json(*parts[i].color);
     looks.push_back(look);
   }
   doc["parts"] = looks;
@@ -722,13 +719,11 @@ Scene Session::frame_scene(std::uint64_t now_us) {
   // transfer functions (a scene is checked against that at receipt) the tint could be one too
   // many: it is left out.
   // A part with its own colour is tinted in that colour (no table more).
-  if (view_ && layout_.selected >= 0 && std::size_t(layout_.selected) < s.parts.size() &&
-      s.parts[std::size_t(layout_.selected)].color) {
-    Vec3d& c = *s.parts[std::size_t(layout_.selected)].color;
-    c = c * (1 - kHighlightMix) + kHighlightColor * kHighlightMix;
-  } else if (view_ && layout_.selected >= 0 && std::size_t(layout_.selected) < s.parts.size() &&
-             scene_tables(s).size() < std::size_t(kMaxTables)) {
-    ScenePart& p = s.parts[std::size_t(layout_.selected)];
+  if (!view_ || layout_.selected < 0 || std::size_t(layout_.selected) >= s.parts.size()) return s;
+  ScenePart& p = s.parts[std::size_t(layout_.selected)];
+  if (p.color) {
+    *p.color = *p.color * (1 - kHighlightMix) + kHighlightColor * kHighlightMix;
+  } else if (scene_tables(s).size() < std::size_t(kMaxTables)) {
     TransferFunction tf = p.transfer_function.value_or(s.transfer_function);
     for (ColorPoint& c : tf.color) c.rgb = c.rgb * (1 - kHighlightMix) + kHighlightColor * kHighlightMix;
     p.transfer_function = std::move(tf);
@@ -784,9 +779,15 @@ double rendered_pixels(const Scene& s) {
 }
 }  // namespace
 
+// The preview's quality: the standard preset (the still's resolution scale is set per frame).
+static const Quality& preview_quality() {
+  static const Quality q = quality_preset("standard");
+  return q;
+}
+
 bool Session::wants_preview(const Scene& s) const {
   if (still_s_per_pixel_ <= 0 || still_s_per_pixel_ * rendered_pixels(s) <= kPreviewAfter) return false;
-  const Quality p = quality_preset("standard");
+  const Quality& p = preview_quality();
   return still_.step_voxels < p.step_voxels || (still_.shading && !p.shading) || still_.double_precision ||
          still_.lut_size > p.lut_size;
 }
@@ -833,7 +834,7 @@ FrameJob Session::take_frame(std::uint64_t now_us) {
     const bool preview = still && !preview_rendered_ && wants_preview(job.scene);
     preview_rendered_ = preview_rendered_ || still;
     if (preview) {
-      job.scene.quality = quality_preset("standard");
+      job.scene.quality = preview_quality();
       job.scene.quality.resolution_scale = still_.resolution_scale;
       still = false;
     }

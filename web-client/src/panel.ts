@@ -24,6 +24,8 @@ const tfEditor = new OpacityEditor($<HTMLCanvasElement>("tf-editor"), app, () =>
 
 
 onScene((scene) => {
+  // A selection on its way to the server outlives scenes sent before it arrived.
+  if (pendingSelect !== null) app.selected = pendingSelect;
   showSelected(app.selected);
   const c = controlsOfScene(scene);
   showSelect("preset", c.preset);
@@ -66,10 +68,17 @@ function showSelected(part: number): void {
 
 // Selects a part (-1: none): the panel at once, the image (its tint, the layout's focus) when
 // the server has it.
+let pendingSelect: number | null = null;
 export async function select(part: number): Promise<void> {
   showSelected(part);
   renderPartList();
-  if (app.parts.length) await sendLayout();
+  if (!app.parts.length) return;
+  pendingSelect = part;
+  try {
+    await sendLayout();
+  } finally {
+    if (pendingSelect === part) pendingSelect = null;
+  }
 }
 
 function renderPartList(): void {
@@ -258,18 +267,19 @@ $("part-search").addEventListener("input", renderPartList);
 $("context").addEventListener("change", () => void change("parts", { context_opacity: +$<HTMLInputElement>("context").value }));
 
 // Show all, hide all, isolate the selected part: one `parts` request for every part.
+// False (and the user told what to do) where there are no parts yet.
+function haveParts(): boolean {
+  if (!app.parts.length) toast("Cut the volume first (Cut slabs, Cut box or One part per label).");
+  return app.parts.length > 0;
+}
 function setVisibility(visible: (part: number) => boolean): void {
-  if (!app.parts.length) {
-    toast("Cut the volume first (Cut slabs, Cut box or One part per label).");
-    return;
-  }
+  if (!haveParts()) return;
   void change("parts", { parts: app.parts.map((p) => ({ part: p.part, visible: visible(p.part) })) });
 }
 $("part-colors").addEventListener("change", () => {
   const box = $<HTMLInputElement>("part-colors");
-  if (!app.parts.length) {
+  if (!haveParts()) {
     box.checked = false;
-    toast("Cut the volume first (Cut slabs, Cut box or One part per label).");
     return;
   }
   void change("parts", { colors: box.checked ? "table" : "none" });
