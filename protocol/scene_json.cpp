@@ -146,7 +146,7 @@ json to_json(const Camera& c) {
 
 Quality quality_from_json(const json& j, const std::string& field) {
   only_keys(j, field, {"preset", "step", "resolution_scale", "shading", "jitter", "interpolation", "termination",
-                       "empty_space_skipping", "lut_size", "target_fps"});
+                       "empty_space_skipping", "lut_size", "classification", "target_fps"});
   Quality q = quality_preset("standard");
   if (j.contains("preset")) {
     const std::string name = string(j["preset"], field + ".preset");
@@ -165,6 +165,11 @@ Quality quality_from_json(const json& j, const std::string& field) {
   if (j.contains("termination")) q.termination_opacity = number(j["termination"], field + ".termination", 0.5, 1);
   if (j.contains("empty_space_skipping")) q.empty_space_skipping = boolean(j["empty_space_skipping"], field + ".empty_space_skipping");
   if (j.contains("lut_size")) q.lut_size = int(integer(j["lut_size"], field + ".lut_size", 2, 65536));
+  if (j.contains("classification")) {
+    const std::string c = string(j["classification"], field + ".classification");
+    if (c != "post" && c != "pre-integrated" && c != "auto") bad(field + ".classification", "must be post, pre-integrated or auto");
+    q.classification = classification_from_name(c);
+  }
   if (j.contains("target_fps")) q.target_fps = number(j["target_fps"], field + ".target_fps", 0, 240);
   return q;
 }
@@ -178,7 +183,8 @@ json to_json(const Quality& q) {
           {"interpolation", q.interpolation == Interpolation::Hardware ? "hardware" : "software"},
           {"termination", q.termination_opacity},
           {"empty_space_skipping", q.empty_space_skipping},
-          {"lut_size", q.lut_size}};
+          {"lut_size", q.lut_size},
+          {"classification", classification_name(q.classification)}};
   if (q.target_fps > 0) j["target_fps"] = q.target_fps;  // absent when off: documents stay as they were
   return j;
 }

@@ -26,14 +26,11 @@ RayResult<R> trace(const Scene& s, int px, int py) {
   internal_size(s, w, h);
   FrameParams<R> fp = make_frame_params<R>(s, w, h);
   const auto tables = scene_tables(s);
-  const Lut<R> lut = bake_tables<R>(tables, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
+  const Lut<R> lut = bake_scene_tables<R>(s);
   const CompiledParts<R> parts = compile_parts<R>(s);
   set_parts(fp, parts, parts.groups.data(), parts.planes.data(), parts.parts.data(),
             parts.label_voxels ? parts.label_voxels->data() : nullptr, parts.label_slot.data(), parts.label_part.data());
-  fp.lut = lut.entries.data();
-  fp.lut_size = lut.size;
-  fp.lut_lo = R(lut.lo);
-  fp.lut_scale = R(lut.scale);
+  set_tables(fp, lut, lut.entries.data());
   Occupancy occ;
   std::shared_ptr<const BrickGrid> grid;
   if (s.quality.empty_space_skipping) {
@@ -68,13 +65,14 @@ Scene single_ray(VolumePtr v, TransferFunction tf, Vec3d through, Vec3d dir, dou
 
 double expected_alpha(double a, double length_mm, double unit = 1.0) { return 1 - std::pow(1 - a, length_mm / unit); }
 
-class UniformBox : public ::testing::TestWithParam<std::tuple<double, double>> {};
+class UniformBox : public ::testing::TestWithParam<std::tuple<double, double, Classification>> {};
 
 TEST_P(UniformBox, HeadOnOpacityMatchesTheClosedForm) {
-  const auto [step, a] = GetParam();
+  const auto [step, a, classification] = GetParam();
   // 4 x 4 x 8 voxels of 1 mm: the ray crosses 8 mm along z.
   const VolumePtr v = test::uniform_volume<std::uint8_t>({4, 4, 8}, 100);
-  const Scene s = single_ray(v, test::constant_tf(a), {1.5, 1.5, 3.5}, {0, 0, 1}, step);
+  Scene s = single_ray(v, test::constant_tf(a), {1.5, 1.5, 3.5}, {0, 0, 1}, step);
+  s.quality.classification = classification;
   const double want = expected_alpha(a, 8.0);
   const RayResult<float> f = trace<float>(s, 0, 0);
   const RayResult<double> d = trace<double>(s, 0, 0);
@@ -88,8 +86,9 @@ TEST_P(UniformBox, HeadOnOpacityMatchesTheClosedForm) {
 }
 
 INSTANTIATE_TEST_SUITE_P(StepsAndOpacities, UniformBox,
-                         ::testing::Combine(::testing::Values(1e-3, 0.01, 0.1, 0.37, 0.5, 1.0, 2.0, 4.0),
-                                            ::testing::Values(0.0, 1e-7, 0.5, 1 - 1e-7, 1.0)));
+                         ::testing::Combine(::testing::Values(1e-3, 0.01, 0.1, 0.37, 0.5, 1.0, 2.0, 4.0, 16.0),
+                                            ::testing::Values(0.0, 1e-7, 0.5, 1 - 1e-7, 1.0),
+                                            ::testing::Values(Classification::Post, Classification::PreIntegrated)));
 
 TEST(Analytic, UnitDistanceScalesOpacity) {
   const VolumePtr v = test::uniform_volume<std::uint8_t>({4, 4, 8}, 100);
@@ -261,6 +260,7 @@ TEST(Analytic, SkippingAndTerminationChangeAtMostOneLevel) {
   s.width = s.height = 128;
   s.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
   s.quality = quality_preset("standard");
+  s.quality.classification = Classification::Post;  // PreIntegration.SkippingLeavesOutOnlyEmptySpace
   s.quality.termination_opacity = 1;
   s.quality.empty_space_skipping = false;
   auto r = make_renderer("cpu");
@@ -294,6 +294,195 @@ TEST(Analytic, JitterIsDeterministicPerFrameAndUnbiased) {
   EXPECT_EQ(compare(j1, j1b).max_abs_err, 0);
   EXPECT_GT(compare(j1, j2).max_abs_err, 0);
   EXPECT_GT(compare(j1, plain).psnr_db, 30);
+}
+
+// Pre-integrated classification (docs/RENDERING.md, Classification table).
+
+// 4 x 4 x 64 voxels of 1 mm whose value rises by `per_voxel` per voxel along z: trilinear
+// interpolation keeps it exactly linear along a ray in z, the case pre-integration's model holds.
+VolumePtr ramp_volume(double per_voxel) {
+  VolumeGeometry g;
+  g.dims = {4, 4, 64};
+  g.spacing = {1, 1, 1};
+  auto data = Volume::allocate(g, ScalarType::U16);
+  auto* p = reinterpret_cast<std::uint16_t*>(data.get());
+  for (std::int64_t z = 0; z < 64; ++z)
+    for (std::int64_t i = 0; i < 16; ++i) p[z * 16 + i] = std::uint16_t(std::lround(per_voxel * double(z)));
+  return Volume::create(g, ScalarType::U16, std::move(data), "ramp");
+}
+
+// Opacity 0 below 1000, rising linearly to `peak` at 1030 and falling back to 0 at 1060: a
+// feature 0.6 voxel thick on the ramp of 100 per voxel, thinner than any usual step.
+TransferFunction spike_tf(double peak, double unit = 1.0) {
+  TransferFunction tf;
+  tf.name = "spike";
+  tf.opacity = {{1000, 0}, {1030, peak}, {1060, 0}};
+  tf.color = {{0, {1, 1, 1}}, {7000, {1, 1, 1}}};
+  tf.unit_distance_mm = unit;
+  return tf;
+}
+
+// The ray's opacity through the spike on a ramp of g per mm, in closed form: the optical depth
+// is (1/g) times the integral of -log(1 - alpha(v)) over v, each flank of width 30 giving
+// 30 (A + (1 - A) log(1 - A)) / A for peak A.
+double spike_alpha(double peak, double g, double unit = 1.0) {
+  // (A + (1 - A) log(1 - A)) / A = A/2 + A^2/6 + A^3/12 + ...: the series where the closed form
+  // cancels.
+  const double A = peak;
+  const double flank = 30 * (A < 1e-3 ? A / 2 + A * A / 6 + A * A * A / 12 : A < 1 ? (A + (1 - A) * std::log1p(-A)) / A : 1);
+  return -std::expm1(-2 * flank / (g * unit));
+}
+
+Scene spike_ray(double step, Classification c, double peak = 0.6, double unit = 1.0) {
+  Scene s = single_ray(ramp_volume(100), spike_tf(peak, unit), {1.5, 1.5, 31.5}, {0, 0, 1}, step);
+  s.quality.classification = c;
+  s.quality.lut_size = 65536;  // the table's own error (it is linear in extinction) out of the way
+  return s;
+}
+
+TEST(PreIntegration, ALinearRampThroughAThinFeatureMatchesTheClosedForm) {
+  const double want = spike_alpha(0.6, 100);  // about 0.0083: a feature a post sample can miss
+  double worst_post = 0;
+  for (const double step : {0.25, 0.5, 1.0, 2.0, 4.0, 16.0}) {
+    SCOPED_TRACE(step);
+    EXPECT_NEAR(trace<double>(spike_ray(step, Classification::PreIntegrated), 0, 0).alpha, want, 2e-3 * want);
+    EXPECT_NEAR(trace<float>(spike_ray(step, Classification::PreIntegrated), 0, 0).alpha, want, 5e-3 * want);
+    worst_post = std::max(worst_post, std::fabs(trace<double>(spike_ray(step, Classification::Post), 0, 0).alpha - want));
+  }
+  EXPECT_GT(worst_post, 0.3 * want) << "post classification misses or overweights the feature at coarse steps";
+}
+
+TEST(PreIntegration, NoNanOrInfinityAtExtremeOpacitiesUnitsAndSegments) {
+  for (const double peak : {0.0, 1e-7, 1 - 1e-7, 1.0})
+    for (const double unit : {1e-6, 1e-3, 1.0, 1e3, 1e6})
+      for (const double step : {1e-3, 0.5, 16.0}) {
+        SCOPED_TRACE(testing::Message() << "peak " << peak << " unit " << unit << " step " << step);
+        const Scene s = spike_ray(step, Classification::PreIntegrated, peak, unit);
+        const RayResult<float> f = trace<float>(s, 0, 0);
+        const RayResult<double> d = trace<double>(s, 0, 0);
+        for (const double x : {double(f.alpha), double(f.color.x), d.alpha, d.color.x}) {
+          EXPECT_TRUE(std::isfinite(x));
+          EXPECT_GE(x, 0);
+          EXPECT_LE(x, 1 + 1e-6);
+        }
+        if (peak == 0) EXPECT_EQ(f.alpha, 0.f);
+        // Opacity 1 at one point is an integrable singularity of the extinction (the closed form
+        // holds), but a table entry that lands on it is capped at 1e20 per mm: only bounds then.
+        if (peak < 1) {
+          const double want = spike_alpha(peak, 100, unit);
+          EXPECT_NEAR(d.alpha, want, std::max(1e-2 * want, 1e-6));
+          EXPECT_NEAR(f.alpha, want, std::max(1e-2 * want, 1e-5));
+        }
+      }
+  // Segments of zero length: a ray lying in the box's face, and a near clip at the far face.
+  Scene face = single_ray(ramp_volume(100), spike_tf(0.6), {-0.5, 1.5, 31.5}, {0, 0, 1}, 0.5);
+  face.quality.classification = Classification::PreIntegrated;
+  EXPECT_TRUE(std::isfinite(trace<float>(face, 0, 0).alpha));
+  Scene clipped = spike_ray(0.5, Classification::PreIntegrated);
+  clipped.camera.near_clip = 1e6;
+  EXPECT_EQ(trace<float>(clipped, 0, 0).alpha, 0.f);
+}
+
+TEST(PreIntegration, AgreesWithPostWhereTheTransferFunctionIsSmooth) {
+  const VolumePtr v = make_phantom(64, 64, 64);
+  Scene s;
+  s.volume = v;
+  s.transfer_function = make_preset("CT-Bone", v->min_value(), v->max_value());  // no thin features
+  s.width = s.height = 96;
+  s.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
+  s.quality = quality_preset("standard");
+  auto r = make_renderer("cpu");
+  s.quality.classification = Classification::Post;
+  const Image post = r->render(s);
+  s.quality.classification = Classification::PreIntegrated;
+  const Image pre = r->render(s);
+  EXPECT_GT(compare(pre, post).psnr_db, 45);
+}
+
+TEST(PreIntegration, RemovesMostOfTheErrorOfAThinFeature) {
+  const VolumePtr v = make_phantom(64, 64, 64);
+  Scene s;
+  s.volume = v;
+  s.transfer_function = make_preset("CT-AAA", v->min_value(), v->max_value());
+  s.width = s.height = 96;
+  s.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
+  auto r = make_renderer("cpu");
+  for (const char* q : {"standard", "high"}) {
+    SCOPED_TRACE(q);
+    s.quality = quality_preset(q);
+    const ImageF ref = render_reference(s);  // with the quality's shading
+    s.quality.classification = Classification::Post;
+    const double post = compare(r->render(s), ref).psnr_db;
+    s.quality.classification = Classification::PreIntegrated;
+    const double pre = compare(r->render(s), ref).psnr_db;
+    EXPECT_GT(pre, post + 4) << "post " << post << " dB, pre-integrated " << pre << " dB";
+  }
+}
+
+TEST(PreIntegration, SkippingLeavesOutOnlyEmptySpace) {
+  const VolumePtr v = make_phantom(64, 64, 64);
+  Scene s;
+  s.volume = v;
+  s.transfer_function = make_preset("CT-AAA", v->min_value(), v->max_value());
+  s.width = s.height = 96;
+  s.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
+  s.quality = quality_preset("standard");
+  s.quality.classification = Classification::PreIntegrated;
+  s.quality.termination_opacity = 1;
+  auto r = make_renderer("cpu");
+  for (const double step : {0.3, 1.0, 3.0, 8.0}) {
+    SCOPED_TRACE(step);
+    s.quality.step_voxels = step;
+    s.quality.empty_space_skipping = false;
+    FrameStats full, skip;
+    const Image a = r->render(s, &full);
+    s.quality.empty_space_skipping = true;
+    const Image b = r->render(s, &skip);
+    // What a skip leaves out is empty; at a brick's face it splits a segment, and the part after
+    // the face is integrated on its own: over long segments that is a (better) model of the
+    // field, not the same one.
+    EXPECT_LE(compare(b, a).max_abs_err, step <= 1 ? 1 : 3);
+    EXPECT_LT(skip.samples, full.samples * 3 / 4);
+  }
+}
+
+TEST(PreIntegration, AutoChoosesItForThinFeaturesOnly) {
+  const VolumePtr v = make_phantom(32, 32, 32);
+  Scene s;
+  s.volume = v;
+  s.quality = quality_preset("standard");
+  EXPECT_EQ(s.quality.classification, Classification::Auto);
+  for (const char* name : {"CT-AAA", "CT-Soft-Tissue", "CT-Lung"}) {
+    s.transfer_function = make_preset(name, v->min_value(), v->max_value());
+    EXPECT_TRUE(uses_preintegration(s)) << name;
+  }
+  for (const char* name : {"CT-Bone", "CT-Muscle", "MIP"}) {
+    s.transfer_function = make_preset(name, v->min_value(), v->max_value());
+    EXPECT_FALSE(uses_preintegration(s)) << name;
+  }
+  s.transfer_function = make_preset("CT-AAA", v->min_value(), v->max_value());
+  s.quality.classification = Classification::Post;
+  EXPECT_FALSE(uses_preintegration(s));
+  EXPECT_EQ(quality_preset("reference").classification, Classification::Post) << "the ground truth assumes nothing";
+}
+
+TEST(PreIntegration, TheTableIsBuiltOncePerTransferFunctionNotPerCameraOrStep) {
+  const VolumePtr v = make_phantom(32, 32, 32);
+  Scene s;
+  s.volume = v;
+  s.transfer_function = make_preset("CT-AAA", v->min_value(), v->max_value());
+  s.width = s.height = 16;
+  s.camera = orbit_camera(v->geometry(), 0, 0, 1.0);
+  auto r = make_renderer("cpu");
+  r->render(s);
+  const auto builds = r->counters().lut_builds;
+  s.camera = orbit_camera(v->geometry(), 40, 10, 1.0);
+  s.quality.step_voxels = 0.8;  // the integral tables do not depend on the step
+  r->render(s);
+  EXPECT_EQ(r->counters().lut_builds, builds);
+  s.transfer_function.window = WindowLevel{400, 100};
+  r->render(s);
+  EXPECT_EQ(r->counters().lut_builds, builds + 1);
 }
 
 }  // namespace

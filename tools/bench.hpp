@@ -10,6 +10,7 @@ namespace cutaway::bench {
 
 struct Record {
   std::string backend, volume, preset, quality, device;
+  std::string classification = "post";  // "post" or "pre-integrated"
   int width = 0, height = 0, views = 0, frames = 0;
   double ms_median = 0, ms_p95 = 0, samples_per_s = 0;
   double psnr_db = 0, max_abs_err = 0;

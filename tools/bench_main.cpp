@@ -33,6 +33,10 @@ const char* kUsage = R"(cutaway-bench: speed and accuracy of every quality prese
   --backends LIST      comma-separated: cpu,cuda (default: every available one)
   --volumes LIST       comma-separated volume specs (default: ch2better.nii.gz from mricron-data and phantom:256)
   --qualities LIST     default interactive,standard,high,reference
+  --classifications L  of post, pre-integrated, auto (default post,pre-integrated): each quality's
+                       knobs with each
+  --tfs LIST           transfer-function presets (default: CT-AAA,CT-Bone,CT-Muscle for a CT volume,
+                       MR-Default for others); a preset that does not suit a volume's units is skipped
   --size WxH           default 512x512 (--quick) or 1024x1024
   --views N            orbit views per volume (default 1 with --quick, else 16)
   --repeat N           timed frames per view (default 3 on the CPU, 20 on the GPU)
@@ -69,7 +73,8 @@ std::string short_name(const std::string& spec) {
 int main(int argc, char** argv) {
   try {
     const cli::Args a(argc, argv, {"help", "quick", "parts"},
-                      {"backends", "volumes", "qualities", "size", "views", "repeat", "json", "plot", "replot"});
+                      {"backends", "volumes", "qualities", "classifications", "tfs", "size", "views", "repeat", "json", "plot",
+                       "replot"});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;
@@ -84,6 +89,7 @@ int main(int argc, char** argv) {
         r.backend = j.at("backend");
         r.volume = j.at("volume");
         r.quality = j.at("quality");
+        r.classification = j.value("classification", "post");
         r.width = j.at("width");
         r.height = j.at("height");
         r.ms_median = j.at("ms_median");
@@ -119,6 +125,9 @@ int main(int argc, char** argv) {
     }
     const std::vector<std::string> qualities =
         cli::split(a.get("qualities", "interactive,standard,high,reference"), ',');
+    std::vector<Classification> classifications;
+    for (const auto& c : cli::split(a.get("classifications", "post,pre-integrated"), ','))
+      classifications.push_back(classification_from_name(c));
 
     double tex_rate = 0;
     std::string device = "cpu";
@@ -154,15 +163,18 @@ int main(int argc, char** argv) {
     std::map<std::string, std::unique_ptr<Renderer>> renderers;
     for (const auto& b : backends) renderers[b] = make_renderer(b);
 
-    std::printf("%-8s %-18s %-12s %-11s %9s %9s %10s %8s %7s %6s\n", "backend", "volume", "preset", "quality", "ms_med",
-                "ms_p95", "Gsample/s", "psnr_dB", "maxerr", "tex%");
+    std::printf("%-8s %-18s %-12s %-11s %-5s %9s %9s %10s %8s %7s %6s\n", "backend", "volume", "preset", "quality", "class",
+                "ms_med", "ms_p95", "Gsample/s", "psnr_dB", "maxerr", "tex%");
     for (const auto& spec : volumes) {
       const VolumePtr vol = open_volume(spec);
+      const bool ct = vol->units() == "HU";
+      for (const auto& tf_name : cli::split(a.get("tfs", ct ? "CT-AAA,CT-Bone,CT-Muscle" : "MR-Default"), ',')) {
+      if ((tf_name.rfind("CT-", 0) == 0) != ct) continue;  // a CT preset on MR values (or the reverse) means nothing
       Scene base;
       base.volume = vol;
       base.width = width;
       base.height = height;
-      base.transfer_function = make_preset(vol->units() == "HU" ? "CT-AAA" : "MR-Default", vol->min_value(), vol->max_value());
+      base.transfer_function = make_preset(tf_name, vol->min_value(), vol->max_value());
       std::vector<Camera> cams;
       for (int v = 0; v < views; ++v)
         cams.push_back(orbit_camera(vol->geometry(), views == 1 ? 30.0 : 360.0 * v / views, views == 1 ? 10.0 : 0.0,
@@ -184,11 +196,13 @@ int main(int argc, char** argv) {
       };
 
       for (const auto& q : qualities) {
+        for (const Classification cls : classifications)
         for (const auto& b : backends) {
           Renderer& r = *renderers[b];
           const bool on_gpu = b == "cuda";
           Scene s = base;
           s.quality = quality_preset(q);
+          s.quality.classification = cls;
           // The CPU renders the reference quality only as the reference itself.
           if (q == "reference" && !on_gpu) continue;
           const int repeat = int(a.number("repeat", on_gpu ? 20 : (q == "high" ? 2 : 3), 1, 10000));
@@ -214,6 +228,7 @@ int main(int argc, char** argv) {
           rec.volume = short_name(spec);
           rec.preset = base.transfer_function.name;
           rec.quality = q;
+          rec.classification = classification_name(cls);
           rec.device = on_gpu ? device : "cpu";
           rec.width = width;
           rec.height = height;
@@ -227,9 +242,9 @@ int main(int argc, char** argv) {
           rec.max_abs_err = maxerr;
           rec.texture_fraction = on_gpu && tex_rate > 0 ? rec.samples_per_s / tex_rate : 0;
           records.push_back(rec);
-          std::printf("%-8s %-18s %-12s %-11s %9.3f %9.3f %10.2f %8.2f %7.0f %6.1f\n", rec.backend.c_str(), rec.volume.c_str(),
-                      rec.preset.c_str(), rec.quality.c_str(), rec.ms_median, rec.ms_p95, rec.samples_per_s * 1e-9, rec.psnr_db,
-                      rec.max_abs_err, rec.texture_fraction * 100);
+          std::printf("%-8s %-18s %-12s %-11s %-5s %9.3f %9.3f %10.2f %8.2f %7.0f %6.1f\n", rec.backend.c_str(), rec.volume.c_str(),
+                      rec.preset.c_str(), rec.quality.c_str(), cls == Classification::PreIntegrated ? "pre" : classification_name(cls), rec.ms_median,
+                      rec.ms_p95, rec.samples_per_s * 1e-9, rec.psnr_db, rec.max_abs_err, rec.texture_fraction * 100);
           std::fflush(stdout);
         }
       }
@@ -249,15 +264,17 @@ int main(int argc, char** argv) {
         rec.ms_p95 = percentile(ms, 0.95);
         rec.psnr_db = 99;
         records.push_back(rec);
-        std::printf("%-8s %-18s %-12s %-11s %9.1f %9.1f %10s %8s %7s %6s\n", rec.backend.substr(0, 8).c_str(), rec.volume.c_str(),
-                    rec.preset.c_str(), rec.quality.substr(0, 11).c_str(), rec.ms_median, rec.ms_p95, "-", "(ref)", "0", "-");
+        std::printf("%-8s %-18s %-12s %-11s %-5s %9.1f %9.1f %10s %8s %7s %6s\n", rec.backend.substr(0, 8).c_str(),
+                    rec.volume.c_str(), rec.preset.c_str(), rec.quality.substr(0, 11).c_str(), "post", rec.ms_median,
+                    rec.ms_p95, "-", "(ref)", "0", "-");
+      }
       }
     }
     if (a.has("json")) {
       nlohmann::json j = nlohmann::json::array();
       for (const auto& r : records)
         j.push_back({{"backend", r.backend}, {"device", r.device}, {"volume", r.volume}, {"preset", r.preset},
-                     {"quality", r.quality}, {"width", r.width}, {"height", r.height}, {"views", r.views},
+                     {"quality", r.quality}, {"classification", r.classification}, {"width", r.width}, {"height", r.height}, {"views", r.views},
                      {"frames", r.frames}, {"ms_median", r.ms_median}, {"ms_p95", r.ms_p95},
                      {"samples_per_s", r.samples_per_s}, {"psnr_db", r.psnr_db}, {"max_abs_err", r.max_abs_err},
                      {"texture_rate_samples_per_s", tex_rate}, {"texture_fraction", r.texture_fraction}});

@@ -15,7 +15,7 @@ void write_tradeoff_svg(const std::vector<Record>& all, const std::string& path)
   // The reference renders score 99 dB by definition: they are listed, not plotted.
   std::vector<Record> records, refs;
   for (const auto& r : all) (r.quality.rfind("reference", 0) == 0 && r.psnr_db >= 99 ? refs : records).push_back(r);
-  const double W = 820, H = 490 + 14 * double(refs.size()), L = 70, R = 260, T = 40, B = 70 + 14 * double(refs.size());
+  const double W = 1000, H = 490 + 14 * double(refs.size()), L = 70, R = 400, T = 40, B = 70 + 14 * double(refs.size());
   double tmin = 1e30, tmax = 0, pmin = 1e30, pmax = 0;
   for (const auto& r : records) {
     tmin = std::min(tmin, r.ms_median);
@@ -46,16 +46,30 @@ void write_tradeoff_svg(const std::vector<Record>& all, const std::string& path)
   s << "<text x='18' y='" << (T + H - B) / 2 << "' transform='rotate(-90 18 " << (T + H - B) / 2 << ")' text-anchor='middle'>PSNR, dB</text>\n";
   const char* palette[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"};
   std::map<std::string, int> series;
-  for (const auto& r : records) series.emplace(r.backend + " / " + r.volume + " " + std::to_string(r.width) + "x" + std::to_string(r.height), 0);
+  auto name = [](const Record& r) {
+    return r.backend + " / " + r.volume + " " + r.preset + " " + r.classification + " " + std::to_string(r.width) + "x" +
+           std::to_string(r.height);
+  };
+  // One colour per backend, volume, transfer function and size; the classifications share it.
+  std::map<std::string, int> colors;
+  for (const auto& r : records) {
+    series.emplace(name(r), 0);
+    colors.emplace(r.backend + r.volume + r.preset + std::to_string(r.width), 0);
+  }
   int i = 0;
   for (auto& kv : series) kv.second = i++;
+  i = 0;
+  for (auto& kv : colors) kv.second = i++;
   for (const auto& kv : series) {
-    const char* color = palette[kv.second % 6];
+    const Record& first = *std::find_if(records.begin(), records.end(), [&](const Record& r) { return name(r) == kv.first; });
+    const char* color = palette[colors[first.backend + first.volume + first.preset + std::to_string(first.width)] % 6];
     std::vector<const Record*> pts;
     for (const auto& r : records)
-      if (r.backend + " / " + r.volume + " " + std::to_string(r.width) + "x" + std::to_string(r.height) == kv.first) pts.push_back(&r);
+      if (name(r) == kv.first) pts.push_back(&r);
     std::sort(pts.begin(), pts.end(), [](auto* a, auto* b) { return a->ms_median < b->ms_median; });
-    s << "<polyline fill='none' stroke='" << color << "' points='";
+    // Pre-integrated curves dashed beside their post-classified ones.
+    s << "<polyline fill='none' stroke='" << color << "'"
+      << (kv.first.find("pre-integrated") != std::string::npos ? " stroke-dasharray='6 3'" : "") << " points='";
     for (auto* r : pts) s << X(r->ms_median) << "," << Y(r->psnr_db) << " ";
     s << "'/>\n";
     for (auto* r : pts) {

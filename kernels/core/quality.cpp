@@ -36,11 +36,29 @@ Quality quality_preset(const std::string& name) {
     q.empty_space_skipping = false;
     q.lut_size = 65536;
     q.double_precision = true;
+    // The ground truth: at 1/16 voxel both classifications converge; post assumes nothing about
+    // the field between samples.
+    q.classification = Classification::Post;
   } else {
     throw InvalidArgument("unknown quality '" + name +
                           "' (known: interactive, standard, high, reference)");
   }
   return q;
+}
+
+const char* classification_name(Classification c) {
+  switch (c) {
+    case Classification::Post: return "post";
+    case Classification::PreIntegrated: return "pre-integrated";
+    case Classification::Auto: break;
+  }
+  return "auto";
+}
+
+Classification classification_from_name(const std::string& name) {
+  for (const Classification c : {Classification::Post, Classification::PreIntegrated, Classification::Auto})
+    if (name == classification_name(c)) return c;
+  throw InvalidArgument("unknown classification '" + name + "' (known: post, pre-integrated, auto)");
 }
 
 void validate(const Quality& q) {

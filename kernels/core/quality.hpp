@@ -10,6 +10,12 @@ namespace cutaway {
 
 enum class Interpolation : std::uint8_t { Hardware, Software };
 
+// How a segment between two samples is classified: the transfer function at one value (post),
+// its integral between the values at the segment's ends (pre-integrated; docs/RENDERING.md), or
+// pre-integrated where a table the frame draws with has a feature the step can miss and post
+// elsewhere (auto: on smooth tables post is as accurate and cheaper; docs/PERFORMANCE.md).
+enum class Classification : std::uint8_t { Post, PreIntegrated, Auto };
+
 // The knobs that trade speed for accuracy. A preset is a named set of them; each can be set alone.
 struct Quality {
   std::string name = "standard";
@@ -22,6 +28,7 @@ struct Quality {
   double termination_opacity = 1.0 - 1.0 / 255.0;
   bool empty_space_skipping = true;
   int lut_size = 2048;            // transfer-function table entries, in [2, 65536]
+  Classification classification = Classification::Auto;
   bool double_precision = false;  // the reference renderer's arithmetic
   // Frames per second to hold while moving (0: off). A session's interactive frames then render
   // at the resolution scale that its measured frame time says holds this rate, between
@@ -31,6 +38,10 @@ struct Quality {
 
 // The smallest resolution scale a target_fps may choose: 1/16 of the output's rays per axis.
 inline constexpr double kMinAdaptiveScale = 1.0 / 16;
+
+const char* classification_name(Classification c);  // "post", "pre-integrated", "auto"
+// Throws InvalidArgument for another name.
+Classification classification_from_name(const std::string& name);
 
 // interactive, standard, high, reference. Throws InvalidArgument for an unknown name.
 Quality quality_preset(const std::string& name);

@@ -538,13 +538,13 @@ class CudaRenderer final : public Renderer {
   template <class R>
   void prepare_tf(const Scene& s, std::uint64_t key) {
     if (tf_valid_ && tf_key_ == key) return;
-    const std::vector<const TransferFunction*> tables = scene_tables(s);
-    const Lut<R> lut = bake_tables<R>(tables, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
+    const Lut<R> lut = bake_scene_tables<R>(s);
     ++counters_.lut_builds;
     const std::size_t lut_bytes = lut.entries.size() * sizeof(LutEntry<R>);
     lut_size_ = lut.size;
     lut_lo_ = lut.lo;
     lut_scale_ = lut.scale;
+    lut_pre_offset_ = lut.pre_offset;
     CUDA_CHECK(cudaMemcpyAsync(lut_.ensure(lut_bytes), lut.entries.data(), lut_bytes, cudaMemcpyHostToDevice, stream_.get()));
     occupancy_valid_ = false;
     if constexpr (sizeof(R) == 4) {
@@ -611,6 +611,7 @@ class CudaRenderer final : public Renderer {
     fp.lut_size = lut_size_;
     fp.lut_lo = R(lut_lo_);
     fp.lut_scale = R(lut_scale_);
+    fp.pre_offset = lut_pre_offset_;
     if (occupancy_valid_ && s.quality.empty_space_skipping)
       set_skipping(fp, grid_.get(), &occupancy_host_, occupancy_.ptr.get());
     return fp;
@@ -735,7 +736,7 @@ class CudaRenderer final : public Renderer {
   DeviceBuffer<unsigned int> counter_;  // the persistent kernel's next pixel
   UniqueHostPtr<uchar4> host_;
   std::size_t host_capacity_ = 0;
-  int lut_size_ = 0;
+  int lut_size_ = 0, lut_pre_offset_ = 0;
   double lut_lo_ = 0, lut_scale_ = 1;
   std::uint64_t tf_key_ = 0;
   bool tf_valid_ = false, occupancy_valid_ = false;

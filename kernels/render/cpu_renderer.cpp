@@ -34,8 +34,7 @@ template <class R>
 void prepare(const Scene& s, PreparedTf<R>& prep, RenderCounters& ctr) {
   const std::uint64_t key = table_key(s);
   if (prep.valid && prep.key == key) return;
-  const std::vector<const TransferFunction*> tables = scene_tables(s);
-  prep.lut = bake_tables<R>(tables, s.volume->min_value(), s.volume->max_value(), s.quality.lut_size);
+  prep.lut = bake_scene_tables<R>(s);
   ++ctr.lut_builds;
   prep.occupancy = {};
   if constexpr (sizeof(R) == 4) {
@@ -104,10 +103,7 @@ Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, Rende
   const double setup_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count();
   set_parts(fp, parts, parts.groups.data(), parts.planes.data(), parts.parts.data(),
             parts.label_voxels ? parts.label_voxels->data() : nullptr, parts.label_slot.data(), parts.label_part.data());
-  fp.lut = prep.lut.entries.data();
-  fp.lut_size = prep.lut.size;
-  fp.lut_lo = R(prep.lut.lo);
-  fp.lut_scale = R(prep.lut.scale);
+  set_tables(fp, prep.lut, prep.lut.entries.data());
   if (s.quality.empty_space_skipping && !prep.occupancy.bricks.empty())
     set_skipping(fp, prep.grid.get(), &prep.occupancy, prep.occupancy.bricks.data());
   Image img(w, h);

@@ -87,6 +87,10 @@ struct FrameParams {
   const LutEntry<R>* lut;
   int lut_size;
   R lut_lo, lut_scale;
+  // Pre-integrated classification where > 0: the tables again from this entry on, each entry
+  // followed by its integrals (of colour times extinction, and of extinction, from entry 0 to it),
+  // table t's pairs at pre_offset + 2 t lut_size. 0: post classification.
+  int pre_offset;
   // Parts: at least one group. Every pointer is an array the backend owns for the frame.
   const RenderGroup<R>* groups;
   int group_count;

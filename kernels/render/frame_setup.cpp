@@ -88,8 +88,42 @@ Lut<R> bake_lut(const TransferFunction& tf, double lo, double hi, int size) {
 template Lut<float> bake_lut<float>(const TransferFunction&, double, double, int);
 template Lut<double> bake_lut<double>(const TransferFunction&, double, double, int);
 
+namespace {
+
+// Appends each table's integral table (the integral-function form of pre-integration),
+// interleaved with the table itself: pair i is the table's entry i, then (K_i, S_i), where S_i
+// is the integral of extinction over the table's index from entry 0 to entry i and K_i that of
+// colour times extinction, both linear between entries as classify() reads them. Exact per bin
+// (the product of two linear functions integrates to (2 a b + a b' + a' b + 2 a' b') / 6) and
+// summed in double, so the only rounding is the final one to R. Interleaved, one lookup reads
+// both from one or two cache lines.
 template <class R>
-Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size) {
+void append_integrals(Lut<R>& lut) {
+  const std::size_t n = std::size_t(lut.size), tables = std::size_t(lut.tables);
+  lut.pre_offset = int(n * tables);
+  lut.entries.resize(3 * n * tables);
+  for (std::size_t t = 0; t < tables; ++t) {
+    const LutEntry<R>* e = lut.entries.data() + t * n;
+    LutEntry<R>* out = lut.entries.data() + lut.pre_offset + 2 * t * n;
+    double S = 0, K[3] = {0, 0, 0};
+    out[0] = e[0];
+    out[1] = {R(0), R(0), R(0), R(0)};
+    for (std::size_t i = 1; i < n; ++i) {
+      const double s0 = double(e[i - 1].sigma), s1 = double(e[i].sigma);
+      const double c0[3] = {double(e[i - 1].r), double(e[i - 1].g), double(e[i - 1].b)};
+      const double c1[3] = {double(e[i].r), double(e[i].g), double(e[i].b)};
+      S += 0.5 * (s0 + s1);
+      for (int k = 0; k < 3; ++k) K[k] += (2 * c0[k] * s0 + c0[k] * s1 + c1[k] * s0 + 2 * c1[k] * s1) / 6;
+      out[2 * i] = e[i];
+      out[2 * i + 1] = {R(K[0]), R(K[1]), R(K[2]), R(S)};
+    }
+  }
+}
+
+}  // namespace
+
+template <class R>
+Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size, bool integrals) {
   Lut<R> out;
   for (const TransferFunction* tf : tables) {
     Lut<R> one = bake_lut<R>(*tf, lo, hi, size);
@@ -99,11 +133,56 @@ Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo
     ++out.tables;
     out.entries.insert(out.entries.end(), one.entries.begin(), one.entries.end());
   }
+  if (integrals && out.tables > 0) append_integrals(out);
   return out;
 }
 
-template Lut<float> bake_tables<float>(const std::vector<const TransferFunction*>&, double, double, int);
-template Lut<double> bake_tables<double>(const std::vector<const TransferFunction*>&, double, double, int);
+template Lut<float> bake_tables<float>(const std::vector<const TransferFunction*>&, double, double, int, bool);
+template Lut<double> bake_tables<double>(const std::vector<const TransferFunction*>&, double, double, int, bool);
+
+bool has_thin_features(const TransferFunction& tf, double lo, double hi) {
+  if (!(hi > lo)) return false;
+  // Opacity over 1024 points of the range, compared 1 % of the range apart.
+  constexpr int kPoints = 1024, kApart = 10;
+  std::vector<double> a(kPoints);
+  for (int i = 0; i < kPoints; ++i) a[std::size_t(i)] = tf.alpha_at(lo + (hi - lo) * i / (kPoints - 1));
+  for (int i = 0; i + kApart < kPoints; ++i)
+    if (std::abs(a[std::size_t(i + kApart)] - a[std::size_t(i)]) > kThinFeatureRise) return true;
+  return false;
+}
+
+bool uses_preintegration(const Scene& s) {
+  if (s.transfer_function.mode != RenderMode::Composite) return false;
+  switch (s.quality.classification) {
+    case Classification::Post: return false;
+    case Classification::PreIntegrated: return true;
+    case Classification::Auto: break;
+  }
+  for (const TransferFunction* tf : scene_tables(s))
+    if (has_thin_features(*tf, s.volume->min_value(), s.volume->max_value())) return true;
+  return false;
+}
+
+template <class R>
+Lut<R> bake_scene_tables(const Scene& s) {
+  return bake_tables<R>(scene_tables(s), s.volume->min_value(), s.volume->max_value(), s.quality.lut_size,
+                        uses_preintegration(s));
+}
+
+template Lut<float> bake_scene_tables<float>(const Scene&);
+template Lut<double> bake_scene_tables<double>(const Scene&);
+
+template <class R>
+void set_tables(FrameParams<R>& fp, const Lut<R>& lut, const LutEntry<R>* entries) {
+  fp.lut = entries;
+  fp.lut_size = lut.size;
+  fp.lut_lo = R(lut.lo);
+  fp.lut_scale = R(lut.scale);
+  fp.pre_offset = lut.pre_offset;
+}
+
+template void set_tables<float>(FrameParams<float>&, const Lut<float>&, const LutEntry<float>*);
+template void set_tables<double>(FrameParams<double>&, const Lut<double>&, const LutEntry<double>*);
 
 Occupancy classify_bricks(const BrickGrid& g, const Lut<float>& lut) {
   const auto& dims = g.dims;
@@ -176,6 +255,9 @@ std::uint64_t table_key(const Scene& s) {
   h = (h ^ s.volume->id()) * 1099511628211ull;
   h = (h ^ std::uint64_t(s.quality.lut_size)) * 1099511628211ull;
   h = (h ^ std::uint64_t(s.quality.double_precision)) * 1099511628211ull;
+  // With the transfer functions and the volume above, this decides uses_preintegration().
+  h = (h ^ (std::uint64_t(s.quality.classification) * 2 + (s.transfer_function.mode == RenderMode::Composite))) *
+      1099511628211ull;
   return h;
 }
 

@@ -32,14 +32,35 @@ struct Lut {
   std::vector<LutEntry<R>> entries;  // `tables` tables of `size` entries, back to back
   double lo = 0, scale = 1;  // index = (value - lo) * scale
   int size = 0, tables = 0;
+  // > 0: the tables with their integrals follow (FrameParams::pre_offset), in the same order.
+  int pre_offset = 0;
 };
 
 template <class R>
 Lut<R> bake_lut(const TransferFunction& tf, double lo, double hi, int size);
 
-// Several tables of one size back to back (the scene's first, then part overrides).
+// Several tables of one size back to back (the scene's first, then part overrides), and with
+// `integrals` each table's integral table after them (pre-integrated classification).
 template <class R>
-Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size);
+Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size,
+                   bool integrals = false);
+
+// Whether the transfer function's opacity rises or falls by more than kThinFeatureRise within
+// 1 % of [lo, hi] (CT-AAA's 0 to 0.69 over 23 HU is; MR-Default, CT-Bone and CT-Muscle are not).
+inline constexpr double kThinFeatureRise = 0.1;
+bool has_thin_features(const TransferFunction& tf, double lo, double hi);
+
+// Whether a composite frame of the scene classifies its segments pre-integrated: its quality's
+// classification, where auto means where some table it draws with has thin features.
+bool uses_preintegration(const Scene& s);
+
+// The scene's tables as its quality asks (its classification) over the volume's value range.
+template <class R>
+Lut<R> bake_scene_tables(const Scene& s);
+
+// Points fp at the tables (`entries`: the host or device copy of lut.entries).
+template <class R>
+void set_tables(FrameParams<R>& fp, const Lut<R>& lut, const LutEntry<R>* entries);
 
 // Per brick, bit t set where table t gives a non-zero extinction to some sample the brick can
 // hold; and the index-space box around every occupied brick (empty when lo > hi).
@@ -86,7 +107,7 @@ template <class R>
 void set_skipping(FrameParams<R>& fp, const BrickGrid* g, const Occupancy* occ, const std::uint8_t* bricks);
 
 // What keys a backend's cached tables and skip structure: the transfer functions, the volume,
-// the table size and the arithmetic. Equal keys mean nothing needs rebuilding.
+// the table size, the classification and the arithmetic. Equal keys mean nothing needs rebuilding.
 std::uint64_t table_key(const Scene& s);
 
 // The scene as the reference renders it: the reference quality, keeping the scene's shading

@@ -119,13 +119,17 @@ CUTAWAY_HD_HOT LutEntry<R> load_lut(const LutEntry<R>* p) {
   return *p;
 }
 
-// Table lookup with linear interpolation; values outside the table clamp to its ends. `lut` is
-// the first entry of one of the frame's tables.
+// Value v as a table index, clamped to the table (samples outside it take its ends).
 template <class R>
-CUTAWAY_HD_HOT LutEntry<R> classify(const FrameParams<R>& fp, const LutEntry<R>* lut, R v) {
-  R u = (v - fp.lut_lo) * fp.lut_scale;
+CUTAWAY_HD_HOT R table_index(const FrameParams<R>& fp, R v) {
+  const R u = (v - fp.lut_lo) * fp.lut_scale;
   const R last = R(fp.lut_size - 1);
-  u = u < R(0) ? R(0) : (u > last ? last : u);
+  return u < R(0) ? R(0) : (u > last ? last : u);
+}
+
+// Entry at table index u in [0, lut_size - 1], linearly interpolated.
+template <class R>
+CUTAWAY_HD_HOT LutEntry<R> table_at(const FrameParams<R>& fp, const LutEntry<R>* lut, R u) {
   int i = int(u);
   i = i < fp.lut_size - 2 ? i : fp.lut_size - 2;
   const R f = u - R(i);
@@ -134,9 +138,25 @@ CUTAWAY_HD_HOT LutEntry<R> classify(const FrameParams<R>& fp, const LutEntry<R>*
           a.sigma + (b.sigma - a.sigma) * f};
 }
 
+// Entry and integrals at table index u of a table interleaved with its integrals (pre_offset).
 template <class R>
-CUTAWAY_HD_HOT LutEntry<R> classify(const FrameParams<R>& fp, R v) {
-  return classify(fp, fp.lut, v);
+CUTAWAY_HD_HOT void table_pair_at(const FrameParams<R>& fp, const LutEntry<R>* pairs, R u, LutEntry<R>& entry,
+                                  LutEntry<R>& integral) {
+  int i = int(u);
+  i = i < fp.lut_size - 2 ? i : fp.lut_size - 2;
+  const R f = u - R(i);
+  const LutEntry<R>* p = pairs + 2 * i;
+  const LutEntry<R> a = load_lut(p), ai = load_lut(p + 1), b = load_lut(p + 2), bi = load_lut(p + 3);
+  entry = {a.r + (b.r - a.r) * f, a.g + (b.g - a.g) * f, a.b + (b.b - a.b) * f, a.sigma + (b.sigma - a.sigma) * f};
+  integral = {ai.r + (bi.r - ai.r) * f, ai.g + (bi.g - ai.g) * f, ai.b + (bi.b - ai.b) * f,
+              ai.sigma + (bi.sigma - ai.sigma) * f};
+}
+
+// Table lookup with linear interpolation; values outside the table clamp to its ends. `lut` is
+// the first entry of one of the frame's tables.
+template <class R>
+CUTAWAY_HD_HOT LutEntry<R> classify(const FrameParams<R>& fp, const LutEntry<R>* lut, R v) {
+  return table_at(fp, lut, table_index(fp, v));
 }
 
 template <class T>
@@ -185,6 +205,15 @@ CUTAWAY_HD_HOT R brick_exit(R o, R inv_d, R d, int b, int shift, int count) {
   return big<R>();
 }
 
+// Distance along the ray at which it enters brick b of an axis (-big: the brick reaches to
+// infinity behind the ray, or the ray runs parallel to the axis' faces).
+template <class R>
+CUTAWAY_HD_HOT R brick_entry(R o, R inv_d, R d, int b, int shift, int count) {
+  if (d > R(0)) return b == 0 ? -big<R>() : (R(b << shift) - o) * inv_d;
+  if (d < R(0)) return b == count - 1 ? -big<R>() : (R((b + 1) << shift) - o) * inv_d;
+  return -big<R>();
+}
+
 template <class R, class Sampler>
 CUTAWAY_HD Vec3<R> shade(const FrameParams<R>& fp, const Sampler& s, const Mat3<R>& to_index, Vec3<R> p, Vec3<R> c,
                          Vec3<R> dir) {
@@ -229,6 +258,13 @@ struct RayState {
   R base, inv_dt;  // segment j spans [base + j dt, base + (j + 1) dt]
   R sa;            // start of the current segment's unvisited part
   R brick_end;     // where the ray leaves the brick last looked up
+  // Pre-integration: the value at sa (where have_front), and its table index and entries in the
+  // table and integral table that front_lut names (null: not looked up yet).
+  R vf;
+  int have_front;
+  const LutEntry<R>* front_lut;
+  R front_u;
+  LutEntry<R> front_post, front_int;
   int j;
   int group;       // the span's group
   int part;        // its fixed part, or -1: look up per sample
@@ -258,21 +294,75 @@ CUTAWAY_HD_HOT bool composite(const FrameParams<R>& fp, const Sampler& sampler, 
   return s.T <= fp.stop_transmittance;
 }
 
-// Classifies value v sampled at p in the span's group: the fixed part's table, or the part the
-// label there picks (false: the sample belongs to no part of this group).
+// Pre-integrated classification of the segment from the ray's front (s.vf) to value vb, the
+// value running linearly between (Engel, Kraus and Ertl 2001, in the integral-function form):
+// mean extinction (S(ub) - S(ua)) / (ub - ua) and extinction-weighted mean colour
+// (K(ub) - K(ua)) / (S(ub) - S(ua)) from the integral table (FrameParams::pre_offset), S and K
+// being the integrals of extinction and of colour times extinction over the table's index.
+// The difference of two integrals loses the digits they share: where the ends are less than one
+// entry apart, or the difference keeps fewer than 12 of the float's 24 bits (a segment in a faint
+// range beyond a dense one), the mean of the table at the two ends takes its place, which is the
+// exact integral where the table is linear between them and the limit the quotient tends to. A
+// segment of one value is that value's entry exactly (uniform media stay exact at any step). The
+// back's lookups are kept as the next segment's front: one lookup per table per segment.
+template <class R>
+CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R>& s, const LutEntry<R>* lut, R vb) {
+  const LutEntry<R>* pairs = fp.lut + fp.pre_offset + 2 * (lut - fp.lut);
+  if (s.front_lut != lut) {
+    s.front_u = table_index(fp, s.vf);
+    table_pair_at(fp, pairs, s.front_u, s.front_post, s.front_int);
+    s.front_lut = lut;
+  }
+  const R ub = table_index(fp, vb);
+  LutEntry<R> P, I;
+  table_pair_at(fp, pairs, ub, P, I);
+  const LutEntry<R> A = s.front_post;
+  const R du = ub - s.front_u, ds = I.sigma - s.front_int.sigma;  // ds has du's sign
+  const R top = I.sigma > s.front_int.sigma ? I.sigma : s.front_int.sigma;
+  const R keep = sizeof(R) == 4 ? R(1.0 / 4096) : R(1e-12);
+  // Both estimates, then a select: no branch to mispredict on the CPU, none to diverge on the GPU.
+  // One division: q = 1 / (ds du) gives 1 / ds = du q and 1 / du = ds q (|ds du| stays below
+  // 1e30 for any table: extinction is capped at 1e20 per mm, tables have at most 65536 entries).
+  const R dsdu = ds * du;
+  const bool integral_ok = (du >= R(1) || du <= R(-1)) && dsdu > R(0) && (ds < R(0) ? -ds : ds) > top * keep;
+  const R q = R(1) / (integral_ok ? dsdu : R(1));
+  const R inv_ds = du * q;
+  // Where the ends are less than one entry apart their colours are neighbours in the table: the
+  // plain mean.
+  const LutEntry<R> e{integral_ok ? (I.r - s.front_int.r) * inv_ds : R(0.5) * (A.r + P.r),
+                      integral_ok ? (I.g - s.front_int.g) * inv_ds : R(0.5) * (A.g + P.g),
+                      integral_ok ? (I.b - s.front_int.b) * inv_ds : R(0.5) * (A.b + P.b),
+                      integral_ok ? ds * (ds * q) : R(0.5) * (A.sigma + P.sigma)};
+  s.front_u = ub;
+  s.front_post = P;
+  s.front_int = I;
+  s.vf = vb;
+  return e;
+}
+
+// Classifies the segment with midpoint p in the span's group: the fixed part's table, or the part
+// the label there picks (false: the sample belongs to no part of this group). Post
+// classification reads the value v sampled at p; pre-integrated (fp.pre_offset, and `segment`:
+// not for MIP's one value) the ray's front s.vf and v at the segment's end (classify_segment,
+// which moves the front to v).
 template <bool kLabels, class R>
-CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, const RayState<R>& s, Vec3<R> p, R v, LutEntry<R>& e) {
+CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, RayState<R>& s, Vec3<R> p, R v, LutEntry<R>& e,
+                           bool segment = true) {
   const LutEntry<R>* lut = s.lut;
   R opacity = s.opacity;
   int part = s.part;
   if (kLabels && s.labeled) {
     part = part_at(fp, s.group, s.part, p);
-    if (part < 0) return false;
+    if (part < 0) {
+      s.vf = v;  // the next segment starts here
+      s.front_lut = nullptr;
+      return false;
+    }
     const RenderPart<R>& rp = fp.parts[part];
     lut = fp.lut + rp.lut * fp.lut_size;
     opacity = rp.opacity;
   }
-  e = classify(fp, lut, v);
+  e = segment && fp.pre_offset ? classify_segment(fp, s, lut, v) : classify(fp, lut, v);
   e.sigma = e.sigma * opacity;
   // A part's own colour replaces the table's (uniform per frame: no cost where no part has one).
   if (fp.part_colors && part >= 0) {
@@ -296,6 +386,8 @@ CUTAWAY_HD void start_ray(const FrameParams<R>& fp, int px, int py, RayState<R>&
     const std::uint32_t h = hash32<R>(std::uint32_t(px) * 0x9E3779B1U ^ hash32<R>(std::uint32_t(py) ^ (fp.seed * 0x85EBCA77U)));
     s.phase = fp.step_mm * R(h >> 8) * R(1.0 / 16777216.0);
   }
+  s.have_front = 0;
+  s.front_lut = nullptr;
   s.T = R(1);
   s.tau = R(0);
   s.acc = Vec3<R>{R(0), R(0), R(0)};
@@ -385,6 +477,8 @@ CUTAWAY_HD bool begin_span(const FrameParams<R>& fp, RayState<R>& s, int g, R a,
   // Without a skip structure the whole box counts as one occupied brick: advance_ray never looks
   // one up.
   s.brick_end = fp.occupancy ? -big<R>() : big<R>();
+  s.have_front = 0;
+  s.front_lut = nullptr;
   s.j = 0;
   return true;
 }
@@ -417,7 +511,12 @@ CUTAWAY_HD_HOT R segment_end(const RayState<R>& s, R dt, int k) {
 template <bool kLabels, class R, class Sampler>
 CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, RayState<R>& s, int budget) {
   using std::ceil;
+  using std::floor;
   const R dt = fp.step_mm;
+  // Post classification samples each segment's midpoint; pre-integration its end, the end
+  // before it being the segment's start (one sample per segment, and one where a span or a run
+  // after skipped bricks begins).
+  const bool pre = fp.pre_offset != 0;
   for (int it = 0; it < budget; ++it) {
     R sb = segment_end(s, dt, 1);
     if (!(sb > s.sa)) {  // an empty first segment (it ends where the span starts)
@@ -426,6 +525,7 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
       continue;
     }
     R tm = R(0.5) * (s.sa + sb);
+    bool straddle = false;  // pre: the segment runs from an occupied brick into an empty one
     while (tm >= s.brick_end) {  // never without a skip structure (begin_span)
       const Vec3<R> p = s.o + s.d * tm;
       const int bx = brick_of(p.x, fp.index_max.x, fp.brick_shift, fp.bricks_x);
@@ -440,18 +540,50 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
       // exit at or before that midpoint.
       s.brick_end = ex > tm ? ex : tm + R(0.5) * dt;
       if (load_ro(fp.occupancy + (bx + fp.bricks_x * (by + fp.bricks_y * bz))) & s.mask) break;
-      // Every segment whose midpoint lies before the exit samples this empty brick: skip them
-      // all. The first segment at or past the exit has j >= (exit - base)/dt - 1/2; it starts
-      // after the span's start (j >= 1) and before its end, so it is not empty.
-      if (s.brick_end >= s.u1) return true;
-      int jn = int(ceil((s.brick_end - s.base) * s.inv_dt - R(0.5)));
-      if (jn <= s.j) jn = s.j + 1;
-      s.j = jn;
-      const R next = s.base + R(jn) * dt;
-      s.sa = next > s.t0 ? next : s.t0;
+      if (pre) {
+        // Pre-integration reads a segment's ends, and every point of the ray inside an empty
+        // brick has a value its range holds, so the values between the ends of any piece of the
+        // ray that stays in empty bricks all classify to zero extinction (the field is
+        // continuous): the ray skips from here to the brick's exit, mid-segment if need be (the
+        // rest of that segment is then sampled from the exit on; the grid is unchanged). A
+        // segment that starts in the brick before is sampled, and this brick looked up again
+        // after it.
+        R en = brick_entry(s.o.x, s.inv_d.x, s.d.x, bx, fp.brick_shift, fp.bricks_x);
+        const R ey0 = brick_entry(s.o.y, s.inv_d.y, s.d.y, by, fp.brick_shift, fp.bricks_y);
+        const R ez0 = brick_entry(s.o.z, s.inv_d.z, s.d.z, bz, fp.brick_shift, fp.bricks_z);
+        en = ey0 > en ? ey0 : en;
+        en = ez0 > en ? ez0 : en;
+        if (s.sa < en) {
+          s.brick_end = tm;
+          straddle = true;
+          break;
+        }
+        if (s.brick_end >= s.u1) return true;
+        int jn = int(floor((s.brick_end - s.base) * s.inv_dt));  // the segment the exit falls in
+        s.j = jn > s.j ? jn : s.j;
+        s.sa = s.brick_end;
+        while (!(s.base + R(s.j + 1) * dt > s.sa)) ++s.j;  // rounding: the segment must end past it
+      } else {
+        // Every segment whose midpoint lies before the exit samples this empty brick: skip them
+        // all. The first segment at or past the exit has j >= (exit - base)/dt - 1/2; it starts
+        // after the span's start (j >= 1) and before its end, so it is not empty.
+        if (s.brick_end >= s.u1) return true;
+        int jn = int(ceil((s.brick_end - s.base) * s.inv_dt - R(0.5)));
+        if (jn <= s.j) jn = s.j + 1;
+        s.j = jn;
+        const R next = s.base + R(jn) * dt;
+        s.sa = next > s.t0 ? next : s.t0;
+      }
+      s.have_front = 0;
+      s.front_lut = nullptr;
       if (s.sa >= s.u1) return true;
       sb = segment_end(s, dt, 1);
       tm = R(0.5) * (s.sa + sb);
+    }
+    if (pre && !s.have_front) {
+      s.vf = sampler(s.o + s.d * s.sa);
+      s.have_front = 1;
+      ++s.samples;
     }
     R v[kBatch], len[kBatch], mid[kBatch];
     bool ok[kBatch];
@@ -465,9 +597,9 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
         b = segment_end(s, dt, i + 1);  // as the next iteration's start: no gap, no overlap
       }
       mid[i] = R(0.5) * (a + b);
-      ok[i] = i == 0 || (ok[i - 1] && a < s.u1 && b > a);
+      ok[i] = i == 0 || (ok[i - 1] && !straddle && a < s.u1 && b > a);  // after a straddle, only it
       len[i] = b - a;
-      v[i] = ok[i] ? sampler(s.o + s.d * mid[i]) : R(0);
+      v[i] = ok[i] ? sampler(s.o + s.d * (pre ? b : mid[i])) : R(0);
     }
     int taken = 0;
     bool done = false;
@@ -527,7 +659,14 @@ CUTAWAY_HD bool march_overlap(const FrameParams<R>& fp, const Sampler& sampler, 
       for (int i = 0; i < n_active; ++i) {
         set_group(fp, s, gid[active[i]]);
         const Vec3<R> p = s.o + s.d * tm;
-        const R v = sampler(p);
+        // Pre-integration: the values at the segment's ends in this group's frame (no front is
+        // kept across groups).
+        const R v = sampler(fp.pre_offset ? s.o + s.d * sb : p);
+        if (fp.pre_offset) {
+          s.vf = sampler(s.o + s.d * sa);
+          s.front_lut = nullptr;
+          ++s.samples;
+        }
         ++s.samples;
         LutEntry<R> e;
         if (!medium<true>(fp, s, p, v, e) || !(e.sigma > R(0))) continue;
@@ -667,7 +806,7 @@ CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Samp
         const R v = sampler(p);
         ++out.samples;
         LutEntry<R> e;
-        if ((!any || (is_max ? v > extreme : v < extreme)) && medium<true>(fp, s, p, v, e)) {
+        if ((!any || (is_max ? v > extreme : v < extreme)) && medium<true>(fp, s, p, v, e, false)) {
           extreme = v;
           best = e;
           any = true;
