@@ -81,6 +81,31 @@ INSTANTIATE_TEST_SUITE_P(
                        ::testing::Values(std::string("interactive"), std::string("standard"), std::string("high")),
                        ::testing::Values(0.0, 135.0, 260.0)));
 
+// Pre-integrated classification on both backends, with software interpolation (the hardware
+// filter's 9-bit weights aside): within one 8-bit level, all but a few pixels.
+TEST(Cuda, PreIntegrationAgreesWithTheCpuWithinOneLevel) {
+  REQUIRE_GPU();
+  for (const char* preset : {"CT-AAA", "CT-Soft-Tissue"}) {
+    SCOPED_TRACE(preset);
+    Scene s;
+    s.volume = volume_for("phantom:96");
+    s.transfer_function = make_preset(preset, s.volume->min_value(), s.volume->max_value());
+    s.quality = quality_preset("standard");
+    s.quality.classification = Classification::PreIntegrated;
+    s.quality.interpolation = Interpolation::Software;
+    s.width = s.height = 160;
+    s.camera = orbit_camera(s.volume->geometry(), 35, 15, 1.0);
+    const Image a = make_renderer("cpu")->render(s);
+    const Image b = make_renderer("cuda")->render(s);
+    std::size_t off = 0, n = 0;
+    for (int y = 0; y < a.height; ++y)
+      for (int x = 0; x < a.width; ++x)
+        for (int c = 0; c < 3; ++c, ++n) off += std::abs(int(a.pixel(x, y)[c]) - int(b.pixel(x, y)[c])) > 1;
+    EXPECT_LE(double(off), 1e-3 * double(n)) << "channels more than one level apart";
+    EXPECT_GT(compare(b, a).psnr_db, 45);
+  }
+}
+
 TEST(Cuda, ReferenceOnTheGpuMatchesTheCpuReference) {
   REQUIRE_GPU();
   Scene s;

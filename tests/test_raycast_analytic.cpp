@@ -439,9 +439,9 @@ TEST(PreIntegration, SkippingLeavesOutOnlyEmptySpace) {
     s.quality.empty_space_skipping = true;
     const Image b = r->render(s, &skip);
     // What a skip leaves out is empty; at a brick's face it splits a segment, and the part after
-    // the face is integrated on its own: over long segments that is a (better) model of the
-    // field, not the same one.
-    EXPECT_LE(compare(b, a).max_abs_err, step <= 1 ? 1 : 3);
+    // the face is integrated on its own: over long segments (8 voxels: half a brick) that is a
+    // (better) model of the field, not the same one, and an opaque segment's front colour moves.
+    EXPECT_LE(compare(b, a).max_abs_err, step <= 1 ? 1 : step <= 3 ? 3 : 6);
     EXPECT_LT(skip.samples, full.samples * 3 / 4);
   }
 }
@@ -452,7 +452,7 @@ TEST(PreIntegration, AutoChoosesItForThinFeaturesOnly) {
   s.volume = v;
   s.quality = quality_preset("standard");
   EXPECT_EQ(s.quality.classification, Classification::Auto);
-  for (const char* name : {"CT-AAA", "CT-Soft-Tissue", "CT-Lung"}) {
+  for (const char* name : {"CT-AAA", "CT-Soft-Tissue", "CT-Lung", "MR-Angio"}) {
     s.transfer_function = make_preset(name, v->min_value(), v->max_value());
     EXPECT_TRUE(uses_preintegration(s)) << name;
   }

@@ -33,6 +33,7 @@ const char* kUsage = R"(cutaway-render: render one frame of a volume to PNG or J
   --quality NAME         interactive | standard | high | reference (default standard)
   --step VOXELS          override the quality's step
   --shading on|off       override the quality's shading
+  --classification C     post | pre-integrated | auto: override the quality's classification
   --size WxH             output size (default 512x512)
   --backend NAME         cpu | cuda | auto | reference (default auto)
   --azimuth DEG          orbit about the volume centre; 0,0 looks at the patient's front
@@ -57,7 +58,7 @@ const char* kUsage = R"(cutaway-render: render one frame of a volume to PNG or J
 int main(int argc, char** argv) {
   try {
     const cli::Args a(argc, argv, {"help", "print-scene", "list-series"},
-                      {"volume", "series", "phantom", "scene", "preset", "window", "quality", "step", "shading", "size",
+                      {"volume", "series", "phantom", "scene", "preset", "window", "quality", "step", "shading", "classification", "size",
                        "backend", "azimuth", "elevation", "projection", "out", "jpeg-quality", "labels", "slabs", "plane",
                        "explode", "select", "hide", "context"});
     if (a.has("help")) {
@@ -87,6 +88,7 @@ int main(int argc, char** argv) {
     if (a.has("quality")) doc.quality = quality_from_json(nlohmann::json{{"preset", a.get("quality")}});
     if (a.has("step")) doc.quality.step_voxels = a.number("step", 0.5, 1e-3, 16);
     if (a.has("shading")) doc.quality.shading = a.get("shading") == "on";
+    if (a.has("classification")) doc.quality.classification = classification_from_name(a.get("classification"));
 
     const VolumePtr volume = open_volume(doc.volume);
     if (a.has("labels")) doc.labels = a.get("labels");

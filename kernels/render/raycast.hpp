@@ -294,6 +294,9 @@ CUTAWAY_HD_HOT bool composite(const FrameParams<R>& fp, const Sampler& sampler, 
   return s.T <= fp.stop_transmittance;
 }
 
+// Optical depth above which a pre-integrated segment takes the colour of its front (below).
+inline constexpr double kOpaqueDepth = 2.0;
+
 // Pre-integrated classification of the segment from the ray's front (s.vf) to value vb, the
 // value running linearly between (Engel, Kraus and Ertl 2001, in the integral-function form):
 // mean extinction (S(ub) - S(ua)) / (ub - ua) and extinction-weighted mean colour
@@ -305,8 +308,16 @@ CUTAWAY_HD_HOT bool composite(const FrameParams<R>& fp, const Sampler& sampler, 
 // exact integral where the table is linear between them and the limit the quotient tends to. A
 // segment of one value is that value's entry exactly (uniform media stay exact at any step). The
 // back's lookups are kept as the next segment's front: one lookup per table per segment.
+//
+// An opaque segment (optical depth over kOpaqueDepth) shows the colour of its front, not of its
+// whole range: the extinction-weighted mean ignores the attenuation inside the segment, which for
+// a step to opacity 1 (CT-Soft-Tissue) colours the surface by how far past it the segment's end
+// fell, in rings. There the colour is the mean over the front part of the range that holds the
+// first unit of optical depth, found by bisection in the integral table (once per ray: the ray
+// ends there); `depth_per_unit` is the segment's length times its opacity multiplier.
 template <class R>
-CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R>& s, const LutEntry<R>* lut, R vb) {
+CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R>& s, const LutEntry<R>* lut, R vb,
+                                            R depth_per_unit) {
   const LutEntry<R>* pairs = fp.lut + fp.pre_offset + 2 * (lut - fp.lut);
   if (s.front_lut != lut) {
     s.front_u = table_index(fp, s.vf);
@@ -329,10 +340,35 @@ CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R
   const R inv_ds = du * q;
   // Where the ends are less than one entry apart their colours are neighbours in the table: the
   // plain mean.
-  const LutEntry<R> e{integral_ok ? (I.r - s.front_int.r) * inv_ds : R(0.5) * (A.r + P.r),
-                      integral_ok ? (I.g - s.front_int.g) * inv_ds : R(0.5) * (A.g + P.g),
-                      integral_ok ? (I.b - s.front_int.b) * inv_ds : R(0.5) * (A.b + P.b),
-                      integral_ok ? ds * (ds * q) : R(0.5) * (A.sigma + P.sigma)};
+  LutEntry<R> e{integral_ok ? (I.r - s.front_int.r) * inv_ds : R(0.5) * (A.r + P.r),
+                integral_ok ? (I.g - s.front_int.g) * inv_ds : R(0.5) * (A.g + P.g),
+                integral_ok ? (I.b - s.front_int.b) * inv_ds : R(0.5) * (A.b + P.b),
+                integral_ok ? ds * (ds * q) : R(0.5) * (A.sigma + P.sigma)};
+  if (integral_ok && e.sigma * depth_per_unit > R(kOpaqueDepth)) {
+    // Optical depth from the front to index u: (S(u) - S(ua)) (depth_per_unit / du).
+    const R k = depth_per_unit / du;
+    R lo = s.front_u, hi = ub;
+    LutEntry<R> post, at;
+    for (int it = 0; it < 14; ++it) {
+      const R mid = R(0.5) * (lo + hi);
+      table_pair_at(fp, pairs, mid, post, at);
+      ((at.sigma - s.front_int.sigma) * k > R(1) ? hi : lo) = mid;
+    }
+    table_pair_at(fp, pairs, hi, post, at);
+    const R d1 = at.sigma - s.front_int.sigma;
+    const R top1 = at.sigma > s.front_int.sigma ? at.sigma : s.front_int.sigma;
+    if ((d1 < R(0) ? -d1 : d1) > top1 * keep) {
+      const R inv = R(1) / d1;
+      e.r = (at.r - s.front_int.r) * inv;
+      e.g = (at.g - s.front_int.g) * inv;
+      e.b = (at.b - s.front_int.b) * inv;
+    } else {  // the first unit of depth lies within a hair of the front: its colour
+      const LutEntry<R> c = table_at(fp, lut, R(0.5) * (s.front_u + hi));
+      e.r = c.r;
+      e.g = c.g;
+      e.b = c.b;
+    }
+  }
   s.front_u = ub;
   s.front_post = P;
   s.front_int = I;
@@ -340,13 +376,13 @@ CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R
   return e;
 }
 
-// Classifies the segment with midpoint p in the span's group: the fixed part's table, or the part
+// Classifies the segment with midpoint p and length len in the span's group: the fixed part's table, or the part
 // the label there picks (false: the sample belongs to no part of this group). Post
 // classification reads the value v sampled at p; pre-integrated (fp.pre_offset, and `segment`:
 // not for MIP's one value) the ray's front s.vf and v at the segment's end (classify_segment,
 // which moves the front to v).
 template <bool kLabels, class R>
-CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, RayState<R>& s, Vec3<R> p, R v, LutEntry<R>& e,
+CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, RayState<R>& s, Vec3<R> p, R v, R len, LutEntry<R>& e,
                            bool segment = true) {
   const LutEntry<R>* lut = s.lut;
   R opacity = s.opacity;
@@ -362,7 +398,7 @@ CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, RayState<R>& s, Vec3<R> p, 
     lut = fp.lut + rp.lut * fp.lut_size;
     opacity = rp.opacity;
   }
-  e = segment && fp.pre_offset ? classify_segment(fp, s, lut, v) : classify(fp, lut, v);
+  e = segment && fp.pre_offset ? classify_segment(fp, s, lut, v, len * opacity) : classify(fp, lut, v);
   e.sigma = e.sigma * opacity;
   // A part's own colour replaces the table's (uniform per frame: no cost where no part has one).
   if (fp.part_colors && part >= 0) {
@@ -611,7 +647,7 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
         ++taken;
         const Vec3<R> q = s.o + s.d * mid[i];
         LutEntry<R> e;
-        if (medium<kLabels>(fp, s, q, v[i], e)) done = composite(fp, sampler, e, len[i], q, s);
+        if (medium<kLabels>(fp, s, q, v[i], len[i], e)) done = composite(fp, sampler, e, len[i], q, s);
       }
     }
     s.samples += std::uint32_t(taken);
@@ -669,7 +705,7 @@ CUTAWAY_HD bool march_overlap(const FrameParams<R>& fp, const Sampler& sampler, 
         }
         ++s.samples;
         LutEntry<R> e;
-        if (!medium<true>(fp, s, p, v, e) || !(e.sigma > R(0))) continue;
+        if (!medium<true>(fp, s, p, v, sb - sa, e) || !(e.sigma > R(0))) continue;
         Vec3<R> ci{e.r, e.g, e.b};
         if (fp.shading) ci = shade(fp, sampler, fp.groups[s.group].to_index.linear, p, ci, s.dir);
         sigma += e.sigma;
@@ -806,7 +842,7 @@ CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Samp
         const R v = sampler(p);
         ++out.samples;
         LutEntry<R> e;
-        if ((!any || (is_max ? v > extreme : v < extreme)) && medium<true>(fp, s, p, v, e, false)) {
+        if ((!any || (is_max ? v > extreme : v < extreme)) && medium<true>(fp, s, p, v, R(0), e, false)) {
           extreme = v;
           best = e;
           any = true;
