@@ -196,7 +196,39 @@ TEST(Analytic, MipAndMinipFindTheExtremeAlongTheRay) {
   EXPECT_NEAR(trace<double>(s, 0, 0).color.x, 30.0 / 100.0, 1e-6);
   s.transfer_function = make_preset("MinIP", v->min_value(), v->max_value());
   s.camera = single_ray(v, mip, {5, 1, 1}, {1, 0, 0}, 0.5).camera;
+  // The body starts at 60 (a tenth of the way up 50..150): the minimum is the first sample in it,
+  // at x = 1.25 (value 62.5), not the 50 before it.
+  EXPECT_NEAR(trace<double>(s, 0, 0).color.x, 0.125, 1e-9);
+}
+
+// MinIP as radiologists use it (airways, lungs): the minimum inside the body, not the air around it.
+TEST(Analytic, MinipFindsTheAirwayInsideTheBodyNotTheAirAroundIt) {
+  VolumeGeometry g;
+  g.dims = {21, 3, 3};
+  auto data = Volume::allocate(g, ScalarType::U8);
+  // Air (0) | body (100) with an airway of 5 at x = 10 | air (0), along x. Like air and lung on
+  // CT, the airway lies below the body floor (10 here): the body's edges, where values fall
+  // through the floor, give at least the floor.
+  for (std::int64_t i = 0; i < g.voxel_count(); ++i) {
+    const std::int64_t x = i % 21;
+    data[std::size_t(i)] = std::byte(x < 3 || x > 17 ? 0 : x == 10 ? 5 : 100);
+  }
+  const VolumePtr v = Volume::create(g, ScalarType::U8, std::move(data), "airway");
+  EXPECT_DOUBLE_EQ(minip_body_floor(*v), 10);
+  Scene s = single_ray(v, make_preset("MinIP", v->min_value(), v->max_value()), {10, 1, 1}, {1, 0, 0}, 0.1);
+  // The sample nearest x = 10 is within 0.05 voxel of it: value at most 9.75 (grey 0.0975 on
+  // 0..100); everything else on the ray in the body is at least 10.
+  const double airway = trace<double>(s, 0, 0).color.x;
+  EXPECT_GE(airway, 0.05 - 1e-9);
+  EXPECT_LE(airway, 0.0975 + 1e-9);
+  EXPECT_NEAR(trace<float>(s, 0, 0).color.x, airway, 1e-3);
+  // Across the body away from the airway (along y at x = 5): only body, 100 everywhere.
+  s = single_ray(v, s.transfer_function, {5, 1, 1}, {0, 1, 0}, 0.1);
+  EXPECT_NEAR(trace<double>(s, 0, 0).color.x, 1.0, 1e-9);
+  // A ray through air only (x = 1, along y) has no body: the minimum over all, black.
+  s = single_ray(v, s.transfer_function, {1, 1, 1}, {0, 1, 0}, 0.1);
   EXPECT_NEAR(trace<double>(s, 0, 0).color.x, 0.0, 1e-9);
+  EXPECT_DOUBLE_EQ(minip_body_floor(*make_phantom(16, 16, 16)), kMinipBodyFloorHu);
 }
 
 TEST(Analytic, AnisotropicSpacingGivesAPhysicallyProportionedImage) {

@@ -81,6 +81,9 @@ struct FrameParams {
   std::uint32_t seed;
   R stop_transmittance;  // 1 - termination opacity; 0 disables termination
   int mode;              // RenderMode
+  // MinIP: values at or above this are the body; the minimum is taken between a ray's first and
+  // last body sample, so the air around the body is not the answer everywhere.
+  R body_floor;
   int shading;
   R ambient, diffuse, specular, shininess;
   // Transfer function table over [lut_lo, lut_lo + (lut_size - 1) / lut_scale].

@@ -140,6 +140,11 @@ Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo
 template Lut<float> bake_tables<float>(const std::vector<const TransferFunction*>&, double, double, int, bool);
 template Lut<double> bake_tables<double>(const std::vector<const TransferFunction*>&, double, double, int, bool);
 
+double minip_body_floor(const Volume& v) {
+  if (v.units() == "HU") return kMinipBodyFloorHu;
+  return v.min_value() + 0.1 * (v.max_value() - v.min_value());
+}
+
 bool has_thin_features(const TransferFunction& tf, double lo, double hi) {
   if (!(hi > lo)) return false;
   // Opacity over 1024 points of the range, compared 1 % of the range apart.
@@ -354,6 +359,7 @@ FrameParams<R> make_frame_params(const Scene& s, int w, int h) {
   fp.seed = s.frame_index;
   fp.stop_transmittance = R(1.0 - s.quality.termination_opacity);
   fp.mode = int(s.transfer_function.mode);
+  fp.body_floor = R(minip_body_floor(*s.volume));
   fp.shading = s.quality.shading;
   const Material& m = s.transfer_function.material;
   fp.ambient = R(m.ambient);

@@ -45,6 +45,12 @@ template <class R>
 Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size,
                    bool integrals = false);
 
+// MinIP's body: values at or above this (CT: -500 HU, above lung and air, below fat and soft
+// tissue; other volumes: a tenth of the way up their value range). A MinIP ray takes the minimum
+// between its first and last sample in the body: airways and lungs, not the air around it.
+inline constexpr double kMinipBodyFloorHu = -500;
+double minip_body_floor(const Volume& v);
+
 // Whether the transfer function's opacity rises or falls by more than kThinFeatureRise within
 // 1 % of [lo, hi] (CT-AAA's 0 to 0.69 over 23 HU is; MR-Default, CT-Bone and CT-Muscle are not).
 inline constexpr double kThinFeatureRise = 0.1;

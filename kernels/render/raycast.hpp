@@ -816,7 +816,12 @@ CUTAWAY_HD RayResult<R> cast_composite(const FrameParams<R>& fp, const Sampler& 
 }
 
 // MIP and MinIP: the extreme interpolated value over every part the ray crosses, classified once
-// with the table of the part it came from; no skipping or termination.
+// with the table of the part it came from; no skipping or termination. MinIP takes the minimum
+// between the ray's first and last sample in the body (at or above fp.body_floor, over all
+// parts): values below the floor count once a body sample follows them, so the air before and
+// after the body never does. A ray that meets no body sample is the minimum over all.
+// Different from MIP, its result can then depend on samples after it: the candidates since the
+// last body sample wait in `pending`.
 template <int kCap, class R, class Sampler>
 CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
   using std::floor;
@@ -828,6 +833,11 @@ CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Samp
   R extreme = R(0);
   LutEntry<R> best{};
   bool any = false;
+  // MinIP: the minimum over everything (the ray without body samples), and the minimum since the
+  // last body sample, which counts once another body sample comes.
+  R all_min = R(0), pend = R(0);
+  LutEntry<R> all_best{}, pend_best{};
+  bool any_all = false, any_pend = false, in_body = false;
   for (int g = 0; g < fp.group_count && g < kCap; ++g) {
     R a, b;
     if (!group_interval(fp, s, g, a, b)) continue;
@@ -842,15 +852,33 @@ CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Samp
         const R v = sampler(p);
         ++out.samples;
         LutEntry<R> e;
-        if ((!any || (is_max ? v > extreme : v < extreme)) && medium<true>(fp, s, p, v, R(0), e, false)) {
-          extreme = v;
-          best = e;
-          any = true;
+        if (is_max) {
+          if ((!any || v > extreme) && medium<true>(fp, s, p, v, R(0), e, false)) {
+            extreme = v;
+            best = e;
+            any = true;
+          }
+        } else if (medium<true>(fp, s, p, v, R(0), e, false)) {
+          if (!any_all || v < all_min) all_min = v, all_best = e, any_all = true;
+          if (v >= fp.body_floor) {
+            if (any_pend && (!any || pend < extreme)) extreme = pend, best = pend_best, any = true;
+            any_pend = false;
+            if (!any || v < extreme) extreme = v, best = e, any = true;
+            in_body = true;
+          } else if (in_body && (!any_pend || v < pend)) {
+            pend = v;
+            pend_best = e;
+            any_pend = true;
+          }
         }
         sa = sb;
       }
       if (sb >= b) break;
     }
+  }
+  if (!is_max && !any && any_all) {  // no body on this ray
+    best = all_best;
+    any = true;
   }
   if (any) {
     const R a = absorb(best.sigma * fp.unit_mm);
