@@ -83,6 +83,15 @@ TEST(QualityJson, PresetsAndKnobs) {
   EXPECT_EQ(field_of([] { quality_from_json(json{{"step", "fast"}}); }), "quality.step");
   EXPECT_EQ(field_of([] { quality_from_json(json{{"preset", "ultra"}}); }), "quality.preset");
   EXPECT_EQ(field_of([] { quality_from_json(json{{"interpolation", "cubic"}}); }), "quality.interpolation");
+  EXPECT_EQ(q.classification, Classification::Auto);
+  EXPECT_EQ(quality_from_json(json{{"preset", "reference"}}).classification, Classification::Post);
+  for (const char* c : {"post", "pre-integrated", "auto"}) {
+    const Quality k = quality_from_json(json{{"classification", c}});
+    EXPECT_EQ(to_json(k).at("classification"), c);
+    EXPECT_EQ(quality_from_json(to_json(k)).classification, k.classification);
+  }
+  EXPECT_EQ(field_of([] { quality_from_json(json{{"classification", "pre"}}); }), "quality.classification");
+  EXPECT_EQ(field_of([] { quality_from_json(json{{"classification", 1}}); }), "quality.classification");
 }
 
 TEST(SceneJson, EveryExampleParsesAndRoundTrips) {

@@ -173,13 +173,16 @@ __device__ void add_samples(unsigned long long* samples, unsigned long long n) {
 
 // One thread per pixel. The transfer-function table is read through the read-only data cache
 // (load_lut): copying it into shared memory per block cost more than it saved.
-template <int kCap, bool kLabels, class R, class S>
+// Float kernels are compiled once per classification (kClass: kPostOnly or kPreOnly), so that
+// pre-integration's registers do not make the post-classified loop spill; the double-precision
+// (reference) ones pick at run time.
+template <int kCap, bool kLabels, int kClass, class R, class S>
 __global__ void __launch_bounds__(kBlockX * kBlockY, sizeof(R) == 4 ? kMinBlocksFor<S> : 1) raycast_kernel(FrameParams<R> fp, S sampler, uchar4* out,
                                                                     float* fout, unsigned long long* samples) {
   const int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
   unsigned long long n = 0;
   if (x < fp.width && y < fp.height) {
-    const RayResult<R> r = cast_ray<kCap, kLabels>(fp, sampler, x, y);
+    const RayResult<R> r = cast_ray<kCap, kLabels, kClass>(fp, sampler, x, y);
     n = r.samples;
     store_pixel(fp, out, fout, x, y, r);
   }
@@ -267,12 +270,20 @@ void launch(const FrameParams<R>& fp, const S& s, uchar4* out, float* fout, unsi
     }
   }
   const dim3 grid((fp.width + kBlockX - 1) / kBlockX, (fp.height + kBlockY - 1) / kBlockY);
-  with_group_capacity(fp.group_count, [&](auto cap) {
-    constexpr int kCap = decltype(cap)::value;
+  auto run = [&](auto cap, auto cls) {
+    constexpr int kCap = decltype(cap)::value, kClass = decltype(cls)::value;
     if (fp.label_count > 0)
-      raycast_kernel<kCap, true, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
+      raycast_kernel<kCap, true, kClass, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
     else
-      raycast_kernel<kCap, false, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
+      raycast_kernel<kCap, false, kClass, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
+  };
+  with_group_capacity(fp.group_count, [&](auto cap) {
+    if constexpr (sizeof(R) == 4) {
+      if (fp.pre_offset) run(cap, std::integral_constant<int, kPreOnly>{});
+      else run(cap, std::integral_constant<int, kPostOnly>{});
+    } else {
+      run(cap, std::integral_constant<int, kEitherClass>{});
+    }
   });
   CUDA_CHECK_LAUNCH();
 }

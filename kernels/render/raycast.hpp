@@ -258,8 +258,10 @@ struct RayState {
   R base, inv_dt;  // segment j spans [base + j dt, base + (j + 1) dt]
   R sa;            // start of the current segment's unvisited part
   R brick_end;     // where the ray leaves the brick last looked up
-  // Pre-integration: the value at sa (where have_front), and its table index and entries in the
-  // table and integral table that front_lut names (null: not looked up yet).
+  // Pre-integration: the value at sa (where have_front), and on the CPU its table index and
+  // entries in the table and integral table that front_lut names (null: not looked up yet). The
+  // GPU looks them up again per segment instead: eight more live floats made the kernel spill
+  // (docs/PERFORMANCE.md, registers), while on the CPU keeping them saves a tenth of the time.
   R vf;
   int have_front;
   const LutEntry<R>* front_lut;
@@ -319,17 +321,24 @@ template <class R>
 CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R>& s, const LutEntry<R>* lut, R vb,
                                             R depth_per_unit) {
   const LutEntry<R>* pairs = fp.lut + fp.pre_offset + 2 * (lut - fp.lut);
+#if defined(__CUDA_ARCH__)
+  const R ua = table_index(fp, s.vf);
+  LutEntry<R> A, Ai;
+  table_pair_at(fp, pairs, ua, A, Ai);
+#else
   if (s.front_lut != lut) {
     s.front_u = table_index(fp, s.vf);
     table_pair_at(fp, pairs, s.front_u, s.front_post, s.front_int);
     s.front_lut = lut;
   }
+  const R ua = s.front_u;
+  const LutEntry<R> A = s.front_post, Ai = s.front_int;
+#endif
   const R ub = table_index(fp, vb);
   LutEntry<R> P, I;
   table_pair_at(fp, pairs, ub, P, I);
-  const LutEntry<R> A = s.front_post;
-  const R du = ub - s.front_u, ds = I.sigma - s.front_int.sigma;  // ds has du's sign
-  const R top = I.sigma > s.front_int.sigma ? I.sigma : s.front_int.sigma;
+  const R du = ub - ua, ds = I.sigma - Ai.sigma;  // ds has du's sign
+  const R top = I.sigma > Ai.sigma ? I.sigma : Ai.sigma;
   const R keep = sizeof(R) == 4 ? R(1.0 / 4096) : R(1e-12);
   // Both estimates, then a select: no branch to mispredict on the CPU, none to diverge on the GPU.
   // One division: q = 1 / (ds du) gives 1 / ds = du q and 1 / du = ds q (|ds du| stays below
@@ -340,50 +349,51 @@ CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R
   const R inv_ds = du * q;
   // Where the ends are less than one entry apart their colours are neighbours in the table: the
   // plain mean.
-  LutEntry<R> e{integral_ok ? (I.r - s.front_int.r) * inv_ds : R(0.5) * (A.r + P.r),
-                integral_ok ? (I.g - s.front_int.g) * inv_ds : R(0.5) * (A.g + P.g),
-                integral_ok ? (I.b - s.front_int.b) * inv_ds : R(0.5) * (A.b + P.b),
+  LutEntry<R> e{integral_ok ? (I.r - Ai.r) * inv_ds : R(0.5) * (A.r + P.r),
+                integral_ok ? (I.g - Ai.g) * inv_ds : R(0.5) * (A.g + P.g),
+                integral_ok ? (I.b - Ai.b) * inv_ds : R(0.5) * (A.b + P.b),
                 integral_ok ? ds * (ds * q) : R(0.5) * (A.sigma + P.sigma)};
   if (integral_ok && e.sigma * depth_per_unit > R(kOpaqueDepth)) {
     // Optical depth from the front to index u: (S(u) - S(ua)) (depth_per_unit / du).
     const R k = depth_per_unit / du;
-    R lo = s.front_u, hi = ub;
+    R lo = ua, hi = ub;
     LutEntry<R> post, at;
     for (int it = 0; it < 14; ++it) {
       const R mid = R(0.5) * (lo + hi);
       table_pair_at(fp, pairs, mid, post, at);
-      ((at.sigma - s.front_int.sigma) * k > R(1) ? hi : lo) = mid;
+      ((at.sigma - Ai.sigma) * k > R(1) ? hi : lo) = mid;
     }
     table_pair_at(fp, pairs, hi, post, at);
-    const R d1 = at.sigma - s.front_int.sigma;
-    const R top1 = at.sigma > s.front_int.sigma ? at.sigma : s.front_int.sigma;
+    const R d1 = at.sigma - Ai.sigma;
+    const R top1 = at.sigma > Ai.sigma ? at.sigma : Ai.sigma;
     if ((d1 < R(0) ? -d1 : d1) > top1 * keep) {
       const R inv = R(1) / d1;
-      e.r = (at.r - s.front_int.r) * inv;
-      e.g = (at.g - s.front_int.g) * inv;
-      e.b = (at.b - s.front_int.b) * inv;
+      e.r = (at.r - Ai.r) * inv;
+      e.g = (at.g - Ai.g) * inv;
+      e.b = (at.b - Ai.b) * inv;
     } else {  // the first unit of depth lies within a hair of the front: its colour
-      const LutEntry<R> c = table_at(fp, lut, R(0.5) * (s.front_u + hi));
+      const LutEntry<R> c = table_at(fp, lut, R(0.5) * (ua + hi));
       e.r = c.r;
       e.g = c.g;
       e.b = c.b;
     }
   }
+#if !defined(__CUDA_ARCH__)
   s.front_u = ub;
   s.front_post = P;
   s.front_int = I;
+#endif
   s.vf = vb;
   return e;
 }
 
 // Classifies the segment with midpoint p and length len in the span's group: the fixed part's table, or the part
 // the label there picks (false: the sample belongs to no part of this group). Post
-// classification reads the value v sampled at p; pre-integrated (fp.pre_offset, and `segment`:
-// not for MIP's one value) the ray's front s.vf and v at the segment's end (classify_segment,
-// which moves the front to v).
-template <bool kLabels, class R>
-CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, RayState<R>& s, Vec3<R> p, R v, R len, LutEntry<R>& e,
-                           bool segment = true) {
+// classification reads the value v sampled at p; pre-integrated (kPre: fp.pre_offset, never for
+// MIP's one value) the ray's front s.vf and v at the segment's end (classify_segment, which
+// moves the front to v).
+template <bool kLabels, bool kPre, class R>
+CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, RayState<R>& s, Vec3<R> p, R v, R len, LutEntry<R>& e) {
   const LutEntry<R>* lut = s.lut;
   R opacity = s.opacity;
   int part = s.part;
@@ -398,7 +408,8 @@ CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, RayState<R>& s, Vec3<R> p, 
     lut = fp.lut + rp.lut * fp.lut_size;
     opacity = rp.opacity;
   }
-  e = segment && fp.pre_offset ? classify_segment(fp, s, lut, v, len * opacity) : classify(fp, lut, v);
+  if constexpr (kPre) e = classify_segment(fp, s, lut, v, len * opacity);
+  else e = classify(fp, lut, v);
   e.sigma = e.sigma * opacity;
   // A part's own colour replaces the table's (uniform per frame: no cost where no part has one).
   if (fp.part_colors && part >= 0) {
@@ -544,15 +555,15 @@ CUTAWAY_HD_HOT R segment_end(const RayState<R>& s, R dt, int k) {
 //
 // Runs at most `budget` iterations; true when the span is finished (s.T <= stop_transmittance:
 // the whole ray is).
-template <bool kLabels, class R, class Sampler>
-CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, RayState<R>& s, int budget) {
+template <bool kLabels, bool kPre, class R, class Sampler>
+CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler, RayState<R>& s, int budget) {
   using std::ceil;
   using std::floor;
   const R dt = fp.step_mm;
   // Post classification samples each segment's midpoint; pre-integration its end, the end
   // before it being the segment's start (one sample per segment, and one where a span or a run
   // after skipped bricks begins).
-  const bool pre = fp.pre_offset != 0;
+  constexpr bool pre = kPre;
   for (int it = 0; it < budget; ++it) {
     R sb = segment_end(s, dt, 1);
     if (!(sb > s.sa)) {  // an empty first segment (it ends where the span starts)
@@ -647,7 +658,7 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
         ++taken;
         const Vec3<R> q = s.o + s.d * mid[i];
         LutEntry<R> e;
-        if (medium<kLabels>(fp, s, q, v[i], len[i], e)) done = composite(fp, sampler, e, len[i], q, s);
+        if (medium<kLabels, kPre>(fp, s, q, v[i], len[i], e)) done = composite(fp, sampler, e, len[i], q, s);
       }
     }
     s.samples += std::uint32_t(taken);
@@ -657,6 +668,21 @@ CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, Ra
     if (s.sa >= s.u1 || s.sa >= s.t1) return true;
   }
   return false;
+}
+
+// advance_ray_as with the frame's classification: two loops, so that the post-classified one
+// (the common case) carries none of pre-integration's registers (a runtime branch inside one
+// loop made the GPU kernel spill; docs/PERFORMANCE.md).
+// kClass: kEitherClass (the frame's fp.pre_offset picks at run time), or a GPU kernel compiled
+// for one classification only (kPostOnly, kPreOnly), whose registers are then that loop's alone.
+inline constexpr int kEitherClass = 0, kPostOnly = 1, kPreOnly = 2;
+template <bool kLabels, int kClass = kEitherClass, class R, class Sampler>
+CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, RayState<R>& s, int budget) {
+  if constexpr (kClass == kPostOnly) return advance_ray_as<kLabels, false>(fp, sampler, s, budget);
+  else if constexpr (kClass == kPreOnly) return advance_ray_as<kLabels, true>(fp, sampler, s, budget);
+  else
+    return fp.pre_offset ? advance_ray_as<kLabels, true>(fp, sampler, s, budget)
+                         : advance_ray_as<kLabels, false>(fp, sampler, s, budget);
 }
 
 // Ray set-up for a frame of one group (the persistent GPU kernel's case): the ray's interval
@@ -705,7 +731,8 @@ CUTAWAY_HD bool march_overlap(const FrameParams<R>& fp, const Sampler& sampler, 
         }
         ++s.samples;
         LutEntry<R> e;
-        if (!medium<true>(fp, s, p, v, sb - sa, e) || !(e.sigma > R(0))) continue;
+        const bool in = fp.pre_offset ? medium<true, true>(fp, s, p, v, sb - sa, e) : medium<true, false>(fp, s, p, v, sb - sa, e);
+        if (!in || !(e.sigma > R(0))) continue;
         Vec3<R> ci{e.r, e.g, e.b};
         if (fp.shading) ci = shade(fp, sampler, fp.groups[s.group].to_index.linear, p, ci, s.dir);
         sigma += e.sigma;
@@ -730,11 +757,11 @@ CUTAWAY_HD bool march_overlap(const FrameParams<R>& fp, const Sampler& sampler, 
 // have (the backend picks the instantiation). The intervals are sorted by entry; between
 // consecutive entry and exit events the set of groups the ray is inside is fixed: a lone group
 // is marched with skipping and termination, several overlapping ones by march_overlap.
-template <int kCap, bool kLabels, class R, class Sampler>
+template <int kCap, bool kLabels, int kClass, class R, class Sampler>
 CUTAWAY_HD RayResult<R> cast_composite(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
   RayState<R> s;
   if constexpr (kCap == 1) {  // one group: no sweep
-    if (init_ray(fp, px, py, s)) advance_ray<kLabels>(fp, sampler, s, 0x7fffffff);
+    if (init_ray(fp, px, py, s)) advance_ray<kLabels, kClass>(fp, sampler, s, 0x7fffffff);
     return finish_ray(s);
   }
   start_ray(fp, px, py, s);
@@ -800,7 +827,7 @@ CUTAWAY_HD RayResult<R> cast_composite(const FrameParams<R>& fp, const Sampler& 
         end = tb[cur];
       }
       active[0] = short(cur);
-      stop = begin_span(fp, s, gid[active[0]], cursor, end) && advance_ray<kLabels>(fp, sampler, s, 0x7fffffff) &&
+      stop = begin_span(fp, s, gid[active[0]], cursor, end) && advance_ray<kLabels, kClass>(fp, sampler, s, 0x7fffffff) &&
              s.T <= fp.stop_transmittance;
     } else {
       stop = march_overlap(fp, sampler, s, active, gid, n_active, cursor, end);
@@ -853,12 +880,12 @@ CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Samp
         ++out.samples;
         LutEntry<R> e;
         if (is_max) {
-          if ((!any || v > extreme) && medium<true>(fp, s, p, v, R(0), e, false)) {
+          if ((!any || v > extreme) && medium<true, false>(fp, s, p, v, R(0), e)) {
             extreme = v;
             best = e;
             any = true;
           }
-        } else if (medium<true>(fp, s, p, v, R(0), e, false)) {
+        } else if (medium<true, false>(fp, s, p, v, R(0), e)) {
           if (!any_all || v < all_min) all_min = v, all_best = e, any_all = true;
           if (v >= fp.body_floor) {
             if (any_pend && (!any || pend < extreme)) extreme = pend, best = pend_best, any = true;
@@ -888,11 +915,12 @@ CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Samp
   return out;
 }
 
-// kLabels false: the frame has no label map (the label code is compiled out).
-template <int kCap, bool kLabels = true, class R, class Sampler>
+// kLabels false: the frame has no label map (the label code is compiled out). kClass: see
+// advance_ray.
+template <int kCap, bool kLabels = true, int kClass = kEitherClass, class R, class Sampler>
 CUTAWAY_HD RayResult<R> cast_ray(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
   if (fp.mode != kModeComposite) return cast_projection_ray<kCap>(fp, sampler, px, py);
-  return cast_composite<kCap, kLabels>(fp, sampler, px, py);
+  return cast_composite<kCap, kLabels, kClass>(fp, sampler, px, py);
 }
 
 // Final pixel: the ray's colour over the background, clamped to [0, 1].
