@@ -65,6 +65,19 @@ Scene single_ray(VolumePtr v, TransferFunction tf, Vec3d through, Vec3d dir, dou
 
 double expected_alpha(double a, double length_mm, double unit = 1.0) { return 1 - std::pow(1 - a, length_mm / unit); }
 
+// The 64^3 phantom under a preset, size x size pixels, from azimuth 30 and elevation 10, at the
+// standard quality.
+Scene phantom_view(const char* preset, int size) {
+  static const VolumePtr v = make_phantom(64, 64, 64);
+  Scene s;
+  s.volume = v;
+  s.transfer_function = make_preset(preset, v->min_value(), v->max_value());
+  s.width = s.height = size;
+  s.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
+  s.quality = quality_preset("standard");
+  return s;
+}
+
 class UniformBox : public ::testing::TestWithParam<std::tuple<double, double, Classification>> {};
 
 TEST_P(UniformBox, HeadOnOpacityMatchesTheClosedForm) {
@@ -267,12 +280,7 @@ TEST(Analytic, ExtremeImageSizes) {
 
 TEST(Analytic, ImagesDoNotDependOnTheStep) {
   // Opacity correction: a finer step must converge to the same image, not a darker one.
-  const VolumePtr v = make_phantom(64, 64, 64);
-  Scene s;
-  s.volume = v;
-  s.transfer_function = make_preset("CT-Muscle", v->min_value(), v->max_value());
-  s.width = s.height = 96;
-  s.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
+  Scene s = phantom_view("CT-Muscle", 96);
   s.quality = quality_preset("reference");
   s.quality.step_voxels = 0.125;
   const ImageF fine = render_reference(s);
@@ -285,13 +293,7 @@ TEST(Analytic, ImagesDoNotDependOnTheStep) {
 }
 
 TEST(Analytic, SkippingAndTerminationChangeAtMostOneLevel) {
-  const VolumePtr v = make_phantom(64, 64, 64);
-  Scene s;
-  s.volume = v;
-  s.transfer_function = make_preset("CT-AAA", v->min_value(), v->max_value());
-  s.width = s.height = 128;
-  s.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
-  s.quality = quality_preset("standard");
+  Scene s = phantom_view("CT-AAA", 128);
   s.quality.classification = Classification::Post;  // PreIntegration.SkippingLeavesOutOnlyEmptySpace
   s.quality.termination_opacity = 1;
   s.quality.empty_space_skipping = false;
@@ -416,13 +418,7 @@ TEST(PreIntegration, NoNanOrInfinityAtExtremeOpacitiesUnitsAndSegments) {
 }
 
 TEST(PreIntegration, AgreesWithPostWhereTheTransferFunctionIsSmooth) {
-  const VolumePtr v = make_phantom(64, 64, 64);
-  Scene s;
-  s.volume = v;
-  s.transfer_function = make_preset("CT-Bone", v->min_value(), v->max_value());  // no thin features
-  s.width = s.height = 96;
-  s.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
-  s.quality = quality_preset("standard");
+  Scene s = phantom_view("CT-Bone", 96);  // no thin features
   auto r = make_renderer("cpu");
   s.quality.classification = Classification::Post;
   const Image post = r->render(s);
@@ -432,12 +428,7 @@ TEST(PreIntegration, AgreesWithPostWhereTheTransferFunctionIsSmooth) {
 }
 
 TEST(PreIntegration, RemovesMostOfTheErrorOfAThinFeature) {
-  const VolumePtr v = make_phantom(64, 64, 64);
-  Scene s;
-  s.volume = v;
-  s.transfer_function = make_preset("CT-AAA", v->min_value(), v->max_value());
-  s.width = s.height = 96;
-  s.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
+  Scene s = phantom_view("CT-AAA", 96);
   auto r = make_renderer("cpu");
   for (const char* q : {"standard", "high"}) {
     SCOPED_TRACE(q);
@@ -452,13 +443,7 @@ TEST(PreIntegration, RemovesMostOfTheErrorOfAThinFeature) {
 }
 
 TEST(PreIntegration, SkippingLeavesOutOnlyEmptySpace) {
-  const VolumePtr v = make_phantom(64, 64, 64);
-  Scene s;
-  s.volume = v;
-  s.transfer_function = make_preset("CT-AAA", v->min_value(), v->max_value());
-  s.width = s.height = 96;
-  s.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
-  s.quality = quality_preset("standard");
+  Scene s = phantom_view("CT-AAA", 96);
   s.quality.classification = Classification::PreIntegrated;
   s.quality.termination_opacity = 1;
   auto r = make_renderer("cpu");
