@@ -358,7 +358,7 @@ CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R
     const R k = depth_per_unit / du;
     R lo = ua, hi = ub;
     LutEntry<R> post, at;
-    for (int it = 0; it < 14; ++it) {
+    for (int it = 0; it < 8; ++it) {  // to 1/256 of the range: a colour needs no more
       const R mid = R(0.5) * (lo + hi);
       table_pair_at(fp, pairs, mid, post, at);
       ((at.sigma - Ai.sigma) * k > R(1) ? hi : lo) = mid;
