@@ -34,7 +34,7 @@ template <class R>
 void prepare(const Scene& s, PreparedTf<R>& prep, RenderCounters& ctr) {
   const std::uint64_t key = table_key(s);
   if (prep.valid && prep.key == key) return;
-  prep.lut = bake_scene_tables<R>(s);
+  bake_scene_tables<R>(s, prep.lut);
   ++ctr.lut_builds;
   prep.occupancy = {};
   if constexpr (sizeof(R) == 4) {

@@ -123,8 +123,11 @@ void append_integrals(Lut<R>& lut) {
 }  // namespace
 
 template <class R>
-Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size, bool integrals) {
-  Lut<R> out;
+void bake_tables_into(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size, bool integrals,
+                      Lut<R>& out) {
+  out.entries.clear();  // the capacity stays: a renderer rebakes into the same storage
+  out.tables = 0;
+  out.pre_offset = 0;
   for (const TransferFunction* tf : tables) {
     Lut<R> one = bake_lut<R>(*tf, lo, hi, size);
     out.lo = one.lo;
@@ -134,6 +137,12 @@ Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo
     out.entries.insert(out.entries.end(), one.entries.begin(), one.entries.end());
   }
   if (integrals && out.tables > 0) append_integrals(out);
+}
+
+template <class R>
+Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size, bool integrals) {
+  Lut<R> out;
+  bake_tables_into(tables, lo, hi, size, integrals, out);
   return out;
 }
 
@@ -169,11 +178,20 @@ bool uses_preintegration(const Scene& s) {
 }
 
 template <class R>
-Lut<R> bake_scene_tables(const Scene& s) {
-  return bake_tables<R>(scene_tables(s), s.volume->min_value(), s.volume->max_value(), s.quality.lut_size,
-                        uses_preintegration(s));
+void bake_scene_tables(const Scene& s, Lut<R>& out) {
+  bake_tables_into<R>(scene_tables(s), s.volume->min_value(), s.volume->max_value(), s.quality.lut_size,
+                      uses_preintegration(s), out);
 }
 
+template <class R>
+Lut<R> bake_scene_tables(const Scene& s) {
+  Lut<R> out;
+  bake_scene_tables(s, out);
+  return out;
+}
+
+template void bake_scene_tables<float>(const Scene&, Lut<float>&);
+template void bake_scene_tables<double>(const Scene&, Lut<double>&);
 template Lut<float> bake_scene_tables<float>(const Scene&);
 template Lut<double> bake_scene_tables<double>(const Scene&);
 

@@ -63,6 +63,11 @@ bool uses_preintegration(const Scene& s);
 // The scene's tables as its quality asks (its classification) over the volume's value range.
 template <class R>
 Lut<R> bake_scene_tables(const Scene& s);
+// The same into `out`, reusing its storage: a renderer rebakes whenever a session switches
+// quality or transfer function, and fresh buffers of a table's size each time (hundreds of KB with
+// integrals) grew a sanitized server's memory in the chaos test.
+template <class R>
+void bake_scene_tables(const Scene& s, Lut<R>& out);
 
 // Points fp at the tables (`entries`: the host or device copy of lut.entries).
 template <class R>
