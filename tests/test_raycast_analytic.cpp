@@ -484,16 +484,11 @@ TEST(PreIntegration, AutoChoosesItForThinFeaturesOnly) {
 }
 
 TEST(PreIntegration, TheTableIsBuiltOncePerTransferFunctionNotPerCameraOrStep) {
-  const VolumePtr v = make_phantom(32, 32, 32);
-  Scene s;
-  s.volume = v;
-  s.transfer_function = make_preset("CT-AAA", v->min_value(), v->max_value());
-  s.width = s.height = 16;
-  s.camera = orbit_camera(v->geometry(), 0, 0, 1.0);
+  Scene s = phantom_view("CT-AAA", 16);
   auto r = make_renderer("cpu");
   r->render(s);
   const auto builds = r->counters().lut_builds;
-  s.camera = orbit_camera(v->geometry(), 40, 10, 1.0);
+  s.camera = orbit_camera(s.volume->geometry(), 40, 10, 1.0);
   s.quality.step_voxels = 0.8;  // the integral tables do not depend on the step
   r->render(s);
   EXPECT_EQ(r->counters().lut_builds, builds);

@@ -549,13 +549,10 @@ class CudaRenderer final : public Renderer {
   template <class R>
   void prepare_tf(const Scene& s, std::uint64_t key) {
     if (tf_valid_ && tf_key_ == key) return;
-    const Lut<R> lut = bake_scene_tables<R>(s);
+    Lut<R>& lut = host_lut<R>();
+    bake_scene_tables<R>(s, lut);
     ++counters_.lut_builds;
     const std::size_t lut_bytes = lut.entries.size() * sizeof(LutEntry<R>);
-    lut_size_ = lut.size;
-    lut_lo_ = lut.lo;
-    lut_scale_ = lut.scale;
-    lut_pre_offset_ = lut.pre_offset;
     CUDA_CHECK(cudaMemcpyAsync(lut_.ensure(lut_bytes), lut.entries.data(), lut_bytes, cudaMemcpyHostToDevice, stream_.get()));
     occupancy_valid_ = false;
     if constexpr (sizeof(R) == 4) {
@@ -564,7 +561,7 @@ class CudaRenderer final : public Renderer {
       const std::vector<std::uint8_t>& occ = occupancy_host_.bricks;
       ++counters_.occupancy_builds;
       CUDA_CHECK(cudaMemcpyAsync(occupancy_.ensure(occ.size()), occ.data(), occ.size(), cudaMemcpyHostToDevice, stream_.get()));
-      // The host table dies here: wait for the copies.
+      // The host table is rebaked in place at the next change: wait for the copies.
       CUDA_CHECK(cudaStreamSynchronize(stream_.get()));
       occupancy_valid_ = true;
     } else {
@@ -618,11 +615,7 @@ class CudaRenderer final : public Renderer {
   FrameParams<R> params(const Scene& s, int w, int h) {
     FrameParams<R> fp = make_frame_params<R>(s, w, h);
     prepare_parts(s, fp);
-    fp.lut = reinterpret_cast<const LutEntry<R>*>(lut_.ptr.get());
-    fp.lut_size = lut_size_;
-    fp.lut_lo = R(lut_lo_);
-    fp.lut_scale = R(lut_scale_);
-    fp.pre_offset = lut_pre_offset_;
+    set_tables(fp, host_lut<R>(), reinterpret_cast<const LutEntry<R>*>(lut_.ptr.get()));
     if (occupancy_valid_ && s.quality.empty_space_skipping)
       set_skipping(fp, grid_.get(), &occupancy_host_, occupancy_.ptr.get());
     return fp;
@@ -747,8 +740,14 @@ class CudaRenderer final : public Renderer {
   DeviceBuffer<unsigned int> counter_;  // the persistent kernel's next pixel
   UniqueHostPtr<uchar4> host_;
   std::size_t host_capacity_ = 0;
-  int lut_size_ = 0, lut_pre_offset_ = 0;
-  double lut_lo_ = 0, lut_scale_ = 1;
+  // The tables as last baked (their shape for the frame parameters; rebaked into the same storage).
+  Lut<float> host_lut_f_;
+  Lut<double> host_lut_d_;
+  template <class R>
+  Lut<R>& host_lut() {
+    if constexpr (sizeof(R) == 4) return host_lut_f_;
+    else return host_lut_d_;
+  }
   std::uint64_t tf_key_ = 0;
   bool tf_valid_ = false, occupancy_valid_ = false;
   RenderCounters counters_;

@@ -120,12 +120,10 @@ void append_integrals(Lut<R>& lut) {
   }
 }
 
-}  // namespace
-
+// bake_tables into `out`, keeping its storage's capacity: a renderer rebakes into the same buffer.
 template <class R>
-void bake_tables_into(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size, bool integrals,
-                      Lut<R>& out) {
-  out.entries.clear();  // the capacity stays: a renderer rebakes into the same storage
+void bake_tables_into(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size, Lut<R>& out) {
+  out.entries.clear();
   out.tables = 0;
   out.pre_offset = 0;
   for (const TransferFunction* tf : tables) {
@@ -136,18 +134,19 @@ void bake_tables_into(const std::vector<const TransferFunction*>& tables, double
     ++out.tables;
     out.entries.insert(out.entries.end(), one.entries.begin(), one.entries.end());
   }
-  if (integrals && out.tables > 0) append_integrals(out);
 }
 
+}  // namespace
+
 template <class R>
-Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size, bool integrals) {
+Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size) {
   Lut<R> out;
-  bake_tables_into(tables, lo, hi, size, integrals, out);
+  bake_tables_into(tables, lo, hi, size, out);
   return out;
 }
 
-template Lut<float> bake_tables<float>(const std::vector<const TransferFunction*>&, double, double, int, bool);
-template Lut<double> bake_tables<double>(const std::vector<const TransferFunction*>&, double, double, int, bool);
+template Lut<float> bake_tables<float>(const std::vector<const TransferFunction*>&, double, double, int);
+template Lut<double> bake_tables<double>(const std::vector<const TransferFunction*>&, double, double, int);
 
 double minip_body_floor(const Volume& v) {
   if (v.units() == "HU") return kMinipBodyFloorHu;
@@ -179,8 +178,8 @@ bool uses_preintegration(const Scene& s) {
 
 template <class R>
 void bake_scene_tables(const Scene& s, Lut<R>& out) {
-  bake_tables_into<R>(scene_tables(s), s.volume->min_value(), s.volume->max_value(), s.quality.lut_size,
-                      uses_preintegration(s), out);
+  bake_tables_into<R>(scene_tables(s), s.volume->min_value(), s.volume->max_value(), s.quality.lut_size, out);
+  if (uses_preintegration(s) && out.tables > 0) append_integrals(out);
 }
 
 template <class R>

@@ -39,11 +39,9 @@ struct Lut {
 template <class R>
 Lut<R> bake_lut(const TransferFunction& tf, double lo, double hi, int size);
 
-// Several tables of one size back to back (the scene's first, then part overrides), and with
-// `integrals` each table's integral table after them (pre-integrated classification).
+// Several tables of one size back to back (the scene's first, then part overrides).
 template <class R>
-Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size,
-                   bool integrals = false);
+Lut<R> bake_tables(const std::vector<const TransferFunction*>& tables, double lo, double hi, int size);
 
 // MinIP's body: values at or above this (CT: -500 HU, above lung and air, below fat and soft
 // tissue; other volumes: a tenth of the way up their value range). A MinIP ray takes the minimum
@@ -60,14 +58,14 @@ bool has_thin_features(const TransferFunction& tf, double lo, double hi);
 // classification, where auto means where some table it draws with has thin features.
 bool uses_preintegration(const Scene& s);
 
-// The scene's tables as its quality asks (its classification) over the volume's value range.
-template <class R>
-Lut<R> bake_scene_tables(const Scene& s);
-// The same into `out`, reusing its storage: a renderer rebakes whenever a session switches
-// quality or transfer function, and fresh buffers of a table's size each time (hundreds of KB with
-// integrals) grew a sanitized server's memory in the chaos test.
+// The scene's tables over the volume's value range, with their integrals where it is
+// pre-integrated (uses_preintegration), into `out`, reusing its storage: a renderer rebakes
+// whenever a session switches quality or transfer function, and fresh buffers of a table's size
+// each time (hundreds of KB with integrals) grew a sanitized server's memory in the chaos test.
 template <class R>
 void bake_scene_tables(const Scene& s, Lut<R>& out);
+template <class R>
+Lut<R> bake_scene_tables(const Scene& s);
 
 // Points fp at the tables (`entries`: the host or device copy of lut.entries).
 template <class R>

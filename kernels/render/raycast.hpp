@@ -127,29 +127,34 @@ CUTAWAY_HD_HOT R table_index(const FrameParams<R>& fp, R v) {
   return u < R(0) ? R(0) : (u > last ? last : u);
 }
 
-// Entry at table index u in [0, lut_size - 1], linearly interpolated.
+// Entry at table index u in [0, lut_size - 1] of a table whose entries lie `stride` apart,
+// linearly interpolated.
 template <class R>
-CUTAWAY_HD_HOT LutEntry<R> table_at(const FrameParams<R>& fp, const LutEntry<R>* lut, R u) {
+CUTAWAY_HD_HOT LutEntry<R> table_at(const FrameParams<R>& fp, const LutEntry<R>* lut, R u, int stride = 1) {
   int i = int(u);
   i = i < fp.lut_size - 2 ? i : fp.lut_size - 2;
   const R f = u - R(i);
-  const LutEntry<R> a = load_lut(lut + i), b = load_lut(lut + i + 1);
+  const LutEntry<R> a = load_lut(lut + stride * i), b = load_lut(lut + stride * (i + 1));
   return {a.r + (b.r - a.r) * f, a.g + (b.g - a.g) * f, a.b + (b.b - a.b) * f,
           a.sigma + (b.sigma - a.sigma) * f};
 }
 
-// Entry and integrals at table index u of a table interleaved with its integrals (pre_offset).
+// A table interleaved with its integrals (FrameParams::pre_offset): pair i is entry i, then its
+// integrals. The entry and the integrals at index u.
 template <class R>
-CUTAWAY_HD_HOT void table_pair_at(const FrameParams<R>& fp, const LutEntry<R>* pairs, R u, LutEntry<R>& entry,
-                                  LutEntry<R>& integral) {
-  int i = int(u);
-  i = i < fp.lut_size - 2 ? i : fp.lut_size - 2;
-  const R f = u - R(i);
-  const LutEntry<R>* p = pairs + 2 * i;
-  const LutEntry<R> a = load_lut(p), ai = load_lut(p + 1), b = load_lut(p + 2), bi = load_lut(p + 3);
-  entry = {a.r + (b.r - a.r) * f, a.g + (b.g - a.g) * f, a.b + (b.b - a.b) * f, a.sigma + (b.sigma - a.sigma) * f};
-  integral = {ai.r + (bi.r - ai.r) * f, ai.g + (bi.g - ai.g) * f, ai.b + (bi.b - ai.b) * f,
-              ai.sigma + (bi.sigma - ai.sigma) * f};
+CUTAWAY_HD_HOT LutEntry<R> pair_entry_at(const FrameParams<R>& fp, const LutEntry<R>* pairs, R u) {
+  return table_at(fp, pairs, u, 2);
+}
+template <class R>
+CUTAWAY_HD_HOT LutEntry<R> pair_integral_at(const FrameParams<R>& fp, const LutEntry<R>* pairs, R u) {
+  return table_at(fp, pairs + 1, u, 2);
+}
+
+// Whether the difference d of two integrals, the larger of which is `top`, keeps enough of its
+// digits to divide by: 12 of a float's 24 bits (the integrals share the rest).
+template <class R>
+CUTAWAY_HD_HOT bool keeps_digits(R d, R top) {
+  return (d < R(0) ? -d : d) > top * (sizeof(R) == 4 ? R(1.0 / 4096) : R(1e-12));
 }
 
 // Table lookup with linear interpolation; values outside the table clamp to its ends. `lut` is
@@ -323,28 +328,26 @@ CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R
   const LutEntry<R>* pairs = fp.lut + fp.pre_offset + 2 * (lut - fp.lut);
 #if defined(__CUDA_ARCH__)
   const R ua = table_index(fp, s.vf);
-  LutEntry<R> A, Ai;
-  table_pair_at(fp, pairs, ua, A, Ai);
+  const LutEntry<R> A = pair_entry_at(fp, pairs, ua), Ai = pair_integral_at(fp, pairs, ua);
 #else
   if (s.front_lut != lut) {
     s.front_u = table_index(fp, s.vf);
-    table_pair_at(fp, pairs, s.front_u, s.front_post, s.front_int);
+    s.front_post = pair_entry_at(fp, pairs, s.front_u);
+    s.front_int = pair_integral_at(fp, pairs, s.front_u);
     s.front_lut = lut;
   }
   const R ua = s.front_u;
   const LutEntry<R> A = s.front_post, Ai = s.front_int;
 #endif
   const R ub = table_index(fp, vb);
-  LutEntry<R> P, I;
-  table_pair_at(fp, pairs, ub, P, I);
+  const LutEntry<R> P = pair_entry_at(fp, pairs, ub), I = pair_integral_at(fp, pairs, ub);
   const R du = ub - ua, ds = I.sigma - Ai.sigma;  // ds has du's sign
-  const R top = I.sigma > Ai.sigma ? I.sigma : Ai.sigma;
-  const R keep = sizeof(R) == 4 ? R(1.0 / 4096) : R(1e-12);
   // Both estimates, then a select: no branch to mispredict on the CPU, none to diverge on the GPU.
   // One division: q = 1 / (ds du) gives 1 / ds = du q and 1 / du = ds q (|ds du| stays below
   // 1e30 for any table: extinction is capped at 1e20 per mm, tables have at most 65536 entries).
   const R dsdu = ds * du;
-  const bool integral_ok = (du >= R(1) || du <= R(-1)) && dsdu > R(0) && (ds < R(0) ? -ds : ds) > top * keep;
+  const bool integral_ok =
+      (du >= R(1) || du <= R(-1)) && dsdu > R(0) && keeps_digits(ds, I.sigma > Ai.sigma ? I.sigma : Ai.sigma);
   const R q = R(1) / (integral_ok ? dsdu : R(1));
   const R inv_ds = du * q;
   // Where the ends are less than one entry apart their colours are neighbours in the table: the
@@ -357,16 +360,13 @@ CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R
     // Optical depth from the front to index u: (S(u) - S(ua)) (depth_per_unit / du).
     const R k = depth_per_unit / du;
     R lo = ua, hi = ub;
-    LutEntry<R> post, at;
     for (int it = 0; it < 8; ++it) {  // to 1/256 of the range: a colour needs no more
       const R mid = R(0.5) * (lo + hi);
-      table_pair_at(fp, pairs, mid, post, at);
-      ((at.sigma - Ai.sigma) * k > R(1) ? hi : lo) = mid;
+      ((pair_integral_at(fp, pairs, mid).sigma - Ai.sigma) * k > R(1) ? hi : lo) = mid;
     }
-    table_pair_at(fp, pairs, hi, post, at);
+    const LutEntry<R> at = pair_integral_at(fp, pairs, hi);
     const R d1 = at.sigma - Ai.sigma;
-    const R top1 = at.sigma > Ai.sigma ? at.sigma : Ai.sigma;
-    if ((d1 < R(0) ? -d1 : d1) > top1 * keep) {
+    if (keeps_digits(d1, at.sigma > Ai.sigma ? at.sigma : Ai.sigma)) {
       const R inv = R(1) / d1;
       e.r = (at.r - Ai.r) * inv;
       e.g = (at.g - Ai.g) * inv;
@@ -433,8 +433,6 @@ CUTAWAY_HD void start_ray(const FrameParams<R>& fp, int px, int py, RayState<R>&
     const std::uint32_t h = hash32<R>(std::uint32_t(px) * 0x9E3779B1U ^ hash32<R>(std::uint32_t(py) ^ (fp.seed * 0x85EBCA77U)));
     s.phase = fp.step_mm * R(h >> 8) * R(1.0 / 16777216.0);
   }
-  s.have_front = 0;
-  s.front_lut = nullptr;
   s.T = R(1);
   s.tau = R(0);
   s.acc = Vec3<R>{R(0), R(0), R(0)};
@@ -560,10 +558,9 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
   using std::ceil;
   using std::floor;
   const R dt = fp.step_mm;
-  // Post classification samples each segment's midpoint; pre-integration its end, the end
+  // Post classification samples each segment's midpoint; pre-integration (kPre) its end, the end
   // before it being the segment's start (one sample per segment, and one where a span or a run
   // after skipped bricks begins).
-  constexpr bool pre = kPre;
   for (int it = 0; it < budget; ++it) {
     R sb = segment_end(s, dt, 1);
     if (!(sb > s.sa)) {  // an empty first segment (it ends where the span starts)
@@ -587,7 +584,7 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
       // exit at or before that midpoint.
       s.brick_end = ex > tm ? ex : tm + R(0.5) * dt;
       if (load_ro(fp.occupancy + (bx + fp.bricks_x * (by + fp.bricks_y * bz))) & s.mask) break;
-      if (pre) {
+      if constexpr (kPre) {
         // Pre-integration reads a segment's ends, and every point of the ray inside an empty
         // brick has a value its range holds, so the values between the ends of any piece of the
         // ray that stays in empty bricks all classify to zero extinction (the field is
@@ -627,7 +624,7 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
       sb = segment_end(s, dt, 1);
       tm = R(0.5) * (s.sa + sb);
     }
-    if (pre && !s.have_front) {
+    if (kPre && !s.have_front) {
       s.vf = sampler(s.o + s.d * s.sa);
       s.have_front = 1;
       ++s.samples;
@@ -646,7 +643,7 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
       mid[i] = R(0.5) * (a + b);
       ok[i] = i == 0 || (ok[i - 1] && !straddle && a < s.u1 && b > a);  // after a straddle, only it
       len[i] = b - a;
-      v[i] = ok[i] ? sampler(s.o + s.d * (pre ? b : mid[i])) : R(0);
+      v[i] = ok[i] ? sampler(s.o + s.d * (kPre ? b : mid[i])) : R(0);
     }
     int taken = 0;
     bool done = false;
