@@ -341,7 +341,13 @@ async def run(port, pid, seed, seconds, sessions=4):
     await asyncio.sleep(2)  # the chaos under way
     await victim_kept(url, seconds - 4, together)
     await asyncio.gather(*tasks, return_exceptions=True)
-    return alone, together, rss
+    # Settled: the chaos's last requests finish (a `set_scene {}` reads the default phantom:256,
+    # whose generation holds 160 MiB for a second) before the end is read; a leak stays.
+    settled = []
+    for _ in range(12):
+        await asyncio.sleep(0.25)
+        settled.append(rss_kib(pid))
+    return alone, together, rss, min(settled)
 
 
 # Frames bounded so a 2-core machine serves five sessions (--max-frame-samples): the victim's
@@ -368,7 +374,7 @@ def one_seed(seed, seconds):
     before = dict(texts=TALLY.texts, invalid=TALLY.invalid)
     TALLY.causes.clear()
     TALLY.frame_errors.clear()
-    alone, together, rss = asyncio.run(run(port, pid, seed, seconds))
+    alone, together, rss, end = asyncio.run(run(port, pid, seed, seconds))
     TALLY.invalid += check_replies()
     check((p is None or p.poll() is None) and http_status(port, "/healthz") == 200, "the server is up and healthy after the chaos")
     check(TALLY.texts > before["texts"] and TALLY.invalid == before["invalid"],
@@ -394,11 +400,12 @@ def one_seed(seed, seconds):
           f"the victim's p99 command-to-frame latency stays within 2x of alone: {1000 * a:.1f} ms alone "
           f"({len(alone)} frames), {1000 * t:.1f} ms beside the chaos ({len(together)} frames)"
           + ("" if timed else " (not judged: CUTAWAY_CHAOS_TIMING=0)"))
-    # No growth (a leak) from a quarter in to the end, and no peak past 512 MiB (a frame's
-    # buffers and the allocator's per-thread arenas come and go).
-    check(EXTERNAL or (rss and rss[-1] <= 1.5 * rss[len(rss) // 4] + 64 * 1024 and max(rss) < 512 * 1024),
+    # No growth (a leak) from a quarter in to the end once settled (the least of 3 s after the
+    # chaos), and no peak past 512 MiB (a frame's buffers, a volume's read and the allocator's
+    # per-thread arenas come and go: a last sample taken mid-read failed CI of 96fa583).
+    check(EXTERNAL or (rss and end <= 1.5 * rss[len(rss) // 4] + 64 * 1024 and max(rss + [end]) < 512 * 1024),
           f"resident memory bounded: {rss[len(rss) // 4] // 1024 if rss else 0} MiB at a quarter, "
-          f"{max(rss) // 1024 if rss else 0} MiB at most, {rss[-1] // 1024 if rss else 0} MiB at the end")
+          f"{max(rss + [end]) // 1024 if rss else 0} MiB at most, {end // 1024} MiB at the end, settled")
     print(f"     {TALLY.conns} connections, {TALLY.drops} dropped mid-stream, {TALLY.frames} chaos frames", flush=True)
     if p:
         stop_server(p)
