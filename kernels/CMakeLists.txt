@@ -35,7 +35,7 @@ else()
 endif()
 target_compile_options(cutaway_io PRIVATE -Wall -Wextra)
 
-add_library(cutaway_frame STATIC render/frame_setup.cpp render/pick.cpp)
+add_library(cutaway_frame STATIC render/frame_setup.cpp render/pick.cpp render/progressive.cpp)
 add_library(cutaway::frame ALIAS cutaway_frame)
 target_link_libraries(cutaway_frame PUBLIC cutaway::core cutaway::parts)
 target_compile_options(cutaway_frame PRIVATE -Wall -Wextra)

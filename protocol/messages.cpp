@@ -412,6 +412,7 @@ std::array<std::uint8_t, FrameHeader::kBytes> encode(const FrameHeader& h) {
   put<std::uint16_t>(&b[50], h.height);
   b[52] = h.jpeg_quality;
   b[53] = h.resolution_percent;
+  b[54] = h.pass;
   return b;
 }
 
@@ -433,6 +434,7 @@ FrameHeader decode_frame_header(const std::uint8_t* data, std::size_t size) {
   h.height = get<std::uint16_t>(data + 50);
   h.jpeg_quality = data[52];
   h.resolution_percent = data[53];
+  h.pass = data[54];
   return h;
 }
 

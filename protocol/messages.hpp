@@ -165,7 +165,8 @@ struct FrameHeader {
   std::uint16_t flags = 0;  // bit 0: still (full quality); bit 1: the last command is applied;
                             // bit 2: an export (`still` with a size or format): not the view's frame;
                             // bit 3: its payload is a PNG, not a JPEG; bit 4: a preview of
-                            // a slow still (the standard preset; the still follows)
+                            // a slow still (the standard preset; the still follows); bit 5: a
+                            // progressive still's refinement (the mean of `pass` passes)
   std::uint64_t frame = 0;  // 1, 2, 3, ... per session, never repeated or reordered
   std::int64_t last_command = -1;  // id of the last request the frame reflects, -1 for none
   // Server clock (microseconds, steady): the last command's receipt, render start and end,
@@ -174,6 +175,7 @@ struct FrameHeader {
   std::uint16_t width = 0, height = 0;  // of the JPEG
   std::uint8_t jpeg_quality = 0;
   std::uint8_t resolution_percent = 0;  // the quality's resolution scale, in percent
+  std::uint8_t pass = 0;  // a still's passes averaged in this frame: 1 for the still, 2..64 refined; else 0
 };
 
 std::array<std::uint8_t, FrameHeader::kBytes> encode(const FrameHeader& h);

@@ -146,7 +146,7 @@ json to_json(const Camera& c) {
 
 Quality quality_from_json(const json& j, const std::string& field) {
   only_keys(j, field, {"preset", "step", "resolution_scale", "shading", "jitter", "interpolation", "termination",
-                       "empty_space_skipping", "lut_size", "classification", "target_fps"});
+                       "empty_space_skipping", "lut_size", "classification", "passes", "target_fps"});
   Quality q = quality_preset("standard");
   if (j.contains("preset")) {
     const std::string name = string(j["preset"], field + ".preset");
@@ -170,6 +170,7 @@ Quality quality_from_json(const json& j, const std::string& field) {
     if (c != "post" && c != "pre-integrated" && c != "auto") bad(field + ".classification", "must be post, pre-integrated or auto");
     q.classification = classification_from_name(c);
   }
+  if (j.contains("passes")) q.passes = int(integer(j["passes"], field + ".passes", 1, kMaxPasses));
   if (j.contains("target_fps")) q.target_fps = number(j["target_fps"], field + ".target_fps", 0, 240);
   return q;
 }
@@ -184,7 +185,8 @@ json to_json(const Quality& q) {
           {"termination", q.termination_opacity},
           {"empty_space_skipping", q.empty_space_skipping},
           {"lut_size", q.lut_size},
-          {"classification", classification_name(q.classification)}};
+          {"classification", classification_name(q.classification)},
+          {"passes", q.passes}};
   if (q.target_fps > 0) j["target_fps"] = q.target_fps;  // absent when off: documents stay as they were
   return j;
 }

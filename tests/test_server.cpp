@@ -13,7 +13,9 @@
 #include <spdlog/spdlog.h>
 #include <sys/socket.h>
 #include <unistd.h>
+#include <cmath>
 #include <condition_variable>
+#include <optional>
 #include <mutex>
 #include <thread>
 #include <vector>
@@ -91,6 +93,26 @@ struct Client {
     for (;;) {
       beast::flat_buffer b;
       ws.read(b);
+      if (ws.got_binary()) return beast::buffers_to_string(b.data());
+    }
+  }
+  // The next frame, or nothing after `seconds` without one (the connection is then done with).
+  std::optional<std::string> frame_within(double seconds) {
+    if (!frames.empty()) return frame();
+    for (;;) {
+      beast::flat_buffer b;
+      beast::error_code ec;
+      bool done = false;
+      ws.async_read(b, [&](beast::error_code e, std::size_t) { ec = e, done = true; });
+      ioc.restart();
+      ioc.run_for(std::chrono::milliseconds(long(seconds * 1000)));
+      if (!done) {
+        ws.next_layer().cancel();
+        ioc.restart();
+        ioc.run();
+        return std::nullopt;
+      }
+      if (ec) return std::nullopt;
       if (ws.got_binary()) return beast::buffers_to_string(b.data());
     }
   }
@@ -177,7 +199,7 @@ TEST(Server, AnExportIsTheViewsSceneAtItsOwnSizeAndFormat) {
   c.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
   EXPECT_EQ(c.reply(1)["result"]["limits"]["max_export_pixels"], 262144);
   c.send({{"id", 2}, {"type", "size"}, {"width", 96}, {"height", 64}});
-  c.send({{"id", 3}, {"type", "quality"}, {"still", {{"preset", "standard"}}}, {"idle", 0}});
+  c.send({{"id", 3}, {"type", "quality"}, {"still", {{"preset", "standard"}, {"passes", 1}}}, {"idle", 0}});
   c.send({{"id", 4}, {"type", "open_volume"}, {"name", "phantom:32"}});
   ASSERT_EQ(c.reply(4)["type"], "ack");
   std::string view_still;
@@ -232,6 +254,58 @@ TEST(Server, AnExportIsTheViewsSceneAtItsOwnSizeAndFormat) {
   EXPECT_NE(refused["message"].get<std::string>().find("262144"), std::string::npos) << refused.dump();
   c.send({{"id", 45}, {"type", "still"}, {"width", 512}});
   EXPECT_EQ(c.reply(45)["field"], "height");
+}
+
+// Progressive stills over the socket: the still (pass 1), then its refinements 2, 3, ... in
+// order (flag bit 5, the still's quality), at most `passes`, ending by themselves; input in the
+// middle ends them within the frames already under way (max_in_flight), and its own frame follows.
+TEST(Server, AStillRefinesInPassesUntilConvergedOrInterrupted) {
+  Running srv({});
+  {
+    Client c(srv.port());
+    c.send({{"id", 1}, {"type", "size"}, {"width", 96}, {"height", 64}});
+    c.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "standard"}, {"passes", 8}}}, {"idle", 0}});
+    c.send({{"id", 3}, {"type", "open_volume"}, {"name", "phantom:48"}});
+    std::vector<api::FrameHeader> passes;
+    Image first, last;
+    while (const auto f = c.frame_within(passes.empty() ? 30.0 : 3.0)) {
+      const api::FrameHeader h = header_of(*f);
+      c.send({{"id", 0}, {"type", "frame_ack"}, {"frame", h.frame}});
+      if (!(h.flags & 1) || h.last_command != 3) continue;
+      passes.push_back(h);
+      (passes.size() == 1 ? first : last) = jpeg_of(*f);
+    }
+    ASSERT_GE(passes.size(), 2u) << "the still refines at least once";
+    EXPECT_LE(passes.size(), 8u);
+    for (std::size_t k = 0; k < passes.size(); ++k) {
+      EXPECT_EQ(passes[k].pass, k + 1);
+      EXPECT_EQ(passes[k].flags & 32, k == 0 ? 0 : 32);
+      EXPECT_EQ(passes[k].jpeg_quality, 92);
+    }
+    EXPECT_NE(first.rgba, last.rgba) << "the refinements change the image";
+  }
+  Client c(srv.port());
+  c.send({{"id", 1}, {"type", "size"}, {"width", 128}, {"height", 128}});
+  c.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "high"}, {"passes", 64}}}, {"idle", 0}});
+  c.send({{"id", 3}, {"type", "open_volume"}, {"name", "phantom:64"}});
+  for (int seen = 0; seen < 2;) {  // the still and one refinement
+    const api::FrameHeader h = header_of(c.frame());
+    c.send({{"id", 0}, {"type", "frame_ack"}, {"frame", h.frame}});
+    if (h.pass >= 1) ++seen;
+  }
+  c.send({{"id", 4}, {"type", "orbit"}, {"azimuth", 30}});
+  int passes_after = 0;
+  for (;;) {
+    const api::FrameHeader h = header_of(c.frame());
+    c.send({{"id", 0}, {"type", "frame_ack"}, {"frame", h.frame}});
+    if (h.last_command == 4) {
+      EXPECT_EQ(h.flags & (1 | 32), 0) << "the orbit's frame is interactive";
+      EXPECT_EQ(h.pass, 0);
+      break;
+    }
+    passes_after += h.pass >= 2;
+  }
+  EXPECT_LE(passes_after, 2) << "passes already under way (max_in_flight), no more";
 }
 
 TEST(Server, FlowControlSendsNoMoreThanTheWindow) {

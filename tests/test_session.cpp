@@ -123,10 +123,67 @@ TEST(Session, AStillFrameFollowsIdleInput) {
   const FrameJob still = f.s.take_frame(f.now + 300'000);
   EXPECT_EQ(still.header.flags & 1, 1);
   EXPECT_EQ(still.scene.quality.name, "high");
+  EXPECT_EQ(still.header.pass, 1);
   f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 2}});
-  EXPECT_FALSE(f.s.frame_due(f.now + 10'000'000));  // one still, not a stream of them
+  // Then its refinements (high: 8 passes in all), and nothing more: one still, not a stream.
+  for (int k = 2; k <= 8; ++k) {
+    ASSERT_TRUE(f.s.frame_due(f.now + 10'000'000)) << "pass " << k;
+    const FrameJob p = f.s.take_frame(f.now + 10'000'000);
+    EXPECT_EQ(p.header.flags, 1 | 2 | 32);
+    EXPECT_EQ(p.header.pass, k);
+    EXPECT_EQ(p.scene.pass, std::uint32_t(k - 1));
+    EXPECT_EQ(p.still_frame, still.header.frame);
+    f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", p.header.frame}});
+  }
+  EXPECT_FALSE(f.s.frame_due(f.now + 10'000'000));
   f.send({{"id", 5}, {"type", "still"}});
   EXPECT_TRUE(f.s.frame_due(f.now));
+}
+
+// Progressive stills: a pass that changed nothing ends the still's passes; new input ends them
+// at once (the next frame is the input's, unshifted); a still of one pass has none; a `still`
+// request starts them over; a converged report of an older still changes nothing.
+TEST(Session, AStillsPassesStopWhenConvergedOrInterrupted) {
+  Fixture f;
+  f.open();
+  f.send({{"id", 2}, {"type", "quality"}, {"idle", 0}});  // the still: standard, 8 passes
+  f.s.take_frame(f.now);
+  f.send({{"id", 3}, {"type", "frame_ack"}, {"frame", 1}});
+  const FrameJob still = f.s.take_frame(f.now);
+  ASSERT_EQ(still.header.flags & 1, 1);
+  EXPECT_TRUE(still.refine_later);
+  EXPECT_EQ(still.scene.pass, 0u);
+  const FrameJob p2 = f.s.take_frame(f.now);
+  EXPECT_EQ(p2.header.pass, 2);
+  f.s.still_converged(still.header.frame);
+  f.s.frame_failed(p2.header.frame);  // not sent
+  f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", still.header.frame}});
+  EXPECT_FALSE(f.s.frame_due(f.now)) << "converged: no more passes";
+
+  f.send({{"id", 5}, {"type", "still"}});
+  const FrameJob again = f.s.take_frame(f.now);
+  EXPECT_EQ(again.header.pass, 1);
+  f.s.still_converged(still.header.frame);  // the older still's: ignored
+  const FrameJob a2 = f.s.take_frame(f.now);
+  EXPECT_EQ(a2.header.pass, 2);
+  EXPECT_EQ(a2.still_frame, again.header.frame);
+  f.send({{"id", 6}, {"type", "frame_ack"}, {"frame", a2.header.frame}});
+  f.send({{"id", 7}, {"type", "orbit"}, {"azimuth", 5}});
+  const FrameJob moved = f.s.take_frame(f.now);
+  EXPECT_EQ(moved.header.flags & (1 | 32), 0) << "input: the passes end, the next frame is the input's";
+  EXPECT_EQ(moved.scene.pass, 0u);
+  EXPECT_EQ(moved.header.pass, 0);
+  f.send({{"id", 8}, {"type", "frame_ack"}, {"frame", moved.header.frame}});
+
+  f.send({{"id", 9}, {"type", "quality"}, {"still", {{"preset", "standard"}, {"passes", 1}}}});
+  const FrameJob one = f.s.take_frame(f.now);
+  f.send({{"id", 10}, {"type", "frame_ack"}, {"frame", one.header.frame}});
+  const FrameJob only = f.s.take_frame(f.now);
+  EXPECT_EQ(only.header.flags & 1, 1);
+  EXPECT_FALSE(only.refine_later);
+  f.send({{"id", 11}, {"type", "frame_ack"}, {"frame", only.header.frame}});
+  EXPECT_FALSE(f.s.frame_due(f.now)) << "one pass: the still alone";
+  EXPECT_EQ(f.send({{"id", 12}, {"type", "quality"}, {"still", {{"passes", 65}}}})["field"], "still.passes");
 }
 
 // target_fps against a frame whose time is a fixed part plus a part growing with the rays (the
@@ -178,7 +235,7 @@ TEST(Session, TargetFpsChoosesTheScaleThatHoldsTheFrameRate) {
 TEST(Session, ASlowStillIsPrecededByAPreview) {
   Fixture f;
   f.open();
-  f.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "high"}}}, {"idle", 0.25}});
+  f.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "high"}, {"passes", 1}}}, {"idle", 0.25}});
   f.send({{"id", 3}, {"type", "size"}, {"width", 200}, {"height", 100}});
   std::int64_t id = 10;
   // Input, its draft frame, then idle: the frames taken until none is due, each acknowledged.
@@ -215,12 +272,12 @@ TEST(Session, ASlowStillIsPrecededByAPreview) {
   ASSERT_EQ(fr.size(), 2u);
   EXPECT_EQ(fr[1].header.flags & (1 | 16), 1);
   // 10 s, but the still is the standard preset: a preview would cost as much.
-  f.send({{"id", id++}, {"type", "quality"}, {"still", {{"preset", "standard"}}}});
+  f.send({{"id", id++}, {"type", "quality"}, {"still", {{"preset", "standard"}, {"passes", 1}}}});
   fr = frames_after_input(10.0);
   ASSERT_EQ(fr.size(), 2u);
   EXPECT_EQ(fr[1].header.flags & (1 | 16), 1);
   // New input after a preview: the still and its preview start again.
-  f.send({{"id", id++}, {"type", "quality"}, {"still", {{"preset", "high"}}}});
+  f.send({{"id", id++}, {"type", "quality"}, {"still", {{"preset", "high"}, {"passes", 1}}}});
   frames_after_input(10.0);  // measures the high still: slow
   f.send({{"id", id++}, {"type", "orbit"}, {"azimuth", 1}});
   const FrameJob draft = f.s.take_frame(f.now);
@@ -678,7 +735,7 @@ TEST(Session, StillWorksForEveryIdle) {
   for (const double idle : {0.0, 0.3, 2200.0, 3600.0}) {
     Fixture f;
     f.open();
-    ASSERT_EQ(f.send({{"id", 2}, {"type", "quality"}, {"idle", idle}})["type"], "ack");
+    ASSERT_EQ(f.send({{"id", 2}, {"type", "quality"}, {"still", {{"passes", 1}}}, {"idle", idle}})["type"], "ack");
     f.s.take_frame(f.now);
     f.send({{"id", 3}, {"type", "frame_ack"}, {"frame", 1}});
     f.send({{"id", 4}, {"type", "still"}});

@@ -14,6 +14,7 @@
 
 #include "kernels/core/error.hpp"
 #include "kernels/io/volume_io.hpp"
+#include "kernels/render/progressive.hpp"
 #include "kernels/render/renderer.hpp"
 #include "tools/bench.hpp"
 #include "tools/cli.hpp"
@@ -43,6 +44,9 @@ const char* kUsage = R"(cutaway-bench: speed and accuracy of every quality prese
   --json FILE          write the records
   --plot FILE          write the speed-accuracy plot (SVG)
   --replot FILE        with --plot: draw the plot from records written earlier by --json, render nothing
+  --progressive FILE   also: each quality's progressive still (its passes averaged as the server
+                       sends them): error against the reference and time after each pass, a table
+                       after the others and the records in FILE
   --parts              instead: frame time for 1, 2, 4, 8, 16, 32 z slabs of ch2.nii.gz and AAL's 116
                        labels, at rest and exploded, with re-cut and layout times (records have "parts")
 )";
@@ -73,7 +77,7 @@ std::string short_name(const std::string& spec) {
 int main(int argc, char** argv) {
   try {
     const cli::Args a(argc, argv, {"help", "quick", "parts"},
-                      {"backends", "volumes", "qualities", "classifications", "tfs", "size", "views", "repeat", "json", "plot",
+                      {"backends", "volumes", "qualities", "classifications", "tfs", "size", "views", "repeat", "json", "plot", "progressive",
                        "replot"});
     if (a.has("help")) {
       std::cout << kUsage;
@@ -160,6 +164,7 @@ int main(int argc, char** argv) {
     }
 
     std::vector<Record> records;
+    nlohmann::json progressive = nlohmann::json::array();  // --progressive: one record per pass count
     std::map<std::string, std::unique_ptr<Renderer>> renderers;
     for (const auto& b : backends) renderers[b] = make_renderer(b);
 
@@ -246,6 +251,37 @@ int main(int argc, char** argv) {
                       rec.preset.c_str(), rec.quality.c_str(), cls == Classification::PreIntegrated ? "pre" : classification_name(cls), rec.ms_median,
                       rec.ms_p95, rec.samples_per_s * 1e-9, rec.psnr_db, rec.max_abs_err, rec.texture_fraction * 100);
           std::fflush(stdout);
+          // The progressive still: passes k = 0 .. passes-1 averaged (StillAccumulator, as the
+          // server does), the error of the mean after each, over the views.
+          if (a.has("progressive") && s.quality.passes > 1) {
+            std::vector<double> pass_se(std::size_t(s.quality.passes), 0), pass_ms(std::size_t(s.quality.passes), 0);
+            for (int v = 0; v < views; ++v) {
+              s.camera = cams[std::size_t(v)];
+              StillAccumulator acc;
+              Image mean;
+              double spent = 0;
+              for (int k = 0; k < s.quality.passes; ++k) {
+                Scene p = s;
+                p.pass = std::uint32_t(k);
+                FrameStats st;
+                Image img = r.render(p, &st);
+                spent += st.render_ms;
+                if (k == 0) acc.start(img), mean = std::move(img);
+                else acc.add(img, mean);
+                const ImageError e = compare(mean, reference(v, s.quality.shading));
+                pass_se[std::size_t(k)] += e.rmse * e.rmse;
+                pass_ms[std::size_t(k)] += spent;
+              }
+            }
+            for (int k = 0; k < s.quality.passes; ++k) {
+              const double rmse = std::sqrt(pass_se[std::size_t(k)] / views);
+              progressive.push_back({{"backend", b}, {"device", on_gpu ? device : "cpu"}, {"volume", short_name(spec)},
+                                     {"preset", base.transfer_function.name}, {"quality", q},
+                                     {"classification", classification_name(cls)}, {"width", width}, {"height", height},
+                                     {"views", views}, {"passes", k + 1}, {"ms_total", pass_ms[std::size_t(k)] / views},
+                                     {"psnr_db", rmse > 0 ? std::min(99.0, 20 * std::log10(255.0 / rmse)) : 99.0}});
+            }
+          }
         }
       }
       // The reference renderer's own cost, as the last point of the trade.
@@ -269,6 +305,20 @@ int main(int argc, char** argv) {
                     rec.ms_p95, "-", "(ref)", "0", "-");
       }
       }
+    }
+    if (a.has("progressive")) {
+      std::printf("\nprogressive stills: the mean of the first n passes against the reference\n");
+      std::printf("%-8s %-18s %-12s %-11s %-5s %6s %10s %8s\n", "backend", "volume", "preset", "quality", "class", "passes",
+                  "ms_total", "psnr_dB");
+      for (const auto& r : progressive)
+        std::printf("%-8s %-18s %-12s %-11s %-5s %6d %10.2f %8.2f\n", r["backend"].get<std::string>().c_str(),
+                    r["volume"].get<std::string>().c_str(), r["preset"].get<std::string>().c_str(),
+                    r["quality"].get<std::string>().c_str(),
+                    r["classification"] == "pre-integrated" ? "pre" : r["classification"].get<std::string>().c_str(),
+                    r["passes"].get<int>(), r["ms_total"].get<double>(), r["psnr_db"].get<double>());
+      std::ofstream f(a.get("progressive"));
+      f << progressive.dump(2) << "\n";
+      if (!f) throw Error(a.get("progressive") + ": cannot write");
     }
     if (a.has("json")) {
       nlohmann::json j = nlohmann::json::array();

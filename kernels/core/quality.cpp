@@ -22,8 +22,9 @@ Quality quality_preset(const std::string& name) {
     q.termination_opacity = 0.98;
     q.lut_size = 1024;
   } else if (name == "standard") {
-    // The defaults above.
+    q.passes = 8;  // otherwise the defaults above
   } else if (name == "high") {
+    q.passes = 8;
     q.step_voxels = 0.25;
     q.shading = true;
     q.interpolation = Interpolation::Software;
@@ -69,6 +70,7 @@ void validate(const Quality& q) {
   if (!(q.termination_opacity >= 0.5 && q.termination_opacity <= 1))
     throw InvalidArgument("quality.termination: must be in [0.5, 1]");
   if (q.lut_size < 2 || q.lut_size > 65536) throw InvalidArgument("quality.lut_size: must be in [2, 65536]");
+  if (q.passes < 1 || q.passes > kMaxPasses) throw InvalidArgument("quality.passes: must be in [1, 64]");
   if (!(q.target_fps >= 0 && q.target_fps <= 240)) throw InvalidArgument("quality.target_fps: must be in [0, 240]");
 }
 

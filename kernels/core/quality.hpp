@@ -30,11 +30,18 @@ struct Quality {
   int lut_size = 2048;            // transfer-function table entries, in [2, 65536]
   Classification classification = Classification::Auto;
   bool double_precision = false;  // the reference renderer's arithmetic
+  // Progressive stills: passes of the still, each with its sample grid shifted along the rays
+  // (pass k by the radical inverse of k in base 2 of a step: 1/2, 1/4, 3/4, ...), averaged into the
+  // still image and sent as each ends; they stop early once a pass changes no 8-bit level. 1: the
+  // still alone. In [1, kMaxPasses]; the interactive quality ignores it.
+  int passes = 1;
   // Frames per second to hold while moving (0: off). A session's interactive frames then render
   // at the resolution scale that its measured frame time says holds this rate, between
   // kMinAdaptiveScale and resolution_scale; the still never does.
   double target_fps = 0;
 };
+
+inline constexpr int kMaxPasses = 64;
 
 // The smallest resolution scale a target_fps may choose: 1/16 of the output's rays per axis.
 inline constexpr double kMinAdaptiveScale = 1.0 / 16;

@@ -49,6 +49,9 @@ struct Scene {
   int width = 512, height = 512;  // output pixels, each in [1, 16384]
   Vec3d background{0, 0, 0};
   std::uint32_t frame_index = 0;  // seeds the jitter
+  // A progressive still's pass (Quality::passes): pass k > 0 shifts the sample grid along every
+  // ray by the fraction pass_phase(k) of a step. 0: unshifted (every other frame, and the still).
+  std::uint32_t pass = 0;
   // Parts (none: the whole volume is drawn as one). With parts, only what they cover is drawn,
   // plus the context: every voxel no visible part takes (hidden parts, and with a label map every
   // label no visible part lists, label 0 included), drawn at rest with context_opacity (0 hides

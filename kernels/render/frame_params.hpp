@@ -79,6 +79,7 @@ struct FrameParams {
   R unit_mm;  // the transfer function's unit distance
   int jitter;
   std::uint32_t seed;
+  R pass_phase;  // the sample grid's shift along each ray, in steps in [0, 1) (Scene::pass)
   R stop_transmittance;  // 1 - termination opacity; 0 disables termination
   int mode;              // RenderMode
   // MinIP: values at or above this are the body; the minimum is taken between a ray's first and

@@ -12,6 +12,7 @@
 #include "kernels/core/error.hpp"
 #include "kernels/parts/labels.hpp"
 #include "kernels/parts/polyhedron.hpp"
+#include "kernels/render/progressive.hpp"
 
 namespace cutaway {
 
@@ -374,6 +375,7 @@ FrameParams<R> make_frame_params(const Scene& s, int w, int h) {
   fp.unit_mm = R(s.transfer_function.unit_distance_mm);
   fp.jitter = s.quality.jitter;
   fp.seed = s.frame_index;
+  fp.pass_phase = R(pass_phase(s.pass));
   fp.stop_transmittance = R(1.0 - s.quality.termination_opacity);
   fp.mode = int(s.transfer_function.mode);
   fp.body_floor = R(minip_body_floor(*s.volume));

@@ -428,10 +428,10 @@ CUTAWAY_HD void start_ray(const FrameParams<R>& fp, int px, int py, RayState<R>&
   s.origin = ray.origin;
   s.dir = ray.dir;
   s.t_min = ray.t_min;
-  s.phase = R(0);
+  s.phase = fp.step_mm * fp.pass_phase;
   if (fp.jitter) {
     const std::uint32_t h = hash32<R>(std::uint32_t(px) * 0x9E3779B1U ^ hash32<R>(std::uint32_t(py) ^ (fp.seed * 0x85EBCA77U)));
-    s.phase = fp.step_mm * R(h >> 8) * R(1.0 / 16777216.0);
+    s.phase += fp.step_mm * R(h >> 8) * R(1.0 / 16777216.0);
   }
   s.T = R(1);
   s.tau = R(0);

@@ -115,6 +115,9 @@ std::string Server::Impl::metrics_text() {
   line("cutaway_frames_cancelled_total",
        "frames given up: their session left, new input made a still stale, or the server stopped",
        double(metrics.frames_cancelled));
+  line("cutaway_still_passes_converged_total",
+       "progressive stills' passes that changed no 8-bit level of the mean (not sent; that still's passes end)",
+       double(metrics.still_passes_converged));
   line("cutaway_frames_failed_total",
        "frames that failed to render or encode (their session pauses until new input; each cause is told once)",
        double(metrics.frames_failed));

@@ -48,6 +48,8 @@ struct Metrics {
   std::atomic<std::uint64_t> frames_stale{0};
   std::atomic<std::uint64_t> frames_cancelled{
       0};  // a session left, a still went stale, or the server stopped
+  // Progressive stills' passes that changed no 8-bit level (not sent: the still's passes end).
+  std::atomic<std::uint64_t> still_passes_converged{0};
   // Frames that failed to render or encode (each cause is told to its client once).
   std::atomic<std::uint64_t> frames_failed{0};
   std::atomic<std::uint64_t> gpu_encodes{0}, cpu_encodes{0};

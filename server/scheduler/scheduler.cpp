@@ -205,7 +205,10 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
     job.header.render_start_us = steady_us();
     FrameStats st;
     std::vector<std::uint8_t> jpeg;
-    if (cfg_.jpeg != "cpu" && !(job.header.flags & 8) &&
+    // A progressive still's passes are averaged here, on the host, whatever the backend: the
+    // still's first pass (refine_later) and its refinements (flag bit 5) come back as images.
+    const bool refinement = (job.header.flags & 32) != 0;
+    if (cfg_.jpeg != "cpu" && !(job.header.flags & 8) && !refinement && !job.refine_later &&
         renderer.render_jpeg(job.scene, job.header.jpeg_quality, &jpeg, &st)) {
       // Rendered and encoded on the device: only the JPEG came back.
       job.header.encode_end_us = steady_us();
@@ -217,6 +220,39 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
     } else {
       auto img = std::make_shared<Image>(renderer.render(job.scene, &st));
       job.header.render_end_us = steady_us();
+      if (exporting && job.scene.quality.passes > 1) {
+        // An export is the converged still: its passes averaged here, in one job.
+        StillAccumulator passes;
+        passes.start(*img);
+        Image mean;
+        for (int k = 1; k < job.scene.quality.passes; ++k) {
+          Scene pass = job.scene;
+          pass.pass = std::uint32_t(k);
+          if (!passes.add(renderer.render(pass), mean)) break;
+          *img = mean;
+        }
+        job.header.render_end_us = steady_us();
+      } else if (job.refine_later) {
+        slot->accumulator.start(*img);
+        slot->accumulated_still = job.still_frame;
+      } else if (refinement) {
+        Image mean;
+        const bool follows = slot->accumulated_still == job.still_frame &&
+                             slot->accumulator.passes() + 1 == int(job.header.pass);
+        if (!follows || !slot->accumulator.add(*img, mean)) {
+          // Converged (no 8-bit level changed), or the passes before it never rendered (a
+          // cancelled still): nothing to send, and no more passes of this still.
+          {
+            std::lock_guard<std::mutex> sl(slot->mutex);
+            slot->session.still_converged(job.still_frame);
+          }
+          ++metrics_.still_passes_converged;
+          failed(slot, job.header.frame, {}, nullptr);
+          slot->rendering_still = false;
+          return;
+        }
+        *img = std::move(mean);
+      }
       // An export is encoded here, not on the encode threads: it goes out before this session's
       // next frame is taken, so frame numbers stay in order and it is never dropped as stale.
       if (exporting)
@@ -278,7 +314,7 @@ void Scheduler::deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHead
   {
     std::lock_guard<std::mutex> sl(slot->mutex);
     slot->session.frame_delivered();
-    if (!stale && (h.flags & 5) == 1) scene = slot->session.scene_event(steady_us(), true);
+    if (!stale && (h.flags & (1 | 4 | 32)) == 1) scene = slot->session.scene_event(steady_us(), true);
   }
   if (stale) {
     ++metrics_.frames_stale;

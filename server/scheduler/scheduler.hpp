@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "kernels/core/work_queue.hpp"
+#include "kernels/render/progressive.hpp"
 #include "kernels/render/renderer.hpp"
 #include "server/scheduler/metrics.hpp"
 #include "server/session/session.hpp"
@@ -52,6 +53,9 @@ struct SessionSlot {
   // frame; renderer_mutex is held by whoever uses it (a render thread, or a loader preparing it).
   std::mutex renderer_mutex;
   std::unique_ptr<Renderer> renderer;
+  // A progressive still's passes so far (guarded by renderer_mutex): still `accumulated_still`'s.
+  StillAccumulator accumulator;
+  std::uint64_t accumulated_still = 0;
   std::weak_ptr<FrameSink> sink;
   std::mutex send_mutex;  // orders frames: one finished after a newer one was sent is dropped
   std::uint64_t last_sent_frame = 0;

@@ -360,6 +360,7 @@ json Session::apply(const api::Request& r, std::uint64_t now_us) {
     c.result["view"] = view_axes(scene_.camera);
   if (c.changes) {
     ++version_;
+    passes_sent_ = 0;
     still_rendered_ = false;
     preview_rendered_ = false;
     still_now_ = false;
@@ -577,6 +578,7 @@ void Session::on(const api::RequestStill& b, Call& call) {
   }
   still_rendered_ = false;
   preview_rendered_ = false;
+  passes_sent_ = 0;
   still_now_ = true;  // no idle wait, whatever `idle` is
 }
 
@@ -741,7 +743,16 @@ bool Session::frame_due(std::uint64_t now_us) const {
   if (paused_version_ == version_) return false;  // its last frame failed: wait for new input
   if (version_ != rendered_version_) return true;
   if (view_ && view_->animating(double(now_us) * 1e-6)) return true;
-  return !still_rendered_ && idle_done(now_us);
+  return (!still_rendered_ && idle_done(now_us)) || refining(now_us);
+}
+
+bool Session::refining(std::uint64_t now_us) const {
+  return still_rendered_ && passes_sent_ > 0 && passes_sent_ < still_.passes && version_ == rendered_version_ &&
+         !(view_ && view_->animating(double(now_us) * 1e-6));
+}
+
+void Session::still_converged(std::uint64_t still_frame) {
+  if (still_frame == still_frame_ && passes_sent_ > 0) passes_sent_ = still_.passes;
 }
 
 bool Session::frame_failed(std::uint64_t frame, const std::string& cause) {
@@ -821,9 +832,23 @@ FrameJob Session::take_frame(std::uint64_t now_us) {
     job.scene.quality = still_;
     job.scene.width = export_->width;
     job.scene.height = export_->height;
+    // It averages as many of the still's passes as fit in one frame's cost (never cancelled, it
+    // holds a render thread for one frame's worth): max_frame_samples over a pass's samples.
+    const double pass_samples = std::max(1.0, frame_samples(*job.scene.volume, still_, export_->width, export_->height, 1));
+    job.scene.quality.passes = int(std::clamp(std::floor(limits_.max_frame_samples / pass_samples), 1.0, double(still_.passes)));
     h.flags = std::uint16_t(1 | 2 | 4 | (export_->png ? 8 : 0));
     h.jpeg_quality = std::uint8_t(export_->png ? 0 : limits_.jpeg_still);
     export_.reset();
+  } else if (refining(now_us)) {
+    // The still's next pass: its sample grid shifted (Scene::pass), averaged by the renderer's
+    // accumulator into the image sent. New input cancels it (flag bit 0) like the still.
+    job.scene.quality = still_;
+    job.scene.pass = std::uint32_t(passes_sent_);
+    ++passes_sent_;
+    h.flags = std::uint16_t(1 | 2 | 32);
+    h.pass = std::uint8_t(passes_sent_);
+    h.jpeg_quality = std::uint8_t(limits_.jpeg_still);
+    job.still_frame = still_frame_;
   } else {
     const bool animating = view_ && view_->animating(double(now_us) * 1e-6);
     bool still = version_ == rendered_version_ && !animating && idle_done(now_us);
@@ -841,7 +866,13 @@ FrameJob Session::take_frame(std::uint64_t now_us) {
     h.flags = std::uint16_t((still ? 1 : 0) | 2 | (preview ? 16 : 0));
     h.jpeg_quality = std::uint8_t(still || preview ? limits_.jpeg_still : limits_.jpeg_interactive);
     rendered_version_ = version_;
-    if (still) still_rendered_ = true, still_now_ = false;
+    passes_sent_ = still ? 1 : 0;
+    if (still) {
+      still_rendered_ = true, still_now_ = false;
+      h.pass = 1;
+      job.still_frame = still_frame_ = sent_ + 1;
+      job.refine_later = still_.passes > 1;
+    }
   }
   h.frame = ++sent_;
   h.last_command = last_command_;

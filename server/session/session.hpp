@@ -48,6 +48,10 @@ double frame_samples(const Volume& v, const Quality& q, int width, int height, d
 struct FrameJob {
   Scene scene;
   api::FrameHeader header;  // frame, last_command, received_us, flags, quality fields
+  // A progressive still's passes (flag bit 0, header.pass): the still's frame number, which
+  // every refinement of it carries (the renderer's accumulator follows one still at a time).
+  std::uint64_t still_frame = 0;
+  bool refine_later = false;  // the still is the first of several passes: keep its image
 };
 
 // A pacs_search request's ack result: {"studies": [...]} or {"series": [...]} from the catalog's
@@ -96,6 +100,9 @@ class Session {
   // preview (a frame at the `standard` preset, flag bit 4), so that a sharp image follows the
   // input within about that long and the still refines it.
   void frame_rendered(const FrameJob& job, double seconds);
+  // A refinement of still `still_frame` changed no 8-bit level of the mean: its passes stop (it
+  // is not sent; fail the frame with no cause). Nothing where another still has begun since.
+  void still_converged(std::uint64_t still_frame);
   static constexpr double kFrameBudget = 0.85;
   static constexpr double kPreviewAfter = 2.0;
   // The selected part's tint in the image: its colours mixed this far toward this colour.
@@ -195,6 +202,10 @@ class Session {
   std::uint64_t evented_version_ = 0, evented_us_ = 0;  // the last scene event's
   bool still_rendered_ = true;
   bool preview_rendered_ = false;  // the still owed has had its preview (or needs none)
+  // Progressive stills: the passes of the still last sent (0: none owed), and its frame number.
+  int passes_sent_ = 0;
+  std::uint64_t still_frame_ = 0;
+  bool refining(std::uint64_t now_us) const;  // a pass of the still is owed now
   double still_s_per_pixel_ = 0;   // the last still's render time per pixel rendered (0: none yet)
   bool still_now_ = false;  // a `still` request: the still frame is due without the idle wait
   // A `still` with a size or format: one export frame owed (the latest request's), rendered

@@ -80,7 +80,8 @@ function updateStatus(): void {
   $("st-latency").textContent = stats.latencyMs === null ? "– ms" : `${stats.latencyMs.toFixed(0)} ms`;
   $("st-bw").textContent = formatBytesPerSecond(stats.bytesPerSecond(now));
   const h = app.lastHeader;
-  $("st-quality").textContent = h ? `${h.still ? "still" : h.preview ? "preview" : "interactive"} ${h.width}×${h.height} @${h.resolutionPercent}% q${h.jpegQuality}` : "–";
+  const kind = h && h.still && h.pass > 1 ? `still, ${h.pass} passes` : h?.still ? "still" : h?.preview ? "preview" : "interactive";
+  $("st-quality").textContent = h ? `${kind} ${h.width}×${h.height} @${h.resolutionPercent}% q${h.jpegQuality}` : "–";
 }
 window.setInterval(updateStatus, 250);
 

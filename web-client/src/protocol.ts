@@ -14,6 +14,8 @@ export interface FrameHeader {
   exported: boolean; // an export (`still` with a size or format): not the view's frame
   png: boolean; // its payload is a PNG, not a JPEG
   preview: boolean; // a preview of a slow still (the standard preset): the still follows
+  refined: boolean; // a progressive still's refinement: the mean of `pass` passes
+  pass: number; // the still's passes averaged in this frame (1: the still), 0 for other frames
   frame: number;
   lastCommand: number; // -1: none
   receivedUs: number; // server steady clock
@@ -46,6 +48,8 @@ export function parseFrameHeader(buf: ArrayBuffer): FrameHeader {
     exported: (flags & 4) !== 0,
     png: (flags & 8) !== 0,
     preview: (flags & 16) !== 0,
+    refined: (flags & 32) !== 0,
+    pass: v.getUint8(54),
     frame: Number(v.getBigUint64(8, true)),
     lastCommand: Number(v.getBigInt64(16, true)),
     receivedUs: Number(v.getBigUint64(24, true)),

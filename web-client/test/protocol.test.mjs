@@ -21,6 +21,7 @@ function header({ frame = 7, last = 41, flags = 3 } = {}) {
   v.setUint16(50, 768, true);
   v.setUint8(52, 75);
   v.setUint8(53, 50);
+  v.setUint8(54, 1);
   new Uint8Array(b, 64).set([0xff, 0xd8, 0xff]);
   return b;
 }
@@ -28,7 +29,7 @@ function header({ frame = 7, last = 41, flags = 3 } = {}) {
 test("frame headers decode field by field", () => {
   const h = parseFrameHeader(header());
   assert.deepEqual(h, {
-    version: 1, still: true, applied: true, exported: false, png: false, preview: false, frame: 7, lastCommand: 41, receivedUs: 123456789, renderStartUs: 10,
+    version: 1, still: true, applied: true, exported: false, png: false, preview: false, refined: false, pass: 1, frame: 7, lastCommand: 41, receivedUs: 123456789, renderStartUs: 10,
     renderEndUs: 2010, encodeEndUs: 2500, sendUs: 2600, width: 1024, height: 768, jpegQuality: 75, resolutionPercent: 50,
   });
   assert.equal(parseFrameHeader(header({ last: -1, flags: 0 })).lastCommand, -1);
@@ -38,6 +39,7 @@ test("frame headers decode field by field", () => {
   const p = parseFrameHeader(header({ flags: 2 | 16 })); // a preview: a draft, the still follows
   assert.deepEqual([p.preview, p.still, p.exported], [true, false, false]);
   assert.equal(parseFrameHeader(header({ flags: 1 | 2 })).preview, false);
+  assert.equal(parseFrameHeader(header({ flags: 1 | 2 | 32 })).refined, true); // a still's refinement
   assert.deepEqual([...frameJpeg(header())], [0xff, 0xd8, 0xff]);
 });
 

@@ -38,7 +38,7 @@ __all__ = ["Client", "CutawayError", "Frame", "FrameHeader", "PROTOCOL_VERSION"]
 PROTOCOL_VERSION = 1
 SESSION_PARAM = "session"  # the query parameter of the session key (gateways hash on it)
 HEADER_BYTES = 64
-_HEADER = struct.Struct("<4sHHQqQIIIIHHBB10x")
+_HEADER = struct.Struct("<4sHHQqQIIIIHHBBB9x")
 
 
 class CutawayError(Exception):
@@ -72,18 +72,20 @@ class FrameHeader:
     exported: bool = False  # an export (`still` with a size or format): not the view's frame
     png: bool = False       # its payload is a PNG
     preview: bool = False   # a preview of a slow still (the still follows)
+    refined: bool = False   # a progressive still's refinement: the mean of `passes` passes
+    passes: int = 0         # the still's passes averaged in this frame (1: the still; 0: not a still)
 
     @staticmethod
     def parse(data: bytes) -> "FrameHeader":
         if len(data) < HEADER_BYTES:
             raise ValueError(f"frame of {len(data)} bytes is shorter than its header")
-        (magic, version, flags, frame, last, recv, rs, re, ee, se, w, h, q, res) = _HEADER.unpack_from(data)
+        (magic, version, flags, frame, last, recv, rs, re, ee, se, w, h, q, res, passes) = _HEADER.unpack_from(data)
         if magic != b"CAWF":
             raise ValueError("not a Cutaway frame (bad magic)")
         if version != PROTOCOL_VERSION:
             raise ValueError(f"frame version {version}, expected {PROTOCOL_VERSION}")
         return FrameHeader(version, bool(flags & 1), bool(flags & 2), frame, last, recv, rs, re, ee, se, w, h, q, res,
-                           bool(flags & 4), bool(flags & 8), bool(flags & 16))
+                           bool(flags & 4), bool(flags & 8), bool(flags & 16), bool(flags & 32), passes)
 
 
 @dataclass
@@ -410,7 +412,9 @@ class Client:
 
     def still(self) -> Frame:
         """Asks for a full-quality frame and returns the first still frame that shows every request
-        sent so far (interactive frames on the way are acknowledged and dropped)."""
+        sent so far (interactive frames on the way are acknowledged and dropped). Its refinements
+        (a progressive still's passes, `header.refined`) follow as frames; `export()` returns the
+        converged image in one frame."""
         self.request("still")
         want = self._last_change
         for f in self.frames():
