@@ -41,7 +41,8 @@ export async function onFrame(buf: ArrayBuffer): Promise<void> {
   const now = performance.now();
   stats.add(now, buf.byteLength);
   const sent = api.sentAt.get(h.lastCommand);
-  if (sent !== undefined) stats.latencyMs = now - sent;
+  // A still's refinements come later by design: the latency is the still's, not theirs.
+  if (sent !== undefined && !h.refined) stats.latencyMs = now - sent;
   let bmp: ImageBitmap;
   try {
     bmp = await createImageBitmap(new Blob([frameJpeg(buf) as BlobPart], { type: "image/jpeg" }));
