@@ -161,12 +161,15 @@ nlohmann::json event(const std::string& name, nlohmann::json body);
 struct FrameHeader {
   static constexpr std::uint32_t kMagic = 0x46574143;  // "CAWF" as bytes C A W F
   static constexpr std::size_t kBytes = 64;
+  // The flag bits (PROTOCOL.md, byte 6).
+  static constexpr std::uint16_t kStill = 1;     // full quality (the still, its refinements, exports)
+  static constexpr std::uint16_t kApplied = 2;   // every command up to last_command is applied
+  static constexpr std::uint16_t kExport = 4;    // `still` with a size or format: not the view's frame
+  static constexpr std::uint16_t kPng = 8;       // its payload is a PNG, not a JPEG
+  static constexpr std::uint16_t kPreview = 16;  // a preview of a slow still (the standard preset)
+  static constexpr std::uint16_t kRefined = 32;  // a progressive still's refinement (`pass` passes)
   std::uint16_t version = kProtocolVersion;
-  std::uint16_t flags = 0;  // bit 0: still (full quality); bit 1: the last command is applied;
-                            // bit 2: an export (`still` with a size or format): not the view's frame;
-                            // bit 3: its payload is a PNG, not a JPEG; bit 4: a preview of
-                            // a slow still (the standard preset; the still follows); bit 5: a
-                            // progressive still's refinement (the mean of `pass` passes)
+  std::uint16_t flags = 0;  // of the bits above
   std::uint64_t frame = 0;  // 1, 2, 3, ... per session, never repeated or reordered
   std::int64_t last_command = -1;  // id of the last request the frame reflects, -1 for none
   // Server clock (microseconds, steady): the last command's receipt, render start and end,

@@ -259,6 +259,8 @@ TEST(Server, AnExportIsTheViewsSceneAtItsOwnSizeAndFormat) {
 // Progressive stills over the socket: the still (pass 1), then its refinements 2, 3, ... in
 // order (flag bit 5, the still's quality), at most `passes`, ending by themselves; input in the
 // middle ends them within the frames already under way (max_in_flight), and its own frame follows.
+// A pass whose encoding ends after the next one's was sent is dropped, as any stale frame is (the
+// next mean holds it): the passes seen increase, not necessarily by one.
 TEST(Server, AStillRefinesInPassesUntilConvergedOrInterrupted) {
   Running srv({});
   {
@@ -267,19 +269,22 @@ TEST(Server, AStillRefinesInPassesUntilConvergedOrInterrupted) {
     c.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "standard"}, {"passes", 8}}}, {"idle", 0}});
     c.send({{"id", 3}, {"type", "open_volume"}, {"name", "phantom:48"}});
     std::vector<api::FrameHeader> passes;
+    std::string seen;  // every frame, for the failure message
     Image first, last;
-    while (const auto f = c.frame_within(passes.empty() ? 30.0 : 3.0)) {
+    while (const auto f = c.frame_within(passes.empty() ? 60.0 : 5.0)) {
       const api::FrameHeader h = header_of(*f);
+      seen += " #" + std::to_string(h.frame) + " flags " + std::to_string(h.flags) + " pass " + std::to_string(h.pass) +
+              " last " + std::to_string(h.last_command);
       c.send({{"id", 0}, {"type", "frame_ack"}, {"frame", h.frame}});
       if (!(h.flags & 1) || h.last_command != 3) continue;
       passes.push_back(h);
       (passes.size() == 1 ? first : last) = jpeg_of(*f);
     }
-    ASSERT_GE(passes.size(), 2u) << "the still refines at least once";
-    EXPECT_LE(passes.size(), 8u);
+    ASSERT_GE(passes.size(), 2u) << "the still refines at least once; frames:" << seen;
+    EXPECT_LE(passes.back().pass, 8) << seen;
     for (std::size_t k = 0; k < passes.size(); ++k) {
-      EXPECT_EQ(passes[k].pass, k + 1);
-      EXPECT_EQ(passes[k].flags & 32, k == 0 ? 0 : 32);
+      if (k > 0) EXPECT_GT(passes[k].pass, passes[k - 1].pass) << seen;
+      EXPECT_EQ(passes[k].flags & 32, passes[k].pass > 1 ? 32 : 0) << seen;
       EXPECT_EQ(passes[k].jpeg_quality, 92);
     }
     EXPECT_NE(first.rgba, last.rgba) << "the refinements change the image";

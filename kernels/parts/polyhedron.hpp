@@ -4,7 +4,7 @@
 
 // Convex polyhedra in patient space: the region of the volume a part covers, as the volume's box
 // clipped by the part's half-spaces. Parts use it for their centre, bounds and emptiness; the
-// layout uses the centres; the renderer (issue 3) will use the bounds.
+// layout uses the centres and radii, the renderer the bounds (each part group's box).
 
 #include <vector>
 

@@ -3,8 +3,9 @@
 #pragma once
 
 // cutaway-server's network side: one port for the web client's files, the WebSocket API at /ws,
-// /healthz, /readyz and /metrics (rendering is server/scheduler's). With server/pacs/dicomweb.cpp
-// the only translation units that include Boost.Beast.
+// /healthz, /readyz and /metrics (rendering is server/scheduler's). Boost.Beast stays out of this
+// header: server/http's .cpp files (through server_impl.hpp) and server/pacs/dicomweb.cpp are
+// the translation units that include it.
 
 #include <atomic>
 #include <cstdint>
@@ -73,7 +74,7 @@ class Server {
  public:
   explicit Server(ServerConfig cfg);
   ~Server();
-  // Binds, then serves on the calling thread (and a render thread) until stop().
+  // Binds, then serves on the calling thread (with its I/O, render and encode threads) until stop().
   void run();
   // Thread-safe: stop accepting, close sessions with 1001 (going away), return from run().
   void stop();

@@ -12,6 +12,8 @@
 
 namespace cutaway::server {
 
+using H = api::FrameHeader;  // its flag bits
+
 std::uint64_t steady_us() {
   return std::uint64_t(std::chrono::duration_cast<std::chrono::microseconds>(
                            std::chrono::steady_clock::now().time_since_epoch())
@@ -193,8 +195,8 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
     }
     // New input makes a still (or its preview) stale: it is cancelled. Never an export: that was
     // asked for.
-    const bool exporting = (job.header.flags & 4) != 0;
-    slot->rendering_still = (job.header.flags & (1 | 16)) != 0 && !exporting;
+    const bool exporting = (job.header.flags & H::kExport) != 0;
+    slot->rendering_still = (job.header.flags & (H::kStill | H::kPreview)) != 0 && !exporting;
     std::lock_guard<std::mutex> rl(slot->renderer_mutex);
     Renderer& renderer = slot->renderer_for(cfg_.backend);
     renderer.set_control(&slot->control);
@@ -207,8 +209,8 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
     std::vector<std::uint8_t> jpeg;
     // A progressive still's passes are averaged here, on the host, whatever the backend: the
     // still's first pass (refine_later) and its refinements (flag bit 5) come back as images.
-    const bool refinement = (job.header.flags & 32) != 0;
-    if (cfg_.jpeg != "cpu" && !(job.header.flags & 8) && !refinement && !job.refine_later &&
+    const bool refinement = (job.header.flags & H::kRefined) != 0;
+    if (cfg_.jpeg != "cpu" && !(job.header.flags & H::kPng) && !refinement && !job.refine_later &&
         renderer.render_jpeg(job.scene, job.header.jpeg_quality, &jpeg, &st)) {
       // Rendered and encoded on the device: only the JPEG came back.
       job.header.encode_end_us = steady_us();
@@ -277,7 +279,7 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
 
 void Scheduler::encode_and_deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h, const Image& img) {
   try {
-    const std::vector<std::uint8_t> bytes = (h.flags & 8) ? encode_png(img) : encode_jpeg(img, h.jpeg_quality);
+    const std::vector<std::uint8_t> bytes = (h.flags & H::kPng) ? encode_png(img) : encode_jpeg(img, h.jpeg_quality);
     h.encode_end_us = steady_us();
     ++metrics_.cpu_encodes;
     deliver(slot, h, bytes);
@@ -314,7 +316,9 @@ void Scheduler::deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHead
   {
     std::lock_guard<std::mutex> sl(slot->mutex);
     slot->session.frame_delivered();
-    if (!stale && (h.flags & (1 | 4 | 32)) == 1) scene = slot->session.scene_event(steady_us(), true);
+    // (A refinement too: the still before it may have been dropped as stale; once the scene is
+    // told, the next call has nothing to tell.)
+    if (!stale && (h.flags & (H::kStill | H::kExport)) == H::kStill) scene = slot->session.scene_event(steady_us(), true);
   }
   if (stale) {
     ++metrics_.frames_stale;

@@ -17,6 +17,7 @@
 namespace cutaway::server {
 
 using nlohmann::json;
+using H = api::FrameHeader;  // its flag bits
 
 namespace {
 
@@ -806,12 +807,12 @@ bool Session::wants_preview(const Scene& s) const {
 void Session::frame_rendered(const FrameJob& job, double seconds) {
   if (!(seconds > 0)) return;
   const std::uint16_t flags = job.header.flags;
-  if (flags & 4) return;  // an export: another size, and not the view's
-  if (flags & 1) {
+  if (flags & H::kExport) return;  // another size, and not the view's
+  if (flags & H::kStill) {
     still_s_per_pixel_ = seconds / rendered_pixels(job.scene);
     return;
   }
-  if (flags & 16 || interactive_.target_fps <= 0) return;  // a preview is not what the drag renders
+  if (flags & H::kPreview || interactive_.target_fps <= 0) return;  // a preview is not what the drag renders
   const Quality& q = job.scene.quality;
   // A frame's time grows about as its rays, the scale squared, plus a part that does not
   // (upscaling, the layout, encoding): the square root of the budget's ratio to the time, damped
@@ -836,7 +837,7 @@ FrameJob Session::take_frame(std::uint64_t now_us) {
     // holds a render thread for one frame's worth): max_frame_samples over a pass's samples.
     const double pass_samples = std::max(1.0, frame_samples(*job.scene.volume, still_, export_->width, export_->height, 1));
     job.scene.quality.passes = int(std::clamp(std::floor(limits_.max_frame_samples / pass_samples), 1.0, double(still_.passes)));
-    h.flags = std::uint16_t(1 | 2 | 4 | (export_->png ? 8 : 0));
+    h.flags = std::uint16_t(H::kStill | H::kApplied | H::kExport | (export_->png ? H::kPng : 0));
     h.jpeg_quality = std::uint8_t(export_->png ? 0 : limits_.jpeg_still);
     export_.reset();
   } else if (refining(now_us)) {
@@ -845,7 +846,7 @@ FrameJob Session::take_frame(std::uint64_t now_us) {
     job.scene.quality = still_;
     job.scene.pass = std::uint32_t(passes_sent_);
     ++passes_sent_;
-    h.flags = std::uint16_t(1 | 2 | 32);
+    h.flags = std::uint16_t(H::kStill | H::kApplied | H::kRefined);
     h.pass = std::uint8_t(passes_sent_);
     h.jpeg_quality = std::uint8_t(limits_.jpeg_still);
     job.still_frame = still_frame_;
@@ -863,7 +864,7 @@ FrameJob Session::take_frame(std::uint64_t now_us) {
       job.scene.quality.resolution_scale = still_.resolution_scale;
       still = false;
     }
-    h.flags = std::uint16_t((still ? 1 : 0) | 2 | (preview ? 16 : 0));
+    h.flags = std::uint16_t((still ? H::kStill : 0) | H::kApplied | (preview ? H::kPreview : 0));
     h.jpeg_quality = std::uint8_t(still || preview ? limits_.jpeg_still : limits_.jpeg_interactive);
     rendered_version_ = version_;
     passes_sent_ = still ? 1 : 0;

@@ -189,7 +189,6 @@ class Session {
   std::shared_ptr<const nlohmann::json> histogram_;  // the volume's, shared with other sessions
   std::unique_ptr<ExplodedView> view_;
   ExplodeSpec layout_;
-  int select_label_ = -1;
   std::vector<ScenePart> explicit_parts_;  // set_scene with explicit parts (no cut)
   Quality interactive_ = quality_preset("interactive"), still_ = quality_preset("standard");
   double adaptive_scale_ = 0;  // target_fps's choice for the next interactive frame (0: none measured)
