@@ -101,7 +101,14 @@ void Scheduler::remove(const std::shared_ptr<SessionSlot>& slot) {
 void Scheduler::changed(const std::shared_ptr<SessionSlot>& slot) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (slot->rendering && slot->rendering_still) slot->control.cancelled = true;
+    if (slot->rendering && slot->rendering_still) {
+      // Only a still taken before the change is stale. One taken since already shows it: the
+      // change's reply can follow the render thread's take (a volume's load is applied, then
+      // answered), and cancelling that still left the session without one (it is not owed
+      // again while nothing changes).
+      std::lock_guard<std::mutex> sl(slot->mutex);
+      if (slot->session.version() != slot->rendering_version) slot->control.cancelled = true;
+    }
   }
   wake_.notify_one();
 }
@@ -192,6 +199,7 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
     {
       std::lock_guard<std::mutex> sl(slot->mutex);
       job = slot->session.take_frame(t);
+      slot->rendering_version = slot->session.version();
     }
     // New input makes a still (or its preview) stale: it is cancelled. Never an export: that was
     // asked for.

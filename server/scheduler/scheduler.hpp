@@ -63,6 +63,7 @@ struct SessionSlot {
   bool listed = false;     // in the scheduler's list (guarded by the scheduler's mutex)
   FrameControl control;    // the frame rendering now: its progress, and whether to give it up
   std::atomic<bool> rendering_still{false};   // that frame is a still (new input makes it stale)
+  std::uint64_t rendering_version = 0;        // the session's version when it was taken (guarded by mutex)
   std::shared_ptr<RetiredRenderers> retired;  // where the renderer goes when the slot dies
   SessionSlot(std::shared_ptr<Catalog> c, SessionLimits l, std::shared_ptr<RetiredRenderers> r)
       : session(std::move(c), l), retired(std::move(r)) {}
