@@ -151,7 +151,7 @@ TEST(Session, AStillsPassesStopWhenConvergedOrInterrupted) {
   f.send({{"id", 3}, {"type", "frame_ack"}, {"frame", 1}});
   const FrameJob still = f.s.take_frame(f.now);
   ASSERT_EQ(still.header.flags & 1, 1);
-  EXPECT_TRUE(still.refine_later);
+  EXPECT_TRUE(still.refine_later());
   EXPECT_EQ(still.scene.pass, 0u);
   const FrameJob p2 = f.s.take_frame(f.now);
   EXPECT_EQ(p2.header.pass, 2);
@@ -180,7 +180,7 @@ TEST(Session, AStillsPassesStopWhenConvergedOrInterrupted) {
   f.send({{"id", 10}, {"type", "frame_ack"}, {"frame", one.header.frame}});
   const FrameJob only = f.s.take_frame(f.now);
   EXPECT_EQ(only.header.flags & 1, 1);
-  EXPECT_FALSE(only.refine_later);
+  EXPECT_FALSE(only.refine_later());
   f.send({{"id", 11}, {"type", "frame_ack"}, {"frame", only.header.frame}});
   EXPECT_FALSE(f.s.frame_due(f.now)) << "one pass: the still alone";
   EXPECT_EQ(f.send({{"id", 12}, {"type", "quality"}, {"still", {{"passes", 65}}}})["field"], "still.passes");

@@ -23,13 +23,10 @@ void StillAccumulator::start(const Image& first) {
   height_ = first.height;
   passes_ = 1;
   const std::size_t n = std::size_t(width_) * std::size_t(height_);
-  sum_.resize(3 * n);
   last_.resize(3 * n);
   for (std::size_t i = 0; i < n; ++i)
-    for (int c = 0; c < 3; ++c) {
-      sum_[3 * i + std::size_t(c)] = first.rgba[4 * i + std::size_t(c)];
-      last_[3 * i + std::size_t(c)] = first.rgba[4 * i + std::size_t(c)];
-    }
+    for (std::size_t c = 0; c < 3; ++c) last_[3 * i + c] = first.rgba[4 * i + c];
+  sum_.assign(last_.begin(), last_.end());
 }
 
 bool StillAccumulator::add(const Image& pass, Image& mean) {

@@ -30,9 +30,6 @@ class StillAccumulator {
   // level (false: the still has converged).
   bool add(const Image& pass, Image& mean);
   int passes() const { return passes_; }
-  int width() const { return width_; }
-  int height() const { return height_; }
-  void clear() { *this = StillAccumulator(); }
 
  private:
   int width_ = 0, height_ = 0, passes_ = 0;

@@ -216,9 +216,9 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
     FrameStats st;
     std::vector<std::uint8_t> jpeg;
     // A progressive still's passes are averaged here, on the host, whatever the backend: the
-    // still's first pass (refine_later) and its refinements (flag bit 5) come back as images.
+    // still's first pass (refine_later()) and its refinements (flag bit 5) come back as images.
     const bool refinement = (job.header.flags & H::kRefined) != 0;
-    if (cfg_.jpeg != "cpu" && !(job.header.flags & H::kPng) && !refinement && !job.refine_later &&
+    if (cfg_.jpeg != "cpu" && !(job.header.flags & H::kPng) && !refinement && !job.refine_later() &&
         renderer.render_jpeg(job.scene, job.header.jpeg_quality, &jpeg, &st)) {
       // Rendered and encoded on the device: only the JPEG came back.
       job.header.encode_end_us = steady_us();
@@ -242,7 +242,7 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
           *img = mean;
         }
         job.header.render_end_us = steady_us();
-      } else if (job.refine_later) {
+      } else if (job.refine_later()) {
         slot->accumulator.start(*img);
         slot->accumulated_still = job.still_frame;
       } else if (refinement) {

@@ -872,7 +872,6 @@ FrameJob Session::take_frame(std::uint64_t now_us) {
       still_rendered_ = true, still_now_ = false;
       h.pass = 1;
       job.still_frame = still_frame_ = sent_ + 1;
-      job.refine_later = still_.passes > 1;
     }
   }
   h.frame = ++sent_;

@@ -51,7 +51,8 @@ struct FrameJob {
   // A progressive still's passes (flag bit 0, header.pass): the still's frame number, which
   // every refinement of it carries (the renderer's accumulator follows one still at a time).
   std::uint64_t still_frame = 0;
-  bool refine_later = false;  // the still is the first of several passes: keep its image
+  // The still's first pass, with more to follow: its image starts the accumulator.
+  bool refine_later() const { return header.pass == 1 && scene.quality.passes > 1; }
 };
 
 // A pacs_search request's ack result: {"studies": [...]} or {"series": [...]} from the catalog's
