@@ -5,7 +5,9 @@
 # it, then capacity searches for docs/DEPLOY.md's capacity model. Results in $OUT.
 #   STAGES="tests smoke capacity" CONFIGS="1024x1024:standard 512x512:standard" bash scripts/device-deploy.sh
 # Stages: build (here, then stage: .devbin need not travel), tests, smoke, capacity, sanitize (compute-sanitizer over the CUDA tests), sanitize-server
-# (over the server under load), soak, fuzz (long libFuzzer runs on the spare cores, beside the rest).
+# (over the server under load), soak, fuzz (long libFuzzer runs on the spare cores, beside the rest),
+# bench (cutaway-bench's classification table with progressive stills, BENCH_VIEWS views at
+# 1024x1024), profile (Nsight Compute over one post and one pre-integrated CT-AAA frame).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-/tmp/out}
@@ -129,6 +131,29 @@ if [[ " $stages " == *" soak "* ]]; then
     --round 15 --sessions "${SOAK_SESSIONS:-32}" --size 1024x1024 --quality standard --volume ch2better.nii.gz \
     --data /usr/share/mricron/templates --json "$OUT/soak.json") >"$OUT/soak.txt" 2>&1
   tail -12 "$OUT/soak.txt"
+fi
+
+if [[ " $stages " == *" bench "* ]]; then
+  echo "== bench: CUDA, 1024x1024, ${BENCH_VIEWS:-16} views, post and pre-integrated, progressive stills"
+  LD_LIBRARY_PATH=$T/lib timeout "${BENCH_TIMEOUT:-300}" taskset -c "$gpu_cpus" build-dev/tools/cutaway-bench --backends cuda --size 1024x1024 \
+    --views "${BENCH_VIEWS:-16}" --classifications post,pre-integrated --progressive "$OUT/progressive.json" \
+    --json "$OUT/bench.json" --plot "$OUT/bench.svg" >"$OUT/bench.txt" 2>&1
+  echo "bench exit $?"; tail -60 "$OUT/bench.txt"
+fi
+
+if [[ " $stages " == *" profile "* ]]; then
+  # One frame each of the post and the pre-integrated float kernel (hardware sampler, one group,
+  # no labels), phantom:256 under CT-AAA at standard: where the pre-integrated loop's time goes.
+  NCU=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)
+  for cls in post:1 pre-integrated:2; do
+    name=${cls%%:*}; k=${cls##*:}
+    LD_LIBRARY_PATH=$T/lib timeout 120 "$NCU" --clock-control none --kernel-name-base demangled \
+      --kernel-name "regex:raycast_kernel<1, false, $k, float, cutaway::gpu::HwSampler>" --launch-skip 2 --launch-count 1 \
+      --section SpeedOfLight --section WarpStateStats --section SchedulerStats --section LaunchStats --section Occupancy \
+      --section InstructionStats build-dev/tools/cutaway-bench --backends cuda --size 1024x1024 --views 1 --repeat 4 \
+      --volumes phantom:256 --tfs CT-AAA --qualities standard --classifications "$name" >"$OUT/ncu-$name.txt" 2>&1
+    echo "ncu $name exit $?"; grep -E "Duration|Registers|Executed Ipc A|Issue Slots Busy|Achieved Occupancy|Avg. Active Threads|Warp Cycles Per Issued|Stall|Executed Instructions  " "$OUT/ncu-$name.txt" | head -24
+  done
 fi
 
 if [ -n "${fuzz_pid:-}" ]; then
