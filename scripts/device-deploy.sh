@@ -54,8 +54,11 @@ gpu_cpus=${GPU_CPUS:-0-5}
 
 if [[ " $stages " == *" tests "* ]]; then
   echo "== GPU tests (CUDA, nvJPEG, server)"
-  LD_LIBRARY_PATH=$T/lib CUTAWAY_REQUIRE_DATA=1 CUTAWAY_REQUIRE_NVJPEG=${REQUIRE_NVJPEG:-1} timeout "${TESTS_TIMEOUT:-300}" taskset -c "$gpu_cpus" .devbin/bin/cutaway_tests --gtest_brief=1 \
-    --gtest_filter='*Cuda*:*Gpu*:*GPU*:Server*:Scheduler*:Isolation*:Routes*' 2>&1 | grep -v "^\[20" | tee "$OUT/tests.txt" | tail -15
+  # Every test's line in the file (a timeout leaves no summary: the counts below still tell).
+  LD_LIBRARY_PATH=$T/lib CUTAWAY_REQUIRE_DATA=1 CUTAWAY_REQUIRE_NVJPEG=${REQUIRE_NVJPEG:-1} timeout "${TESTS_TIMEOUT:-300}" taskset -c "$gpu_cpus" .devbin/bin/cutaway_tests \
+    --gtest_filter="${TESTS_FILTER:-*Cuda*:*Gpu*:*GPU*:Server*:Scheduler*:Isolation*:Routes*}" >"$OUT/tests.txt" 2>&1
+  echo "tests exit $?: $(grep -c '^\[       OK \]' "$OUT/tests.txt") passed, $(grep -c '^\[  FAILED  \] [A-Za-z]' "$OUT/tests.txt") failed, $(grep -c '^\[  SKIPPED \]' "$OUT/tests.txt") skipped; last: $(grep '^\[ RUN' "$OUT/tests.txt" | tail -1)"
+  grep -E "^\[  FAILED  \]|^\[  PASSED  \]|tests? from .* ran" "$OUT/tests.txt" | tail -12
 fi
 
 if [[ " $stages " == *" smoke "* ]]; then
@@ -148,7 +151,7 @@ if [[ " $stages " == *" profile "* ]]; then
   for cls in post:1 pre-integrated:2; do
     name=${cls%%:*}; k=${cls##*:}
     LD_LIBRARY_PATH=$T/lib timeout 120 "$NCU" --clock-control none --kernel-name-base demangled \
-      --kernel-name "regex:raycast_kernel<1, false, $k, float, cutaway::gpu::HwSampler>" --launch-skip 2 --launch-count 1 \
+      --kernel-name "regex:raycast_kernel<\\(int\\)1, \\(bool\\)0, \\(int\\)$k, float, cutaway::gpu::HwSampler>" --launch-skip 2 --launch-count 1 \
       --section SpeedOfLight --section WarpStateStats --section SchedulerStats --section LaunchStats --section Occupancy \
       --section InstructionStats build-dev/tools/cutaway-bench --backends cuda --size 1024x1024 --views 1 --repeat 4 \
       --volumes phantom:256 --tfs CT-AAA --qualities standard --classifications "$name" >"$OUT/ncu-$name.txt" 2>&1

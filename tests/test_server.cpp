@@ -13,6 +13,7 @@
 #include <spdlog/spdlog.h>
 #include <sys/socket.h>
 #include <unistd.h>
+#include <algorithm>
 #include <cmath>
 #include <condition_variable>
 #include <optional>
@@ -287,6 +288,9 @@ TEST(Server, AStillRefinesInPassesUntilConvergedOrInterrupted) {
     EXPECT_LE(passes.back().pass, 8) << seen;
     for (std::size_t k = 0; k < passes.size(); ++k) {
       if (k > 0) EXPECT_GT(passes[k].pass, passes[k - 1].pass) << seen;
+      // The means of 1, 2, 4, 8 passes (a power of two: the regular grid of phases); only the
+      // last may be another count (the mean at convergence).
+      if (k + 1 < passes.size()) EXPECT_EQ(passes[k].pass & (passes[k].pass - 1), 0) << seen;
       EXPECT_EQ(passes[k].flags & 32, passes[k].pass > 1 ? 32 : 0) << seen;
       EXPECT_EQ(passes[k].jpeg_quality, 92);
     }
@@ -536,15 +540,20 @@ TEST(Server, HealthStaysOkWhileALongFrameMakesProgress) {
   ServerConfig cfg;
   cfg.render_timeout_s = 1;  // tiles come milliseconds apart; a second leaves room for a loaded machine
   cfg.max_in_flight = 8;     // the frames are not acknowledged while /healthz is polled
+  cfg.max_frame_samples = 1e11;
   Running srv(cfg);
   Client c(srv.port());
   c.send({{"id", 1}, {"type", "size"}, {"width", 32}, {"height", 32}});
   c.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:128"}});
   ASSERT_EQ(c.reply(2)["type"], "ack");
   c.frame();
-  // A frame of a few seconds on two cores (high quality, 1536 x 1536).
+  // A frame of a few seconds (high quality, 1536 x 1536 on two cores; the CPU renderer uses
+  // every core, so the side grows with the square root of their count: 4096 on 16, where 1536
+  // took less than the second).
+  const double cores = std::max(2u, std::thread::hardware_concurrency());
+  const int side = int(std::min(4096.0, 1536 * std::sqrt(cores / 2)));
   c.send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", "high"}}}, {"still", {{"preset", "high"}}}});
-  c.send({{"id", 4}, {"type", "size"}, {"width", 1536}, {"height", 1536}});
+  c.send({{"id", 4}, {"type", "size"}, {"width", side}, {"height", side}});
   int failures = 0, probes = 0;
   const auto t0 = std::chrono::steady_clock::now();
   while (log.count("a frame took") == 0 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(180)) {

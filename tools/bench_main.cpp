@@ -278,7 +278,10 @@ int main(int argc, char** argv) {
               progressive.push_back({{"backend", b}, {"device", on_gpu ? device : "cpu"}, {"volume", short_name(spec)},
                                      {"preset", base.transfer_function.name}, {"quality", q},
                                      {"classification", classification_name(cls)}, {"width", width}, {"height", height},
-                                     {"views", views}, {"passes", k + 1}, {"ms_total", pass_ms[std::size_t(k)] / views},
+                                     {"views", views}, {"passes", k + 1},
+                                     // what the server sends: 2, 4, 8, ... passes and the last
+                                     {"sent", ((k + 1) & k) == 0 || k + 1 == s.quality.passes},
+                                     {"ms_total", pass_ms[std::size_t(k)] / views},
                                      {"psnr_db", rmse > 0 ? std::min(99.0, 20 * std::log10(255.0 / rmse)) : 99.0}});
             }
           }
@@ -307,15 +310,17 @@ int main(int argc, char** argv) {
       }
     }
     if (a.has("progressive")) {
-      std::printf("\nprogressive stills: the mean of the first n passes against the reference\n");
-      std::printf("%-8s %-18s %-12s %-11s %-5s %6s %10s %8s\n", "backend", "volume", "preset", "quality", "class", "passes",
-                  "ms_total", "psnr_dB");
+      std::printf("\nprogressive stills: the mean of the first n passes against the reference (sent: what the server\n"
+                  "sends, the means of 2, 4, 8, ... passes and the last)\n");
+      std::printf("%-8s %-18s %-12s %-11s %-5s %6s %4s %10s %8s\n", "backend", "volume", "preset", "quality", "class", "passes",
+                  "sent", "ms_total", "psnr_dB");
       for (const auto& r : progressive)
-        std::printf("%-8s %-18s %-12s %-11s %-5s %6d %10.2f %8.2f\n", r["backend"].get<std::string>().c_str(),
+        std::printf("%-8s %-18s %-12s %-11s %-5s %6d %4s %10.2f %8.2f\n", r["backend"].get<std::string>().c_str(),
                     r["volume"].get<std::string>().c_str(), r["preset"].get<std::string>().c_str(),
                     r["quality"].get<std::string>().c_str(),
                     r["classification"] == "pre-integrated" ? "pre" : r["classification"].get<std::string>().c_str(),
-                    r["passes"].get<int>(), r["ms_total"].get<double>(), r["psnr_db"].get<double>());
+                    r["passes"].get<int>(), r["sent"].get<bool>() ? "yes" : "-", r["ms_total"].get<double>(),
+                    r["psnr_db"].get<double>());
       std::ofstream f(a.get("progressive"));
       f << progressive.dump(2) << "\n";
       if (!f) throw Error(a.get("progressive") + ": cannot write");

@@ -245,22 +245,37 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
       } else if (job.refine_later()) {
         slot->accumulator.start(*img);
         slot->accumulated_still = job.still_frame;
+        slot->accumulated_sent = 1;
       } else if (refinement) {
         Image mean;
         const bool follows = slot->accumulated_still == job.still_frame &&
                              slot->accumulator.passes() + 1 == int(job.header.pass);
-        if (!follows || !slot->accumulator.add(*img, mean)) {
-          // Converged (no 8-bit level changed), or the passes before it never rendered (a
-          // cancelled still): nothing to send, and no more passes of this still.
+        const bool changed = follows && slot->accumulator.add(*img, mean);
+        const int k = slot->accumulator.passes();
+        // Sent: the means of 2, 4, 8, ... passes, each the regular grid of that many phases (in
+        // between, the mean is an uneven quadrature over the phase and its error does not fall:
+        // docs/RENDERING.md), the last pass, and at convergence the mean where the last one sent
+        // is older than the pass before.
+        const bool send = follows && (changed ? ((k & (k - 1)) == 0 || k >= job.scene.quality.passes)
+                                              : slot->accumulated_sent < k - 1);
+        if (follows && !changed) {
+          // Converged (no 8-bit level changed): no more passes of this still.
           {
             std::lock_guard<std::mutex> sl(slot->mutex);
             slot->session.still_converged(job.still_frame);
           }
           ++metrics_.still_passes_converged;
-          failed(slot, job.header.frame, {}, nullptr);
+        } else if (!follows) {
+          // The passes before it never rendered (a cancelled still): no more passes either.
+          std::lock_guard<std::mutex> sl(slot->mutex);
+          slot->session.still_converged(job.still_frame);
+        }
+        if (!send) {
+          failed(slot, job.header.frame, {}, nullptr);  // nothing to send: the frame number is skipped
           slot->rendering_still = false;
           return;
         }
+        slot->accumulated_sent = k;
         *img = std::move(mean);
       }
       // An export is encoded here, not on the encode threads: it goes out before this session's

@@ -834,9 +834,13 @@ FrameJob Session::take_frame(std::uint64_t now_us) {
     job.scene.width = export_->width;
     job.scene.height = export_->height;
     // It averages as many of the still's passes as fit in one frame's cost (never cancelled, it
-    // holds a render thread for one frame's worth): max_frame_samples over a pass's samples.
+    // holds a render thread for one frame's worth): max_frame_samples over a pass's samples;
+    // where that cuts them short, a power of two of them (the regular grid of phases).
     const double pass_samples = std::max(1.0, frame_samples(*job.scene.volume, still_, export_->width, export_->height, 1));
-    job.scene.quality.passes = int(std::clamp(std::floor(limits_.max_frame_samples / pass_samples), 1.0, double(still_.passes)));
+    int passes = int(std::clamp(std::floor(limits_.max_frame_samples / pass_samples), 1.0, double(still_.passes)));
+    if (passes < still_.passes)
+      while (passes & (passes - 1)) passes &= passes - 1;
+    job.scene.quality.passes = passes;
     h.flags = std::uint16_t(H::kStill | H::kApplied | H::kExport | (export_->png ? H::kPng : 0));
     h.jpeg_quality = std::uint8_t(export_->png ? 0 : limits_.jpeg_still);
     export_.reset();
