@@ -263,10 +263,11 @@ struct RayState {
   R base, inv_dt;  // segment j spans [base + j dt, base + (j + 1) dt]
   R sa;            // start of the current segment's unvisited part
   R brick_end;     // where the ray leaves the brick last looked up
-  // Pre-integration: the value at sa (where have_front), and on the CPU its table index and
-  // entries in the table and integral table that front_lut names (null: not looked up yet). The
-  // GPU looks them up again per segment instead: eight more live floats made the kernel spill
-  // (docs/PERFORMANCE.md, registers), while on the CPU keeping them saves a tenth of the time.
+  // Pre-integration: the value at sa (where have_front), its table index and entries in the
+  // table and integral table that front_lut names (null: not looked up yet), kept from the last
+  // segment's back: one lookup per segment. On the GPU too since the pre-integrated kernels are
+  // compiled apart (kPreOnly): 13 % less time there than looking the front up again (H100,
+  // docs/PERFORMANCE.md), and less spill, not more; on the CPU a tenth of the time.
   R vf;
   int have_front;
   const LutEntry<R>* front_lut;
@@ -326,10 +327,6 @@ template <class R>
 CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R>& s, const LutEntry<R>* lut, R vb,
                                             R depth_per_unit) {
   const LutEntry<R>* pairs = fp.lut + fp.pre_offset + 2 * (lut - fp.lut);
-#if defined(__CUDA_ARCH__)
-  const R ua = table_index(fp, s.vf);
-  const LutEntry<R> A = pair_entry_at(fp, pairs, ua), Ai = pair_integral_at(fp, pairs, ua);
-#else
   if (s.front_lut != lut) {
     s.front_u = table_index(fp, s.vf);
     s.front_post = pair_entry_at(fp, pairs, s.front_u);
@@ -338,7 +335,6 @@ CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R
   }
   const R ua = s.front_u;
   const LutEntry<R> A = s.front_post, Ai = s.front_int;
-#endif
   const R ub = table_index(fp, vb);
   const LutEntry<R> P = pair_entry_at(fp, pairs, ub), I = pair_integral_at(fp, pairs, ub);
   const R du = ub - ua, ds = I.sigma - Ai.sigma;  // ds has du's sign
@@ -378,11 +374,9 @@ CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R
       e.b = c.b;
     }
   }
-#if !defined(__CUDA_ARCH__)
   s.front_u = ub;
   s.front_post = P;
   s.front_int = I;
-#endif
   s.vf = vb;
   return e;
 }
