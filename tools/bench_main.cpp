@@ -58,15 +58,6 @@ bool exists(const std::string& p) {
   return ::stat(p.c_str(), &st) == 0;
 }
 
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const double pos = q * double(v.size() - 1);
-  const std::size_t i = std::size_t(pos);
-  const double f = pos - double(i);
-  return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
-}
-
 std::string short_name(const std::string& spec) {
   const auto p = spec.find_last_of('/');
   return p == std::string::npos ? spec : spec.substr(p + 1);
@@ -239,8 +230,8 @@ int main(int argc, char** argv) {
           rec.height = height;
           rec.views = views;
           rec.frames = int(times.size());
-          rec.ms_median = percentile(times, 0.5);
-          rec.ms_p95 = percentile(times, 0.95);
+          rec.ms_median = cli::percentile(times, 0.5);
+          rec.ms_p95 = cli::percentile(times, 0.95);
           rec.samples_per_s = sample_ms > 0 ? samples / (sample_ms * 1e-3) : 0;
           const double rmse = std::sqrt(se / n);
           rec.psnr_db = rmse > 0 ? std::min(99.0, 20 * std::log10(255.0 / rmse)) : 99.0;
@@ -299,8 +290,8 @@ int main(int argc, char** argv) {
         rec.height = height;
         rec.views = views;
         rec.frames = int(ms.size());
-        rec.ms_median = percentile(ms, 0.5);
-        rec.ms_p95 = percentile(ms, 0.95);
+        rec.ms_median = cli::percentile(ms, 0.5);
+        rec.ms_p95 = cli::percentile(ms, 0.95);
         rec.psnr_db = 99;
         records.push_back(rec);
         std::printf("%-8s %-18s %-12s %-11s %-5s %9.1f %9.1f %10s %8s %7s %6s\n", rec.backend.substr(0, 8).c_str(),

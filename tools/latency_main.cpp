@@ -29,7 +29,7 @@ namespace {
 
 const char* kUsage = R"(cutaway-latency: command-to-frame latency of one session of a running cutaway-server
 
-  --url HOST:PORT        the server (default 127.0.0.1:8080)
+  --url HOST:PORT        the server, or ws://HOST:PORT (default 127.0.0.1:8080)
   --token T              the server's token, if it has one
   --volume NAME          what to open (default phantom:256)
   --size WxH             view size (default 1024x1024)
@@ -47,17 +47,16 @@ int main(int argc, char** argv) {
       std::cout << kUsage;
       return 0;
     }
-    const auto hp = cli::split(a.get("url", "127.0.0.1:8080"), ':');
-    if (hp.size() != 2) throw std::runtime_error("--url must be HOST:PORT");
+    const cli::Endpoint server = cli::parse_endpoint(a.get("url", "127.0.0.1:8080"));
     int w = 1024, h = 1024;
     a.size("size", w, h);
     const int n = int(a.number("commands", 200, 1, 1e6));
     net::io_context ioc;
     websocket::stream<tcp::socket> ws{ioc};
     tcp::resolver r(ioc);
-    net::connect(ws.next_layer(), r.resolve(hp[0], hp[1]));
+    net::connect(ws.next_layer(), r.resolve(server.host, server.port));
     ws.next_layer().set_option(tcp::no_delay(true));
-    ws.handshake(hp[0], a.has("token") ? "/ws?token=" + a.get("token") : "/ws");
+    ws.handshake(server.host, a.has("token") ? "/ws?token=" + a.get("token") : "/ws");
     ws.text(true);
     auto send = [&](const json& j) {
       ws.text(true);

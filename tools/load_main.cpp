@@ -40,7 +40,7 @@ namespace {
 
 const char* kUsage = R"(cutaway-load: scripted sessions against a running cutaway-server
 
-  --url HOST:PORT        the server (default 127.0.0.1:8080)
+  --url HOST:PORT        the server, or ws://HOST:PORT (default 127.0.0.1:8080)
   --token T              the server's token, if it has one
   --sessions N           sessions (default 4); with --capacity the most to try
   --ramp S               seconds over which the sessions start (default 1)
@@ -362,10 +362,9 @@ int main(int argc, char** argv) {
       return 0;
     }
     Options o;
-    const auto hp = cli::split(a.get("url", "127.0.0.1:8080"), ':');
-    if (hp.size() != 2) throw std::runtime_error("--url must be HOST:PORT");
-    o.host = hp[0];
-    o.port = hp[1];
+    const cli::Endpoint server = cli::parse_endpoint(a.get("url", "127.0.0.1:8080"));
+    o.host = server.host;
+    o.port = server.port;
     o.token = a.get("token");
     o.volume = a.get("volume", o.volume);
     o.quality = a.get("quality", o.quality);
