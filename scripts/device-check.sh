@@ -21,8 +21,8 @@ if [ "$stage" = all ] || [ "$stage" = test ]; then
   (cd build-gpu && CUTAWAY_REQUIRE_DATA=1 ./tests/cutaway_tests --gtest_brief=1 2>&1 | tee "$OUT/tests.txt" | tail -40)
 fi
 if [ "$stage" = all ] || [ "$stage" = bench ]; then
-  ./build-gpu/tools/cutaway-bench --backends cuda --size 1024x1024 --views 16 \
-    --volumes /usr/share/mricron/templates/ch2better.nii.gz,phantom:256,phantom:512 \
+  ./build-gpu/tools/cutaway-bench --backend cuda --size 1024x1024 --views 16 \
+    --volume /usr/share/mricron/templates/ch2better.nii.gz,phantom:256,phantom:512 \
     --json "$OUT/bench-gpu-1024.json" --plot "$OUT/tradeoff-gpu-1024.svg" 2>&1 | tee "$OUT/bench-gpu-1024.txt"
-  ./build-gpu/tools/cutaway-bench --quick --backends cuda --json "$OUT/bench-gpu-quick.json" 2>&1 | tee "$OUT/bench-gpu-quick.txt"
+  ./build-gpu/tools/cutaway-bench --quick --backend cuda --json "$OUT/bench-gpu-quick.json" 2>&1 | tee "$OUT/bench-gpu-quick.txt"
 fi

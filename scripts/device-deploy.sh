@@ -138,8 +138,8 @@ fi
 
 if [[ " $stages " == *" bench "* ]]; then
   echo "== bench: CUDA, 1024x1024, ${BENCH_VIEWS:-16} views, post and pre-integrated, progressive stills"
-  LD_LIBRARY_PATH=$T/lib timeout "${BENCH_TIMEOUT:-300}" taskset -c "$gpu_cpus" build-dev/tools/cutaway-bench --backends cuda --size 1024x1024 \
-    --views "${BENCH_VIEWS:-16}" --classifications post,pre-integrated --progressive "$OUT/progressive.json" \
+  LD_LIBRARY_PATH=$T/lib timeout "${BENCH_TIMEOUT:-300}" taskset -c "$gpu_cpus" build-dev/tools/cutaway-bench --backend cuda --size 1024x1024 \
+    --views "${BENCH_VIEWS:-16}" --classification post,pre-integrated --progressive "$OUT/progressive.json" \
     --json "$OUT/bench.json" --plot "$OUT/bench.svg" >"$OUT/bench.txt" 2>&1
   echo "bench exit $?"; tail -60 "$OUT/bench.txt"
 fi
@@ -153,8 +153,8 @@ if [[ " $stages " == *" profile "* ]]; then
     LD_LIBRARY_PATH=$T/lib timeout 120 "$NCU" --clock-control none --kernel-name-base demangled \
       --kernel-name "regex:raycast_kernel<\\(int\\)1, \\(bool\\)0, \\(int\\)$k, float, cutaway::gpu::HwSampler>" --launch-skip 2 --launch-count 1 \
       --section SpeedOfLight --section WarpStateStats --section SchedulerStats --section LaunchStats --section Occupancy \
-      --section InstructionStats build-dev/tools/cutaway-bench --backends cuda --size 1024x1024 --views 1 --repeat 4 \
-      --volumes phantom:256 --tfs CT-AAA --qualities standard --classifications "$name" >"$OUT/ncu-$name.txt" 2>&1
+      --section InstructionStats build-dev/tools/cutaway-bench --backend cuda --size 1024x1024 --views 1 --repeat 4 \
+      --volume phantom:256 --tf CT-AAA --quality standard --classification "$name" >"$OUT/ncu-$name.txt" 2>&1
     echo "ncu $name exit $?"; grep -E "Duration|Registers|Executed Ipc A|Issue Slots Busy|Achieved Occupancy|Avg. Active Threads|Warp Cycles Per Issued|Stall|Executed Instructions  " "$OUT/ncu-$name.txt" | head -24
   done
 fi

@@ -15,21 +15,21 @@ tests() {  # kernel
 }
 bench() {  # kernel qualities
   echo "== bench, $1 kernel"
-  CUTAWAY_KERNEL=$1 timeout 150 ./build-gpu/tools/cutaway-bench --backends cuda --size 1024x1024 --views 16 \
-    --volumes /usr/share/mricron/templates/ch2better.nii.gz --qualities "$2" --repeat 10 \
+  CUTAWAY_KERNEL=$1 timeout 150 ./build-gpu/tools/cutaway-bench --backend cuda --size 1024x1024 --views 16 \
+    --volume /usr/share/mricron/templates/ch2better.nii.gz --quality "$2" --repeat 10 \
     --json "$OUT/bench-$1.json" --plot "$OUT/tradeoff-$1.svg" 2>&1 | grep -E "cuda|texture" | tee -a "$OUT/summary.txt"
 }
 tests per-pixel
 bench per-pixel interactive,standard,high
 echo "== bench --parts, per-pixel kernel"
-timeout 200 ./build-gpu/tools/cutaway-bench --parts --backends cuda --size 1024x1024 --views 16 --json "$OUT/bench-parts.json" 2>&1 \
+timeout 200 ./build-gpu/tools/cutaway-bench --parts --backend cuda --size 1024x1024 --views 16 --json "$OUT/bench-parts.json" 2>&1 \
   | tee -a "$OUT/summary.txt" | tail -16
 bench persistent interactive,standard
 tests persistent
 if [ -n "${PROFILE:-}" ] && command -v ncu >/dev/null; then
   timeout 100 ncu --kernel-name regex:raycast --launch-skip 20 --launch-count 1 --section WarpStateStats \
     --section Occupancy --section SpeedOfLight \
-    ./build-gpu/tools/cutaway-bench --backends cuda --size 1024x1024 --views 1 \
-    --volumes /usr/share/mricron/templates/ch2better.nii.gz --qualities standard --repeat 30 >"$OUT/ncu.txt" 2>&1
+    ./build-gpu/tools/cutaway-bench --backend cuda --size 1024x1024 --views 1 \
+    --volume /usr/share/mricron/templates/ch2better.nii.gz --quality standard --repeat 30 >"$OUT/ncu.txt" 2>&1
   grep -E "Stall|Warp Cycles|Occupancy|Duration|Throughput|Active Threads|Eligible" "$OUT/ncu.txt" | head -30
 fi

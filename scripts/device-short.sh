@@ -10,7 +10,7 @@ head -2 "$OUT/gpu.txt" | tail -1
 for k in per-pixel persistent; do
   echo "== $k"
   CUTAWAY_KERNEL=$k timeout 60 ./build-gpu/tests/cutaway_tests --gtest_brief=1 --gtest_filter='*Cuda*' 2>&1 | tail -2
-  CUTAWAY_KERNEL=$k timeout 60 ./build-gpu/tools/cutaway-bench --backends cuda --size 1024x1024 --views 16 \
-    --volumes /usr/share/mricron/templates/ch2better.nii.gz --qualities standard,interactive --repeat 10 \
+  CUTAWAY_KERNEL=$k timeout 60 ./build-gpu/tools/cutaway-bench --backend cuda --size 1024x1024 --views 16 \
+    --volume /usr/share/mricron/templates/ch2better.nii.gz --quality standard,interactive --repeat 10 \
     --json "$OUT/bench-$k.json" --plot "$OUT/tradeoff-$k.svg" 2>&1 | grep -E "cuda|texture"
 done

@@ -44,5 +44,27 @@ TEST(Cli, TheServerIsHostPortOrAWebSocketUrl) {
     EXPECT_NE(refused(u).find("HOST:PORT or ws://HOST:PORT"), std::string::npos) << u;
 }
 
+TEST(Cli, RenamedOptionsStillWorkUnderTheirNewName) {
+  std::vector<std::string> words = {"cutaway-bench", "--backends", "cpu,cuda", "--tf=CT-Bone", "--qualities=high"};
+  std::vector<char*> argv;
+  for (auto& w : words) argv.push_back(w.data());
+  const cli::Args a(int(argv.size()), argv.data(), {}, {"backend", "tf", "quality"},
+                    {{"backends", "backend"}, {"qualities", "quality"}});
+  EXPECT_EQ(a.get("backend"), "cpu,cuda");
+  EXPECT_EQ(a.get("quality"), "high");
+  EXPECT_EQ(a.get("tf"), "CT-Bone");
+  EXPECT_FALSE(a.has("backends"));
+  // A name neither current nor renamed is refused, naming the current ones only.
+  std::vector<std::string> bad = {"cutaway-bench", "--volumes", "x"};
+  std::vector<char*> bargv;
+  for (auto& w : bad) bargv.push_back(w.data());
+  try {
+    cli::Args b(int(bargv.size()), bargv.data(), {}, {"volume"}, {{"backends", "backend"}});
+    ADD_FAILURE() << "--volumes accepted";
+  } catch (const InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find("known: --volume"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace cutaway

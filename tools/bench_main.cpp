@@ -31,13 +31,14 @@ namespace {
 const char* kUsage = R"(cutaway-bench: speed and accuracy of every quality preset on every backend
 
   --quick              ch2better.nii.gz and phantom:256 at 512x512, one view (a 2-core CPU: minutes)
-  --backends LIST      comma-separated: cpu,cuda (default: every available one)
-  --volumes LIST       comma-separated volume specs (default: ch2better.nii.gz from mricron-data and phantom:256)
-  --qualities LIST     default interactive,standard,high,reference
-  --classifications L  of post, pre-integrated, auto (default post,pre-integrated): each quality's
+  --backend LIST       comma-separated: cpu,cuda (default: every available one)
+  --volume LIST        comma-separated volume specs (default: ch2better.nii.gz from mricron-data and phantom:256)
+  --quality LIST       default interactive,standard,high,reference (with --parts: one quality, default standard)
+  --classification L   of post, pre-integrated, auto (default post,pre-integrated): each quality's
                        knobs with each
-  --tfs LIST           transfer-function presets (default: CT-AAA,CT-Bone,CT-Muscle for a CT volume,
+  --tf LIST            transfer-function presets (default: CT-AAA,CT-Bone,CT-Muscle for a CT volume,
                        MR-Default for others); a preset that does not suit a volume's units is skipped
+                       (--backends, --volumes, --qualities, --classifications, --tfs: the old names, deprecated)
   --size WxH           default 512x512 (--quick) or 1024x1024
   --views N            orbit views per volume (default 1 with --quick, else 16)
   --repeat N           timed frames per view (default 3 on the CPU, 20 on the GPU)
@@ -67,9 +68,12 @@ std::string short_name(const std::string& spec) {
 
 int main(int argc, char** argv) {
   try {
+    // Singular names that take a list, as every other tool's; the plural ones of before still work.
     const cli::Args a(argc, argv, {"help", "quick", "parts"},
-                      {"backends", "volumes", "qualities", "classifications", "tfs", "size", "views", "repeat", "json", "plot", "progressive",
-                       "replot"});
+                      {"backend", "volume", "quality", "classification", "tf", "size", "views", "repeat", "json", "plot", "progressive",
+                       "replot"},
+                      {{"backends", "backend"}, {"volumes", "volume"}, {"qualities", "quality"}, {"classifications", "classification"},
+                       {"tfs", "tf"}});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;
@@ -100,8 +104,8 @@ int main(int argc, char** argv) {
     const int views = int(a.number("views", quick ? 1 : 16, 1, 360));
 
     std::vector<std::string> backends;
-    if (a.has("backends")) {
-      backends = cli::split(a.get("backends"), ',');
+    if (a.has("backend")) {
+      backends = cli::split(a.get("backend"), ',');
     } else {
       backends.push_back("cpu");
       if (cuda_available()) backends.push_back("cuda");
@@ -111,17 +115,17 @@ int main(int argc, char** argv) {
     if (!gpu) std::printf("# CUDA backend not run: %s\n", why.c_str());
 
     std::vector<std::string> volumes;
-    if (a.has("volumes")) {
-      volumes = cli::split(a.get("volumes"), ',');
+    if (a.has("volume")) {
+      volumes = cli::split(a.get("volume"), ',');
     } else {
       if (exists(kCh2)) volumes.push_back(kCh2);
       else std::printf("# %s missing (apt-get install mricron-data); benchmarking the phantom only\n", kCh2);
       volumes.push_back("phantom:256");
     }
     const std::vector<std::string> qualities =
-        cli::split(a.get("qualities", "interactive,standard,high,reference"), ',');
+        cli::split(a.get("quality", "interactive,standard,high,reference"), ',');
     std::vector<Classification> classifications;
-    for (const auto& c : cli::split(a.get("classifications", "post,pre-integrated"), ','))
+    for (const auto& c : cli::split(a.get("classification", "post,pre-integrated"), ','))
       classifications.push_back(classification_from_name(c));
 
     double tex_rate = 0;
@@ -143,7 +147,7 @@ int main(int argc, char** argv) {
       o.height = height;
       o.views = views;
       o.repeat = int(a.number("repeat", 0, 0, 10000));
-      o.quality = a.get("qualities", "standard");
+      o.quality = a.get("quality", "standard");
       o.device = device;
       const nlohmann::json j = bench::run_parts_bench(o);
       if (a.has("json")) {
@@ -164,7 +168,7 @@ int main(int argc, char** argv) {
     for (const auto& spec : volumes) {
       const VolumePtr vol = open_volume(spec);
       const bool ct = vol->units() == "HU";
-      for (const auto& tf_name : cli::split(a.get("tfs", ct ? "CT-AAA,CT-Bone,CT-Muscle" : "MR-Default"), ',')) {
+      for (const auto& tf_name : cli::split(a.get("tf", ct ? "CT-AAA,CT-Bone,CT-Muscle" : "MR-Default"), ',')) {
       if ((tf_name.rfind("CT-", 0) == 0) != ct) continue;  // a CT preset on MR values (or the reverse) means nothing
       Scene base;
       base.volume = vol;

@@ -15,7 +15,8 @@
 
 namespace cutaway::cli {
 
-Args::Args(int argc, char** argv, const std::vector<std::string>& flags, const std::vector<std::string>& options) {
+Args::Args(int argc, char** argv, const std::vector<std::string>& flags, const std::vector<std::string>& options,
+           const std::map<std::string, std::string>& renamed) {
   const std::set<std::string> f(flags.begin(), flags.end()), o(options.begin(), options.end());
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
@@ -27,6 +28,10 @@ Args::Args(int argc, char** argv, const std::vector<std::string>& flags, const s
     if (inline_value) {
       value = a.substr(eq + 1);
       a = a.substr(0, eq);
+    }
+    if (const auto r = renamed.find(a); r != renamed.end()) {
+      std::fprintf(stderr, "%s: --%s is deprecated, use --%s\n", argc > 0 ? argv[0] : "cutaway", a.c_str(), r->second.c_str());
+      a = r->second;
     }
     if (f.count(a)) {
       values_[a].push_back("1");

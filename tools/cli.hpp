@@ -12,7 +12,10 @@ namespace cutaway::cli {
 class Args {
  public:
   // `flags`: names that take no value; `options`: names that take one (repeatable ones keep all).
-  Args(int argc, char** argv, const std::vector<std::string>& flags, const std::vector<std::string>& options);
+  // `renamed`: old spellings still accepted, each as the option it names now, with a warning on
+  // stderr (scripts keep working; the help shows the new names only).
+  Args(int argc, char** argv, const std::vector<std::string>& flags, const std::vector<std::string>& options,
+       const std::map<std::string, std::string>& renamed = {});
   bool has(const std::string& name) const { return values_.count(name) > 0; }
   std::string get(const std::string& name, const std::string& fallback = "") const;
   const std::vector<std::string>& all(const std::string& name) const;
