@@ -48,8 +48,8 @@ target_compile_options(cutaway_render PRIVATE -Wall -Wextra)
 if(CUTAWAY_HAVE_CUDA)
   # The kernels, one translation unit per launch instance (raycast_instances.cuh lists them), so
   # that a many-core build compiles them in parallel.
-  file(STRINGS cuda/raycast_instances.cuh cutaway_instance_lines REGEX "^#(el)?if CUTAWAY_RAYCAST_INSTANCE == [0-9]+")
-  list(LENGTH cutaway_instance_lines cutaway_instances)
+  file(STRINGS cuda/raycast_instances.cuh cutaway_instance_line REGEX "^#define CUTAWAY_RAYCAST_INSTANCES [0-9]+$")
+  string(REGEX REPLACE ".* " "" cutaway_instances "${cutaway_instance_line}")
   set(cutaway_instance_sources)
   math(EXPR cutaway_last_instance "${cutaway_instances} - 1")
   foreach(i RANGE ${cutaway_last_instance})
