@@ -137,9 +137,12 @@ if [[ " $stages " == *" soak "* ]]; then
 fi
 
 if [[ " $stages " == *" bench "* ]]; then
+  # Without reference in the qualities by default: 16 views x 20 repeats of its 50-120 ms frames
+  # outlast a call (the reference images themselves are rendered either way).
   echo "== bench: CUDA, 1024x1024, ${BENCH_VIEWS:-16} views, post and pre-integrated, progressive stills"
   LD_LIBRARY_PATH=$T/lib timeout "${BENCH_TIMEOUT:-300}" taskset -c "$gpu_cpus" build-dev/tools/cutaway-bench --backend cuda --size 1024x1024 \
-    --views "${BENCH_VIEWS:-16}" --classification post,pre-integrated --progressive "$OUT/progressive.json" \
+    --views "${BENCH_VIEWS:-16}" --quality "${BENCH_QUALITIES:-interactive,standard,high}" --classification post,pre-integrated \
+    --progressive "$OUT/progressive.json" \
     --json "$OUT/bench.json" --plot "$OUT/bench.svg" >"$OUT/bench.txt" 2>&1
   echo "bench exit $?"; tail -60 "$OUT/bench.txt"
 fi
