@@ -40,6 +40,20 @@ Image filled(int w, int h, std::uint8_t v) {
   return i;
 }
 
+TEST(Progressive, TheMeansSentArePowersOfTwoAndTheLast) {
+  // From the still (1 pass) to 8: 2, 4, 8; to 6: 2, 4, 6; to 1: nothing after the still.
+  std::vector<int> sent;
+  for (int done = 1; done < 8; done = next_sent_passes(done, 8)) sent.push_back(next_sent_passes(done, 8));
+  EXPECT_EQ(sent, (std::vector<int>{2, 4, 8}));
+  sent.clear();
+  for (int done = 1; done < 6; done = next_sent_passes(done, 6)) sent.push_back(next_sent_passes(done, 6));
+  EXPECT_EQ(sent, (std::vector<int>{2, 4, 6}));
+  EXPECT_EQ(next_sent_passes(1, 1), 1);
+  EXPECT_EQ(next_sent_passes(32, 64), 64);
+  for (const auto& [n, p] : std::vector<std::pair<int, int>>{{1, 1}, {2, 2}, {3, 2}, {7, 4}, {8, 8}, {63, 32}, {64, 64}})
+    EXPECT_EQ(whole_grid_passes(n), p) << n;
+}
+
 TEST(Progressive, TheMeanIsExactAndConvergenceIsNoLevelChanged) {
   StillAccumulator a;
   a.start(filled(3, 2, 10));

@@ -125,13 +125,15 @@ TEST(Session, AStillFrameFollowsIdleInput) {
   EXPECT_EQ(still.scene.quality.name, "high");
   EXPECT_EQ(still.header.pass, 1);
   f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 2}});
-  // Then its refinements (high: 8 passes in all), and nothing more: one still, not a stream.
-  for (int k = 2; k <= 8; ++k) {
+  // Then its refinements (high: 8 passes in all), each rendering the passes up to the next
+  // count sent (pass 1 to the mean of 2, passes 2-3 to 4, 4-7 to 8), and nothing more: one
+  // still, not a stream.
+  for (const auto& [first, k] : std::vector<std::pair<int, int>>{{1, 2}, {2, 4}, {4, 8}}) {
     ASSERT_TRUE(f.s.frame_due(f.now + 10'000'000)) << "pass " << k;
     const FrameJob p = f.s.take_frame(f.now + 10'000'000);
     EXPECT_EQ(p.header.flags, 1 | 2 | 32);
     EXPECT_EQ(p.header.pass, k);
-    EXPECT_EQ(p.scene.pass, std::uint32_t(k - 1));
+    EXPECT_EQ(p.scene.pass, std::uint32_t(first));
     EXPECT_EQ(p.still_frame, still.header.frame);
     f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", p.header.frame}});
   }

@@ -275,7 +275,7 @@ int main(int argc, char** argv) {
                                      {"classification", classification_name(cls)}, {"width", width}, {"height", height},
                                      {"views", views}, {"passes", k + 1},
                                      // what the server sends: 2, 4, 8, ... passes and the last
-                                     {"sent", ((k + 1) & k) == 0 || k + 1 == s.quality.passes},
+                                     {"sent", next_sent_passes(k, s.quality.passes) == k + 1},
                                      {"ms_total", pass_ms[std::size_t(k)] / views},
                                      {"psnr_db", rmse > 0 ? std::min(99.0, 20 * std::log10(255.0 / rmse)) : 99.0}});
             }

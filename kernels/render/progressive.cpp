@@ -18,6 +18,18 @@ double pass_phase(std::uint32_t pass) {
   return x;
 }
 
+int next_sent_passes(int done, int passes) {
+  int next = 1;
+  while (next <= done) next *= 2;
+  return next < passes ? next : passes;
+}
+
+int whole_grid_passes(int n) {
+  int p = 1;
+  while (p * 2 <= n) p *= 2;
+  return p;
+}
+
 void StillAccumulator::start(const Image& first) {
   width_ = first.width;
   height_ = first.height;

@@ -19,6 +19,13 @@ namespace cutaway {
 // The radical inverse of k in base 2 (0, 1/2, 1/4, 3/4, 1/8, ...); 0 for pass 0 (the still itself).
 double pass_phase(std::uint32_t pass);
 
+// The pass counts whose means are sent: 1 (the still), 2, 4, 8, ... (each the regular grid of that
+// many phases; between them the mean is an uneven quadrature whose error can rise) and `passes`,
+// the last. The count after `done` passes: the next power of two above it, at most `passes`.
+int next_sent_passes(int done, int passes);
+// The most passes, up to n, whose mean is a whole grid: the largest power of two at most n.
+int whole_grid_passes(int n);
+
 // The running mean of a still's passes, exact: 16-bit sums of the 8-bit passes (64 passes of
 // 255 fit), the mean rounded to nearest.
 class StillAccumulator {

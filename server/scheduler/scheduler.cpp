@@ -14,6 +14,24 @@ namespace cutaway::server {
 
 using H = api::FrameHeader;  // its flag bits
 
+namespace {
+
+// Renders passes [from, to) of `scene`'s progressive still and adds each to `acc`, stopping at
+// the first that changes no 8-bit level of the mean; returns whether one did (the still has
+// converged). `mean` is then the mean of every pass added. The render thread's one loop over
+// passes: a refinement's and an export's.
+bool add_passes(Renderer& renderer, const Scene& scene, std::uint32_t from, std::uint32_t to, StillAccumulator& acc,
+                Image& mean) {
+  Scene pass = scene;
+  for (std::uint32_t k = from; k < to; ++k) {
+    pass.pass = k;
+    if (!acc.add(renderer.render(pass), mean)) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
 std::uint64_t steady_us() {
   return std::uint64_t(std::chrono::duration_cast<std::chrono::microseconds>(
                            std::chrono::steady_clock::now().time_since_epoch())
@@ -235,47 +253,35 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
         StillAccumulator passes;
         passes.start(*img);
         Image mean;
-        for (int k = 1; k < job.scene.quality.passes; ++k) {
-          Scene pass = job.scene;
-          pass.pass = std::uint32_t(k);
-          if (!passes.add(renderer.render(pass), mean)) break;
-          *img = mean;
-        }
+        add_passes(renderer, job.scene, 1, std::uint32_t(job.scene.quality.passes), passes, mean);
+        *img = std::move(mean);
         job.header.render_end_us = steady_us();
       } else if (job.refine_later()) {
         slot->accumulator.start(*img);
         slot->accumulated_still = job.still_frame;
-        slot->accumulated_sent = 1;
       } else if (refinement) {
+        // Passes scene.pass (rendered above) to header.pass - 1, their mean sent at header.pass
+        // passes, or at the pass that changed no 8-bit level, which ends them.
+        const std::uint32_t from = job.scene.pass, to = job.header.pass;
+        const bool follows = slot->accumulated_still == job.still_frame && slot->accumulator.passes() == int(from);
         Image mean;
-        const bool follows = slot->accumulated_still == job.still_frame &&
-                             slot->accumulator.passes() + 1 == int(job.header.pass);
-        const bool changed = follows && slot->accumulator.add(*img, mean);
-        const int k = slot->accumulator.passes();
-        // Sent: the means of 2, 4, 8, ... passes, each the regular grid of that many phases (in
-        // between, the mean is an uneven quadrature over the phase and its error does not fall:
-        // docs/RENDERING.md), the last pass, and at convergence the mean where the last one sent
-        // is older than the pass before.
-        const bool send = follows && (changed ? ((k & (k - 1)) == 0 || k >= job.scene.quality.passes)
-                                              : slot->accumulated_sent < k - 1);
-        if (follows && !changed) {
-          // Converged (no 8-bit level changed): no more passes of this still.
-          {
-            std::lock_guard<std::mutex> sl(slot->mutex);
-            slot->session.still_converged(job.still_frame);
-          }
-          ++metrics_.still_passes_converged;
-        } else if (!follows) {
-          // The passes before it never rendered (a cancelled still): no more passes either.
+        bool changed = false, converged = true;  // a refinement that does not follow ends them too
+        if (follows) {
+          changed = slot->accumulator.add(*img, mean);
+          converged = !changed || add_passes(renderer, job.scene, from + 1, to, slot->accumulator, mean);
+        }
+        if (converged) {
           std::lock_guard<std::mutex> sl(slot->mutex);
           slot->session.still_converged(job.still_frame);
         }
-        if (!send) {
-          failed(slot, job.header.frame, {}, nullptr);  // nothing to send: the frame number is skipped
+        if (follows && converged) ++metrics_.still_passes_converged;
+        if (!changed) {
+          failed(slot, job.header.frame, {}, nullptr);  // nothing new to send
           slot->rendering_still = false;
           return;
         }
-        slot->accumulated_sent = k;
+        job.header.pass = std::uint8_t(slot->accumulator.passes());
+        job.header.render_end_us = steady_us();
         *img = std::move(mean);
       }
       // An export is encoded here, not on the encode threads: it goes out before this session's

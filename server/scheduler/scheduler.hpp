@@ -56,7 +56,6 @@ struct SessionSlot {
   // A progressive still's passes so far (guarded by renderer_mutex): still `accumulated_still`'s.
   StillAccumulator accumulator;
   std::uint64_t accumulated_still = 0;
-  int accumulated_sent = 0;  // passes in the last mean sent
   std::weak_ptr<FrameSink> sink;
   std::mutex send_mutex;  // orders frames: one finished after a newer one was sent is dropped
   std::uint64_t last_sent_frame = 0;

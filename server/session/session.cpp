@@ -12,6 +12,7 @@
 #include "kernels/core/error.hpp"
 #include "kernels/render/frame_setup.hpp"
 #include "kernels/render/pick.hpp"
+#include "kernels/render/progressive.hpp"
 #include "protocol/json_checks.hpp"
 
 namespace cutaway::server {
@@ -808,6 +809,7 @@ void Session::frame_rendered(const FrameJob& job, double seconds) {
   if (!(seconds > 0)) return;
   const std::uint16_t flags = job.header.flags;
   if (flags & H::kExport) return;  // another size, and not the view's
+  if (flags & H::kRefined) return;  // several passes of the still, not one still's time
   if (flags & H::kStill) {
     still_s_per_pixel_ = seconds / rendered_pixels(job.scene);
     return;
@@ -837,19 +839,18 @@ FrameJob Session::take_frame(std::uint64_t now_us) {
     // holds a render thread for one frame's worth): max_frame_samples over a pass's samples;
     // where that cuts them short, a power of two of them (the regular grid of phases).
     const double pass_samples = std::max(1.0, frame_samples(*job.scene.volume, still_, export_->width, export_->height, 1));
-    int passes = int(std::clamp(std::floor(limits_.max_frame_samples / pass_samples), 1.0, double(still_.passes)));
-    if (passes < still_.passes)
-      while (passes & (passes - 1)) passes &= passes - 1;
-    job.scene.quality.passes = passes;
+    const int passes = int(std::clamp(std::floor(limits_.max_frame_samples / pass_samples), 1.0, double(still_.passes)));
+    job.scene.quality.passes = passes < still_.passes ? whole_grid_passes(passes) : passes;
     h.flags = std::uint16_t(H::kStill | H::kApplied | H::kExport | (export_->png ? H::kPng : 0));
     h.jpeg_quality = std::uint8_t(export_->png ? 0 : limits_.jpeg_still);
     export_.reset();
   } else if (refining(now_us)) {
-    // The still's next pass: its sample grid shifted (Scene::pass), averaged by the renderer's
-    // accumulator into the image sent. New input cancels it (flag bit 0) like the still.
+    // The still's next passes, up to the next count sent (2, 4, 8, ...: next_sent_passes), each
+    // with its sample grid shifted (Scene::pass: the first of them), averaged by the render
+    // thread into the image sent. New input cancels them (flag bit 0) like the still.
     job.scene.quality = still_;
     job.scene.pass = std::uint32_t(passes_sent_);
-    ++passes_sent_;
+    passes_sent_ = next_sent_passes(passes_sent_, still_.passes);
     h.flags = std::uint16_t(H::kStill | H::kApplied | H::kRefined);
     h.pass = std::uint8_t(passes_sent_);
     h.jpeg_quality = std::uint8_t(limits_.jpeg_still);

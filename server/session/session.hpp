@@ -49,7 +49,9 @@ struct FrameJob {
   Scene scene;
   api::FrameHeader header;  // frame, last_command, received_us, flags, quality fields
   // A progressive still's passes (flag bit 0, header.pass): the still's frame number, which
-  // every refinement of it carries (the renderer's accumulator follows one still at a time).
+  // every refinement of it carries (the renderer's accumulator follows one still at a time). A
+  // refinement (flag bit 5) renders passes scene.pass to header.pass - 1, header.pass being the
+  // count its mean is sent at.
   std::uint64_t still_frame = 0;
   // The still's first pass, with more to follow: its image starts the accumulator.
   bool refine_later() const { return header.pass == 1 && scene.quality.passes > 1; }
@@ -101,8 +103,9 @@ class Session {
   // preview (a frame at the `standard` preset, flag bit 4), so that a sharp image follows the
   // input within about that long and the still refines it.
   void frame_rendered(const FrameJob& job, double seconds);
-  // A refinement of still `still_frame` changed no 8-bit level of the mean: its passes stop (it
-  // is not sent; fail the frame with no cause). Nothing where another still has begun since.
+  // A pass of still `still_frame` changed no 8-bit level of the mean: its passes stop (a
+  // refinement none of whose passes changed it is not sent: fail the frame with no cause).
+  // Nothing where another still has begun since.
   void still_converged(std::uint64_t still_frame);
   static constexpr double kFrameBudget = 0.85;
   static constexpr double kPreviewAfter = 2.0;
