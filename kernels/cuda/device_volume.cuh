@@ -12,7 +12,6 @@
 #include "kernels/core/math.hpp"
 #include "kernels/core/volume.hpp"
 #include "kernels/cuda/cuda_check.hpp"
-#include "kernels/render/raycast.hpp"
 
 namespace cutaway::gpu {
 

@@ -11,6 +11,7 @@
 #include <type_traits>
 
 #include "kernels/cuda/raycast_launch.cuh"
+#include "kernels/render/raycast.hpp"
 
 namespace cutaway::gpu {
 
