@@ -7,7 +7,8 @@
 # Stages: build (here, then stage: .devbin need not travel), tests, smoke, capacity, sanitize (compute-sanitizer over the CUDA tests), sanitize-server
 # (over the server under load), soak, fuzz (long libFuzzer runs on the spare cores, beside the rest),
 # bench (cutaway-bench's classification table with progressive stills, BENCH_VIEWS views at
-# 1024x1024), profile (Nsight Compute over one post and one pre-integrated CT-AAA frame).
+# 1024x1024), kernels (the kernel variants against each other, CUTAWAY_KERNEL), profile (Nsight
+# Compute over one post and one pre-integrated CT-AAA frame).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-/tmp/out}
@@ -115,7 +116,7 @@ if [[ " $stages " == *" sanitize-server "* ]]; then
   for tool in ${SANITIZE_TOOLS:-memcheck racecheck}; do
     sport=$((port + 500))
     taskset -c "$gpu_cpus" timeout -s KILL "${SANITIZE_TIMEOUT:-200}" "$CS" --tool "$tool" --error-exitcode 9 "$T/bin/cutaway-server" \
-      --port "$sport" --backend cuda --max-connections-per-ip 0 --drain-seconds 2 --data /usr/share/mricron/templates >"$OUT/server-$tool.txt" 2>&1 &
+      --port "$sport" --backend cuda --max-connections-per-ip 0 --drain-timeout-s 2 --data /usr/share/mricron/templates >"$OUT/server-$tool.txt" 2>&1 &
     spid=$!
     for _ in $(seq 600); do (exec 3<>"/dev/tcp/127.0.0.1/$sport") 2>/dev/null && break; sleep 0.1; done
     taskset -c "$gpu_cpus" "$T/bin/cutaway-load" --url "127.0.0.1:$sport" --sessions 4 --duration "${SANITIZE_LOAD_SECONDS:-20}" --rate 10 \
@@ -147,11 +148,29 @@ if [[ " $stages " == *" bench "* ]]; then
   echo "bench exit $?"; tail -60 "$OUT/bench.txt"
 fi
 
+if [[ " $stages " == *" kernels "* ]]; then
+  # The kernel variants against each other in one build (CUTAWAY_KERNEL, raycast_kernels.cuh):
+  # the default (unshaded composite frames on kernels of their own, the common one at 64
+  # registers), "general" (every frame on the kernels that test shading and mode at run time) and
+  # "wide" (the common kernel at 80 registers); MR-Default and CT-AAA, both classifications.
+  for kind in ${KERNEL_KINDS:-default general wide}; do
+    for vol in "ch2better.nii.gz MR-Default" "phantom:256 CT-AAA"; do
+      set -- $vol
+      echo "== kernels: CUTAWAY_KERNEL=$kind $1 $2"
+      CUTAWAY_KERNEL=$([ "$kind" = default ] || echo "$kind") LD_LIBRARY_PATH=$T/lib timeout 120 taskset -c "$gpu_cpus" \
+        build-dev/tools/cutaway-bench --backend cuda --size 1024x1024 --views "${BENCH_VIEWS:-16}" --volume "$1" --tf "$2" \
+        --quality interactive,standard --classification post,pre-integrated \
+        --json "$OUT/kernels-$kind-${2}.json" >"$OUT/kernels-$kind-${2}.txt" 2>&1
+      echo "exit $?"; grep -E "^\| *cuda" "$OUT/kernels-$kind-${2}.txt" | head -8
+    done
+  done
+fi
+
 if [[ " $stages " == *" profile "* ]]; then
   # One frame each of the post and the pre-integrated float kernel (hardware sampler, one group,
-  # no labels), phantom:256 under CT-AAA at standard: where the pre-integrated loop's time goes.
+  # no labels, unshaded composite: variants 5 and 6), phantom:256 under CT-AAA at standard.
   NCU=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)
-  for cls in post:1 pre-integrated:2; do
+  for cls in ${PROFILE_VARIANTS:-post:5 pre-integrated:6}; do
     name=${cls%%:*}; k=${cls##*:}
     LD_LIBRARY_PATH=$T/lib timeout 120 "$NCU" --clock-control none --kernel-name-base demangled \
       --kernel-name "regex:raycast_kernel<\\(int\\)1, \\(bool\\)0, \\(int\\)$k, float, cutaway::gpu::HwSampler>" --launch-skip 2 --launch-count 1 \

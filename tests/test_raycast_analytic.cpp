@@ -19,8 +19,9 @@
 namespace cutaway {
 namespace {
 
-// Traces one pixel of a scene's internal image with the shared per-ray code.
-template <class R>
+// Traces one pixel of a scene's internal image with the shared per-ray code (the general variant
+// unless kVariant names another: advance_ray).
+template <class R, int kVariant = kEitherClass>
 RayResult<R> trace(const Scene& s, int px, int py) {
   int w, h;
   internal_size(s, w, h);
@@ -42,7 +43,7 @@ RayResult<R> trace(const Scene& s, int px, int py) {
   return visit_voxels(*s.volume, [&](const auto* p) {
     using T = std::remove_cv_t<std::remove_pointer_t<decltype(p)>>;
     const CpuSampler<T, R> sampler{p, d[0], d[0] * d[1], R(d[0] - 1), R(d[1] - 1), R(d[2] - 1)};
-    return cast_ray<kMaxGroups>(fp, sampler, px, py);
+    return cast_ray<kMaxGroups, true, kVariant>(fp, sampler, px, py);
   });
 }
 
@@ -308,6 +309,33 @@ TEST(Analytic, SkippingAndTerminationChangeAtMostOneLevel) {
   EXPECT_LE(compare(c, a).max_abs_err, 1);
   EXPECT_LT(skip.samples, full.samples / 2) << "skipping removes most air samples";
   EXPECT_LT(term.samples, skip.samples);
+}
+
+// The GPU's kernels for unshaded composite frames (kCompositeUnshaded: shade() and the MIP/MinIP
+// ray compiled out, 64 registers) trace the general kernels' rays bit for bit, in both
+// classifications, through the phantom under CT-AAA (its thin feature) from an oblique view.
+TEST(Analytic, TheUnshadedCompositeVariantTracesTheGeneralRays) {
+  for (const Classification c : {Classification::Post, Classification::PreIntegrated}) {
+    Scene s = phantom_view("CT-AAA", 16);
+    s.quality.classification = c;
+    ASSERT_FALSE(s.quality.shading);
+    int w, h;
+    internal_size(s, w, h);
+    int seen = 0;
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const RayResult<float> a = trace<float>(s, x, y);
+        const RayResult<float> b = c == Classification::Post ? trace<float, kPostOnly | kCompositeUnshaded>(s, x, y)
+                                                             : trace<float, kPreOnly | kCompositeUnshaded>(s, x, y);
+        ASSERT_EQ(a.alpha, b.alpha) << x << "," << y;
+        ASSERT_EQ(a.color.x, b.color.x) << x << "," << y;
+        ASSERT_EQ(a.color.y, b.color.y) << x << "," << y;
+        ASSERT_EQ(a.color.z, b.color.z) << x << "," << y;
+        ASSERT_EQ(a.samples, b.samples) << x << "," << y;
+        seen += a.alpha > 0.05f;
+      }
+    EXPECT_GT(seen, w * h / 8) << "the view must see the phantom";
+  }
 }
 
 TEST(Analytic, JitterIsDeterministicPerFrameAndUnbiased) {

@@ -134,35 +134,43 @@ class CudaRenderer final : public Renderer {
       labels_ = gpu::device_labels().get(c.labels_id, [&] {
         auto d = std::make_shared<DeviceLabels>();
         d->voxels = device_alloc<std::uint16_t>(c.label_voxels->size());
-        CUDA_CHECK(cudaMemcpy(d->voxels.get(), c.label_voxels->data(), c.label_voxels->size() * 2, cudaMemcpyHostToDevice));
+        CUDA_CHECK(cudaMemcpyAsync(d->voxels.get(), c.label_voxels->data(), c.label_voxels->size() * 2,
+                                   cudaMemcpyHostToDevice, stream_.get()));
+        CUDA_CHECK(cudaStreamSynchronize(stream_.get()));  // before another renderer uses it
         return d;
       });
       labels_id_ = c.labels_id;
     }
     auto align = [](std::size_t n) { return (n + 15) & ~std::size_t(15); };
-    const std::size_t og = 0, op = og + align(c.groups.size() * sizeof(RenderGroup<R>)),
-                      orp = op + align(c.planes.size() * sizeof(RenderPlane<R>)),
-                      ols = orp + align(c.parts.size() * sizeof(RenderPart<R>)),
-                      osp = ols + align(c.label_slot.size() * 2), total = osp + align(c.label_part.size() * sizeof(int));
+    // Where each array starts in the one buffer (16-byte aligned).
+    const std::size_t at_groups = 0;
+    const std::size_t at_planes = at_groups + align(c.groups.size() * sizeof(RenderGroup<R>));
+    const std::size_t at_parts = at_planes + align(c.planes.size() * sizeof(RenderPlane<R>));
+    const std::size_t at_label_slots = at_parts + align(c.parts.size() * sizeof(RenderPart<R>));
+    const std::size_t at_label_parts = at_label_slots + align(c.label_slot.size() * 2);
+    const std::size_t total = at_label_parts + align(c.label_part.size() * sizeof(int));
     unsigned char* d = parts_.ensure(std::max<std::size_t>(total, 16));
     if (!parts_valid_ || parts_key_ != c.key) {
       std::vector<unsigned char> host(total, 0);
       auto put = [&](std::size_t off, const auto& v) {
         if (!v.empty()) std::memcpy(host.data() + off, v.data(), v.size() * sizeof(v[0]));
       };
-      put(og, c.groups);
-      put(op, c.planes);
-      put(orp, c.parts);
-      put(ols, c.label_slot);
-      put(osp, c.label_part);
-      CUDA_CHECK(cudaMemcpy(d, host.data(), total, cudaMemcpyHostToDevice));
+      put(at_groups, c.groups);
+      put(at_planes, c.planes);
+      put(at_parts, c.parts);
+      put(at_label_slots, c.label_slot);
+      put(at_label_parts, c.label_part);
+      CUDA_CHECK(cudaMemcpyAsync(d, host.data(), total, cudaMemcpyHostToDevice, stream_.get()));
+      CUDA_CHECK(cudaStreamSynchronize(stream_.get()));  // `host` goes out of scope
       ++counters_.parts_uploads;
       parts_key_ = c.key;
       parts_valid_ = true;
     }
-    set_parts(fp, c, reinterpret_cast<const RenderGroup<R>*>(d + og), reinterpret_cast<const RenderPlane<R>*>(d + op),
-              reinterpret_cast<const RenderPart<R>*>(d + orp), c.labels_id ? labels_->voxels.get() : nullptr,
-              reinterpret_cast<const std::uint16_t*>(d + ols), reinterpret_cast<const int*>(d + osp));
+    set_parts(fp, c, reinterpret_cast<const RenderGroup<R>*>(d + at_groups),
+              reinterpret_cast<const RenderPlane<R>*>(d + at_planes),
+              reinterpret_cast<const RenderPart<R>*>(d + at_parts), c.labels_id ? labels_->voxels.get() : nullptr,
+              reinterpret_cast<const std::uint16_t*>(d + at_label_slots),
+              reinterpret_cast<const int*>(d + at_label_parts));
   }
 
   template <class R>

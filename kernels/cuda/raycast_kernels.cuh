@@ -28,6 +28,15 @@ constexpr int kBlockX = CUTAWAY_BLOCK_X, kBlockY = CUTAWAY_BLOCK_Y;
 #define CUTAWAY_MIN_BLOCKS 6
 #endif
 constexpr int kMinBlocks = CUTAWAY_MIN_BLOCKS;
+// The common frame's kernel (one group, no labels, post-classified, unshaded composite: the
+// interactive and standard qualities) fits 64 registers without spilling (ptxas, sm_90): 8 blocks,
+// 32 warps per SM. kWideRegisters (a variant bit of the kernels only) builds it at kMinBlocks
+// instead, for measurement (CUTAWAY_KERNEL=wide).
+#ifndef CUTAWAY_MIN_BLOCKS_PLAIN
+#define CUTAWAY_MIN_BLOCKS_PLAIN 8
+#endif
+constexpr int kMinBlocksPlain = CUTAWAY_MIN_BLOCKS_PLAIN;
+constexpr int kWideRegisters = 8;
 
 // The software samplers need more registers than the hardware path's cap leaves and would spill:
 // 4 blocks (at most 128 registers) keeps them resident without spilling.
@@ -35,6 +44,14 @@ template <class S>
 constexpr int kMinBlocksFor = 4;
 template <>
 constexpr int kMinBlocksFor<HwSampler> = kMinBlocks;
+template <int kCap, bool kLabels, int kVariant, class R, class S>
+constexpr int min_blocks() {
+  if constexpr (sizeof(R) != 4) return 1;
+  else if constexpr (std::is_same_v<S, HwSampler> && kCap == 1 && !kLabels && class_of(kVariant) == kPostOnly &&
+                     !shades(kVariant) && !(kVariant & kWideRegisters))
+    return kMinBlocksPlain;
+  else return kMinBlocksFor<S>;
+}
 
 template <class R>
 __device__ void store_pixel(const FrameParams<R>& fp, uchar4* out, float* fout, int x, int y, const RayResult<R>& r) {
@@ -57,16 +74,17 @@ __device__ inline void add_samples(unsigned long long* samples, unsigned long lo
 
 // One thread per pixel. The transfer-function table is read through the read-only data cache
 // (load_lut): copying it into shared memory per block cost more than it saved.
-// Float kernels are compiled once per classification (kClass: kPostOnly or kPreOnly), so that
+// Float kernels are compiled once per classification (kVariant: kPostOnly or kPreOnly), so that
 // pre-integration's registers do not make the post-classified loop spill; the double-precision
-// (reference) ones pick at run time.
-template <int kCap, bool kLabels, int kClass, class R, class S>
-__global__ void __launch_bounds__(kBlockX * kBlockY, sizeof(R) == 4 ? kMinBlocksFor<S> : 1) raycast_kernel(FrameParams<R> fp, S sampler, uchar4* out,
+// (reference) ones pick at run time. Frames without shading in composite mode (interactive and
+// standard) have kernels of their own, kCompositeUnshaded, without shade() and the MIP/MinIP ray.
+template <int kCap, bool kLabels, int kVariant, class R, class S>
+__global__ void __launch_bounds__(kBlockX * kBlockY, min_blocks<kCap, kLabels, kVariant, R, S>()) raycast_kernel(FrameParams<R> fp, S sampler, uchar4* out,
                                                                     float* fout, unsigned long long* samples) {
   const int x = blockIdx.x * blockDim.x + threadIdx.x, y = blockIdx.y * blockDim.y + threadIdx.y;
   unsigned long long n = 0;
   if (x < fp.width && y < fp.height) {
-    const RayResult<R> r = cast_ray<kCap, kLabels, kClass>(fp, sampler, x, y);
+    const RayResult<R> r = cast_ray<kCap, kLabels, kVariant>(fp, sampler, x, y);
     n = r.samples;
     store_pixel(fp, out, fout, x, y, r);
   }
@@ -121,14 +139,53 @@ __global__ void __launch_bounds__(128, kMinBlocksFor<S> > 4 ? kMinBlocksFor<S> -
   add_samples(samples, n);
 }
 
-enum class KernelKind { PerPixel, Persistent };
+// CUTAWAY_KERNEL picks the kernels for measurement: unset, one thread per pixel with the
+// unshaded composite frames on their own kernels; "general", without those (every frame on the
+// kernels that test shading and mode at run time: the baseline they are measured against);
+// "wide", the common frame's kernel at 80 registers instead of 64; "persistent", the persistent
+// kernel where it applies.
+enum class KernelKind { PerPixel, General, Wide, Persistent };
 
 inline KernelKind kernel_kind() {
   static const KernelKind k = [] {
     const char* e = std::getenv("CUTAWAY_KERNEL");
-    return e && std::string(e) == "persistent" ? KernelKind::Persistent : KernelKind::PerPixel;
+    const std::string v = e ? e : "";
+    return v == "persistent" ? KernelKind::Persistent
+           : v == "general"  ? KernelKind::General
+           : v == "wide"     ? KernelKind::Wide
+                             : KernelKind::PerPixel;
   }();
   return k;
+}
+
+// One thread per pixel: the kernel of the frame's group capacity, labels and classification, of
+// variant kBits (0, or kCompositeUnshaded).
+template <int kBits, class R, class S>
+void launch_per_pixel(const FrameParams<R>& fp, const S& s, uchar4* out, float* fout, unsigned long long* samples,
+                      cudaStream_t stream) {
+  const dim3 grid((fp.width + kBlockX - 1) / kBlockX, (fp.height + kBlockY - 1) / kBlockY);
+  auto run = [&](auto cap, auto cls) {
+    constexpr int kCap = decltype(cap)::value, kVariant = decltype(cls)::value | kBits;
+    if constexpr (min_blocks<kCap, false, kVariant, R, S>() != min_blocks<kCap, false, kVariant | kWideRegisters, R, S>()) {
+      if (fp.label_count == 0 && kernel_kind() == KernelKind::Wide) {
+        raycast_kernel<kCap, false, kVariant | kWideRegisters, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
+        return;
+      }
+    }
+    if (fp.label_count > 0)
+      raycast_kernel<kCap, true, kVariant, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
+    else
+      raycast_kernel<kCap, false, kVariant, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
+  };
+  with_group_capacity(fp.group_count, [&](auto cap) {
+    if constexpr (sizeof(R) == 4) {
+      if (fp.pre_offset) run(cap, std::integral_constant<int, kPreOnly>{});
+      else run(cap, std::integral_constant<int, kPostOnly>{});
+    } else {
+      run(cap, std::integral_constant<int, kEitherClass>{});
+    }
+  });
+  CUDA_CHECK_LAUNCH();
 }
 
 template <class R, class S>
@@ -153,23 +210,13 @@ void launch(const FrameParams<R>& fp, const S& s, uchar4* out, float* fout, unsi
       return;
     }
   }
-  const dim3 grid((fp.width + kBlockX - 1) / kBlockX, (fp.height + kBlockY - 1) / kBlockY);
-  auto run = [&](auto cap, auto cls) {
-    constexpr int kCap = decltype(cap)::value, kClass = decltype(cls)::value;
-    if (fp.label_count > 0)
-      raycast_kernel<kCap, true, kClass, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
-    else
-      raycast_kernel<kCap, false, kClass, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
-  };
-  with_group_capacity(fp.group_count, [&](auto cap) {
-    if constexpr (sizeof(R) == 4) {
-      if (fp.pre_offset) run(cap, std::integral_constant<int, kPreOnly>{});
-      else run(cap, std::integral_constant<int, kPostOnly>{});
-    } else {
-      run(cap, std::integral_constant<int, kEitherClass>{});
+  if constexpr (sizeof(R) == 4 && std::is_same_v<S, HwSampler>) {
+    if (kernel_kind() != KernelKind::General && fp.mode == kModeComposite && !fp.shading) {
+      launch_composite_unshaded(fp, s, out, fout, samples, stream);
+      return;
     }
-  });
-  CUDA_CHECK_LAUNCH();
+  }
+  launch_per_pixel<0>(fp, s, out, fout, samples, stream);
 }
 
 }  // namespace cutaway::gpu

@@ -19,6 +19,11 @@ template <class R, class S>
 void launch(const FrameParams<R>& fp, const S& s, uchar4* out, float* fout, unsigned long long* samples,
             unsigned int* counter, cudaStream_t stream);
 
+// launch's kernels for unshaded composite frames with the hardware sampler (interactive and
+// standard): compiled in a translation unit of their own.
+void launch_composite_unshaded(const FrameParams<float>& fp, const HwSampler& s, uchar4* out, float* fout,
+                               unsigned long long* samples, cudaStream_t stream);
+
 // The software sampler of the volume's scalar type.
 template <class R>
 void launch_sw(const FrameParams<R>& fp, const DeviceVolume& dv, uchar4* out, float* fout,

@@ -288,7 +288,8 @@ struct RayState {
 
 // Adds one segment of length `len` classified as `e` (extinction already scaled) to the ray;
 // true once the ray is opaque enough to stop.
-template <class R, class Sampler>
+// kShade false: a kernel compiled for unshaded frames (fp.shading false), shade() compiled out.
+template <bool kShade, class R, class Sampler>
 CUTAWAY_HD_HOT bool composite(const FrameParams<R>& fp, const Sampler& sampler, const LutEntry<R>& e, R len, Vec3<R> p,
                           RayState<R>& s) {
   if (!(e.sigma > R(0))) return false;
@@ -296,7 +297,8 @@ CUTAWAY_HD_HOT bool composite(const FrameParams<R>& fp, const Sampler& sampler, 
   const R a = absorb(x);
   s.tau += x;
   Vec3<R> c{e.r, e.g, e.b};
-  if (fp.shading) c = shade(fp, sampler, fp.groups[s.group].to_index.linear, p, c, s.dir);
+  if constexpr (kShade)
+    if (fp.shading) c = shade(fp, sampler, fp.groups[s.group].to_index.linear, p, c, s.dir);
   s.acc = s.acc + c * (s.T * a);
   s.T = s.T * (R(1) - a);
   return s.T <= fp.stop_transmittance;
@@ -547,7 +549,7 @@ CUTAWAY_HD_HOT R segment_end(const RayState<R>& s, R dt, int k) {
 //
 // Runs at most `budget` iterations; true when the span is finished (s.T <= stop_transmittance:
 // the whole ray is).
-template <bool kLabels, bool kPre, class R, class Sampler>
+template <bool kLabels, bool kPre, bool kShade, class R, class Sampler>
 CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler, RayState<R>& s, int budget) {
   using std::ceil;
   using std::floor;
@@ -649,7 +651,7 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
         ++taken;
         const Vec3<R> q = s.o + s.d * mid[i];
         LutEntry<R> e;
-        if (medium<kLabels, kPre>(fp, s, q, v[i], len[i], e)) done = composite(fp, sampler, e, len[i], q, s);
+        if (medium<kLabels, kPre>(fp, s, q, v[i], len[i], e)) done = composite<kShade>(fp, sampler, e, len[i], q, s);
       }
     }
     s.samples += std::uint32_t(taken);
@@ -664,16 +666,23 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
 // advance_ray_as with the frame's classification: two loops, so that the post-classified one
 // (the common case) carries none of pre-integration's registers (a runtime branch inside one
 // loop made the GPU kernel spill; docs/PERFORMANCE.md).
-// kClass: kEitherClass (the frame's fp.pre_offset picks at run time), or a GPU kernel compiled
-// for one classification only (kPostOnly, kPreOnly), whose registers are then that loop's alone.
-inline constexpr int kEitherClass = 0, kPostOnly = 1, kPreOnly = 2;
-template <bool kLabels, int kClass = kEitherClass, class R, class Sampler>
+// kVariant: kEitherClass (the frame's fp.pre_offset picks at run time), or a GPU kernel compiled
+// for one classification only (kPostOnly, kPreOnly), whose registers are then that loop's alone;
+// with kCompositeUnshaded added, a kernel for composite frames without shading (interactive, standard):
+// shade() and the MIP/MinIP ray are compiled out (the caller guarantees fp.shading false and
+// fp.mode kModeComposite).
+inline constexpr int kEitherClass = 0, kPostOnly = 1, kPreOnly = 2, kCompositeUnshaded = 4;
+constexpr int class_of(int variant) { return variant & 3; }
+constexpr bool shades(int variant) { return !(variant & kCompositeUnshaded); }
+template <bool kLabels, int kVariant = kEitherClass, class R, class Sampler>
 CUTAWAY_HD bool advance_ray(const FrameParams<R>& fp, const Sampler& sampler, RayState<R>& s, int budget) {
-  if constexpr (kClass == kPostOnly) return advance_ray_as<kLabels, false>(fp, sampler, s, budget);
-  else if constexpr (kClass == kPreOnly) return advance_ray_as<kLabels, true>(fp, sampler, s, budget);
+  constexpr int kClass = class_of(kVariant);
+  constexpr bool kShade = shades(kVariant);
+  if constexpr (kClass == kPostOnly) return advance_ray_as<kLabels, false, kShade>(fp, sampler, s, budget);
+  else if constexpr (kClass == kPreOnly) return advance_ray_as<kLabels, true, kShade>(fp, sampler, s, budget);
   else
-    return fp.pre_offset ? advance_ray_as<kLabels, true>(fp, sampler, s, budget)
-                         : advance_ray_as<kLabels, false>(fp, sampler, s, budget);
+    return fp.pre_offset ? advance_ray_as<kLabels, true, kShade>(fp, sampler, s, budget)
+                         : advance_ray_as<kLabels, false, kShade>(fp, sampler, s, budget);
 }
 
 // Ray set-up for a frame of one group (the persistent GPU kernel's case): the ray's interval
@@ -694,7 +703,7 @@ CUTAWAY_HD RayResult<R> finish_ray(const RayState<R>& s) {
 // Where several groups overlap in space (parts pushed into each other): the media add. Each
 // segment of [a, b] samples every active group at its own point; extinctions add and colours
 // mix in proportion to extinction. No skipping here: overlaps are rare and short.
-template <class R, class Sampler>
+template <bool kShade, class R, class Sampler>
 CUTAWAY_HD bool march_overlap(const FrameParams<R>& fp, const Sampler& sampler, RayState<R>& s,
                               const short* active, const short* gid, int n_active, R a, R b) {
   using std::floor;
@@ -725,7 +734,8 @@ CUTAWAY_HD bool march_overlap(const FrameParams<R>& fp, const Sampler& sampler, 
         const bool in = fp.pre_offset ? medium<true, true>(fp, s, p, v, sb - sa, e) : medium<true, false>(fp, s, p, v, sb - sa, e);
         if (!in || !(e.sigma > R(0))) continue;
         Vec3<R> ci{e.r, e.g, e.b};
-        if (fp.shading) ci = shade(fp, sampler, fp.groups[s.group].to_index.linear, p, ci, s.dir);
+        if constexpr (kShade)
+          if (fp.shading) ci = shade(fp, sampler, fp.groups[s.group].to_index.linear, p, ci, s.dir);
         sigma += e.sigma;
         c = c + ci * e.sigma;
       }
@@ -748,11 +758,11 @@ CUTAWAY_HD bool march_overlap(const FrameParams<R>& fp, const Sampler& sampler, 
 // have (the backend picks the instantiation). The intervals are sorted by entry; between
 // consecutive entry and exit events the set of groups the ray is inside is fixed: a lone group
 // is marched with skipping and termination, several overlapping ones by march_overlap.
-template <int kCap, bool kLabels, int kClass, class R, class Sampler>
+template <int kCap, bool kLabels, int kVariant, class R, class Sampler>
 CUTAWAY_HD RayResult<R> cast_composite(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
   RayState<R> s;
   if constexpr (kCap == 1) {  // one group: no sweep
-    if (init_ray(fp, px, py, s)) advance_ray<kLabels, kClass>(fp, sampler, s, 0x7fffffff);
+    if (init_ray(fp, px, py, s)) advance_ray<kLabels, kVariant>(fp, sampler, s, 0x7fffffff);
     return finish_ray(s);
   }
   start_ray(fp, px, py, s);
@@ -818,10 +828,10 @@ CUTAWAY_HD RayResult<R> cast_composite(const FrameParams<R>& fp, const Sampler& 
         end = tb[cur];
       }
       active[0] = short(cur);
-      stop = begin_span(fp, s, gid[active[0]], cursor, end) && advance_ray<kLabels, kClass>(fp, sampler, s, 0x7fffffff) &&
+      stop = begin_span(fp, s, gid[active[0]], cursor, end) && advance_ray<kLabels, kVariant>(fp, sampler, s, 0x7fffffff) &&
              s.T <= fp.stop_transmittance;
     } else {
-      stop = march_overlap(fp, sampler, s, active, gid, n_active, cursor, end);
+      stop = march_overlap<shades(kVariant)>(fp, sampler, s, active, gid, n_active, cursor, end);
     }
     if (stop) break;
     cursor = end;
@@ -906,12 +916,13 @@ CUTAWAY_HD RayResult<R> cast_projection_ray(const FrameParams<R>& fp, const Samp
   return out;
 }
 
-// kLabels false: the frame has no label map (the label code is compiled out). kClass: see
+// kLabels false: the frame has no label map (the label code is compiled out). kVariant: see
 // advance_ray.
-template <int kCap, bool kLabels = true, int kClass = kEitherClass, class R, class Sampler>
+template <int kCap, bool kLabels = true, int kVariant = kEitherClass, class R, class Sampler>
 CUTAWAY_HD RayResult<R> cast_ray(const FrameParams<R>& fp, const Sampler& sampler, int px, int py) {
-  if (fp.mode != kModeComposite) return cast_projection_ray<kCap>(fp, sampler, px, py);
-  return cast_composite<kCap, kLabels, kClass>(fp, sampler, px, py);
+  if constexpr (shades(kVariant))
+    if (fp.mode != kModeComposite) return cast_projection_ray<kCap>(fp, sampler, px, py);
+  return cast_composite<kCap, kLabels, kVariant>(fp, sampler, px, py);
 }
 
 // Final pixel: the ray's colour over the background, clamped to [0, 1].
