@@ -173,7 +173,7 @@ data = os.path.join(tmp, "data")
 os.makedirs(data)
 make_files(data)
 open(os.path.join(data, "notes.txt"), "w").write("x")
-proc, port = start_server(SERVER, ["--backend", "cpu", "--data", data, "--gpu-memory-budget", "256", "--max-sessions", "64"],
+proc, port = start_server(SERVER, ["--backend", "cpu", "--data", data, "--gpu-memory-budget-mib", "256", "--max-sessions", "64"],
                           os.path.join(tmp, "server.log"))
 try:
     if check(port is not None, "the server starts on the data directory of corrupted files"):

@@ -353,7 +353,7 @@ async def run(port, pid, seed, seconds, sessions=4):
 # Frames bounded so a 2-core machine serves five sessions (--max-frame-samples): the victim's
 # frames cost ~4e6 samples, a chaos frame at most 3e7. tests/soak.py starts its server so too.
 SERVER_ARGS = ["--backend", "cpu", "--render-threads", "2", "--max-frame-samples", "3e7",
-               "--max-sessions", "16", "--gpu-memory-budget", "512", "--drain-seconds", "1"]
+               "--max-sessions", "16", "--gpu-memory-budget-mib", "512", "--drain-timeout-s", "1"]
 # CUTAWAY_CHAOS_PORT (and _PID): drive that server instead of starting one (the soak's).
 EXTERNAL = os.environ.get("CUTAWAY_CHAOS_PORT")
 

@@ -118,7 +118,7 @@ try:
                 check(status == 200, f"{overlay}: {probe} {pr['path']} answers {status} on the server")
             check(c["readinessProbe"]["httpGet"]["path"] == "/readyz", f"{overlay}: readiness is /readyz (503 when full or draining)")
             # Grace period, drain and readiness timing.
-            drain = float(config.get("drain_seconds", 20))
+            drain = float(config.get("drain_timeout_s", 20))
             grace = spec.get("terminationGracePeriodSeconds", 30)
             check(grace >= drain + 10, f"{overlay}: terminationGracePeriodSeconds {grace} covers the {drain:g} s drain with 10 s to spare")
             rp = c["readinessProbe"]
@@ -171,7 +171,7 @@ try:
             hc = btp["spec"].get("healthCheck", {}).get("active", {}).get("http", {})
             check(hc.get("path") == "/readyz" and http_get(sport, hc["path"])[0] == 200, f"{overlay}: Envoy's health check is /readyz")
             # The server takes the key (a bad one is refused: it reads the parameter).
-            hdr = {"Origin": config["allow_origins"][0]} if config.get("allow_origins") else {}
+            hdr = {"Origin": config["allow_origin"][0]} if config.get("allow_origin") else {}
             tok = "&token=t0ken" if env else ""
             bad = ws_handshake_status(sport, f"/ws?{SESSION_PARAM}=bad%20key{tok}", hdr)
             good = ws_handshake_status(sport, f"/ws?{SESSION_PARAM}=Zm9vYmFy_-{tok}", hdr)

@@ -236,7 +236,7 @@ data = os.path.join(tmp, "data")  # a copy, so that files can change under the s
 os.makedirs(data)
 shutil.copy(os.path.join(DATA, "ch2better.nii.gz"), data)
 proc, port = start_server(SERVER, ["--backend", "cpu", "--data", data, "--max-sessions", "16", "--max-connections-per-ip", "0",
-                                   "--drain-seconds", "3", "--idle-timeout", "60"], os.path.join(tmp, "server.log"))
+                                   "--drain-timeout-s", "3", "--idle-timeout-s", "60"], os.path.join(tmp, "server.log"))
 try:
     if check(port is not None, "the server starts"):
         base_fds = fds(proc.pid)

@@ -120,8 +120,8 @@ class Server:
             self.p.wait(30)
         self.starts += 1
         self.p, self.port = start_server(SERVER, ["--backend", "cpu", "--data", self.d, "--max-sessions", "6",
-                                                  "--idle-timeout", "30", "--token", "t0k", "--gpu-memory-budget", "256",
-                                                  "--drain-seconds", "1", *self.extra], self.log + str(self.starts),
+                                                  "--idle-timeout-s", "30", "--token", "t0k", "--gpu-memory-budget-mib", "256",
+                                                  "--drain-timeout-s", "1", *self.extra], self.log + str(self.starts),
                                          env=self.env())
         return self.port is not None
 
@@ -324,7 +324,7 @@ async def case_sigterm(d):
         pass
     took = time.monotonic() - t0
     check(srv.p.poll() is not None and took < 5 and srv.p.returncode == 0,
-          f"SIGTERM: exited in {took:.1f} s with status {srv.p.returncode} (--drain-seconds 1)")
+          f"SIGTERM: exited in {took:.1f} s with status {srv.p.returncode} (--drain-timeout-s 1)")
     stop_server(srv.p)
     text = open(srv.log + str(srv.starts), errors="replace").read()
     check("opened from 127.0.0.1" in text and "stopping: 1 session(s) open" in text, "the session and the stop are logged")

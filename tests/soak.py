@@ -56,7 +56,7 @@ args = ["--backend", a.backend, "--max-connections-per-ip", "0", "--max-sessions
 CHAOS_SESSIONS = 0
 if a.chaos is not None:
     # The chaos driver's frame bound (a 2-core machine stays responsive whatever it asks for).
-    args += ["--render-threads", "2", "--max-frame-samples", "3e7", "--gpu-memory-budget", "512"]
+    args += ["--render-threads", "2", "--max-frame-samples", "3e7", "--gpu-memory-budget-mib", "512"]
     CHAOS_SESSIONS = 5  # four chaos sessions (one key each) and the victim
 if a.data:
     args += ["--data", a.data]

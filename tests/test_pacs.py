@@ -170,7 +170,7 @@ try:
         ch2 = os.path.join(tmp, "ch2_dicom")
         subprocess.run(["niftitodicom", "-s", "-o", ch2, "/usr/share/mricron/templates/ch2.nii.gz"], check=True)
         orthanc.upload(ch2)
-        small, small_port = start_server("small", ofx.PASSWORD, pacs_cache_mb=1)
+        small, small_port = start_server("small", ofx.PASSWORD, pacs_cache_mib=1)
         servers.append(small)
         with Client(f"ws://127.0.0.1:{small_port}") as c:
             c.open_volume(name)
@@ -216,7 +216,7 @@ try:
              ("failing-mid-series", f"http://127.0.0.1:{fake_port}/midway", "open", "")]
     for name, url_, what, expect in cases:
         pacs_url = url_
-        srv, sport = start_server("fake-" + name, "x", pacs_timeout=1)
+        srv, sport = start_server("fake-" + name, "x", pacs_timeout_s=1)
         servers.append(srv)
         with Client(f"ws://127.0.0.1:{sport}") as c:
             try:

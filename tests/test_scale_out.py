@@ -46,7 +46,7 @@ servers = {}
 
 
 def start_server(name):
-    servers[name], port = start_cutaway(SERVER, ["--backend", "cpu", "--max-sessions", str(MAX_SESSIONS), "--drain-seconds",
+    servers[name], port = start_cutaway(SERVER, ["--backend", "cpu", "--max-sessions", str(MAX_SESSIONS), "--drain-timeout-s",
                                                  str(DRAIN_S), "--instance", name, "--encode-threads", "1"],
                                         os.path.join(tmp, name + ".log"), port=ports[name])
     return port is not None

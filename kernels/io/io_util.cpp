@@ -205,7 +205,7 @@ std::array<std::int64_t, 3> parse_dims(const std::string& path, const std::strin
 
 std::string too_large_text(std::uint64_t bytes, std::uint64_t max_bytes) {
   const auto mib = [](std::uint64_t b) { return std::to_string((b + (1u << 20) - 1) >> 20); };
-  return "needs " + mib(bytes) + " MiB, over the limit of " + mib(max_bytes) + " MiB (the server's --gpu-memory-budget)";
+  return "needs " + mib(bytes) + " MiB, over the limit of " + mib(max_bytes) + " MiB (the server's --gpu-memory-budget-mib)";
 }
 
 std::uint64_t checked_bytes(const std::string& path, const std::array<std::int64_t, 3>& dims,

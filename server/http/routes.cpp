@@ -132,7 +132,7 @@ HttpResponse route(const HttpRequest& req, const RouteState& state) {
   HttpResponse r = [&] {
     if (req.method != "GET" && req.method != "HEAD") return answer(405, "GET only\n");
     if (path == "/healthz") {
-      // Failing while a frame has made no progress for longer than --render-timeout: a liveness
+      // Failing while a frame has made no progress for longer than --render-timeout-s: a liveness
       // probe then restarts a server whose GPU stopped finishing frames. A long frame that makes
       // progress (the CPU's tiles) is one slow session, not a stuck process.
       const auto [start, oldest] =
@@ -140,7 +140,7 @@ HttpResponse route(const HttpRequest& req, const RouteState& state) {
       if (cfg.render_timeout_s > 0 && oldest > cfg.render_timeout_s) {
         char text[128];
         std::snprintf(text, sizeof text,
-                      "a frame has made no progress for %.1f s (--render-timeout %g s)", oldest,
+                      "a frame has made no progress for %.1f s (--render-timeout-s %g s)", oldest,
                       cfg.render_timeout_s);
         if (!state.stuck_logged || state.stuck_logged->exchange(start) != start)
           spdlog::error("/healthz fails: {}", text);

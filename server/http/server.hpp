@@ -38,7 +38,7 @@ struct ServerConfig {
   // connection is closed and its session freed (--max-queued-mib).
   std::uint64_t max_queued_bytes = std::uint64_t(16) << 20;
   // Volume bytes loaded at once: every loaded volume has one device copy of the same size, so
-  // this is the GPU memory budget for volumes (--gpu-memory-budget).
+  // this is the GPU memory budget for volumes (--gpu-memory-budget-mib).
   std::uint64_t memory_budget_bytes = std::uint64_t(8) << 30;
   std::string demo_scene;         // the request every new session starts with (may be empty)
   std::string jpeg = "auto";      // auto: on the GPU (nvJPEG) where the backend can, else cpu;
@@ -68,6 +68,7 @@ struct ServerConfig {
   int max_connections_per_ip = 64;
   double handshake_timeout_s = 10;
   std::string instance;  // this server's name in hello acks and logs (a pod's name); empty: the host name
+  std::string log_format = "text", log_level = "info";  // set up by the program (setup_logging)
 };
 
 class Server {

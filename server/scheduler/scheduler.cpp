@@ -197,7 +197,7 @@ void Scheduler::loop(int index) {
       metrics_.render_busy_us += took;
       if (const double took_s = double(took) * 1e-6;
           cfg_.render_timeout_s > 0 && took_s > cfg_.render_timeout_s)
-        spdlog::warn("a frame took {:.1f} s, past --render-timeout {:g} s", took_s,
+        spdlog::warn("a frame took {:.1f} s, past --render-timeout-s {:g} s", took_s,
                      cfg_.render_timeout_s);
       lock.lock();
       slot->rendering = false;

@@ -68,7 +68,7 @@ Catalog::Catalog(std::string data_dir, std::uint64_t budget_bytes) : dir_(std::m
 std::string Catalog::resolve(const std::string& name) const {
   if (name.rfind("phantom:", 0) == 0) return name;
   if (name.rfind("pacs:", 0) == 0) {
-    if (!pacs_) throw PacsError("this server has no PACS (start it with --pacs URL)");
+    if (!pacs_) throw PacsError("this server has no PACS (start it with --pacs-url URL)");
     const std::size_t slash = name.find('/');
     if (slash == std::string::npos || !is_dicom_uid(name.substr(5, slash - 5)) || !is_dicom_uid(name.substr(slash + 1)))
       throw InvalidArgument("write pacs:STUDY_UID/SERIES_UID (DICOM UIDs: digits and dots)");
@@ -230,7 +230,7 @@ VolumePtr Catalog::open(const std::string& name, const std::function<void(double
       throw VolumeError(VolumeError::Kind::TooLarge, name,
                         "reading it needs " + std::to_string(peak >> 20) + " MiB at its peak; with " +
                             std::to_string((held + others) >> 20) + " MiB in use or being read that is over this server's budget of " +
-                            std::to_string(budget_ >> 20) + " MiB (--gpu-memory-budget)");
+                            std::to_string(budget_ >> 20) + " MiB (--gpu-memory-budget-mib)");
     reserved_ = reserved_ - reserved + peak;  // this read's whole peak replaces what it had reserved
     reserved = peak;
   };
@@ -266,7 +266,7 @@ VolumePtr Catalog::open(const std::string& name, const std::function<void(double
     give_up(std::make_exception_ptr(VolumeError(
         VolumeError::Kind::TooLarge, name,
         std::to_string(v->bytes() >> 20) + " MiB would take the volumes in use to " + std::to_string(held >> 20) +
-            " MiB, over this server's budget of " + std::to_string(budget_ >> 20) + " MiB (--gpu-memory-budget)")));
+            " MiB, over this server's budget of " + std::to_string(budget_ >> 20) + " MiB (--gpu-memory-budget-mib)")));
   }
   recent_.push_front({path, v, sources.files()});
   loading_.erase(path);

@@ -106,7 +106,7 @@ json volume_info(const Volume& v, const json& hist) {
 json pacs_search(const Catalog& catalog, const api::PacsSearch& q) {
   PacsSource* pacs = catalog.pacs();
   if (!pacs)
-    throw PacsError("this server has no PACS (start it with --pacs URL)");
+    throw PacsError("this server has no PACS (start it with --pacs-url URL)");
   json list = json::array();
   if (q.level == "series") {
     for (const PacsSeries& s : pacs->series(q.study))

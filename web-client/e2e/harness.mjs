@@ -21,7 +21,7 @@ export function freePort() {
 // Resolves once the server listens; p.log collects its stdout.
 export function startServer(serverBin, port, extra = []) {
   const p = spawn(serverBin, ["--port", String(port), "--backend", "cpu", "--web-root", path.join(root, "web-client/public"),
-    "--scene", path.join(root, "protocol/examples/demo_scene.json"), "--drain-seconds", "15", ...extra], { stdio: ["ignore", "pipe", "pipe"] });
+    "--scene", path.join(root, "protocol/examples/demo_scene.json"), "--drain-timeout-s", "15", ...extra], { stdio: ["ignore", "pipe", "pipe"] });
   p.log = "";
   p.stdout.on("data", (d) => (p.log += String(d)));
   p.stderr.on("data", (d) => process.stderr.write(`[server] ${d}`));

@@ -24,7 +24,7 @@ spec:
       connectTimeout: 5s
     http:
       # No frames flow to an idle session: keep its connection for as long as the server would
-      # (idle_timeout in cutaway.json, 900 s), and never cut a connection for its age.
+      # (idle_timeout_s in cutaway.json, 900 s), and never cut a connection for its age.
       connectionIdleTimeout: 3600s
   healthCheck:
     # Besides the pods' readiness: Envoy's own view, so a full or draining pod stops getting new

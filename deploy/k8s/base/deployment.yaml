@@ -17,7 +17,7 @@ spec:
       annotations:
         kubectl.kubernetes.io/default-container: cutaway
     spec:
-      # Longer than the preStop hook and the server's drain (drain_seconds in cutaway.json) together:
+      # Longer than the preStop hook and the server's drain (drain_timeout_s in cutaway.json) together:
       # 20 s drain + 10 s for the hook to notice the exit + margin.
       terminationGracePeriodSeconds: 45
       automountServiceAccountToken: false
@@ -67,7 +67,7 @@ spec:
               memory: 64Gi
               nvidia.com/gpu: 1
           # /healthz: 200 while the process runs and no frame has rendered for more than
-          # --render-timeout (120 s); /readyz: 503 while full or draining.
+          # --render-timeout-s (120 s); /readyz: 503 while full or draining.
           startupProbe:
             httpGet:
               path: /healthz
