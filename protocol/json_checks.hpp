@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <set>
 #include <string>
+#include <vector>
 
 #include "protocol/scene_json.hpp"
 
@@ -37,6 +38,44 @@ inline void only_keys(const json& j, const std::string& field, std::initializer_
   std::set<std::string> allowed(keys.begin(), keys.end());
   allowed.insert(more.begin(), more.end());
   only_keys(j, field, std::move(allowed));
+}
+
+// Old spellings of renamed fields (issue 24's vocabulary: units in names). A parse whose caller
+// tells the client about them holds a DeprecationNotes while it runs; renamed() adds a note to
+// the innermost one of its thread (none held: the old name is taken silently).
+class DeprecationNotes {
+ public:
+  DeprecationNotes() : outer_(current()) { current() = this; }
+  ~DeprecationNotes() { current() = outer_; }
+  DeprecationNotes(const DeprecationNotes&) = delete;
+  DeprecationNotes& operator=(const DeprecationNotes&) = delete;
+  std::vector<std::string> notes;
+  static DeprecationNotes*& current() {
+    static thread_local DeprecationNotes* c = nullptr;
+    return c;
+  }
+
+ private:
+  DeprecationNotes* outer_;
+};
+
+// The value of object j's field `name`, or of its old spelling `old_name` (with a note), and the
+// key it was under (for error paths); empty where neither is given. Both given: an error naming
+// the old one. `field` is j's path ("" for the request itself).
+struct Named {
+  const json* value = nullptr;
+  const char* key = nullptr;
+  explicit operator bool() const { return value != nullptr; }
+  const json& operator*() const { return *value; }
+};
+inline Named renamed(const json& j, const std::string& field, const char* name, const char* old_name) {
+  auto path = [&](const char* k) { return field.empty() ? std::string(k) : field + "." + k; };
+  const auto now = j.find(name), old = j.find(old_name);
+  if (old == j.end()) return now == j.end() ? Named{} : Named{&*now, name};
+  if (now != j.end()) throw ProtocolError(path(old_name), std::string("give ") + name + " only (" + old_name + " is its old name)");
+  if (DeprecationNotes* n = DeprecationNotes::current())
+    n->notes.push_back(path(old_name) + " is deprecated: use " + name);
+  return Named{&*old, old_name};
 }
 
 // A bound as a client reads it: 256, not 256.0; 1e-06 and 9.0072e+15 in %g's form.

@@ -27,8 +27,8 @@ const std::vector<RequestSpec>& request_specs() {
       {"window", {"width", "level"}, {"width", "level"}},
       {"cut", {"cut"}, {"cut"}},
       {"parts", {"parts", "context_opacity", "colors"}, {}},
-      {"layout", {"layout", "animation"}, {"layout"}},
-      {"quality", {"interactive", "still", "idle"}, {}},
+      {"layout", {"layout", "animation_s"}, {"layout"}, {{"animation", "animation_s"}}},
+      {"quality", {"interactive", "still", "idle_s"}, {}, {{"idle", "idle_s"}}},
       {"size", {"width", "height", "device_pixel_ratio"}, {"width", "height"}},
       {"still", {"width", "height", "format"}, {}},
       {"get_scene", {}, {}},
@@ -59,6 +59,7 @@ Body parse_body(const std::string& type, const json& j) {
     for (const RequestSpec& r : request_specs())
       if (r.type == type) {
         std::set<std::string> k(r.fields.begin(), r.fields.end());
+        for (const auto& [old_name, name] : r.renamed) k.insert(old_name);
         k.insert({"id", "type"});
         only_keys(j, "", std::move(k));
         return;
@@ -170,7 +171,7 @@ Body parse_body(const std::string& type, const json& j) {
     keys();
     SetLayout l;
     layout_from_json(need("layout"), "layout", l.layout, l.select_label);
-    if (j.contains("animation")) l.animation_s = number(j["animation"], "animation", 0, 60);
+    if (const Named a = renamed(j, "", "animation_s", "animation")) l.animation_s = number(*a, a.key, 0, 60);
     return l;
   }
   if (type == "quality") {
@@ -178,7 +179,7 @@ Body parse_body(const std::string& type, const json& j) {
     SetQuality q;
     if (j.contains("interactive")) q.interactive = quality_from_json(j["interactive"], "interactive");
     if (j.contains("still")) q.still = quality_from_json(j["still"], "still");
-    if (j.contains("idle")) q.idle_s = number(j["idle"], "idle", 0, 3600);
+    if (const Named i = renamed(j, "", "idle_s", "idle")) q.idle_s = number(*i, i.key, 0, 3600);
     return q;
   }
   if (type == "size") {
@@ -267,7 +268,9 @@ Request parse_request(std::string_view text) {
     Request r;
     r.id = id;
     r.type = j["type"].get<std::string>();
+    DeprecationNotes notes;  // old field names the body (a scene document in it too) used
     r.body = parse_body(r.type, j);
+    r.deprecated = std::move(notes.notes);
     return r;
   } catch (const RequestError&) {
     throw;
@@ -323,11 +326,11 @@ json to_json(const Request& r) {
           if (b.colors) j["colors"] = *b.colors;
         } else if constexpr (std::is_same_v<T, SetLayout>) {
           j["layout"] = layout_to_json(b.layout, b.select_label);
-          if (b.animation_s) j["animation"] = *b.animation_s;
+          if (b.animation_s) j["animation_s"] = *b.animation_s;
         } else if constexpr (std::is_same_v<T, SetQuality>) {
           if (b.interactive) j["interactive"] = cutaway::to_json(*b.interactive);
           if (b.still) j["still"] = cutaway::to_json(*b.still);
-          if (b.idle_s) j["idle"] = *b.idle_s;
+          if (b.idle_s) j["idle_s"] = *b.idle_s;
         } else if constexpr (std::is_same_v<T, SetSize>) {
           j["width"] = b.width, j["height"] = b.height, j["device_pixel_ratio"] = b.device_pixel_ratio;
         } else if constexpr (std::is_same_v<T, SetScene>) {

@@ -114,6 +114,8 @@ struct Request {
   std::int64_t id = 0;
   std::string type;
   Body body;
+  // Old spellings the request used ("idle is deprecated: use idle_s"), for its ack.
+  std::vector<std::string> deprecated;
 };
 
 // Every request type's name, in the order of Body's alternatives.
@@ -125,6 +127,8 @@ const std::vector<std::string>& request_types();
 struct RequestSpec {
   std::string type;
   std::vector<std::string> fields, required;
+  // Old spellings still accepted, each with the field it is now (the reply's `deprecated` says so).
+  std::vector<std::pair<std::string, std::string>> renamed = {};
 };
 const std::vector<RequestSpec>& request_specs();  // in request_types() order
 

@@ -15,7 +15,7 @@ using namespace json_checks;
 
 
 TransferFunction transfer_function_from_json(const json& j, double vmin, double vmax, const std::string& field) {
-  only_keys(j, field, {"preset", "name", "mode", "unit_distance", "opacity", "color", "material", "window"});
+  only_keys(j, field, {"preset", "name", "mode", "unit_distance_mm", "unit_distance", "opacity", "color", "material", "window"});
   TransferFunction tf;
   if (j.contains("preset")) {
     const std::string name = string(j["preset"], field + ".preset");
@@ -31,7 +31,8 @@ TransferFunction transfer_function_from_json(const json& j, double vmin, double 
     else if (m == "minip") tf.mode = RenderMode::Minip;
     else bad(field + ".mode", "must be composite, mip or minip");
   }
-  if (j.contains("unit_distance")) tf.unit_distance_mm = number(j["unit_distance"], field + ".unit_distance", 1e-6, 1e6);
+  if (const Named u = renamed(j, field, "unit_distance_mm", "unit_distance"))
+    tf.unit_distance_mm = number(*u, field + "." + u.key, 1e-6, 1e6);
   if (j.contains("opacity")) {
     const json& o = j["opacity"];
     const std::string f = field + ".opacity";
@@ -88,7 +89,7 @@ json to_json(const TransferFunction& tf) {
   json j;
   j["name"] = tf.name;
   j["mode"] = to_string(tf.mode);
-  j["unit_distance"] = tf.unit_distance_mm;
+  j["unit_distance_mm"] = tf.unit_distance_mm;
   j["opacity"] = json::array();
   for (const auto& p : tf.opacity) j["opacity"].push_back({p.value, p.alpha});
   j["color"] = json::array();
@@ -100,7 +101,8 @@ json to_json(const TransferFunction& tf) {
 }
 
 Camera camera_from_json(const json& j, const VolumeGeometry& g, double aspect, const std::string& field) {
-  only_keys(j, field, {"orbit", "projection", "position", "focal_point", "view_up", "fov_y", "parallel_scale", "near_clip"});
+  only_keys(j, field,
+            {"orbit", "projection", "position", "focal_point", "view_up", "fov_y_deg", "fov_y", "parallel_scale", "near_clip"});
   Projection proj = Projection::Perspective;
   if (j.contains("projection")) {
     const std::string p = string(j["projection"], field + ".projection");
@@ -108,7 +110,8 @@ Camera camera_from_json(const json& j, const VolumeGeometry& g, double aspect, c
     else if (p == "orthographic") proj = Projection::Orthographic;
     else bad(field + ".projection", "must be perspective or orthographic");
   }
-  const double fov = j.contains("fov_y") ? number(j["fov_y"], field + ".fov_y", 1e-3, 170) : 30.0;
+  const Named fov_j = renamed(j, field, "fov_y_deg", "fov_y");
+  const double fov = fov_j ? number(*fov_j, field + "." + fov_j.key, 1e-3, 170) : 30.0;
   Camera c;
   if (j.contains("orbit")) {
     if (j.contains("position") || j.contains("focal_point")) bad(field, "give either orbit or position/focal_point, not both");
@@ -139,7 +142,7 @@ json to_json(const Camera& c) {
           {"position", vec3_json(c.position)},
           {"focal_point", vec3_json(c.focal_point)},
           {"view_up", vec3_json(c.view_up)},
-          {"fov_y", c.fov_y_deg},
+          {"fov_y_deg", c.fov_y_deg},
           {"parallel_scale", c.parallel_scale},
           {"near_clip", c.near_clip}};
 }

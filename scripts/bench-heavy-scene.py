@@ -87,9 +87,9 @@ async def run(port, size, target_fps, seconds, still_quality):
         if target_fps:
             interactive["target_fps"] = target_fps
         for t, f in [("hello", {"version": 1, "client": "bench-heavy-scene"}), ("size", {"width": w, "height": h}),
-                     ("quality", {"interactive": interactive, "still": {"preset": still_quality}, "idle": 0.3}),
+                     ("quality", {"interactive": interactive, "still": {"preset": still_quality}, "idle_s": 0.3}),
                      ("open_volume", {"name": "ch2.nii.gz", "labels": "aal.nii.gz"}),
-                     ("cut", {"cut": {"labels": True}}), ("layout", {"layout": {"factor": 1}, "animation": 0})]:
+                     ("cut", {"cut": {"labels": True}}), ("layout", {"layout": {"factor": 1}, "animation_s": 0})]:
             _, fut = await request(t, **f)
             await asyncio.wait_for(fut, 120)
         await asyncio.wait_for(still_seen.wait(), 120)

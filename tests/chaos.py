@@ -95,14 +95,14 @@ def valid_request(rng, i):
         m["layout"] = {"explode": r() * 2, "factor": r()}
         if r() < 0.3:
             m["layout"]["select"] = {"part": rng.randint(0, 5)}
-        m["animation"] = rng.choice([0, 0.2, 1.0, 3.0])
+        m["animation_s"] = rng.choice([0, 0.2, 1.0, 3.0])
     elif t == "quality":
         if r() < 0.7:
             m["interactive"] = {"preset": rng.choice(QUALITIES[:2])}
         if r() < 0.7:
             m["still"] = {"preset": rng.choice(QUALITIES)}
         if r() < 0.5:
-            m["idle"] = rng.choice([0, 0.1, 0.3, 2200, 3600])
+            m["idle_s"] = rng.choice([0, 0.1, 0.3, 2200, 3600])
     elif t == "size":
         m.update(width=rng.choice([16, 64, 128, 200, 512, 2048]), height=rng.choice([16, 64, 128, 300, 512]))
         if r() < 0.3:

@@ -277,7 +277,7 @@ TEST(Scheduler, NewInputMakesARenderingStillStaleAndStopStopsFrames) {
                     {"type", "quality"},
                     {"interactive", {{"preset", "interactive"}, {"resolution_scale", 0.05}}},
                     {"still", {{"preset", "high"}}},
-                    {"idle", 0}})["type"],
+                    {"idle_s", 0}})["type"],
             "ack");
   r.scheduler.start();
   ASSERT_TRUE(r.scheduler.add(r.slot));
@@ -322,7 +322,7 @@ TEST(Scheduler, AFailingFrameIsToldOnceAndNotRetriedUntilNewInput) {
   r.slot->renderer = std::move(failing);
   ASSERT_EQ(r.send({{"id", 1}, {"type", "open_volume"}, {"name", "phantom:16"}})["type"], "ack");
   ASSERT_EQ(r.send({{"id", 2}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}}})["type"], "ack");
-  ASSERT_EQ(r.send({{"id", 3}, {"type", "layout"}, {"layout", {{"explode", 1.5}}}, {"animation", 2}})["type"], "ack");
+  ASSERT_EQ(r.send({{"id", 3}, {"type", "layout"}, {"layout", {{"explode", 1.5}}}, {"animation_s", 2}})["type"], "ack");
   r.scheduler.start();
   ASSERT_TRUE(r.scheduler.add(r.slot));
   ASSERT_TRUE(r.wait([&] { return r.sink->texts >= 1; }, 5));

@@ -30,8 +30,8 @@ std::vector<json> examples() {
       {{"id", 9}, {"type", "window"}, {"width", 400.0}, {"level", 40.0}},
       {{"id", 10}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}}},
       {{"id", 11}, {"type", "parts"}, {"parts", {{{"part", 1}, {"visible", false}}}}, {"context_opacity", 0.1}},
-      {{"id", 12}, {"type", "layout"}, {"layout", {{"explode", 0.5}, {"view", 0.0}, {"spacing", 1.0}, {"return", 1.0}, {"factor", 1.0}, {"select", {{"part", 2}}}}}, {"animation", 0.4}},
-      {{"id", 13}, {"type", "quality"}, {"interactive", {{"preset", "interactive"}}}, {"idle", 0.3}},
+      {{"id", 12}, {"type", "layout"}, {"layout", {{"explode", 0.5}, {"view", 0.0}, {"spacing", 1.0}, {"return", 1.0}, {"factor", 1.0}, {"select", {{"part", 2}}}}}, {"animation_s", 0.4}},
+      {{"id", 13}, {"type", "quality"}, {"interactive", {{"preset", "interactive"}}}, {"idle_s", 0.3}},
       {{"id", 14}, {"type", "size"}, {"width", 1024}, {"height", 768}, {"device_pixel_ratio", 2.0}},
       {{"id", 15}, {"type", "still"}},
       {{"id", 16}, {"type", "get_scene"}},
@@ -105,7 +105,14 @@ TEST(Messages, TheDocumentAndTheSchemaMatchTheRegistry) {
       if (k != "id" && k != "type") props.insert(k);
     for (const auto& k : def.value("required", json::array()))
       if (k != "id" && k != "type") required.insert(k.get<std::string>());
-    EXPECT_EQ(props, std::set<std::string>(spec.fields.begin(), spec.fields.end())) << "the schema's properties";
+    // The schema lists the old spellings too, marked deprecated.
+    std::set<std::string> want(spec.fields.begin(), spec.fields.end());
+    for (const auto& [old_name, name] : spec.renamed) {
+      want.insert(old_name);
+      EXPECT_TRUE(def["properties"][old_name].value("deprecated", false)) << old_name << " is not marked deprecated";
+      EXPECT_NE(std::find(spec.fields.begin(), spec.fields.end(), name), spec.fields.end()) << old_name << " -> " << name;
+    }
+    EXPECT_EQ(props, want) << "the schema's properties";
     EXPECT_EQ(required, std::set<std::string>(spec.required.begin(), spec.required.end())) << "the schema's required";
     ASSERT_TRUE(rows.count(spec.type)) << "no PROTOCOL.md table row";
     for (const std::string& f : spec.fields)

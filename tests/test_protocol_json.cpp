@@ -33,7 +33,7 @@ TEST(TransferFunctionJson, RoundTrip) {
 
 TEST(TransferFunctionJson, PresetWithOverrides) {
   const TransferFunction t = transfer_function_from_json(
-      json{{"preset", "CT-Bone"}, {"window", {{"width", 1000}, {"level", 300}}}, {"unit_distance", 2.0}}, -1024, 3071);
+      json{{"preset", "CT-Bone"}, {"window", {{"width", 1000}, {"level", 300}}}, {"unit_distance_mm", 2.0}}, -1024, 3071);
   EXPECT_EQ(t.name, "CT-Bone");
   ASSERT_TRUE(t.window.has_value());
   EXPECT_EQ(t.window->width, 1000);
@@ -49,12 +49,16 @@ TEST(TransferFunctionJson, ErrorsNameTheFieldAndRange) {
             "transfer_function.opacity[1][1]");
   EXPECT_EQ(field_of(parse(json{{"opacity", {{5, 0}, {1, 1}}}, {"color", {{0, 1, 1, 1}}}})), "transfer_function.opacity[1]");
   EXPECT_EQ(field_of(parse(json{{"opacity", {{0, 0}}}})), "transfer_function");
+  EXPECT_EQ(field_of(parse(json{{"preset", "CT-Bone"}, {"unit_distance_mm", 1e300}})), "transfer_function.unit_distance_mm");
+  // An old spelling's error names the key given; both spellings at once are refused.
   EXPECT_EQ(field_of(parse(json{{"preset", "CT-Bone"}, {"unit_distance", 1e300}})), "transfer_function.unit_distance");
+  EXPECT_EQ(field_of(parse(json{{"preset", "CT-Bone"}, {"unit_distance", 2}, {"unit_distance_mm", 2}})),
+            "transfer_function.unit_distance");
   EXPECT_EQ(field_of(parse(json{{"preset", "CT-Bone"}, {"window", {{"width", -1}, {"level", 0}}}})),
             "transfer_function.window.width");
   EXPECT_EQ(field_of(parse(json::array())), "transfer_function");
   try {
-    transfer_function_from_json(json{{"preset", "CT-Bone"}, {"unit_distance", 0}}, 0, 1);
+    transfer_function_from_json(json{{"preset", "CT-Bone"}, {"unit_distance_mm", 0}}, 0, 1);
   } catch (const ProtocolError& e) {
     EXPECT_NE(std::string(e.what()).find("[1e-06, 1000000"), std::string::npos) << "the message gives the range: " << e.what();
   }

@@ -44,7 +44,7 @@ try:
         info = c.open_volume("phantom:64")
         check(info["dims"] == [64, 64, 64] and len(info["histogram"]["bins"]) == 128, "open_volume: dims and histogram")
         c.size(96, 64)
-        c.quality(interactive="interactive", still="standard", idle=0)
+        c.quality(interactive="interactive", still="standard", idle_s=0)
         c.transfer_function(preset="CT-Bone")
         c.orbit(azimuth=20, elevation=5)
         f = c.still()
@@ -62,7 +62,7 @@ try:
         except CutawayError as e:
             check(e.field == "factor" and e.code == "invalid" and "0.001" in e.message, f"zoom(0) raises CutawayError naming the field ({e})")
         check(c.cut({"slabs": {"axis": "z", "count": 3}}) == 3, "cut into 3 slabs")
-        c.layout(factor=1, animation=0)
+        c.layout(factor=1, animation_s=0)
         c.parts(colors="table", parts=[{"part": 1, "color": [0, 0.5, 1]}])
         scene = c.get_scene()
         check(scene["cut"]["slabs"]["count"] == 3, "get_scene keeps the cut")

@@ -156,7 +156,7 @@ try:
         c = Client(url, session_key=k, timeout=20, reconnect=True)
         c.open_volume("phantom:32")
         c.size(48, 48)
-        c.quality(interactive="interactive", still="interactive", idle=0.05)
+        c.quality(interactive="interactive", still="interactive", idle_s=0.05)
         c.transfer_function(preset=presets[i])
         c.cut({"slabs": {"axis": "z", "count": 2 + i % 3}})
         clients.append(c)

@@ -200,7 +200,7 @@ TEST(Server, AnExportIsTheViewsSceneAtItsOwnSizeAndFormat) {
   c.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
   EXPECT_EQ(c.reply(1)["result"]["limits"]["max_export_pixels"], 262144);
   c.send({{"id", 2}, {"type", "size"}, {"width", 96}, {"height", 64}});
-  c.send({{"id", 3}, {"type", "quality"}, {"still", {{"preset", "standard"}, {"passes", 1}}}, {"idle", 0}});
+  c.send({{"id", 3}, {"type", "quality"}, {"still", {{"preset", "standard"}, {"passes", 1}}}, {"idle_s", 0}});
   c.send({{"id", 4}, {"type", "open_volume"}, {"name", "phantom:32"}});
   ASSERT_EQ(c.reply(4)["type"], "ack");
   std::string view_still;
@@ -277,7 +277,7 @@ TEST(Server, AStillRefinesInPassesUntilConvergedOrInterrupted) {
   {
     Client c(srv.port());
     c.send({{"id", 1}, {"type", "size"}, {"width", 96}, {"height", 64}});
-    c.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "standard"}, {"passes", 8}}}, {"idle", 0}});
+    c.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "standard"}, {"passes", 8}}}, {"idle_s", 0}});
     c.send({{"id", 3}, {"type", "open_volume"}, {"name", "phantom:48"}});
     std::vector<api::FrameHeader> passes;
     std::string seen;  // every frame, for the failure messages
@@ -299,7 +299,7 @@ TEST(Server, AStillRefinesInPassesUntilConvergedOrInterrupted) {
   // the input's own frame follows, interactive.
   Client c(srv.port());
   c.send({{"id", 1}, {"type", "size"}, {"width", 128}, {"height", 128}});
-  c.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "high"}, {"passes", 64}}}, {"idle", 0}});
+  c.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "high"}, {"passes", 64}}}, {"idle_s", 0}});
   c.send({{"id", 3}, {"type", "open_volume"}, {"name", "phantom:64"}});
   std::string seen;
   for (bool still = false; !still;) {

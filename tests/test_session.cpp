@@ -37,6 +37,37 @@ struct Fixture {
   void open() { ASSERT_EQ(send({{"id", 1}, {"type", "open_volume"}, {"name", "phantom:32"}})["type"], "ack"); }
 };
 
+// Fields renamed to carry their units still work under their old names, and the ack says which
+// it met; the scene as the server tells it uses the new names only; both spellings are an error.
+TEST(Session, OldFieldNamesStillApplyAndTheAckListsThem) {
+  Fixture f;
+  f.open();
+  json a = f.send({{"id", 2}, {"type", "quality"}, {"idle", 0.7}});
+  ASSERT_EQ(a["type"], "ack") << a;
+  EXPECT_EQ(a["deprecated"], json::array({"idle is deprecated: use idle_s"}));
+  a = f.send({{"id", 3},
+              {"type", "set_scene"},
+              {"scene",
+               {{"volume", "phantom:32"},
+                {"camera", {{"orbit", {{"azimuth", 20}}}, {"fov_y", 40}}},
+                {"transfer_function", {{"preset", "CT-Bone"}, {"unit_distance", 2.5}}}}}});
+  ASSERT_EQ(a["type"], "ack") << a;
+  EXPECT_EQ(a["deprecated"], json::array({"scene.transfer_function.unit_distance is deprecated: use unit_distance_mm",
+                                          "scene.camera.fov_y is deprecated: use fov_y_deg"}));
+  const json scene = f.send({{"id", 4}, {"type", "get_scene"}})["result"]["scene"];
+  EXPECT_EQ(scene["camera"]["fov_y_deg"], 40);
+  EXPECT_FALSE(scene["camera"].contains("fov_y"));
+  EXPECT_EQ(scene["transfer_function"]["unit_distance_mm"], 2.5);
+  EXPECT_FALSE(scene["transfer_function"].contains("unit_distance"));
+  // The new names: no notes.
+  a = f.send({{"id", 5}, {"type", "quality"}, {"idle_s", 0.7}});
+  EXPECT_EQ(a["type"], "ack");
+  EXPECT_FALSE(a.contains("deprecated"));
+  a = f.send({{"id", 6}, {"type", "layout"}, {"layout", {{"factor", 0}}}, {"animation", 0}, {"animation_s", 0}});
+  EXPECT_EQ(a["type"], "error");
+  EXPECT_EQ(a["field"], "animation");
+}
+
 TEST(Session, HelloAnnouncesVersionAndCapabilities) {
   Fixture f;
   const json a = f.send({{"id", 0}, {"type", "hello"}, {"version", 1}});
@@ -115,7 +146,7 @@ TEST(Session, FailedFramesDoNotHoldTheFlowControlWindow) {
 TEST(Session, AStillFrameFollowsIdleInput) {
   Fixture f;
   f.open();
-  f.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "high"}}}, {"idle", 0.25}});
+  f.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "high"}}}, {"idle_s", 0.25}});
   f.s.take_frame(f.now);
   f.send({{"id", 3}, {"type", "frame_ack"}, {"frame", 1}});
   EXPECT_FALSE(f.s.frame_due(f.now + 100'000));  // 0.1 s: not idle yet
@@ -148,7 +179,7 @@ TEST(Session, AStillFrameFollowsIdleInput) {
 TEST(Session, AStillsPassesStopWhenConvergedOrInterrupted) {
   Fixture f;
   f.open();
-  f.send({{"id", 2}, {"type", "quality"}, {"idle", 0}});  // the still: standard, 8 passes
+  f.send({{"id", 2}, {"type", "quality"}, {"idle_s", 0}});  // the still: standard, 8 passes
   f.s.take_frame(f.now);
   f.send({{"id", 3}, {"type", "frame_ack"}, {"frame", 1}});
   const FrameJob still = f.s.take_frame(f.now);
@@ -195,7 +226,7 @@ TEST(Session, TargetFpsChoosesTheScaleThatHoldsTheFrameRate) {
   Fixture f;
   f.open();
   ASSERT_EQ(f.send({{"id", 2}, {"type", "quality"}, {"interactive", {{"preset", "interactive"}, {"target_fps", 10}}},
-                    {"still", {{"preset", "high"}}}, {"idle", 0.3}})["type"], "ack");
+                    {"still", {{"preset", "high"}}}, {"idle_s", 0.3}})["type"], "ack");
   const auto frame_time = [](double scale, double fixed, double full) { return fixed + full * scale * scale; };
   // Settles at sqrt((0.085 - 0.005) / 1.0) = 0.283 from the preset's 0.5, and stays.
   const auto settle = [&](double fixed, double full, int frames) {
@@ -237,7 +268,7 @@ TEST(Session, TargetFpsChoosesTheScaleThatHoldsTheFrameRate) {
 TEST(Session, ASlowStillIsPrecededByAPreview) {
   Fixture f;
   f.open();
-  f.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "high"}, {"passes", 1}}}, {"idle", 0.25}});
+  f.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "high"}, {"passes", 1}}}, {"idle_s", 0.25}});
   f.send({{"id", 3}, {"type", "size"}, {"width", 200}, {"height", 100}});
   std::int64_t id = 10;
   // Input, its draft frame, then idle: the frames taken until none is due, each acknowledged.
@@ -385,7 +416,7 @@ TEST(Session, CutsLayoutAndPartsAnimateAndSaveRestore) {
   Fixture f;
   f.open();
   EXPECT_EQ(f.send({{"id", 2}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}}})["result"]["parts"], 4);
-  f.send({{"id", 3}, {"type", "layout"}, {"layout", {{"factor", 1}}}, {"animation", 0.5}});
+  f.send({{"id", 3}, {"type", "layout"}, {"layout", {{"factor", 1}}}, {"animation_s", 0.5}});
   f.send({{"id", 4}, {"type", "parts"}, {"parts", {{{"part", 0}, {"visible", false}}}}});
   EXPECT_EQ(f.send({{"id", 5}, {"type", "parts"}, {"parts", {{{"part", 9}}}}})["field"], "parts[0].part");
   const FrameJob a = f.s.take_frame(f.now);
@@ -737,7 +768,7 @@ TEST(Session, StillWorksForEveryIdle) {
   for (const double idle : {0.0, 0.3, 2200.0, 3600.0}) {
     Fixture f;
     f.open();
-    ASSERT_EQ(f.send({{"id", 2}, {"type", "quality"}, {"still", {{"passes", 1}}}, {"idle", idle}})["type"], "ack");
+    ASSERT_EQ(f.send({{"id", 2}, {"type", "quality"}, {"still", {{"passes", 1}}}, {"idle_s", idle}})["type"], "ack");
     f.s.take_frame(f.now);
     f.send({{"id", 3}, {"type", "frame_ack"}, {"frame", 1}});
     f.send({{"id", 4}, {"type", "still"}});
@@ -785,7 +816,7 @@ TEST(Session, ACutAtRestIsOneFrameNotABurst) {
   f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 2}});
   EXPECT_FALSE(f.s.frame_due(f.now + 50'000)) << "no burst of identical frames";
   // A layout that moves the parts does animate.
-  ASSERT_EQ(f.send({{"id", 5}, {"type", "layout"}, {"layout", {{"factor", 1}}}, {"animation", 0.5}})["type"], "ack");
+  ASSERT_EQ(f.send({{"id", 5}, {"type", "layout"}, {"layout", {{"factor", 1}}}, {"animation_s", 0.5}})["type"], "ack");
   f.s.take_frame(f.now);
   f.send({{"id", 6}, {"type", "frame_ack"}, {"frame", 3}});
   EXPECT_TRUE(f.s.frame_due(f.now + 50'000)) << "moving parts stream frames";
@@ -825,7 +856,7 @@ TEST(Session, TheSelectedPartIsTintedInTheFramesOnly) {
   Fixture f;
   f.open();
   ASSERT_EQ(f.send({{"id", 2}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 3}}}}}})["result"]["parts"], 3);
-  ASSERT_EQ(f.send({{"id", 3}, {"type", "layout"}, {"layout", {{"factor", 1}, {"select", {{"part", 1}}}}}, {"animation", 0}})["type"], "ack");
+  ASSERT_EQ(f.send({{"id", 3}, {"type", "layout"}, {"layout", {{"factor", 1}, {"select", {{"part", 1}}}}}, {"animation_s", 0}})["type"], "ack");
   const FrameJob j = f.s.take_frame(f.now);
   ASSERT_EQ(j.scene.parts.size(), 3u);
   EXPECT_FALSE(j.scene.parts[0].transfer_function);
@@ -843,7 +874,7 @@ TEST(Session, TheSelectedPartIsTintedInTheFramesOnly) {
   const json doc = f.send({{"id", 4}, {"type", "get_scene"}})["result"]["scene"];
   EXPECT_EQ(doc.dump().find("(selected)"), std::string::npos) << doc["parts"].dump();
   f.send({{"id", 5}, {"type", "frame_ack"}, {"frame", j.header.frame}});
-  ASSERT_EQ(f.send({{"id", 6}, {"type", "layout"}, {"layout", {{"factor", 1}}}, {"animation", 0}})["type"], "ack");
+  ASSERT_EQ(f.send({{"id", 6}, {"type", "layout"}, {"layout", {{"factor", 1}}}, {"animation_s", 0}})["type"], "ack");
   const FrameJob k = f.s.take_frame(f.now);
   for (const ScenePart& p : k.scene.parts) EXPECT_FALSE(p.transfer_function);
 }

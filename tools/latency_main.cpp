@@ -65,7 +65,7 @@ int main(int argc, char** argv) {
     const std::string q = a.get("quality", "standard");
     send({{"id", 1}, {"type", "hello"}, {"version", 1}, {"client", "cutaway-latency"}});
     send({{"id", 2}, {"type", "size"}, {"width", w}, {"height", h}});
-    send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", q}}}, {"still", {{"preset", q}}}, {"idle", 3600}});
+    send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", q}}}, {"still", {{"preset", q}}}, {"idle_s", 3600}});
     send({{"id", 4}, {"type", "open_volume"}, {"name", a.get("volume", "phantom:256")}});
     std::vector<double> round_trip_ms, server_ms, render_ms, encode_ms;
     std::int64_t want = 4;

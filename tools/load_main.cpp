@@ -113,7 +113,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   void on_open() {
     send({{"id", 1}, {"type", "hello"}, {"version", 1}, {"client", "cutaway-load"}});
     send({{"id", 2}, {"type", "size"}, {"width", o_.width}, {"height", o_.height}});
-    send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", o_.quality}}}, {"still", {{"preset", "standard"}}}, {"idle", 0.5}});
+    send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", o_.quality}}}, {"still", {{"preset", "standard"}}}, {"idle_s", 0.5}});
     send({{"id", 4}, {"type", "open_volume"}, {"name", o_.volume}});
     read();
   }
@@ -211,7 +211,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       j["type"] = "layout";
       explode_ = explode_ > 0.5 ? 0.0 : 1.0;
       j["layout"] = {{"factor", explode_}};
-      j["animation"] = 0.3;
+      j["animation_s"] = 0.3;
     } else if (o_.script == "mixed" && k % 10 == 9) {
       j["type"] = "zoom";
       j["factor"] = (k / 10) % 2 ? 1.1 : 1 / 1.1;

@@ -13,6 +13,7 @@
 #include "kernels/render/renderer.hpp"
 #include "protocol/scene_json.hpp"
 #include "server/encode/encode.hpp"
+#include "protocol/json_checks.hpp"
 #include "tools/cli.hpp"
 
 using namespace cutaway;
@@ -136,7 +137,12 @@ int main(int argc, char** argv) {
       if (a.has("projection")) cam["projection"] = a.get("projection");
       doc.camera = cam;
     }
-    const Scene scene = make_scene(doc, volume, labels);
+    Scene scene;
+    {
+      json_checks::DeprecationNotes old_names;  // a scene file's renamed fields (fov_y, unit_distance)
+      scene = make_scene(doc, volume, labels);
+      for (const std::string& n : old_names.notes) std::fprintf(stderr, "cutaway-render: %s: %s\n", a.get("scene").c_str(), n.c_str());
+    }
     auto renderer = make_renderer(a.get("backend", "auto"));
     FrameStats st;
     const Image img = renderer->render(scene, &st);

@@ -226,7 +226,14 @@ template <class F>
 json reply_to(const Catalog& catalog, const api::Request& r, F&& result) {
   const auto text = [&](const char* what) { return catalog.for_client(what); };
   try {
-    return api::ack(r.id, result());
+    // Old field names the request used: those its parse met, and those of the documents it
+    // carried that are read while it applies (a scene's camera and transfer function).
+    json_checks::DeprecationNotes applying;
+    json reply = api::ack(r.id, result());
+    std::vector<std::string> old_names = r.deprecated;
+    old_names.insert(old_names.end(), applying.notes.begin(), applying.notes.end());
+    if (!old_names.empty()) reply["deprecated"] = old_names;
+    return reply;
   } catch (const ProtocolError& e) {
     return api::error_reply(r.id, e.field(), catalog.for_client(e.message()));
   } catch (const InvalidArgument& e) {

@@ -254,7 +254,7 @@ function sendLayout(): Promise<any> {
     return: +$<HTMLInputElement>("k-return").value,
   };
   if (app.selected >= 0) layout.select = { part: app.selected };
-  return change("layout", { layout, animation: 0.3 });
+  return change("layout", { layout, animation_s: 0.3 });
 }
 for (const id of ["explode", "k-explode", "k-view", "k-spacing", "k-return"])
   $(id).addEventListener("input", () => {

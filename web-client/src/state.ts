@@ -160,7 +160,7 @@ export function formatBytesPerSecond(b: number): string {
 
 // The plane a line dragged across the view cuts: it holds the eye's rays through both ends of the
 // line. Ends in CSS pixels; the camera as in a get_scene document (position, focal_point, view_up,
-// fov_y or parallel_scale, projection). Returns point and normal in patient mm, or null for a
+// fov_y_deg or parallel_scale, projection). Returns point and normal in patient mm, or null for a
 // line too short to say.
 export function planeFromLine(camera: any, width: number, height: number, a: [number, number], b: [number, number]): { point: Vec3; normal: Vec3 } | null {
   if (Math.hypot(b[0] - a[0], b[1] - a[1]) < 4) return null;
@@ -170,7 +170,7 @@ export function planeFromLine(camera: any, width: number, height: number, a: [nu
   const u = cross(r, f);
   const aspect = width / height;
   const ortho = camera.projection === "orthographic";
-  const tanY = Math.tan(((camera.fov_y ?? 30) * Math.PI) / 360);
+  const tanY = Math.tan(((camera.fov_y_deg ?? 30) * Math.PI) / 360);
   const half = camera.parallel_scale ?? 100;
   const ray = (p: [number, number]) => {
     const sx = (2 * p[0]) / width - 1, sy = 1 - (2 * p[1]) / height;

@@ -93,7 +93,7 @@ test("frame statistics over the last second", () => {
 
 test("a vertical line through the middle of a front view cuts the sagittal plane", () => {
   // Camera in front (anterior, -y in LPS) looking at the origin, head up (+z).
-  const cam = { position: [0, -500, 0], focal_point: [0, 0, 0], view_up: [0, 0, 1], fov_y: 30, projection: "perspective" };
+  const cam = { position: [0, -500, 0], focal_point: [0, 0, 0], view_up: [0, 0, 1], fov_y_deg: 30, projection: "perspective" };
   const p = planeFromLine(cam, 400, 400, [200, 50], [200, 350]);
   assert.ok(p);
   assert.ok(Math.abs(Math.abs(p.normal.x) - 1) < 1e-9, JSON.stringify(p));

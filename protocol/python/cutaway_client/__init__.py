@@ -28,6 +28,7 @@ import secrets
 import struct
 import threading
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Any, Dict, Iterator, List, Optional
 
@@ -343,9 +344,13 @@ class Client:
         r = self.request("cut", cut=cut)
         return int(r.get("parts", 0))
 
-    def layout(self, animation: Optional[float] = None, **layout: Any) -> None:
-        """layout(factor=1, explode=0.5, select={"part": 2}, animation=0.4)."""
-        self.request("layout", layout=layout, **({"animation": animation} if animation is not None else {}))
+    def layout(self, animation_s: Optional[float] = None, animation: Optional[float] = None, **layout: Any) -> None:
+        """layout(factor=1, explode=0.5, select={"part": 2}, animation_s=0.4). `animation` is the
+        old name of animation_s (deprecated)."""
+        if animation is not None:
+            warnings.warn("layout(animation=...) is deprecated: use animation_s", DeprecationWarning, stacklevel=2)
+            animation_s = animation if animation_s is None else animation_s
+        self.request("layout", layout=layout, **({"animation_s": animation_s} if animation_s is not None else {}))
 
     def parts(self, parts: Optional[List[Dict[str, Any]]] = None, context_opacity: Optional[float] = None,
               colors: Optional[str] = None) -> None:
@@ -361,14 +366,19 @@ class Client:
             fields["colors"] = colors
         self.request("parts", **fields)
 
-    def quality(self, interactive: Optional[str] = None, still: Optional[str] = None, idle: Optional[float] = None) -> None:
-        """Presets by name (interactive, standard, high) or quality objects."""
+    def quality(self, interactive: Optional[str] = None, still: Optional[str] = None, idle_s: Optional[float] = None,
+                idle: Optional[float] = None) -> None:
+        """Presets by name (interactive, standard, high) or quality objects; idle_s: seconds without
+        input before the still. `idle` is the old name of idle_s (deprecated)."""
+        if idle is not None:
+            warnings.warn("quality(idle=...) is deprecated: use idle_s", DeprecationWarning, stacklevel=2)
+            idle_s = idle if idle_s is None else idle_s
         fields: Dict[str, Any] = {}
         for k, v in (("interactive", interactive), ("still", still)):
             if v is not None:
                 fields[k] = {"preset": v} if isinstance(v, str) else v
-        if idle is not None:
-            fields["idle"] = idle
+        if idle_s is not None:
+            fields["idle_s"] = idle_s
         self.request("quality", **fields)
 
     def size(self, width: int, height: int, device_pixel_ratio: float = 1.0) -> None:

@@ -30,7 +30,7 @@ def main() -> int:
         with Client(a.url, token=a.token) as c:
             c.open_volume(a.volume)
             c.size(w, h)
-            c.quality(interactive="interactive", still=a.quality, idle=0)
+            c.quality(interactive="interactive", still=a.quality, idle_s=0)
             if a.preset:
                 c.transfer_function(preset=a.preset)
             for i in range(a.frames):
