@@ -134,13 +134,13 @@ TEST(ServerConfig, EveryFlagHasItsConfigKeyAndTheHelpListsThemAll) {
   EXPECT_GE(in_help.size(), 30u);
 }
 
-// Old spellings keep working as their new keys, each with a note for the log; the new key wins
-// where both are given.
+// Old spellings keep working as their new keys, each with a note for the log; both spellings of
+// one setting are an error naming the old one.
 TEST(ServerConfig, RenamedKeysStillApplyWithANote) {
   ServerConfig cfg;
   const std::vector<std::string> notes =
       apply_config(cfg, json{{"idle_timeout", 60}, {"gpu_memory_budget", 512}, {"allow_origins", {"http://a"}},
-                             {"drain_seconds", 5}, {"drain_timeout_s", 7}, {"pacs_cache_mb", 8}},
+                             {"drain_seconds", 7}, {"pacs_cache_mb", 8}},
                    "");
   EXPECT_EQ(cfg.idle_timeout_s, 60);
   EXPECT_EQ(cfg.memory_budget_bytes, std::uint64_t(512) << 20);
@@ -157,6 +157,7 @@ TEST(ServerConfig, RenamedKeysStillApplyWithANote) {
     for (const Setting& s : settings()) known = known || new_key == s.key;
     EXPECT_TRUE(known) << old_key << " -> " << new_key;
   }
+  EXPECT_EQ(field_of(json{{"drain_seconds", 5}, {"drain_timeout_s", 7}}), "config.drain_seconds");
   ServerConfig plain;
   EXPECT_TRUE(apply_config(plain, json{{"idle_timeout_s", 60}}, "").empty());
 }

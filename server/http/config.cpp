@@ -103,7 +103,8 @@ const std::map<std::string, std::string>& renamed_settings() {
 
 std::vector<std::string> apply_config(ServerConfig& cfg, const nlohmann::json& given, const std::string& base_dir) {
   if (!given.is_object()) throw ProtocolError("config", "must be a JSON object");
-  // Old spellings first: each becomes its new key, with a note (both given: the new one wins).
+  // Old spellings first: each becomes its new key, with a note (both given: an error, as in a
+  // request).
   std::vector<std::string> notes;
   nlohmann::json doc = nlohmann::json::object();
   for (auto it = given.begin(); it != given.end(); ++it) {
@@ -112,8 +113,10 @@ std::vector<std::string> apply_config(ServerConfig& cfg, const nlohmann::json& g
       doc[it.key()] = it.value();
       continue;
     }
+    if (given.contains(r->second))
+      throw ProtocolError("config." + it.key(), "give " + r->second + " only (" + it.key() + " is its old name)");
     notes.push_back("'" + it.key() + "' is deprecated: use '" + r->second + "'");
-    if (!given.contains(r->second)) doc[r->second] = it.value();
+    doc[r->second] = it.value();
   }
   std::set<std::string> keys;
   for (const Setting& s : settings()) keys.insert(s.key);

@@ -33,7 +33,8 @@ const std::map<std::string, std::string>& renamed_settings();
 // Applies a --config document: an object of settings() keys ({"port": 8080, "data":
 // "/srv/volumes", "gpu_memory_budget_mib": 4096, ...}), checked as the flags are. Relative paths
 // (data, web_root, scene, pacs_cache) resolve against base_dir, the file's folder. Old spellings
-// (renamed_settings) apply as their new keys; the return value has a note for each, for the log.
+// (renamed_settings) apply as their new keys (both spellings of one: an error); the return value
+// has a note for each, for the log.
 // Throws ProtocolError naming the key for an unknown key, a wrong type or a value out of range.
 std::vector<std::string> apply_config(ServerConfig& cfg, const nlohmann::json& doc, const std::string& base_dir);
 
