@@ -55,15 +55,21 @@ namespace {
 Body parse_body(const std::string& type, const json& j) {
   // Field paths are rooted at the request: `factor`, `scene.parts[3].transfer_function.opacity[1][1]`.
   // The allowed fields are the registry's (request_specs), so the parser cannot drift from it.
+  const RequestSpec* spec = nullptr;
+  for (const RequestSpec& r : request_specs())
+    if (r.type == type) spec = &r;
   auto keys = [&] {
-    for (const RequestSpec& r : request_specs())
-      if (r.type == type) {
-        std::set<std::string> k(r.fields.begin(), r.fields.end());
-        for (const auto& [old_name, name] : r.renamed) k.insert(old_name);
-        k.insert({"id", "type"});
-        only_keys(j, "", std::move(k));
-        return;
-      }
+    std::set<std::string> k(spec->fields.begin(), spec->fields.end());
+    for (const auto& [old_name, name] : spec->renamed) k.insert(old_name);
+    k.insert({"id", "type"});
+    only_keys(j, "", std::move(k));
+  };
+  // A field the registry renamed, under its name or its old one (RequestSpec::renamed).
+  auto renamed_field = [&](const char* name) -> Named {
+    for (const auto& [old_name, now] : spec->renamed)
+      if (now == name) return renamed(j, "", name, old_name.c_str());
+    const auto it = j.find(name);
+    return it == j.end() ? Named{} : Named{&*it, name};
   };
   auto need = [&](const char* k) -> const json& {
     if (!j.contains(k)) bad(std::string(k), "required");
@@ -171,7 +177,7 @@ Body parse_body(const std::string& type, const json& j) {
     keys();
     SetLayout l;
     layout_from_json(need("layout"), "layout", l.layout, l.select_label);
-    if (const Named a = renamed(j, "", "animation_s", "animation")) l.animation_s = number(*a, a.key, 0, 60);
+    if (const Named a = renamed_field("animation_s")) l.animation_s = number(*a, a.key, 0, 60);
     return l;
   }
   if (type == "quality") {
@@ -179,7 +185,7 @@ Body parse_body(const std::string& type, const json& j) {
     SetQuality q;
     if (j.contains("interactive")) q.interactive = quality_from_json(j["interactive"], "interactive");
     if (j.contains("still")) q.still = quality_from_json(j["still"], "still");
-    if (const Named i = renamed(j, "", "idle_s", "idle")) q.idle_s = number(*i, i.key, 0, 3600);
+    if (const Named i = renamed_field("idle_s")) q.idle_s = number(*i, i.key, 0, 3600);
     return q;
   }
   if (type == "size") {

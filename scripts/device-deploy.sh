@@ -152,9 +152,9 @@ fi
 if [[ " $stages " == *" kernels "* ]]; then
   # The kernel variants against each other in one build (CUTAWAY_KERNEL, raycast_kernels.cuh):
   # the default (unshaded composite frames on kernels of their own, the common one at 64
-  # registers), "general" (every frame on the kernels that test shading and mode at run time) and
-  # "wide" (the common kernel at 80 registers); MR-Default and CT-AAA, both classifications.
-  for kind in ${KERNEL_KINDS:-default general wide}; do
+  # registers) and "general" (every frame on the kernels that test shading and mode at run time);
+  # MR-Default and CT-AAA, both classifications.
+  for kind in ${KERNEL_KINDS:-default general}; do
     for vol in "ch2better.nii.gz MR-Default" "phantom:256 CT-AAA"; do
       set -- $vol
       echo "== kernels: CUTAWAY_KERNEL=$kind $1 $2"
@@ -162,7 +162,7 @@ if [[ " $stages " == *" kernels "* ]]; then
         build-dev/tools/cutaway-bench --backend cuda --size 1024x1024 --views "${BENCH_VIEWS:-16}" --volume "$1" --tf "$2" \
         --quality interactive,standard --classification post,pre-integrated \
         --json "$OUT/kernels-$kind-${2}.json" >"$OUT/kernels-$kind-${2}.txt" 2>&1
-      echo "exit $?"; grep -E "^\| *cuda" "$OUT/kernels-$kind-${2}.txt" | head -8
+      echo "exit $?"; grep -E "^cuda " "$OUT/kernels-$kind-${2}.txt" | head -8
     done
   done
 fi

@@ -30,13 +30,11 @@ constexpr int kBlockX = CUTAWAY_BLOCK_X, kBlockY = CUTAWAY_BLOCK_Y;
 constexpr int kMinBlocks = CUTAWAY_MIN_BLOCKS;
 // The common frame's kernel (one group, no labels, post-classified, unshaded composite: the
 // interactive and standard qualities) fits 64 registers without spilling (ptxas, sm_90): 8 blocks,
-// 32 warps per SM. kWideRegisters (a variant bit of the kernels only) builds it at kMinBlocks
-// instead, for measurement (CUTAWAY_KERNEL=wide).
+// 32 warps per SM (at 80 registers it was no faster on an H100: docs/PERFORMANCE.md).
 #ifndef CUTAWAY_MIN_BLOCKS_PLAIN
 #define CUTAWAY_MIN_BLOCKS_PLAIN 8
 #endif
 constexpr int kMinBlocksPlain = CUTAWAY_MIN_BLOCKS_PLAIN;
-constexpr int kWideRegisters = 8;
 
 // The software samplers need more registers than the hardware path's cap leaves and would spill:
 // 4 blocks (at most 128 registers) keeps them resident without spilling.
@@ -47,8 +45,7 @@ constexpr int kMinBlocksFor<HwSampler> = kMinBlocks;
 template <int kCap, bool kLabels, int kVariant, class R, class S>
 constexpr int min_blocks() {
   if constexpr (sizeof(R) != 4) return 1;
-  else if constexpr (std::is_same_v<S, HwSampler> && kCap == 1 && !kLabels && class_of(kVariant) == kPostOnly &&
-                     !shades(kVariant) && !(kVariant & kWideRegisters))
+  else if constexpr (std::is_same_v<S, HwSampler> && kCap == 1 && !kLabels && kVariant == (kPostOnly | kCompositeUnshaded))
     return kMinBlocksPlain;
   else return kMinBlocksFor<S>;
 }
@@ -142,18 +139,14 @@ __global__ void __launch_bounds__(128, kMinBlocksFor<S> > 4 ? kMinBlocksFor<S> -
 // CUTAWAY_KERNEL picks the kernels for measurement: unset, one thread per pixel with the
 // unshaded composite frames on their own kernels; "general", without those (every frame on the
 // kernels that test shading and mode at run time: the baseline they are measured against);
-// "wide", the common frame's kernel at 80 registers instead of 64; "persistent", the persistent
-// kernel where it applies.
-enum class KernelKind { PerPixel, General, Wide, Persistent };
+// "persistent", the persistent kernel where it applies.
+enum class KernelKind { PerPixel, General, Persistent };
 
 inline KernelKind kernel_kind() {
   static const KernelKind k = [] {
     const char* e = std::getenv("CUTAWAY_KERNEL");
     const std::string v = e ? e : "";
-    return v == "persistent" ? KernelKind::Persistent
-           : v == "general"  ? KernelKind::General
-           : v == "wide"     ? KernelKind::Wide
-                             : KernelKind::PerPixel;
+    return v == "persistent" ? KernelKind::Persistent : v == "general" ? KernelKind::General : KernelKind::PerPixel;
   }();
   return k;
 }
@@ -166,12 +159,6 @@ void launch_per_pixel(const FrameParams<R>& fp, const S& s, uchar4* out, float* 
   const dim3 grid((fp.width + kBlockX - 1) / kBlockX, (fp.height + kBlockY - 1) / kBlockY);
   auto run = [&](auto cap, auto cls) {
     constexpr int kCap = decltype(cap)::value, kVariant = decltype(cls)::value | kBits;
-    if constexpr (min_blocks<kCap, false, kVariant, R, S>() != min_blocks<kCap, false, kVariant | kWideRegisters, R, S>()) {
-      if (fp.label_count == 0 && kernel_kind() == KernelKind::Wide) {
-        raycast_kernel<kCap, false, kVariant | kWideRegisters, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
-        return;
-      }
-    }
     if (fp.label_count > 0)
       raycast_kernel<kCap, true, kVariant, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
     else

@@ -182,8 +182,8 @@ std::vector<std::string> apply_config(ServerConfig& cfg, const nlohmann::json& g
   return notes;
 }
 
-const char* server_usage() {
-  return R"(cutaway-server: serve volumes to browser and scripted clients over WebSocket
+std::string server_usage() {
+  std::string text = R"(cutaway-server: serve volumes to browser and scripted clients over WebSocket
 
   --port N               TCP port (default 8080; 0: any free port)
   --bind ADDR            address to listen on (default 127.0.0.1)
@@ -233,10 +233,19 @@ const char* server_usage() {
                          "data": "volumes", "gpu_memory_budget_mib": 4096, ...}; relative paths
                          are the file's; flags given as well override the file
 
-  Old names still work, with a warning: gpu-memory-budget and memory-budget, pacs,
-  pacs-cache-mb, pacs-timeout, idle-timeout, render-timeout, drain-seconds and
-  handshake-timeout (as flags and, with _ for -, as config keys), and allow_origins.
+  Old names still work, with a warning (as flags with - for _, and as config keys):
 )";
+  // From the table itself, so the help cannot miss a rename.
+  std::string line = " ";
+  for (const auto& [old_key, new_key] : renamed_settings()) {
+    const std::string item = " " + old_key + " (" + new_key + ")";
+    if (line.size() + item.size() > 98) {
+      text += line + "\n";
+      line = " ";
+    }
+    line += item;
+  }
+  return text + line + "\n";
 }
 
 std::string start_scene_request(const nlohmann::json& scene) {

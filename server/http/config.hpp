@@ -39,7 +39,7 @@ const std::map<std::string, std::string>& renamed_settings();
 std::vector<std::string> apply_config(ServerConfig& cfg, const nlohmann::json& doc, const std::string& base_dir);
 
 // cutaway-server's --help.
-const char* server_usage();
+std::string server_usage();
 
 // The request every new session starts with, from a scene document.
 std::string start_scene_request(const nlohmann::json& scene);
