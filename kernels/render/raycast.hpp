@@ -325,9 +325,12 @@ inline constexpr double kOpaqueDepth = 2.0;
 // fell, in rings. There the colour is the mean over the front part of the range that holds the
 // first unit of optical depth, found by bisection in the integral table (once per ray: the ray
 // ends there); `depth_per_unit` is the segment's length times its opacity multiplier.
-template <class R>
+// kDeferOpaque: an opaque segment is only reported (*deferred true, the front not moved) for the
+// caller to classify again without kDeferOpaque, so that a batch's unrolled segments carry no
+// copy of the bisection (half the pre-integrated kernel's code: docs/PERFORMANCE.md).
+template <bool kDeferOpaque = false, class R>
 CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R>& s, const LutEntry<R>* lut, R vb,
-                                            R depth_per_unit) {
+                                            R depth_per_unit, bool* deferred = nullptr) {
   const LutEntry<R>* pairs = fp.lut + fp.pre_offset + 2 * (lut - fp.lut);
   if (s.front_lut != lut) {
     s.front_u = table_index(fp, s.vf);
@@ -354,7 +357,13 @@ CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R
                 integral_ok ? (I.g - Ai.g) * inv_ds : R(0.5) * (A.g + P.g),
                 integral_ok ? (I.b - Ai.b) * inv_ds : R(0.5) * (A.b + P.b),
                 integral_ok ? ds * (ds * q) : R(0.5) * (A.sigma + P.sigma)};
-  if (integral_ok && e.sigma * depth_per_unit > R(kOpaqueDepth)) {
+  const bool opaque = integral_ok && e.sigma * depth_per_unit > R(kOpaqueDepth);
+  if constexpr (kDeferOpaque) {
+    if (opaque) {
+      *deferred = true;
+      return e;
+    }
+  } else if (opaque) {
     // Optical depth from the front to index u: (S(u) - S(ua)) (depth_per_unit / du).
     const R k = depth_per_unit / du;
     R lo = ua, hi = ub;
@@ -387,9 +396,11 @@ CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R
 // the label there picks (false: the sample belongs to no part of this group). Post
 // classification reads the value v sampled at p; pre-integrated (kPre: fp.pre_offset, never for
 // MIP's one value) the ray's front s.vf and v at the segment's end (classify_segment, which
-// moves the front to v).
-template <bool kLabels, bool kPre, class R>
-CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, RayState<R>& s, Vec3<R> p, R v, R len, LutEntry<R>& e) {
+// moves the front to v; with kDeferOpaque an opaque segment returns true with *deferred set and
+// e unset, for the caller to classify it again without).
+template <bool kLabels, bool kPre, bool kDeferOpaque = false, class R>
+CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, RayState<R>& s, Vec3<R> p, R v, R len, LutEntry<R>& e,
+                           bool* deferred = nullptr) {
   const LutEntry<R>* lut = s.lut;
   R opacity = s.opacity;
   int part = s.part;
@@ -404,8 +415,12 @@ CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, RayState<R>& s, Vec3<R> p, 
     lut = fp.lut + rp.lut * fp.lut_size;
     opacity = rp.opacity;
   }
-  if constexpr (kPre) e = classify_segment(fp, s, lut, v, len * opacity);
-  else e = classify(fp, lut, v);
+  if constexpr (kPre) {
+    e = classify_segment<kDeferOpaque>(fp, s, lut, v, len * opacity, deferred);
+    if (kDeferOpaque && *deferred) return true;
+  } else {
+    e = classify(fp, lut, v);
+  }
   e.sigma = e.sigma * opacity;
   // A part's own colour replaces the table's (uniform per frame: no cost where no part has one).
   if (fp.part_colors && part >= 0) {
@@ -643,15 +658,36 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
     }
     int taken = 0;
     bool done = false;
+    // Pre-integration: an opaque segment (classify_segment) is held and the batch stops there;
+    // it is classified again with its colour's bisection once, after the unrolled loop (its
+    // geometry and value recomputed there rather than kept in registers), and the next iteration
+    // takes the batch's later segments again (a few times per ray: each such segment leaves at
+    // most e^-2 of the light).
+    bool held = false;
 #if defined(__CUDA_ARCH__)
 #pragma unroll
 #endif
     for (int i = 0; i < kBatch; ++i) {
-      if (ok[i] && !done) {
+      if (ok[i] && !done && !held) {
         ++taken;
         const Vec3<R> q = s.o + s.d * mid[i];
         LutEntry<R> e;
-        if (medium<kLabels, kPre>(fp, s, q, v[i], len[i], e)) done = composite<kShade>(fp, sampler, e, len[i], q, s);
+        bool opaque = false;
+        if (medium<kLabels, kPre, kPre>(fp, s, q, v[i], len[i], e, &opaque)) {
+          if (kPre && opaque) held = true;
+          else {
+            done = composite<kShade>(fp, sampler, e, len[i], q, s);
+          }
+        }
+      }
+    }
+    if constexpr (kPre) {
+      if (held) {  // the batch's last segment taken
+        const R ha = taken == 1 ? s.sa : s.base + R(s.j + taken - 1) * dt, hb = segment_end(s, dt, taken);
+        const Vec3<R> q = s.o + s.d * (R(0.5) * (ha + hb));
+        LutEntry<R> e;
+        if (medium<kLabels, true>(fp, s, q, sampler(s.o + s.d * hb), hb - ha, e))
+          done = composite<kShade>(fp, sampler, e, hb - ha, q, s);
       }
     }
     s.samples += std::uint32_t(taken);
