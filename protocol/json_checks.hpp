@@ -61,20 +61,22 @@ class DeprecationNotes {
 
 // The value of object j's field `name`, or of its old spelling `old_name` (with a note), and the
 // key it was under (for error paths); empty where neither is given. Both given: an error naming
-// the old one. `field` is j's path ("" for the request itself).
+// the old one. `field` is j's path ("" for the request itself); `hint`, where given, ends the
+// note (an old name whose meaning a reader may mistake).
 struct Named {
   const json* value = nullptr;
   const char* key = nullptr;
   explicit operator bool() const { return value != nullptr; }
   const json& operator*() const { return *value; }
 };
-inline Named renamed(const json& j, const std::string& field, const char* name, const char* old_name) {
+inline Named renamed(const json& j, const std::string& field, const char* name, const char* old_name,
+                     const char* hint = nullptr) {
   auto path = [&](const char* k) { return field.empty() ? std::string(k) : field + "." + k; };
   const auto now = j.find(name), old = j.find(old_name);
   if (old == j.end()) return now == j.end() ? Named{} : Named{&*now, name};
   if (now != j.end()) throw ProtocolError(path(old_name), std::string("give ") + name + " only (" + old_name + " is its old name)");
   if (DeprecationNotes* n = DeprecationNotes::current())
-    n->notes.push_back(path(old_name) + " is deprecated: use " + name);
+    n->notes.push_back(path(old_name) + " is deprecated: use " + name + (hint ? std::string(" (") + hint + ")" : ""));
   return Named{&*old, old_name};
 }
 

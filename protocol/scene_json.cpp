@@ -331,7 +331,7 @@ ScenePart part_from_json(const json& j, const std::string& f, const Volume& v) {
 }  // namespace
 
 void layout_from_json(const json& l, const std::string& field, ExplodeSpec& ex, int& select_label) {
-    only_keys(l, field, {"explode", "view", "spacing", "return", "factor", "select", "constraints"});
+    only_keys(l, field, {"distance", "explode", "view", "spacing", "return", "progress", "factor", "select", "constraints"});
     if (l.contains("constraints")) {
       const json& cs = l["constraints"];
       if (!cs.is_array() || cs.size() > std::size_t(kMaxParts)) bad(field + ".constraints", "must be an array");
@@ -355,11 +355,14 @@ void layout_from_json(const json& l, const std::string& field, ExplodeSpec& ex, 
       }
     }
     LayoutCoefficients& k = ex.k;
-    if (l.contains("explode")) k.explode = number(l["explode"], field + ".explode", 0, 2);
+    // distance and progress were explode and factor: "explode": 1 read as a force left every part
+    // at rest for a reader who meant the explosion itself (issue 24).
+    if (const Named d = renamed(l, field, "distance", "explode", "how far a part moves; the explosion's progress is progress"))
+      k.distance = number(*d, field + "." + d.key, 0, 2);
     if (l.contains("view")) k.view = number(l["view"], field + ".view", 0, 10);
     if (l.contains("spacing")) k.spacing = number(l["spacing"], field + ".spacing", 0, 10);
     if (l.contains("return")) k.ret = number(l["return"], field + ".return", 0.25, 10);
-    if (l.contains("factor")) k.factor = number(l["factor"], field + ".factor", 0, 1);
+    if (const Named f = renamed(l, field, "progress", "factor")) k.progress = number(*f, field + "." + f.key, 0, 1);
     if (l.contains("select") && !l["select"].is_null()) {
       const json& sel = l["select"];
       only_keys(sel, field + ".select", {"part", "label"});
@@ -506,7 +509,7 @@ json to_json(const CutSpec& cut) {
 
 json layout_to_json(const ExplodeSpec& ex, int select_label) {
   const LayoutCoefficients& k = ex.k;
-  json l = {{"explode", k.explode}, {"view", k.view}, {"spacing", k.spacing}, {"return", k.ret}, {"factor", k.factor}};
+  json l = {{"distance", k.distance}, {"view", k.view}, {"spacing", k.spacing}, {"return", k.ret}, {"progress", k.progress}};
   if (ex.selected >= 0) l["select"] = {{"part", ex.selected}};
   else if (select_label > 0) l["select"] = {{"label", select_label}};
   if (!ex.constraints.empty()) {

@@ -89,7 +89,7 @@ async def run(port, size, target_fps, seconds, still_quality):
         for t, f in [("hello", {"version": 1, "client": "bench-heavy-scene"}), ("size", {"width": w, "height": h}),
                      ("quality", {"interactive": interactive, "still": {"preset": still_quality}, "idle_s": 0.3}),
                      ("open_volume", {"name": "ch2.nii.gz", "labels": "aal.nii.gz"}),
-                     ("cut", {"cut": {"labels": True}}), ("layout", {"layout": {"factor": 1}, "animation_s": 0})]:
+                     ("cut", {"cut": {"labels": True}}), ("layout", {"layout": {"progress": 1}, "animation_s": 0})]:
             _, fut = await request(t, **f)
             await asyncio.wait_for(fut, 120)
         await asyncio.wait_for(still_seen.wait(), 120)

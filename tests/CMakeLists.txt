@@ -39,6 +39,8 @@ endfunction()
 
 # The protocol's JSON Schema against PROTOCOL.md's examples (Debian's python3-jsonschema).
 cutaway_python_test(ProtocolSchema 60 check_protocol_schema.py)
+# cutaway-render's flags, new and old spellings, against the scene document they make (issue 24).
+cutaway_python_test(RenderCli 120 check_render_cli.py $<TARGET_FILE:cutaway-render>)
 # The Python client (protocol/python, python3-websockets) against the real server.
 cutaway_python_test(PythonClient 300 test_python_client.py $<TARGET_FILE:cutaway-server>)
 # Three servers behind Debian's HAProxy routed as deploy/k8s routes: spread, affinity, full, drain.

@@ -92,7 +92,7 @@ def valid_request(rng, i):
         if r() < 0.3:
             m["context_opacity"] = r()
     elif t == "layout":
-        m["layout"] = {"explode": r() * 2, "factor": r()}
+        m["layout"] = {"distance": r() * 2, "progress": r()}
         if r() < 0.3:
             m["layout"]["select"] = {"part": rng.randint(0, 5)}
         m["animation_s"] = rng.choice([0, 0.2, 1.0, 3.0])

@@ -88,7 +88,7 @@ bad = [
     {"type": "still"},
     {"id": 1, "type": "size", "width": 9000, "height": 10},
     {"id": 1, "type": "cut", "cut": {"slabs": {"axis": "w", "count": 2}}},
-    {"id": 1, "type": "layout", "layout": {"factor": 2}},
+    {"id": 1, "type": "layout", "layout": {"progress": 2}},
     {"id": 1, "type": "pick", "x": 1.5, "y": 0},
     {"id": 1, "type": "set_scene", "scene": {"volume": "phantom:64", "colour": 1}},
     {"type": "error", "id": 1, "code": "oops", "field": "x", "message": "y"},

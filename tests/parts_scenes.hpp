@@ -38,7 +38,7 @@ inline Scene aal_scene(int size, double factor, double context) {
   CutSpec cut;
   cut.by_label = true;
   ExplodeSpec ex;
-  ex.k.factor = factor;
+  ex.k.progress = factor;
   const Camera start = orbit_camera(ch2->geometry(), 20, 15, 1.0);
   s.parts = explode_parts(*ch2, aal.get(), cut, ex, start.position).parts;
   s.camera = orbit_camera(parts_extent(*ch2, aal.get(), s.parts), 20, 15, 1.0);
@@ -53,7 +53,7 @@ inline Scene plane_cut_phantom_scene(int size) {
   CutSpec cut;
   cut.planes = {{{0, 0, 0}, {1, 0, 0}}, {{0, 0, 0}, {0, 1, 0.3}}};
   ExplodeSpec ex;
-  ex.k.factor = 1;
+  ex.k.progress = 1;
   s.parts = explode_parts(*s.volume, nullptr, cut, ex, s.camera.position).parts;
   s.parts[1].visible = false;
   s.context_opacity = 0.2;
@@ -71,7 +71,7 @@ void render_exploding_slabs(RendererT& r, int axis, int slabs, int repeat) {
   cut.slab_axis = axis, cut.slabs = slabs;
   ExplodeSpec ex;
   for (double f : {0.0, 0.5, 1.0}) {
-    ex.k.factor = f;
+    ex.k.progress = f;
     s.parts = explode_parts(*s.volume, nullptr, cut, ex, s.camera.position).parts;
     for (int i = 0; i < repeat; ++i) r.render(s);
   }

@@ -190,7 +190,7 @@ TEST(CudaParts, AgreeWithTheCpu) {
   CutSpec cut;
   cut.slab_axis = 2, cut.slabs = 32;
   ExplodeSpec ex;
-  ex.k.factor = 0.7;
+  ex.k.progress = 0.7;
   slabs.parts = explode_parts(*slabs.volume, nullptr, cut, ex, slabs.camera.position).parts;
   scenes.push_back({"32 slabs", slabs});
   if (test::file_exists(std::string(test::kMricron) + "aal.nii.gz")) {

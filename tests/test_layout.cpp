@@ -24,13 +24,13 @@ LayoutProblem grid_problem(int nx, int ny, int nz) {
       for (int i = 0; i < nx; ++i)
         p.bodies.push_back({{(i + 0.5) * 200.0 / nx - 100, (j + 0.5) * 200.0 / ny - 100, (k + 0.5) * 200.0 / nz - 100},
                             0.5 * std::sqrt(std::pow(200.0 / nx, 2) + std::pow(200.0 / ny, 2) + std::pow(200.0 / nz, 2))});
-  p.k.factor = 1;
+  p.k.progress = 1;
   return p;
 }
 
 TEST(Layout, ExplodeZeroLeavesEveryPartAtRest) {
   LayoutProblem p = grid_problem(2, 2, 2);
-  p.k.factor = 0;
+  p.k.progress = 0;
   const LayoutResult r = solve_layout(p);
   EXPECT_TRUE(r.converged);
   for (const auto& o : r.offsets) EXPECT_EQ(length(o), 0.0);
@@ -53,7 +53,7 @@ TEST(Layout, CoincidentCentresSeparateDeterministically) {
   p.scale = 100;
   for (int i = 0; i < 6; ++i) p.bodies.push_back({{5, 5, 5}, 8});
   p.volume_center = {5, 5, 5};
-  p.k.factor = 1;
+  p.k.progress = 1;
   const LayoutResult a = solve_layout(p), b = solve_layout(p);
   ASSERT_TRUE(a.converged);
   for (std::size_t i = 0; i < a.offsets.size(); ++i) {
@@ -119,9 +119,9 @@ TEST(Layout, ValidationAndAnimation) {
   p.k.ret = 0;
   EXPECT_THROW(solve_layout(p), InvalidArgument);
   p.k.ret = 1;
-  p.k.factor = 1.5;
+  p.k.progress = 1.5;
   EXPECT_THROW(solve_layout(p), InvalidArgument);
-  p.k.factor = 1;
+  p.k.progress = 1;
   p.selected = 7;
   EXPECT_THROW(solve_layout(p), InvalidArgument);
   const std::vector<Vec3d> a = {{0, 0, 0}}, b = {{10, 0, 0}};
@@ -137,7 +137,7 @@ TEST(ExplodedView, SolvesOnlyWhenItsInputsChangeAndAnimates) {
   ExplodedView view(v, nullptr, cut);
   view.set_animation(1.0);
   ExplodeSpec ex;
-  ex.k.factor = 1;
+  ex.k.progress = 1;
   const Vec3d eye{0, -300, 0};
   EXPECT_TRUE(view.set_layout(ex, eye, 0.0));
   EXPECT_FALSE(view.set_layout(ex, eye, 0.1));                  // nothing changed
@@ -161,7 +161,7 @@ TEST(ExplodedView, SolvesOnlyWhenItsInputsChangeAndAnimates) {
   EXPECT_EQ(view.solves(), 3u);
   // A new layout mid-animation starts from where the parts are, not from where they were going.
   const double before = view.parts_at(2.2)[4].offset.z;
-  ex.k.factor = 0;
+  ex.k.progress = 0;
   EXPECT_TRUE(view.set_layout(ex, eye, 2.2));
   EXPECT_NEAR(view.parts_at(2.2)[4].offset.z, before, 1e-9);
   EXPECT_NEAR(view.parts_at(3.2)[4].offset.z, 0, 1e-9);

@@ -30,7 +30,7 @@ std::vector<json> examples() {
       {{"id", 9}, {"type", "window"}, {"width", 400.0}, {"level", 40.0}},
       {{"id", 10}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}}},
       {{"id", 11}, {"type", "parts"}, {"parts", {{{"part", 1}, {"visible", false}}}}, {"context_opacity", 0.1}},
-      {{"id", 12}, {"type", "layout"}, {"layout", {{"explode", 0.5}, {"view", 0.0}, {"spacing", 1.0}, {"return", 1.0}, {"factor", 1.0}, {"select", {{"part", 2}}}}}, {"animation_s", 0.4}},
+      {{"id", 12}, {"type", "layout"}, {"layout", {{"distance", 0.5}, {"view", 0.0}, {"spacing", 1.0}, {"return", 1.0}, {"progress", 1.0}, {"select", {{"part", 2}}}}}, {"animation_s", 0.4}},
       {{"id", 13}, {"type", "quality"}, {"interactive", {{"preset", "interactive"}}}, {"idle_s", 0.3}},
       {{"id", 14}, {"type", "size"}, {"width", 1024}, {"height", 768}, {"device_pixel_ratio", 2.0}},
       {{"id", 15}, {"type", "still"}},
@@ -147,7 +147,7 @@ TEST(Messages, EveryTypeParsesAndRoundTrips) {
   }
   const Request s = parse_request(ex[13].dump());
   EXPECT_EQ(std::get<SetSize>(s.body).width, 1024);
-  EXPECT_DOUBLE_EQ(std::get<SetLayout>(parse_request(ex[11].dump()).body).layout.k.factor, 1.0);
+  EXPECT_DOUBLE_EQ(std::get<SetLayout>(parse_request(ex[11].dump()).body).layout.k.progress, 1.0);
 }
 
 struct Bad {
@@ -181,7 +181,9 @@ TEST(Messages, BadInputNamesTheFieldAndKeepsTheId) {
       {R"({"id":7,"type":"size","width":100000,"height":10})", 7, "width"},
       {R"({"id":7,"type":"size","width":5000,"height":10,"device_pixel_ratio":4})", 7, "device_pixel_ratio"},
       {R"({"id":7,"type":"cut","cut":{"slabs":{"axis":"q","count":2}}})", 7, "cut.slabs.axis"},
-      {R"({"id":7,"type":"layout","layout":{"factor":3}})", 7, "layout.factor"},
+      {R"({"id":7,"type":"layout","layout":{"progress":3}})", 7, "layout.progress"},
+      {R"({"id":7,"type":"layout","layout":{"factor":3}})", 7, "layout.factor"},  // the old name's path
+      {R"({"id":7,"type":"layout","layout":{"explode":1,"distance":1}})", 7, "layout.explode"},
       {R"({"id":7,"type":"quality","still":{"step":-1}})", 7, "still.step"},
       {R"({"id":7,"type":"set_scene","scene":{"size":[0,1]}})", 7, "scene.size[0]"},
       {R"({"id":7,"type":"open_volume","name":""})", 7, "name"},

@@ -132,7 +132,7 @@ TEST(SceneJson, CutsLayoutsAndParts) {
   const VolumePtr v = open_volume("phantom:48");
   json j = {{"volume", "phantom:48"},
             {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}},
-            {"layout", {{"factor", 1}, {"select", {{"part", 2}}}}},
+            {"layout", {{"progress", 1}, {"select", {{"part", 2}}}}},
             {"parts", {{{"part", 0}, {"visible", false}}, {{"part", 3}, {"opacity", 0.5}}}},
             {"context", {{"opacity", 0.1}}}};
   Scene s = make_scene(scene_document_from_json(j), v);
@@ -160,7 +160,7 @@ TEST(SceneJson, CutsLayoutsAndParts) {
   jc["layout"]["constraints"] = {{{"part", 1}, {"pin", true}, {"axis", {1, 0, 0}}}};
   EXPECT_EQ(field_of([&] { scene_document_from_json(jc); }), "scene.layout.constraints[0]");
 
-  EXPECT_EQ(field_of([&] { make_scene(scene_document_from_json(json{{"layout", {{"factor", 1}}}}), v); }), "scene.layout");
+  EXPECT_EQ(field_of([&] { make_scene(scene_document_from_json(json{{"layout", {{"progress", 1}}}}), v); }), "scene.layout");
   EXPECT_EQ(field_of([&] { scene_document_from_json(json{{"cut", {{"slabs", {{"axis", "w"}, {"count", 2}}}}}}); }),
             "scene.cut.slabs.axis");
   EXPECT_EQ(field_of([&] { scene_document_from_json(json{{"cut", {{"slabs", {{"axis", "x"}, {"count", 1000}}}}}}); }),

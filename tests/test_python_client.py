@@ -62,7 +62,7 @@ try:
         except CutawayError as e:
             check(e.field == "factor" and e.code == "invalid" and "0.001" in e.message, f"zoom(0) raises CutawayError naming the field ({e})")
         check(c.cut({"slabs": {"axis": "z", "count": 3}}) == 3, "cut into 3 slabs")
-        c.layout(factor=1, animation_s=0)
+        c.layout(progress=1, animation_s=0)
         c.parts(colors="table", parts=[{"part": 1, "color": [0, 0.5, 1]}])
         scene = c.get_scene()
         check(scene["cut"]["slabs"]["count"] == 3, "get_scene keeps the cut")

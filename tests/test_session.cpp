@@ -63,9 +63,21 @@ TEST(Session, OldFieldNamesStillApplyAndTheAckListsThem) {
   a = f.send({{"id", 5}, {"type", "quality"}, {"idle_s", 0.7}});
   EXPECT_EQ(a["type"], "ack");
   EXPECT_FALSE(a.contains("deprecated"));
-  a = f.send({{"id", 6}, {"type", "layout"}, {"layout", {{"factor", 0}}}, {"animation", 0}, {"animation_s", 0}});
+  a = f.send({{"id", 6}, {"type", "layout"}, {"layout", {{"progress", 0}}}, {"animation", 0}, {"animation_s", 0}});
   EXPECT_EQ(a["type"], "error");
   EXPECT_EQ(a["field"], "animation");
+  // The layout's progress and distance were factor and explode; "explode" was never the explosion
+  // itself, and its note says so.
+  ASSERT_EQ(f.send({{"id", 7}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 3}}}}}})["type"], "ack");
+  a = f.send({{"id", 8}, {"type", "layout"}, {"layout", {{"explode", 1.5}, {"factor", 0.25}}}, {"animation_s", 0}});
+  ASSERT_EQ(a["type"], "ack") << a;
+  EXPECT_EQ(a["deprecated"],
+            json::array({"layout.explode is deprecated: use distance (how far a part moves; the explosion's progress is progress)",
+                         "layout.factor is deprecated: use progress"}));
+  const json l = f.send({{"id", 9}, {"type", "get_scene"}})["result"]["scene"]["layout"];
+  EXPECT_EQ(l["distance"], 1.5);
+  EXPECT_EQ(l["progress"], 0.25);
+  EXPECT_FALSE(l.contains("explode") || l.contains("factor")) << l;
 }
 
 TEST(Session, HelloAnnouncesVersionAndCapabilities) {
@@ -360,7 +372,7 @@ TEST(Session, BadRequestsChangeNothing) {
   const std::vector<json> bad = {
       {{"id", 3}, {"type", "camera"}, {"camera", {{"orbit", {{"azimuth", "left"}}}}}},
       {{"id", 4}, {"type", "transfer_function"}, {"transfer_function", {{"preset", "Nope"}}}},
-      {{"id", 5}, {"type", "layout"}, {"layout", {{"factor", 1}}}},  // no cut yet
+      {{"id", 5}, {"type", "layout"}, {"layout", {{"progress", 1}}}},  // no cut yet
       {{"id", 6}, {"type", "zoom"}, {"factor", -2}},
       {{"id", 7}, {"type", "open_volume"}, {"name", "../../etc/passwd"}},
       {{"id", 8}, {"type", "set_scene"}, {"scene", {{"volume", "/etc/passwd"}}}},
@@ -416,7 +428,7 @@ TEST(Session, CutsLayoutAndPartsAnimateAndSaveRestore) {
   Fixture f;
   f.open();
   EXPECT_EQ(f.send({{"id", 2}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}}})["result"]["parts"], 4);
-  f.send({{"id", 3}, {"type", "layout"}, {"layout", {{"factor", 1}}}, {"animation_s", 0.5}});
+  f.send({{"id", 3}, {"type", "layout"}, {"layout", {{"progress", 1}}}, {"animation_s", 0.5}});
   f.send({{"id", 4}, {"type", "parts"}, {"parts", {{{"part", 0}, {"visible", false}}}}});
   EXPECT_EQ(f.send({{"id", 5}, {"type", "parts"}, {"parts", {{{"part", 9}}}}})["field"], "parts[0].part");
   const FrameJob a = f.s.take_frame(f.now);
@@ -469,7 +481,7 @@ TEST(Session, PickThenSelectThePartUnderThePointer) {
   // The corner of the view shows background.
   EXPECT_EQ(f.send({{"id", 5}, {"type", "pick"}, {"x", 0.0}, {"y", 0.0}})["result"]["part"], -1);
   EXPECT_EQ(f.send({{"id", 6}, {"type", "pick"}, {"x", 2}, {"y", 0}})["field"], "x");
-  EXPECT_EQ(f.send({{"id", 7}, {"type", "layout"}, {"layout", {{"factor", 1}, {"select", {{"part", p["part"]}}}}}})["type"], "ack");
+  EXPECT_EQ(f.send({{"id", 7}, {"type", "layout"}, {"layout", {{"progress", 1}, {"select", {{"part", p["part"]}}}}}})["type"], "ack");
 }
 
 // A box cut-away: the box is part 0, its outside six more; hiding the box opens the view.
@@ -484,7 +496,7 @@ TEST(Session, BoxAndBlockCutsFromJson) {
   EXPECT_EQ(scene["parts"].size(), 7u);
   Session other(f.catalog);
   ASSERT_EQ(other.handle_text(msg({{"id", 1}, {"type", "set_scene"}, {"scene", scene}}), f.now)["type"], "ack");
-  EXPECT_EQ(other.handle_text(msg({{"id", 2}, {"type", "layout"}, {"layout", {{"factor", 1}}}}), f.now)["type"], "ack");
+  EXPECT_EQ(other.handle_text(msg({{"id", 2}, {"type", "layout"}, {"layout", {{"progress", 1}}}}), f.now)["type"], "ack");
   EXPECT_EQ(other.take_frame(f.now).scene.parts.size(), 7u);
   EXPECT_EQ(f.send({{"id", 4}, {"type", "cut"}, {"cut", {{"block", {{"start", {0, 0, 0}}, {"size", {8, 8, 8}}}}}}})["result"]["parts"].get<int>() >= 2, true);
   const json tilted = f.send({{"id", 5}, {"type", "cut"}, {"cut", {{"box", {{"center", {0, 0, 0}}, {"size", {10, 10, 10}},
@@ -500,13 +512,13 @@ TEST(Session, BoxAndBlockCutsFromJson) {
 TEST(Session, ASceneWithACutCanBeLaidOutAfterSetScene) {
   Fixture f;
   const json doc = {{"volume", "phantom:32"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 3}}}}},
-                    {"layout", {{"factor", 1}}}, {"parts", {{{"part", 1}, {"visible", false}}}}};
+                    {"layout", {{"progress", 1}}}, {"parts", {{{"part", 1}, {"visible", false}}}}};
   ASSERT_EQ(f.send({{"id", 1}, {"type", "set_scene"}, {"scene", doc}})["type"], "ack");
   const FrameJob a = f.s.take_frame(f.now);
   ASSERT_EQ(a.scene.parts.size(), 3u);
   EXPECT_FALSE(a.scene.parts[1].visible);
   EXPECT_GT(std::abs(a.scene.parts[2].offset.z), 1.0);  // laid out at once, not animated from rest
-  EXPECT_EQ(f.send({{"id", 2}, {"type", "layout"}, {"layout", {{"factor", 0}}}})["type"], "ack");
+  EXPECT_EQ(f.send({{"id", 2}, {"type", "layout"}, {"layout", {{"progress", 0}}}})["type"], "ack");
   EXPECT_EQ(f.send({{"id", 3}, {"type", "parts"}, {"parts", {{{"part", 1}, {"visible", true}}}}})["type"], "ack");
 }
 
@@ -816,7 +828,7 @@ TEST(Session, ACutAtRestIsOneFrameNotABurst) {
   f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 2}});
   EXPECT_FALSE(f.s.frame_due(f.now + 50'000)) << "no burst of identical frames";
   // A layout that moves the parts does animate.
-  ASSERT_EQ(f.send({{"id", 5}, {"type", "layout"}, {"layout", {{"factor", 1}}}, {"animation_s", 0.5}})["type"], "ack");
+  ASSERT_EQ(f.send({{"id", 5}, {"type", "layout"}, {"layout", {{"progress", 1}}}, {"animation_s", 0.5}})["type"], "ack");
   f.s.take_frame(f.now);
   f.send({{"id", 6}, {"type", "frame_ack"}, {"frame", 3}});
   EXPECT_TRUE(f.s.frame_due(f.now + 50'000)) << "moving parts stream frames";
@@ -856,7 +868,7 @@ TEST(Session, TheSelectedPartIsTintedInTheFramesOnly) {
   Fixture f;
   f.open();
   ASSERT_EQ(f.send({{"id", 2}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 3}}}}}})["result"]["parts"], 3);
-  ASSERT_EQ(f.send({{"id", 3}, {"type", "layout"}, {"layout", {{"factor", 1}, {"select", {{"part", 1}}}}}, {"animation_s", 0}})["type"], "ack");
+  ASSERT_EQ(f.send({{"id", 3}, {"type", "layout"}, {"layout", {{"progress", 1}, {"select", {{"part", 1}}}}}, {"animation_s", 0}})["type"], "ack");
   const FrameJob j = f.s.take_frame(f.now);
   ASSERT_EQ(j.scene.parts.size(), 3u);
   EXPECT_FALSE(j.scene.parts[0].transfer_function);
@@ -874,7 +886,7 @@ TEST(Session, TheSelectedPartIsTintedInTheFramesOnly) {
   const json doc = f.send({{"id", 4}, {"type", "get_scene"}})["result"]["scene"];
   EXPECT_EQ(doc.dump().find("(selected)"), std::string::npos) << doc["parts"].dump();
   f.send({{"id", 5}, {"type", "frame_ack"}, {"frame", j.header.frame}});
-  ASSERT_EQ(f.send({{"id", 6}, {"type", "layout"}, {"layout", {{"factor", 1}}}, {"animation_s", 0}})["type"], "ack");
+  ASSERT_EQ(f.send({{"id", 6}, {"type", "layout"}, {"layout", {{"progress", 1}}}, {"animation_s", 0}})["type"], "ack");
   const FrameJob k = f.s.take_frame(f.now);
   for (const ScenePart& p : k.scene.parts) EXPECT_FALSE(p.transfer_function);
 }

@@ -76,7 +76,7 @@ nlohmann::json run_parts_bench(const PartsBenchOptions& o) {
           cut.slabs = n;
         }
         ExplodeSpec ex;
-        ex.k.factor = f;
+        ex.k.progress = f;
         const Camera start = orbit_camera(ch2->geometry(), 30, 10, aspect);
         auto t0 = std::chrono::steady_clock::now();
         s.parts = cut_parts(*ch2, s.labels.get(), cut);

@@ -50,6 +50,14 @@ Args::Args(int argc, char** argv, const std::vector<std::string>& flags, const s
   }
 }
 
+bool Args::boolean(const std::string& name, bool fallback) const {
+  if (!has(name)) return fallback;
+  const std::string v = get(name);
+  if (v == "on" || v == "true" || v == "yes" || v == "1") return true;
+  if (v == "off" || v == "false" || v == "no" || v == "0") return false;
+  throw InvalidArgument("--" + name + " must be on or off (or true, false), not '" + v + "'");
+}
+
 std::string Args::get(const std::string& name, const std::string& fallback) const {
   const auto it = values_.find(name);
   return it == values_.end() ? fallback : it->second.back();

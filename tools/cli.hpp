@@ -20,6 +20,9 @@ class Args {
   std::string get(const std::string& name, const std::string& fallback = "") const;
   const std::vector<std::string>& all(const std::string& name) const;
   double number(const std::string& name, double fallback, double lo, double hi) const;
+  // on|off, true|false, yes|no or 1|0 (JSON's booleans and the words a shell user types); any
+  // other value is an error naming the option.
+  bool boolean(const std::string& name, bool fallback) const;
   // "WxH"
   void size(const std::string& name, int& w, int& h) const;
 

@@ -210,7 +210,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
     } else if (o_.script == "mixed" && k % 20 == 19 && cut_) {
       j["type"] = "layout";
       explode_ = explode_ > 0.5 ? 0.0 : 1.0;
-      j["layout"] = {{"factor", explode_}};
+      j["layout"] = {{"progress", explode_}};
       j["animation_s"] = 0.3;
     } else if (o_.script == "mixed" && k % 10 == 9) {
       j["type"] = "zoom";

@@ -33,7 +33,7 @@ const char* kUsage = R"(cutaway-render: render one frame of a volume to PNG or J
   --window W,L           window width and level applied to the preset
   --quality NAME         interactive | standard | high | reference (default standard)
   --step VOXELS          override the quality's step
-  --shading on|off       override the quality's shading
+  --shading on|off       override the quality's shading (true|false too)
   --classification C     post | pre-integrated | auto: override the quality's classification
   --size WxH             output size (default 512x512)
   --backend NAME         cpu | cuda | auto | reference (default auto)
@@ -44,14 +44,19 @@ const char* kUsage = R"(cutaway-render: render one frame of a volume to PNG or J
                          part per label
   --slabs AXIS:K         cut into K slabs along patient axis x, y or z
   --plane X,Y,Z,NX,NY,NZ cut by the plane through (X,Y,Z) mm with normal N (repeatable)
-  --explode F            explode factor in [0, 1] (default 0: parts at rest)
-  --select N             the part to explode from: a label with --labels, else a part index from 0
+  --progress F           how far the explosion has gone, in [0, 1] (the scene's layout.progress;
+                         default 0: parts at rest, 1: exploded)
+  --select-part N        the part to explode from, an index from 0
+  --select-label L       the part to explode from, by its label (with --labels)
   --hide LIST            comma-separated parts (labels with --labels, else indices) to hide
-  --context O            opacity of the context (hidden parts, unlisted labels) in [0, 10]
-                         (default 0: not drawn; 0.1 ghosts it)
+  --context-opacity O    opacity of the context (hidden parts, unlisted labels) in [0, 10]
+                         (the scene's context.opacity; default 0: not drawn; 0.1 ghosts it)
   --out FILE             .png or .jpg (default cutaway.png)
   --jpeg-quality Q       1..100 (default 90)
   --print-scene          print the scene document that was rendered
+
+Old names, still read with a warning: --explode (now --progress), --context (--context-opacity),
+--select (a label with --labels, else a part index: now --select-label or --select-part).
 )";
 
 }  // namespace
@@ -61,7 +66,8 @@ int main(int argc, char** argv) {
     const cli::Args a(argc, argv, {"help", "print-scene", "list-series"},
                       {"volume", "series", "phantom", "scene", "preset", "window", "quality", "step", "shading", "classification", "size",
                        "backend", "azimuth", "elevation", "projection", "out", "jpeg-quality", "labels", "slabs", "plane",
-                       "explode", "select", "hide", "context"});
+                       "progress", "select-part", "select-label", "select", "hide", "context-opacity"},
+                      {{"explode", "progress"}, {"context", "context-opacity"}});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;
@@ -88,7 +94,7 @@ int main(int argc, char** argv) {
     a.size("size", doc.width, doc.height);
     if (a.has("quality")) doc.quality = quality_from_json(nlohmann::json{{"preset", a.get("quality")}});
     if (a.has("step")) doc.quality.step_voxels = a.number("step", 0.5, 1e-3, 16);
-    if (a.has("shading")) doc.quality.shading = a.get("shading") == "on";
+    if (a.has("shading")) doc.quality.shading = a.boolean("shading", true);
     if (a.has("classification")) doc.quality.classification = classification_from_name(a.get("classification"));
 
     const VolumePtr volume = open_volume(doc.volume);
@@ -111,12 +117,20 @@ int main(int argc, char** argv) {
       }
       doc.cut = cut;
     }
-    if (a.has("explode")) doc.layout.k.factor = a.number("explode", 0, 0, 1);
+    if (a.has("progress")) doc.layout.k.progress = a.number("progress", 0, 0, 1);
+    if (int(a.has("select-part")) + int(a.has("select-label")) + int(a.has("select")) > 1)
+      throw InvalidArgument("give one of --select-part and --select-label");
     if (a.has("select")) {
+      std::fprintf(stderr, "cutaway-render: --select is deprecated, use --select-label (with --labels) or --select-part\n");
       if (doc.cut && doc.cut->by_label) doc.select_label = int(a.number("select", 1, 1, 65535));
       else doc.layout.selected = int(a.number("select", 0, 0, kMaxParts - 1));
     }
-    if (a.has("context")) doc.context_opacity = a.number("context", 0, 0, 10);
+    if (a.has("select-part")) doc.layout.selected = int(a.number("select-part", 0, 0, kMaxParts - 1));
+    if (a.has("select-label")) {
+      if (!(doc.cut && doc.cut->by_label)) throw InvalidArgument("--select-label needs a cut by label (--labels)");
+      doc.select_label = int(a.number("select-label", 1, 1, 65535));
+    }
+    if (a.has("context-opacity")) doc.context_opacity = a.number("context-opacity", 0, 0, 10);
     if (a.has("hide")) {
       if (!doc.cut) throw InvalidArgument("--hide needs a cut (--labels, --slabs or --plane)");
       if (!doc.parts.is_array()) doc.parts = nlohmann::json::array();

@@ -231,8 +231,8 @@ ExplodedView::ExplodedView(VolumePtr volume, VolumePtr labels, const CutSpec& cu
 bool ExplodedView::set_layout(const ExplodeSpec& ex, const Vec3d& eye, double now_s) {
   const LayoutCoefficients& a = ex.k;
   const LayoutCoefficients& b = spec_.k;
-  const bool same_inputs = solved_ && a.explode == b.explode && a.view == b.view && a.spacing == b.spacing &&
-                           a.ret == b.ret && a.factor == b.factor && ex.selected == spec_.selected &&
+  const bool same_inputs = solved_ && a.distance == b.distance && a.view == b.view && a.spacing == b.spacing &&
+                           a.ret == b.ret && a.progress == b.progress && ex.selected == spec_.selected &&
                            same_constraints(ex.constraints, spec_.constraints);
   // The eye only matters to the viewing force.
   const bool same_eye = a.view == 0 || (eye.x == eye_.x && eye.y == eye_.y && eye.z == eye_.z);

@@ -66,7 +66,7 @@ std::vector<LayoutBody> layout_bodies(const Volume& volume, const Volume* labels
 ExplodedParts explode_parts(const Volume& volume, const Volume* labels, const CutSpec& cut, const ExplodeSpec& ex,
                             const Vec3d& eye);
 
-// Sets offsets on parts already cut (a re-layout: a new factor, selection or camera). `start`
+// Sets offsets on parts already cut (a re-layout: a new progress, selection or camera). `start`
 // warm-starts from the previous layout.
 LayoutResult layout_parts(const Volume& volume, std::vector<ScenePart>& parts, const std::vector<LayoutBody>& bodies,
                           const ExplodeSpec& ex, const Vec3d& eye, const std::vector<Vec3d>* start = nullptr);

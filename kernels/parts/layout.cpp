@@ -53,11 +53,11 @@ Vec3d fallback_direction(int index) {
 }
 
 void validate(const LayoutProblem& p) {
-  in_range(p.k.explode, 0, 2, "explode");
+  in_range(p.k.distance, 0, 2, "distance");
   in_range(p.k.view, 0, 10, "view");
   in_range(p.k.spacing, 0, 10, "spacing");
   in_range(p.k.ret, 0.25, 10, "return");
-  in_range(p.k.factor, 0, 1, "factor");
+  in_range(p.k.progress, 0, 1, "progress");
   if (!(p.scale > 0) || !std::isfinite(p.scale)) throw InvalidArgument("layout.scale: must be positive");
   if (p.selected < -1 || p.selected >= int(p.bodies.size())) throw InvalidArgument("layout.selected: no such part");
   if (p.bodies.size() > 4096) throw InvalidArgument("layout: at most 4096 parts");
@@ -145,7 +145,7 @@ LayoutResult solve_layout(const LayoutProblem& p, const std::vector<Vec3d>* star
   const std::size_t n = p.bodies.size();
   LayoutResult r;
   r.offsets.assign(n, Vec3d{0, 0, 0});
-  const double f = p.k.factor;
+  const double f = p.k.progress;
   if (n == 0 || f == 0) {  // at rest: exactly zero, no iteration
     r.converged = true;
     return r;
@@ -155,7 +155,7 @@ LayoutResult solve_layout(const LayoutProblem& p, const std::vector<Vec3d>* star
   const Vec3d center = p.selected >= 0 ? p.bodies[std::size_t(p.selected)].rest_center : p.volume_center;
   for (std::size_t i = 0; i < n; ++i)
     if (int(i) != p.selected)
-      E.target[i] = away(p.bodies[i].rest_center, center, E.eps, int(i)) * (p.k.explode * f * p.scale);
+      E.target[i] = away(p.bodies[i].rest_center, center, E.eps, int(i)) * (p.k.distance * f * p.scale);
   // Constraints act on the gradient (and so on every step): axis and plane projections, pins.
   auto gradient = [&](const std::vector<Vec3d>& x, std::vector<Vec3d>& g) {
     const double e = E(x, &g);

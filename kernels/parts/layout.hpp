@@ -16,11 +16,13 @@
 namespace cutaway {
 
 struct LayoutCoefficients {
-  double explode = 0.5;  // k_e in [0, 2]: alone, a part moves k_e x factor x scale mm out
-  double view = 0;       // k_v in [0, 10]: clear the line of sight to the selection (0: off)
-  double spacing = 1;    // k_s in [0, 10]: keep bounding spheres apart
-  double ret = 1;        // k_r in [0.25, 10]: stiffness of the pull back to the rest position
-  double factor = 0;     // global explode factor in [0, 1]; 0 leaves every part at rest
+  // The scene document's names (protocol/SCENE.md): distance (was explode) and progress (was
+  // factor).
+  double distance = 0.5;  // k_e in [0, 2]: alone, a part moves k_e x progress x scale mm out
+  double view = 0;        // k_v in [0, 10]: clear the line of sight to the selection (0: off)
+  double spacing = 1;     // k_s in [0, 10]: keep bounding spheres apart
+  double ret = 1;         // k_r in [0.25, 10]: stiffness of the pull back to the rest position
+  double progress = 0;    // how far the explosion has gone, in [0, 1]; 0 leaves every part at rest
 };
 
 enum class Constraint : std::uint8_t { None, Axis, Plane, Pinned };

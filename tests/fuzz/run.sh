@@ -55,7 +55,7 @@ printf 'ObjectFileName: input.raw\nResolution: 2 2 2\nSliceThickness: 0.5 0.5 1\
 grep -E '^\{"id": ' "$root/protocol/PROTOCOL.md" >"$work/session/all.txt"
 n=0; while IFS= read -r line; do printf '%s\n' "$line" >"$work/session/r$n.txt"; n=$((n + 1)); done <"$work/session/all.txt"
 printf '%s\n' '{"id": 1, "type": "open_volume", "name": "phantom:24"}' '{"id": 2, "type": "size", "width": 32, "height": 32}' \
-  '{"id": 3, "type": "cut", "cut": {"slabs": {"axis": "z", "count": 3}}}' '{"id": 4, "type": "layout", "layout": {"factor": 1}}' \
+  '{"id": 3, "type": "cut", "cut": {"slabs": {"axis": "z", "count": 3}}}' '{"id": 4, "type": "layout", "layout": {"progress": 1}}' \
   '{"id": 5, "type": "orbit", "azimuth": 10, "elevation": 5}' '{"id": 6, "type": "get_scene"}' >"$work/session/scene.txt"
 # The inputs that ended b064a11: an unknown type cut inside a character, and 150,000 levels of nesting.
 printf '{"id":1,"type":"%s\xc3\xa9"}\n' "$(printf 'a%.0s' $(seq 63))" >"$work/session/utf8_cut.txt"

@@ -36,10 +36,10 @@ async function controlsMatchScene(page, when) {
   const tf = scene.transfer_function;
   const pts = tf.opacity;
   const win = tf.window ?? { width: pts[pts.length - 1][0] - pts[0][0], level: (pts[0][0] + pts[pts.length - 1][0]) / 2 };
-  const layout = scene.layout ?? { factor: 0, explode: 0.5, view: 0, spacing: 1, return: 1 };
+  const layout = scene.layout ?? { progress: 0, distance: 0.5, view: 0, spacing: 1, return: 1 };
   const dom = await page.evaluate(() => {
     const v = (id) => document.getElementById(id).value;
-    return { preset: v("preset"), ww: +v("ww"), wl: +v("wl"), factor: +v("explode"), explode: +v("k-explode"), view: +v("k-view"),
+    return { preset: v("preset"), ww: +v("ww"), wl: +v("wl"), progress: +v("progress"), distance: +v("k-distance"), view: +v("k-view"),
       spacing: +v("k-spacing"), ret: +v("k-return"), still: v("still-quality"), context: +v("context") };
   });
   const wrong = [];
@@ -50,8 +50,8 @@ async function controlsMatchScene(page, when) {
   // The fields round to the range's digits: within 0.5 % of the width.
   expectEq("window", dom.ww, win.width, 0.005);
   if (Math.abs(dom.wl - win.level) > 0.005 * win.width + 0.5) wrong.push(`level shows ${dom.wl}, the scene has ${win.level}`);
-  expectEq("explode", dom.factor, layout.factor, 0.01);
-  expectEq("explosion force", dom.explode, layout.explode, 0.03);
+  expectEq("explode (progress)", dom.progress, layout.progress, 0.01);
+  expectEq("explosion distance", dom.distance, layout.distance, 0.03);
   expectEq("viewing force", dom.view, layout.view, 0.01);
   expectEq("spacing", dom.spacing, layout.spacing, 0.01);
   expectEq("return force", dom.ret, layout.return, 0.03);
@@ -157,9 +157,9 @@ try {
   await settle(page);
   // A change the panel did not make (a script on the same session) shows in the panel: the
   // server pushes the scene (scene events); the client does not poll.
-  await page.evaluate(() => window.__cutawayRequest("layout", { layout: { factor: 0.42, spacing: 2.5 } }));
-  await page.waitForFunction(() => Math.abs(+document.getElementById("explode").value - 0.42) < 0.006, null, { timeout: 10000 }).catch(() => {});
-  const pushed = await page.evaluate(() => [+document.getElementById("explode").value, +document.getElementById("k-spacing").value, window.__cutaway.revision]);
+  await page.evaluate(() => window.__cutawayRequest("layout", { layout: { progress: 0.42, spacing: 2.5 } }));
+  await page.waitForFunction(() => Math.abs(+document.getElementById("progress").value - 0.42) < 0.006, null, { timeout: 10000 }).catch(() => {});
+  const pushed = await page.evaluate(() => [+document.getElementById("progress").value, +document.getElementById("k-spacing").value, window.__cutaway.revision]);
   check(Math.abs(pushed[0] - 0.42) < 0.006 && Math.abs(pushed[1] - 2.5) < 0.01 && pushed[2] > 0,
     `a change made elsewhere shows in the panel, pushed by the server (explode ${pushed[0]}, spacing ${pushed[1]}, revision ${pushed[2]})`);
   await settle(page);
@@ -325,7 +325,7 @@ try {
     // 50 % to hold the panel's frame rate, the view says it is refining, and the still (100 %)
     // replaces the drafts when the drag ends.
     check(await page.locator("#target-fps").inputValue() === "15", "the panel holds 15 frames/s while moving by default");
-    await page.locator("#explode").fill("1");
+    await page.locator("#progress").fill("1");
     await settle(page, 3000);
     // The still before the drag: over 2.5 s, the still after it is previewed; under 1.5 s, not.
     const stillMs = await page.evaluate(() => (window.__cutaway.lastHeader.renderEndUs - window.__cutaway.lastHeader.renderStartUs) / 1000);

@@ -60,17 +60,17 @@ try {
   await page.screenshot({ path: path.join(out, "2-dragged.png") });
 
   // Explode: at 0 the parts are together, at 1 they separate (the laid-out offsets grow).
-  const layoutFactor = () => page.evaluate(() => window.__cutaway.scene?.layout?.factor ?? -1);
-  await page.locator("#explode").fill("0");
+  const layoutProgress = () => page.evaluate(() => window.__cutaway.scene?.layout?.progress ?? -1);
+  await page.locator("#progress").fill("0");
   await settle(page);
   const together = await canvasInfo(page);
   await page.screenshot({ path: path.join(out, "3-explode-0.png") });
-  await page.locator("#explode").fill("1");
+  await page.locator("#progress").fill("1");
   await settle(page);
   const apart = await canvasInfo(page);
   await page.screenshot({ path: path.join(out, "4-explode-1.png") });
   check(difference(together, apart) > 0.02, `the explode slider moves the parts (difference ${difference(together, apart).toFixed(3)})`);
-  check((await layoutFactor()) === 1, "the session's layout factor is 1");
+  check((await layoutProgress()) === 1, "the session's layout progress is 1");
 
   // A preset.
   await page.locator("#preset").selectOption("CT-Bone");

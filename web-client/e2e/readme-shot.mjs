@@ -29,7 +29,7 @@ try {
   await page.locator("#part-colors").check(); // every region its own colour (the palette: aal.nii.txt has none)
   await page.locator("#context").fill("0.15");
   await page.locator("#context").dispatchEvent("change");
-  await page.locator("#explode").fill("0.8");
+  await page.locator("#progress").fill("0.8");
   await page.waitForTimeout(1000);
   await page.locator("#view").focus();
   await page.keyboard.press("r"); // reset the camera: frames the exploded parts

@@ -88,13 +88,13 @@ export function roundWindow(w: Window, range: [number, number]): Window {
 }
 
 // The values of the panel's controls for a scene: preset (the transfer function's name, or
-// "custom" for an edited one), window and level, the layout's factor and coefficients, the still
+// "custom" for an edited one), window and level, the layout's progress and coefficients, the still
 // quality, the context opacity.
 export interface Controls {
   preset: string;
   window: Window | null;
-  factor: number;
-  explode: number;
+  progress: number;
+  distance: number;
   view: number;
   spacing: number;
   ret: number;
@@ -110,8 +110,8 @@ export function controlsOfScene(scene: any): Controls {
   return {
     preset: TF_PRESETS.includes(name) ? name : "custom",
     window: windowOfTf(tf),
-    factor: num(l.factor, 0),
-    explode: num(l.explode, 0.5),
+    progress: num(l.progress, 0),
+    distance: num(l.distance, 0.5),
     view: num(l.view, 0),
     spacing: num(l.spacing, 1),
     ret: num(l.return, 1),

@@ -264,7 +264,7 @@ window.addEventListener("keydown", (e) => {
   else if (k === "r" || k === "R" || k === "0") void resetCamera();
   else if (/^[1-6]$/.test(k)) void orbitTo(STANDARD_VIEWS[+k - 1]);
   else if (k === "e" || k === "E") {
-    const el = $<HTMLInputElement>("explode");
+    const el = $<HTMLInputElement>("progress");
     el.value = String(clamp(+el.value + (e.shiftKey ? -0.1 : 0.1), 0, 1));
     el.dispatchEvent(new Event("input"));
   } else if (k === "p" || k === "P") setTool(tool === "plane" ? null : "plane");

@@ -33,9 +33,9 @@ onScene((scene) => {
   const setRange = (id: string, v: number) => {
     if (document.activeElement !== $(id)) $<HTMLInputElement>(id).value = String(v);
   };
-  setRange("explode", c.factor);
-  $("explode-out").textContent = c.factor.toFixed(2);
-  setRange("k-explode", c.explode);
+  setRange("progress", c.progress);
+  $("progress-out").textContent = c.progress.toFixed(2);
+  setRange("k-distance", c.distance);
   setRange("k-view", c.view);
   setRange("k-spacing", c.spacing);
   setRange("k-return", c.ret);
@@ -247,8 +247,8 @@ $("cut-box").addEventListener("click", async () => {
 
 function sendLayout(): Promise<any> {
   const layout: Record<string, Json> = {
-    factor: +$<HTMLInputElement>("explode").value,
-    explode: +$<HTMLInputElement>("k-explode").value,
+    progress: +$<HTMLInputElement>("progress").value,
+    distance: +$<HTMLInputElement>("k-distance").value,
     view: +$<HTMLInputElement>("k-view").value,
     spacing: +$<HTMLInputElement>("k-spacing").value,
     return: +$<HTMLInputElement>("k-return").value,
@@ -256,9 +256,9 @@ function sendLayout(): Promise<any> {
   if (app.selected >= 0) layout.select = { part: app.selected };
   return change("layout", { layout, animation_s: 0.3 });
 }
-for (const id of ["explode", "k-explode", "k-view", "k-spacing", "k-return"])
+for (const id of ["progress", "k-distance", "k-view", "k-spacing", "k-return"])
   $(id).addEventListener("input", () => {
-    $("explode-out").textContent = (+$<HTMLInputElement>("explode").value).toFixed(2);
+    $("progress-out").textContent = (+$<HTMLInputElement>("progress").value).toFixed(2);
     if (!app.parts.length) return;
     void sendLayout();
   });

@@ -52,18 +52,18 @@ test("the fields round to the digits the range needs", () => {
 test("every control's value comes from the scene document", () => {
   const scene = {
     transfer_function: { name: "CT-Muscle", opacity: [[-500, 0], [500, 1]], window: null },
-    layout: { explode: 0.35, view: 2, spacing: 3, return: 4, factor: 1 },
+    layout: { distance: 0.35, view: 2, spacing: 3, return: 4, progress: 1 },
     quality: { preset: "high" },
     context: { opacity: 0.25 },
   };
   assert.deepEqual(controlsOfScene(scene), {
-    preset: "CT-Muscle", window: { width: 1000, level: 0 }, factor: 1, explode: 0.35, view: 2, spacing: 3, ret: 4, still: "high",
+    preset: "CT-Muscle", window: { width: 1000, level: 0 }, progress: 1, distance: 0.35, view: 2, spacing: 3, ret: 4, still: "high",
     context: 0.25,
   });
   // No cut (no layout): the server's defaults; an edited transfer function is "custom".
   const plain = controlsOfScene({ transfer_function: { name: "edited", opacity: [[0, 0], [1, 1]] }, quality: { preset: "standard" } });
   assert.equal(plain.preset, "custom");
-  assert.deepEqual([plain.factor, plain.explode, plain.view, plain.spacing, plain.ret, plain.context], [0, 0.5, 0, 1, 1, 0]);
+  assert.deepEqual([plain.progress, plain.distance, plain.view, plain.spacing, plain.ret, plain.context], [0, 0.5, 0, 1, 1, 0]);
 });
 
 test("errors read in plain words by code, the server's text kept as the detail", () => {

@@ -347,7 +347,7 @@ class Client:
         return int(r.get("parts", 0))
 
     def layout(self, animation_s: Optional[float] = None, animation: Optional[float] = None, **layout: Any) -> None:
-        """layout(factor=1, explode=0.5, select={"part": 2}, animation_s=0.4). `animation` is the
+        """layout(progress=1, distance=0.5, select={"part": 2}, animation_s=0.4). `animation` is the
         old name of animation_s (deprecated)."""
         if animation is not None:
             warnings.warn("layout(animation=...) is deprecated: use animation_s", DeprecationWarning, stacklevel=2)
