@@ -8,7 +8,8 @@
 # (over the server under load), soak, fuzz (long libFuzzer runs on the spare cores, beside the rest),
 # bench (cutaway-bench's classification table with progressive stills, BENCH_VIEWS views at
 # 1024x1024), kernels (the kernel variants against each other, CUTAWAY_KERNEL), profile (Nsight
-# Compute over one post and one pre-integrated CT-AAA frame).
+# Compute over one post and one pre-integrated CT-AAA frame), sass (the unshaded kernels' SASS and
+# per-instruction executed counts).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-/tmp/out}
@@ -179,6 +180,37 @@ if [[ " $stages " == *" profile "* ]]; then
       --section InstructionStats build-dev/tools/cutaway-bench --backend cuda --size 1024x1024 --views 1 --repeat 4 \
       --volume phantom:256 --tf CT-AAA --quality standard --classification "$name" >"$OUT/ncu-$name.txt" 2>&1
     echo "ncu $name exit $?"; grep -E "Duration|Registers|Executed Ipc A|Issue Slots Busy|Achieved Occupancy|Avg. Active Threads|Warp Cycles Per Issued|Stall|Executed Instructions  " "$OUT/ncu-$name.txt" | head -24
+  done
+fi
+
+if [[ " $stages " == *" sass "* ]]; then
+  # The unshaded composite kernels' machine code (instance 9: one group, no labels, post and
+  # pre-integrated; this machine has cuobjdump, the CPU machine none), and one pre-integrated
+  # frame under Nsight Compute's source counters: executed instructions per SASS line, to count
+  # the loop's instructions per segment.
+  obj=$(find build-dev -name 'raycast_instance_9.cu.o' | head -1)
+  for k in 5 6; do
+    cuobjdump --dump-sass --function "_ZN7cutaway3gpu14raycast_kernelILi1ELb0ELi${k}EfNS0_9HwSamplerEEEvNS_11FrameParamsIT2_EET3_P6uchar4PfPy" \
+      "$obj" >"$OUT/sass-variant-$k.txt" 2>&1
+    echo "sass variant $k: exit $?, $(grep -c '/\*[0-9a-f]*\*/' "$OUT/sass-variant-$k.txt") instructions"
+  done
+  NCU=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | head -1)
+  for cls in ${SASS_VARIANTS:-pre-integrated:6 post:5}; do
+    name=${cls%%:*}; k=${cls##*:}
+    args=(--clock-control none --kernel-name-base demangled
+      --kernel-name "regex:raycast_kernel<\\(int\\)1, \\(bool\\)0, \\(int\\)$k, float, cutaway::gpu::HwSampler>" --launch-skip 2 --launch-count 1)
+    bench=(build-dev/tools/cutaway-bench --backend cuda --size 1024x1024 --views 1 --repeat 4 --volume phantom:256 --tf CT-AAA
+      --quality standard --classification "$name")
+    LD_LIBRARY_PATH=$T/lib timeout 150 "$NCU" "${args[@]}" --section SourceCounters --section InstructionStats --print-details all \
+      "${bench[@]}" >"$OUT/ncu-source-$name.txt" 2>&1
+    echo "ncu source counters $name: exit $?"
+    # SASS lines with the CUDA source lines they came from (-lineinfo); SASS alone where this ncu
+    # cannot interleave them.
+    for src in cuda,sass sass; do
+      LD_LIBRARY_PATH=$T/lib timeout 150 "$NCU" "${args[@]}" --section SourceCounters --page source --print-source "$src" --csv \
+        "${bench[@]}" >"$OUT/ncu-sass-$name.csv" 2>&1 && break
+    done
+    echo "ncu per-instruction $name ($src): $(wc -l <"$OUT/ncu-sass-$name.csv") lines"
   done
 fi
 
