@@ -42,8 +42,10 @@ if [[ " $stages " == *" build "* ]]; then
   start=$(date +%s)
   cmake -S . -B build-dev -DCMAKE_BUILD_TYPE=Release -DCMAKE_CUDA_ARCHITECTURES=90 >"$OUT/configure.log" 2>&1 || { tail -30 "$OUT/configure.log"; exit 1; }
   grep "Cutaway:" "$OUT/configure.log"
-  cmake --build build-dev -j"$(nproc)" >"$OUT/build.log" 2>&1 || { grep -E "error" "$OUT/build.log" | head -30; exit 1; }
-  deploy/container/stage.sh build-dev "$T" && mkdir -p .devbin/bin && cp build-dev/tests/cutaway_tests .devbin/bin/ || exit 1
+  # BUILD_TARGETS (e.g. cutaway-bench): only those, unstaged (for the bench, kernels, profile and
+  # sass stages, which run from build-dev).
+  cmake --build build-dev -j"$(nproc)" ${BUILD_TARGETS:+--target $BUILD_TARGETS} >"$OUT/build.log" 2>&1 || { grep -E "error" "$OUT/build.log" | head -30; exit 1; }
+  [ -n "${BUILD_TARGETS:-}" ] || { deploy/container/stage.sh build-dev "$T" && mkdir -p .devbin/bin && cp build-dev/tests/cutaway_tests .devbin/bin/; } || exit 1
   cp .devdata/mricron/ch2better.nii.gz .devdata/mricron/aal.nii.gz "$T/share/cutaway/data/"
   echo "built and staged in $(($(date +%s) - start)) s"
 fi

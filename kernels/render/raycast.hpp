@@ -119,35 +119,68 @@ CUTAWAY_HD_HOT LutEntry<R> load_lut(const LutEntry<R>* p) {
   return *p;
 }
 
-// Value v as a table index, clamped to the table (samples outside it take its ends).
+// Value v as a table index, clamped to the table (samples outside it take its ends; NaN takes
+// entry 0).
 template <class R>
 CUTAWAY_HD_HOT R table_index(const FrameParams<R>& fp, R v) {
   const R u = (v - fp.lut_lo) * fp.lut_scale;
   const R last = R(fp.lut_size - 1);
-  return u < R(0) ? R(0) : (u > last ? last : u);
+  return u > R(0) ? (u < last ? u : last) : R(0);
+}
+
+template <class R>
+CUTAWAY_HD_HOT LutEntry<R> lerp(const LutEntry<R>& a, const LutEntry<R>& b, R f) {
+  return {a.r + (b.r - a.r) * f, a.g + (b.g - a.g) * f, a.b + (b.b - a.b) * f, a.sigma + (b.sigma - a.sigma) * f};
+}
+
+// The cell of table index u in [0, lut_size - 1]: its first entry and u's fraction past it. An
+// unsigned index, so that a table's address is one multiply-add from its start (a signed one
+// cost the GPU's loop a sign extension and a 64-bit add per load: docs/PERFORMANCE.md).
+template <class R>
+CUTAWAY_HD_HOT unsigned table_cell(const FrameParams<R>& fp, R u, R& f) {
+  const unsigned last = unsigned(fp.lut_size - 2);
+  unsigned i = unsigned(u);
+  i = i < last ? i : last;
+  f = u - R(i);
+  return i;
 }
 
 // Entry at table index u in [0, lut_size - 1] of a table whose entries lie `stride` apart,
 // linearly interpolated.
 template <class R>
-CUTAWAY_HD_HOT LutEntry<R> table_at(const FrameParams<R>& fp, const LutEntry<R>* lut, R u, int stride = 1) {
-  int i = int(u);
-  i = i < fp.lut_size - 2 ? i : fp.lut_size - 2;
-  const R f = u - R(i);
-  const LutEntry<R> a = load_lut(lut + stride * i), b = load_lut(lut + stride * (i + 1));
-  return {a.r + (b.r - a.r) * f, a.g + (b.g - a.g) * f, a.b + (b.b - a.b) * f,
-          a.sigma + (b.sigma - a.sigma) * f};
+CUTAWAY_HD_HOT LutEntry<R> table_at(const FrameParams<R>& fp, const LutEntry<R>* lut, R u, unsigned stride = 1) {
+  R f;
+  const LutEntry<R>* p = lut + stride * table_cell(fp, u, f);
+  return lerp(load_lut(p), load_lut(p + stride), f);
 }
 
 // A table interleaved with its integrals (FrameParams::pre_offset): pair i is entry i, then its
-// integrals. The entry and the integrals at index u.
+// integrals. The entry and the integrals at index u, from the 4 entries of u's cell read at one
+// address.
 template <class R>
-CUTAWAY_HD_HOT LutEntry<R> pair_entry_at(const FrameParams<R>& fp, const LutEntry<R>* pairs, R u) {
-  return table_at(fp, pairs, u, 2);
+CUTAWAY_HD_HOT void pair_at(const FrameParams<R>& fp, const LutEntry<R>* pairs, R u, LutEntry<R>& entry,
+                            LutEntry<R>& integral) {
+  R f;
+  const LutEntry<R>* p = pairs + 2 * table_cell(fp, u, f);
+  entry = lerp(load_lut(p), load_lut(p + 2), f);
+  integral = lerp(load_lut(p + 1), load_lut(p + 3), f);
 }
 template <class R>
 CUTAWAY_HD_HOT LutEntry<R> pair_integral_at(const FrameParams<R>& fp, const LutEntry<R>* pairs, R u) {
   return table_at(fp, pairs + 1, u, 2);
+}
+
+// 1 / x where a few units in the last place do (the pre-integrated quotients): on the GPU the
+// approximate reciprocal, one instruction. IEEE division there has a slow path for zero, and the
+// compiler takes the reciprocal before the select that keeps zero away from it: empty segments
+// (half of them) sent nearly every warp down that path, 6 % of the loop's instructions
+// (docs/PERFORMANCE.md). x stays within [1e-30, 1e30] where it counts (classify_segment).
+template <class R>
+CUTAWAY_HD_HOT R quotient_rcp(R x) {
+#if defined(__CUDA_ARCH__)
+  if constexpr (sizeof(R) == 4) return __fdividef(1.0f, x);
+#endif
+  return R(1) / x;
 }
 
 // Whether the difference d of two integrals, the larger of which is `top`, keeps enough of its
@@ -334,22 +367,24 @@ CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R
   const LutEntry<R>* pairs = fp.lut + fp.pre_offset + 2 * (lut - fp.lut);
   if (s.front_lut != lut) {
     s.front_u = table_index(fp, s.vf);
-    s.front_post = pair_entry_at(fp, pairs, s.front_u);
-    s.front_int = pair_integral_at(fp, pairs, s.front_u);
+    pair_at(fp, pairs, s.front_u, s.front_post, s.front_int);
     s.front_lut = lut;
   }
   const R ua = s.front_u;
   const LutEntry<R> A = s.front_post, Ai = s.front_int;
   const R ub = table_index(fp, vb);
-  const LutEntry<R> P = pair_entry_at(fp, pairs, ub), I = pair_integral_at(fp, pairs, ub);
+  LutEntry<R> P, I;
+  pair_at(fp, pairs, ub, P, I);
   const R du = ub - ua, ds = I.sigma - Ai.sigma;  // ds has du's sign
   // Both estimates, then a select: no branch to mispredict on the CPU, none to diverge on the GPU.
-  // One division: q = 1 / (ds du) gives 1 / ds = du q and 1 / du = ds q (|ds du| stays below
-  // 1e30 for any table: extinction is capped at 1e20 per mm, tables have at most 65536 entries).
+  // One reciprocal: q = 1 / (ds du) gives 1 / ds = du q and 1 / du = ds q (|ds du| stays below
+  // 1e30 for any table: extinction is capped at 1e20 per mm, tables have at most 65536 entries;
+  // below 1e-30 the segment's extinction is nothing a float image shows, and the mean of its ends
+  // is as good).
   const R dsdu = ds * du;
   const bool integral_ok =
-      (du >= R(1) || du <= R(-1)) && dsdu > R(0) && keeps_digits(ds, I.sigma > Ai.sigma ? I.sigma : Ai.sigma);
-  const R q = R(1) / (integral_ok ? dsdu : R(1));
+      (du >= R(1) || du <= R(-1)) && dsdu > R(1e-30) && keeps_digits(ds, I.sigma > Ai.sigma ? I.sigma : Ai.sigma);
+  const R q = quotient_rcp(integral_ok ? dsdu : R(1));
   const R inv_ds = du * q;
   // Where the ends are less than one entry apart their colours are neighbours in the table: the
   // plain mean.
