@@ -163,7 +163,7 @@ if [[ " $stages " == *" kernels "* ]]; then
       echo "== kernels: CUTAWAY_KERNEL=$kind $1 $2"
       CUTAWAY_KERNEL=$([ "$kind" = default ] || echo "$kind") LD_LIBRARY_PATH=$T/lib timeout 120 taskset -c "$gpu_cpus" \
         build-dev/tools/cutaway-bench --backend cuda --size 1024x1024 --views "${BENCH_VIEWS:-16}" --volume "$1" --tf "$2" \
-        --quality interactive,standard --classification post,pre-integrated \
+        --quality "${KERNEL_QUALITIES:-interactive,standard}" --classification post,pre-integrated \
         --json "$OUT/kernels-$kind-${2}.json" >"$OUT/kernels-$kind-${2}.txt" 2>&1
       echo "exit $?"; grep -E "^cuda " "$OUT/kernels-$kind-${2}.txt" | head -8
     done
