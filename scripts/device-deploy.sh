@@ -213,6 +213,7 @@ if [[ " $stages " == *" sass "* ]]; then
         "${bench[@]}" >"$OUT/ncu-sass-$name.csv" 2>&1 && break
     done
     echo "ncu per-instruction $name ($src): $(wc -l <"$OUT/ncu-sass-$name.csv") lines"
+    python3 scripts/ncu-lines.py "$OUT/ncu-sass-$name.csv" 60 >"$OUT/ncu-lines-$name.txt" 2>&1 && head -12 "$OUT/ncu-lines-$name.txt"
   done
 fi
 

@@ -35,9 +35,13 @@ constexpr int kMinBlocks = CUTAWAY_MIN_BLOCKS;
 #define CUTAWAY_MIN_BLOCKS_PLAIN 8
 #endif
 constexpr int kMinBlocksPlain = CUTAWAY_MIN_BLOCKS_PLAIN;
-// Measurement only (CUTAWAY_KERNEL=pre96): the one-group pre-integrated kernel of unshaded frames
-// built for 5 blocks (96 registers, no spill) instead of 6 (80, about 100 bytes of spill).
-constexpr int kPreRegisters = 8;
+// The one-group pre-integrated kernel of unshaded frames: 5 blocks, 96 registers without
+// spilling (at 6 blocks, 80 registers, it spilled about 100 bytes and was 2-5 % slower on an H100:
+// docs/PERFORMANCE.md).
+#ifndef CUTAWAY_MIN_BLOCKS_PRE
+#define CUTAWAY_MIN_BLOCKS_PRE 5
+#endif
+constexpr int kMinBlocksPre = CUTAWAY_MIN_BLOCKS_PRE;
 
 // The software samplers need more registers than the hardware path's cap leaves and would spill:
 // 4 blocks (at most 128 registers) keeps them resident without spilling.
@@ -50,7 +54,8 @@ constexpr int min_blocks() {
   if constexpr (sizeof(R) != 4) return 1;
   else if constexpr (std::is_same_v<S, HwSampler> && kCap == 1 && !kLabels && kVariant == (kPostOnly | kCompositeUnshaded))
     return kMinBlocksPlain;
-  else if constexpr (kVariant & kPreRegisters) return 5;
+  else if constexpr (std::is_same_v<S, HwSampler> && kCap == 1 && !kLabels && kVariant == (kPreOnly | kCompositeUnshaded))
+    return kMinBlocksPre;
   else return kMinBlocksFor<S>;
 }
 
@@ -143,18 +148,14 @@ __global__ void __launch_bounds__(128, kMinBlocksFor<S> > 4 ? kMinBlocksFor<S> -
 // CUTAWAY_KERNEL picks the kernels for measurement: unset, one thread per pixel with the
 // unshaded composite frames on their own kernels; "general", without those (every frame on the
 // kernels that test shading and mode at run time: the baseline they are measured against);
-// "pre96", the one-group pre-integrated kernel of unshaded frames at 96 registers (kPreRegisters);
 // "persistent", the persistent kernel where it applies.
-enum class KernelKind { PerPixel, General, Pre96, Persistent };
+enum class KernelKind { PerPixel, General, Persistent };
 
 inline KernelKind kernel_kind() {
   static const KernelKind k = [] {
     const char* e = std::getenv("CUTAWAY_KERNEL");
     const std::string v = e ? e : "";
-    return v == "persistent" ? KernelKind::Persistent
-           : v == "general"  ? KernelKind::General
-           : v == "pre96"    ? KernelKind::Pre96
-                             : KernelKind::PerPixel;
+    return v == "persistent" ? KernelKind::Persistent : v == "general" ? KernelKind::General : KernelKind::PerPixel;
   }();
   return k;
 }
@@ -167,12 +168,6 @@ void launch_per_pixel(const FrameParams<R>& fp, const S& s, uchar4* out, float* 
   const dim3 grid((fp.width + kBlockX - 1) / kBlockX, (fp.height + kBlockY - 1) / kBlockY);
   auto run = [&](auto cap, auto cls) {
     constexpr int kCap = decltype(cap)::value, kVariant = decltype(cls)::value | kBits;
-    if constexpr (kCap == 1 && kVariant == (kPreOnly | kCompositeUnshaded) && std::is_same_v<S, HwSampler>) {
-      if (fp.label_count == 0 && kernel_kind() == KernelKind::Pre96) {
-        raycast_kernel<kCap, false, kVariant | kPreRegisters, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
-        return;
-      }
-    }
     if (fp.label_count > 0)
       raycast_kernel<kCap, true, kVariant, R, S><<<grid, dim3(kBlockX, kBlockY), 0, stream>>>(fp, s, out, fout, samples);
     else
