@@ -26,7 +26,7 @@ const std::vector<RequestSpec>& request_specs() {
       {"transfer_function", {"transfer_function"}, {"transfer_function"}},
       {"window", {"width", "level"}, {"width", "level"}},
       {"cut", {"cut"}, {"cut"}},
-      {"parts", {"parts", "context_opacity", "colors"}, {}},
+      {"parts", {"parts", "context", "colors"}, {}, {{"context_opacity", "context"}}},
       {"layout", {"layout", "animation_s"}, {"layout"}, {{"animation", "animation_s"}}},
       {"quality", {"interactive", "still", "idle_s"}, {}, {{"idle", "idle_s"}}},
       {"size", {"width", "height", "device_pixel_ratio"}, {"width", "height"}},
@@ -166,7 +166,16 @@ Body parse_body(const std::string& type, const json& j) {
       if (!j["parts"].is_array() || j["parts"].size() > std::size_t(kMaxParts)) bad("parts", "must be an array of at most 256 entries");
       p.parts = j["parts"];
     }
-    if (j.contains("context_opacity")) p.context_opacity = number(j["context_opacity"], "context_opacity", 0, 10);
+    // The context's look as a scene document gives it ({"opacity": x}); context_opacity, the old
+    // spelling, is the opacity alone.
+    if (const Named c = renamed(j, "", "context", "context_opacity", "as in a scene document: {\"opacity\": x}")) {
+      if (c.key == std::string("context")) {
+        only_keys(*c, "context", {"opacity"});
+        if (c.value->contains("opacity")) p.context_opacity = number((*c)["opacity"], "context.opacity", 0, 10);
+      } else {
+        p.context_opacity = number(*c, "context_opacity", 0, 10);
+      }
+    }
     if (j.contains("colors")) {
       p.colors = string(j["colors"], "colors");
       if (*p.colors != "table" && *p.colors != "none") bad("colors", "must be \"table\" or \"none\"");
@@ -191,11 +200,11 @@ Body parse_body(const std::string& type, const json& j) {
   if (type == "size") {
     keys();
     SetSize z;
-    z.width = int(integer(need("width"), "width", 1, 8192));
-    z.height = int(integer(need("height"), "height", 1, 8192));
+    z.width = int(integer(need("width"), "width", 1, kMaxViewSide));
+    z.height = int(integer(need("height"), "height", 1, kMaxViewSide));
     if (j.contains("device_pixel_ratio")) z.device_pixel_ratio = number(j["device_pixel_ratio"], "device_pixel_ratio", 0.25, 4);
-    if (double(z.width) * z.device_pixel_ratio > 8192 || double(z.height) * z.device_pixel_ratio > 8192)
-      bad("device_pixel_ratio", "width and height times the ratio must be at most 8192");
+    if (double(z.width) * z.device_pixel_ratio > kMaxViewSide || double(z.height) * z.device_pixel_ratio > kMaxViewSide)
+      bad("device_pixel_ratio", "width and height times the ratio must be at most " + std::to_string(kMaxViewSide));
     return z;
   }
   if (type == "still") {
@@ -204,8 +213,8 @@ Body parse_body(const std::string& type, const json& j) {
     if (j.contains("width") != j.contains("height")) bad(j.contains("width") ? "height" : "width", "required with the other (an export's size)");
     r.exports = j.contains("width") || j.contains("format");
     if (j.contains("width")) {
-      r.width = int(integer(j["width"], "width", 1, 8192));
-      r.height = int(integer(j["height"], "height", 1, 8192));
+      r.width = int(integer(j["width"], "width", 1, kMaxViewSide));
+      r.height = int(integer(j["height"], "height", 1, kMaxViewSide));
     }
     if (j.contains("format")) {
       const std::string f = string(j["format"], "format");
@@ -328,7 +337,7 @@ json to_json(const Request& r) {
           }
         } else if constexpr (std::is_same_v<T, SetParts>) {
           if (!b.parts.is_null()) j["parts"] = b.parts;
-          if (b.context_opacity) j["context_opacity"] = *b.context_opacity;
+          if (b.context_opacity) j["context"] = {{"opacity", *b.context_opacity}};
           if (b.colors) j["colors"] = *b.colors;
         } else if constexpr (std::is_same_v<T, SetLayout>) {
           j["layout"] = layout_to_json(b.layout, b.select_label);

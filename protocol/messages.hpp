@@ -24,6 +24,10 @@ inline constexpr std::size_t kMaxMessageBytes = 1 << 20;  // a text message larg
 // Arrays and objects nested deeper than this are refused before the message is parsed (the
 // deepest valid request, a set_scene's per-part transfer function, nests 7 deep).
 inline constexpr int kMaxNesting = 32;
+// The largest side of an image a client may ask for, pixels: a view (`size`, times its device
+// pixel ratio), an export (`still`), a `set_scene` document's size. Scene documents themselves
+// allow kMaxImageSide (kernels/core/scene.hpp) for the tools that render them locally.
+inline constexpr int kMaxViewSide = 8192;
 
 struct Hello {
   int version = kProtocolVersion;

@@ -400,8 +400,8 @@ SceneDocument scene_document_from_json(const json& j) {
   if (j.contains("size")) {
     const json& s = j["size"];
     if (!s.is_array() || s.size() != 2) bad("scene.size", "must be [width, height]");
-    d.width = int(integer(s[0], "scene.size[0]", 1, 16384));
-    d.height = int(integer(s[1], "scene.size[1]", 1, 16384));
+    d.width = int(integer(s[0], "scene.size[0]", 1, kMaxImageSide));
+    d.height = int(integer(s[1], "scene.size[1]", 1, kMaxImageSide));
     d.has_size = true;
   }
   if (j.contains("background")) d.background = vec3(j["background"], "scene.background", 0, 1);

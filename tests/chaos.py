@@ -90,7 +90,7 @@ def valid_request(rng, i):
             looks.append(look)
         m["parts"] = looks
         if r() < 0.3:
-            m["context_opacity"] = r()
+            m["context"] = {"opacity": r()}
     elif t == "layout":
         m["layout"] = {"distance": r() * 2, "progress": r()}
         if r() < 0.3:

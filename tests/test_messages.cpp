@@ -29,7 +29,7 @@ std::vector<json> examples() {
       {{"id", 8}, {"type", "transfer_function"}, {"transfer_function", {{"preset", "CT-Bone"}}}},
       {{"id", 9}, {"type", "window"}, {"width", 400.0}, {"level", 40.0}},
       {{"id", 10}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}}},
-      {{"id", 11}, {"type", "parts"}, {"parts", {{{"part", 1}, {"visible", false}}}}, {"context_opacity", 0.1}},
+      {{"id", 11}, {"type", "parts"}, {"parts", {{{"part", 1}, {"visible", false}}}}, {"context", {{"opacity", 0.1}}}},
       {{"id", 12}, {"type", "layout"}, {"layout", {{"distance", 0.5}, {"view", 0.0}, {"spacing", 1.0}, {"return", 1.0}, {"progress", 1.0}, {"select", {{"part", 2}}}}}, {"animation_s", 0.4}},
       {{"id", 13}, {"type", "quality"}, {"interactive", {{"preset", "interactive"}}}, {"idle_s", 0.3}},
       {{"id", 14}, {"type", "size"}, {"width", 1024}, {"height", 768}, {"device_pixel_ratio", 2.0}},

@@ -78,6 +78,32 @@ TEST(Session, OldFieldNamesStillApplyAndTheAckListsThem) {
   EXPECT_EQ(l["distance"], 1.5);
   EXPECT_EQ(l["progress"], 0.25);
   EXPECT_FALSE(l.contains("explode") || l.contains("factor")) << l;
+  // The context's look as a scene document has it; context_opacity was the opacity alone.
+  a = f.send({{"id", 10}, {"type", "parts"}, {"context_opacity", 0.3}});
+  ASSERT_EQ(a["type"], "ack") << a;
+  EXPECT_EQ(a["deprecated"], json::array({"context_opacity is deprecated: use context (as in a scene document: {\"opacity\": x})"}));
+  EXPECT_EQ(f.send({{"id", 11}, {"type", "get_scene"}})["result"]["scene"]["context"]["opacity"], 0.3);
+  a = f.send({{"id", 12}, {"type", "parts"}, {"context", {{"opacity", 0.15}}}});
+  ASSERT_EQ(a["type"], "ack") << a;
+  EXPECT_FALSE(a.contains("deprecated"));
+  EXPECT_EQ(f.send({{"id", 13}, {"type", "get_scene"}})["result"]["scene"]["context"]["opacity"], 0.15);
+  a = f.send({{"id", 14}, {"type", "parts"}, {"context", {{"opacity", 0.15}, {"colour", 1}}}});
+  EXPECT_EQ(a["field"], "context.colour") << a;
+}
+
+// One limit for every image side a client sends (issue 24): a set_scene document's size took
+// 16384 where the size request took 8192.
+TEST(Session, ASceneSizeFromAClientHasTheSizeRequestsLimit) {
+  Fixture f;
+  f.open();
+  json a = f.send({{"id", 2}, {"type", "set_scene"}, {"scene", {{"volume", "phantom:32"}, {"size", {9000, 64}}}}});
+  ASSERT_EQ(a["type"], "error") << a;
+  EXPECT_EQ(a["field"], "scene.size");
+  EXPECT_NE(a["message"].get<std::string>().find("at most 8192"), std::string::npos) << a;
+  a = f.send({{"id", 3}, {"type", "size"}, {"width", 9000}, {"height", 64}});
+  EXPECT_EQ(a["field"], "width") << a;
+  a = f.send({{"id", 4}, {"type", "set_scene"}, {"scene", {{"volume", "phantom:32"}, {"size", {8192, 64}}}}});
+  EXPECT_EQ(a["type"], "ack") << a;
 }
 
 TEST(Session, HelloAnnouncesVersionAndCapabilities) {

@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "kernels/core/error.hpp"
+#include "kernels/core/scene.hpp"
 
 namespace cutaway::cli {
 
@@ -88,8 +89,8 @@ void Args::size(const std::string& name, int& w, int& h) const {
   int a = 0, b = 0;
   char x = 0, extra = 0;
   if (std::sscanf(s.c_str(), "%d%c%d%c", &a, &x, &b, &extra) != 3 || (x != 'x' && x != 'X') || a < 1 || b < 1 ||
-      a > 16384 || b > 16384)
-    throw InvalidArgument("--" + name + " must be WxH with each in [1, 16384], got '" + s + "'");
+      a > kMaxImageSide || b > kMaxImageSide)
+    throw InvalidArgument("--" + name + " must be WxH with each in [1, " + std::to_string(kMaxImageSide) + "], got '" + s + "'");
   w = a;
   h = b;
 }

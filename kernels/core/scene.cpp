@@ -11,8 +11,8 @@ namespace cutaway {
 
 void validate(const Scene& s) {
   if (!s.volume) throw InvalidArgument("scene.volume: no volume");
-  if (s.width < 1 || s.width > 16384 || s.height < 1 || s.height > 16384)
-    throw InvalidArgument("scene.size: width and height must be in [1, 16384]");
+  if (s.width < 1 || s.width > kMaxImageSide || s.height < 1 || s.height > kMaxImageSide)
+    throw InvalidArgument("scene.size: width and height must be in [1, " + std::to_string(kMaxImageSide) + "]");
   for (int c = 0; c < 3; ++c)
     if (!(s.background[c] >= 0 && s.background[c] <= 1))
       throw InvalidArgument("scene.background: each channel in [0, 1]");

@@ -36,6 +36,9 @@ struct ScenePart {
 };
 
 inline constexpr int kMaxParts = 256, kMaxPartPlanes = 32, kMaxTables = 8;
+// A rendered image's largest side, pixels (a scene document's size, the tools' --size); a server
+// takes at most kMaxViewSide (protocol/messages.hpp) from its clients.
+inline constexpr int kMaxImageSide = 16384;
 // Parts times cells one stage of a cut may test (kernels/parts/exploded.cpp): 256 slabs, or
 // 256 labels, times the 8 cells of 3 planes; 12 planes on the whole volume.
 inline constexpr int kMaxCutCandidates = 4096;

@@ -606,6 +606,16 @@ void Session::on(const api::SetScene& b, Call& call) {
     d.height = std::max(1, int(std::lround(height_ * dpr_)));
   }
   if (!d.has_quality) d.quality = still_;
+  // A view's size from a client, as the size request bounds it (a document may say more for
+  // cutaway-render).
+  if (d.has_size && (d.width > api::kMaxViewSide || d.height > api::kMaxViewSide)) {
+    char text[200];
+    std::snprintf(text, sizeof text,
+                  "a server's view is at most %d pixels a side (as the size request's); %d is for rendering a "
+                  "document locally (cutaway-render)",
+                  api::kMaxViewSide, kMaxImageSide);
+    throw ProtocolError("scene.size", text);
+  }
   VolumePtr v = volume(d.volume);
   VolumePtr l = d.labels.empty() ? nullptr : volume(d.labels);
   check_cost(v.get(), interactive_, d.quality, d.width, d.height, 1, "scene");

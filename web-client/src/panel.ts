@@ -242,7 +242,7 @@ $("cut-box").addEventListener("click", async () => {
   // A box about the volume's centre, `size` percent of its extent, cut away (the box hidden).
   const k = clamp(+$<HTMLInputElement>("box-size").value, 5, 100) / 100;
   await applyCut({ box: { center: app.center, size: app.extent.map((e) => Math.max(1, e * k)) } });
-  await change("parts", { parts: [{ part: 0, visible: false }], context_opacity: 0 });
+  await change("parts", { parts: [{ part: 0, visible: false }], context: { opacity: 0 } });
 });
 
 function sendLayout(): Promise<any> {
@@ -264,7 +264,7 @@ for (const id of ["progress", "k-distance", "k-view", "k-spacing", "k-return"])
   });
 $("deselect").addEventListener("click", () => void select(-1));
 $("part-search").addEventListener("input", renderPartList);
-$("context").addEventListener("change", () => void change("parts", { context_opacity: +$<HTMLInputElement>("context").value }));
+$("context").addEventListener("change", () => void change("parts", { context: { opacity: +$<HTMLInputElement>("context").value } }));
 
 // Show all, hide all, isolate the selected part: one `parts` request for every part.
 // False (and the user told what to do) where there are no parts yet.

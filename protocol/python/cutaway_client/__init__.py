@@ -363,7 +363,7 @@ class Client:
         if parts is not None:
             fields["parts"] = parts
         if context_opacity is not None:
-            fields["context_opacity"] = context_opacity
+            fields["context"] = {"opacity": context_opacity}
         if colors is not None:
             fields["colors"] = colors
         self.request("parts", **fields)
