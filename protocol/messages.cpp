@@ -64,10 +64,11 @@ Body parse_body(const std::string& type, const json& j) {
     k.insert({"id", "type"});
     only_keys(j, "", std::move(k));
   };
-  // A field the registry renamed, under its name or its old one (RequestSpec::renamed).
-  auto renamed_field = [&](const char* name) -> Named {
+  // A field the registry renamed, under its name or its old one (RequestSpec::renamed); `hint`
+  // ends the deprecation note.
+  auto renamed_field = [&](const char* name, const char* hint = nullptr) -> Named {
     for (const auto& [old_name, now] : spec->renamed)
-      if (now == name) return renamed(j, "", name, old_name.c_str());
+      if (now == name) return renamed(j, "", name, old_name.c_str(), hint);
     const auto it = j.find(name);
     return it == j.end() ? Named{} : Named{&*it, name};
   };
@@ -168,7 +169,7 @@ Body parse_body(const std::string& type, const json& j) {
     }
     // The context's look as a scene document gives it ({"opacity": x}); context_opacity, the old
     // spelling, is the opacity alone.
-    if (const Named c = renamed(j, "", "context", "context_opacity", "as in a scene document: {\"opacity\": x}")) {
+    if (const Named c = renamed_field("context", "as in a scene document: {\"opacity\": x}")) {
       if (c.key == std::string("context")) {
         only_keys(*c, "context", {"opacity"});
         if (c.value->contains("opacity")) p.context_opacity = number((*c)["opacity"], "context.opacity", 0, 10);

@@ -180,8 +180,8 @@ if [[ " $stages " == *" profile "* ]]; then
       --kernel-name "regex:raycast_kernel<\\(int\\)1, \\(bool\\)0, \\(int\\)$k, float, cutaway::gpu::HwSampler>" --launch-skip 2 --launch-count 1 \
       --section SpeedOfLight --section WarpStateStats --section SchedulerStats --section LaunchStats --section Occupancy \
       --section InstructionStats build-dev/tools/cutaway-bench --backend cuda --size 1024x1024 --views 1 --repeat 4 \
-      --volume phantom:256 --tf CT-AAA --quality standard --classification "$name" >"$OUT/ncu-$name.txt" 2>&1
-    echo "ncu $name exit $?"; grep -E "Duration|Registers|Executed Ipc A|Issue Slots Busy|Achieved Occupancy|Avg. Active Threads|Warp Cycles Per Issued|Stall|Executed Instructions  " "$OUT/ncu-$name.txt" | head -24
+      --volume phantom:256 --tf CT-AAA --quality standard --classification "$name" >"$OUT/ncu-$name-$k.txt" 2>&1
+    echo "ncu $name (variant $k) exit $?"; grep -E "Duration|Registers|Executed Ipc A|Issue Slots Busy|Achieved Occupancy|Avg. Active Threads|Warp Cycles Per Issued|Stall|Executed Instructions  " "$OUT/ncu-$name-$k.txt" | head -24
   done
 fi
 

@@ -120,15 +120,16 @@ int main(int argc, char** argv) {
     if (a.has("progress")) doc.layout.k.progress = a.number("progress", 0, 0, 1);
     if (int(a.has("select-part")) + int(a.has("select-label")) + int(a.has("select")) > 1)
       throw InvalidArgument("give one of --select-part and --select-label");
-    if (a.has("select")) {
+    // The old --select is --select-label with --labels, else --select-part.
+    const bool by_label = doc.cut && doc.cut->by_label;
+    if (a.has("select"))
       std::fprintf(stderr, "cutaway-render: --select is deprecated, use --select-label (with --labels) or --select-part\n");
-      if (doc.cut && doc.cut->by_label) doc.select_label = int(a.number("select", 1, 1, 65535));
-      else doc.layout.selected = int(a.number("select", 0, 0, kMaxParts - 1));
-    }
-    if (a.has("select-part")) doc.layout.selected = int(a.number("select-part", 0, 0, kMaxParts - 1));
-    if (a.has("select-label")) {
-      if (!(doc.cut && doc.cut->by_label)) throw InvalidArgument("--select-label needs a cut by label (--labels)");
-      doc.select_label = int(a.number("select-label", 1, 1, 65535));
+    const std::string part_flag = a.has("select") && !by_label ? "select" : "select-part";
+    const std::string label_flag = a.has("select") && by_label ? "select" : "select-label";
+    if (a.has(part_flag)) doc.layout.selected = int(a.number(part_flag, 0, 0, kMaxParts - 1));
+    if (a.has(label_flag)) {
+      if (!by_label) throw InvalidArgument("--select-label needs a cut by label (--labels)");
+      doc.select_label = int(a.number(label_flag, 1, 1, 65535));
     }
     if (a.has("context-opacity")) doc.context_opacity = a.number("context-opacity", 0, 0, 10);
     if (a.has("hide")) {

@@ -574,10 +574,17 @@ CUTAWAY_HD bool begin_span(const FrameParams<R>& fp, RayState<R>& s, int g, R a,
   return true;
 }
 
+// Where segment s.j + k starts, k > 0: its grid line (the current one, k = 0, starts at s.sa,
+// where its unvisited part does).
+template <class R>
+CUTAWAY_HD_HOT R segment_start(const RayState<R>& s, R dt, int k) {
+  return s.base + R(s.j + k) * dt;
+}
+
 // Where segment s.j + k ends: its grid line, clipped to the span's end.
 template <class R>
 CUTAWAY_HD_HOT R segment_end(const RayState<R>& s, R dt, int k) {
-  const R b = s.base + R(s.j + k) * dt;
+  const R b = segment_start(s, dt, k);
   return b < s.t1 ? b : s.t1;
 }
 
@@ -683,7 +690,7 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
 #endif
     for (int i = 0; i < kBatch; ++i) {
       if (i > 0) {
-        a = s.base + R(s.j + i) * dt;
+        a = segment_start(s, dt, i);
         b = segment_end(s, dt, i + 1);  // as the next iteration's start: no gap, no overlap
       }
       mid[i] = R(0.5) * (a + b);
@@ -710,15 +717,13 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
         bool opaque = false;
         if (medium<kLabels, kPre, kPre>(fp, s, q, v[i], len[i], e, &opaque)) {
           if (kPre && opaque) held = true;
-          else {
-            done = composite<kShade>(fp, sampler, e, len[i], q, s);
-          }
+          else done = composite<kShade>(fp, sampler, e, len[i], q, s);
         }
       }
     }
     if constexpr (kPre) {
       if (held) {  // the batch's last segment taken
-        const R ha = taken == 1 ? s.sa : s.base + R(s.j + taken - 1) * dt, hb = segment_end(s, dt, taken);
+        const R ha = taken == 1 ? s.sa : segment_start(s, dt, taken - 1), hb = segment_end(s, dt, taken);
         const Vec3<R> q = s.o + s.d * (R(0.5) * (ha + hb));
         LutEntry<R> e;
         if (medium<kLabels, true>(fp, s, q, sampler(s.o + s.d * hb), hb - ha, e))
