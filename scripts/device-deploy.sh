@@ -9,7 +9,7 @@
 # bench (cutaway-bench's classification table with progressive stills, BENCH_VIEWS views at
 # 1024x1024), kernels (the kernel variants against each other, CUTAWAY_KERNEL), profile (Nsight
 # Compute over one post and one pre-integrated CT-AAA frame), sass (the unshaded kernels' SASS and
-# per-instruction executed counts).
+# per-instruction executed counts), ab (this build against another tree's, alternating).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-/tmp/out}
@@ -33,6 +33,18 @@ if [[ " $stages " == *" fuzz "* ]]; then
     LD_LIBRARY_PATH=$PWD/${FUZZ_DIR:-.devfuzz}/lib:$T/lib taskset -c "${FUZZ_CPUS:-6-15}" nice -n 19 bash tests/fuzz/run.sh "${FUZZ_DIR:-.devfuzz}" "${FUZZ_SECONDS:-250}" "$OUT/fuzz" \
     >"$OUT/fuzz.txt" 2>&1; echo "fuzz exit $?" >>"$OUT/fuzz.txt") &
   fuzz_pid=$!
+fi
+# The ab stage's reference build (cutaway-bench of REF_SRC in build-ref), beside this tree's when
+# both are built in one call.
+build_ref() {
+  local start=$(date +%s)
+  cmake -S "${REF_SRC:-build-ref-src}" -B build-ref -DCMAKE_BUILD_TYPE=Release -DCMAKE_CUDA_ARCHITECTURES=90 >"$OUT/configure-ref.log" 2>&1 &&
+    cmake --build build-ref -j"$(nproc)" --target cutaway-bench >"$OUT/build-ref.log" 2>&1
+  echo "reference built: exit $? in $(($(date +%s) - start)) s"
+}
+if [[ " $stages " == *" ab "* && " $stages " == *" build "* ]]; then
+  build_ref &
+  ref_pid=$!
 fi
 if [[ " $stages " == *" build "* ]]; then
   # Build here (sm_90, the image's compilers and libraries, nvJPEG), and stage the tree as the
@@ -166,6 +178,29 @@ if [[ " $stages " == *" kernels "* ]]; then
         --quality "${KERNEL_QUALITIES:-interactive,standard}" --classification post,pre-integrated \
         --json "$OUT/kernels-$kind-${2}.json" >"$OUT/kernels-$kind-${2}.txt" 2>&1
       echo "exit $?"; grep -E "^cuda " "$OUT/kernels-$kind-${2}.txt" | head -8
+    done
+  done
+fi
+
+if [[ " $stages " == *" ab "* ]]; then
+  # Two builds timed in one call, alternating, so that a difference is the code's and not the
+  # machine's: this tree's build-dev against REF_SRC (a source tree carried beside, e.g.
+  # `git archive REV | tar x -C build-ref-src`), built here into build-ref (cutaway-bench only).
+  # AB_ROUNDS rounds of both, each the kernels stage's runs at KERNEL_QUALITIES.
+  echo "== ab: this tree against ${REF_SRC:-build-ref-src} ($(cat "${REF_SRC:-build-ref-src}/REV" 2>/dev/null))"
+  [ -z "${ref_pid:-}" ] || wait "$ref_pid"
+  [ -x build-ref/tools/cutaway-bench ] || build_ref
+  [ -x build-ref/tools/cutaway-bench ] || { grep -E "error" "$OUT/build-ref.log" | head -20; exit 1; }
+  for round in $(seq "${AB_ROUNDS:-2}"); do
+    for side in dev ref; do
+      for vol in "ch2better.nii.gz MR-Default" "phantom:256 CT-AAA"; do
+        set -- $vol
+        f="$OUT/ab-$side-$2-$round"
+        LD_LIBRARY_PATH=$T/lib timeout 120 taskset -c "$gpu_cpus" build-$side/tools/cutaway-bench --backend cuda --size 1024x1024 \
+          --views "${BENCH_VIEWS:-16}" --volume "$1" --tf "$2" --quality "${KERNEL_QUALITIES:-interactive,standard}" \
+          --classification "${AB_CLASSIFICATIONS:-post,pre-integrated}" --json "$f.json" >"$f.txt" 2>&1
+        echo "round $round $side $2 exit $?"; grep -E "^cuda " "$f.txt" | head -8
+      done
     done
   done
 fi
