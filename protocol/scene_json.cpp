@@ -148,14 +148,14 @@ json to_json(const Camera& c) {
 }
 
 Quality quality_from_json(const json& j, const std::string& field) {
-  only_keys(j, field, {"preset", "step", "resolution_scale", "shading", "jitter", "interpolation", "termination",
+  only_keys(j, field, {"preset", "step_voxels", "step", "resolution_scale", "shading", "jitter", "interpolation", "termination",
                        "empty_space_skipping", "lut_size", "classification", "passes", "target_fps"});
   Quality q = quality_preset("standard");
   if (j.contains("preset")) {
     const std::string name = string(j["preset"], field + ".preset");
     q = rethrow_as(field + ".preset", [&] { return quality_preset(name); });
   }
-  if (j.contains("step")) q.step_voxels = number(j["step"], field + ".step", 1e-3, 16);
+  if (const Named s = renamed(j, field, "step_voxels", "step")) q.step_voxels = number(*s, field + "." + s.key, 1e-3, 16);
   if (j.contains("resolution_scale")) q.resolution_scale = number(j["resolution_scale"], field + ".resolution_scale", 1.0 / 64, 1);
   if (j.contains("shading")) q.shading = boolean(j["shading"], field + ".shading");
   if (j.contains("jitter")) q.jitter = boolean(j["jitter"], field + ".jitter");
@@ -180,7 +180,7 @@ Quality quality_from_json(const json& j, const std::string& field) {
 
 json to_json(const Quality& q) {
   json j = {{"preset", q.name},
-          {"step", q.step_voxels},
+          {"step_voxels", q.step_voxels},
           {"resolution_scale", q.resolution_scale},
           {"shading", q.shading},
           {"jitter", q.jitter},

@@ -39,7 +39,7 @@ Camera camera_from_json(const nlohmann::json& j, const VolumeGeometry& g, double
                         const std::string& field = "camera");
 nlohmann::json to_json(const Camera& c);
 
-// {"preset": "standard", "step": 0.5, "resolution_scale": 1, "shading": false, "jitter": false,
+// {"preset": "standard", "step_voxels": 0.5, "resolution_scale": 1, "shading": false, "jitter": false,
 //  "interpolation": "hardware"|"software", "termination": 0.996, "empty_space_skipping": true,
 //  "lut_size": 2048, "classification": "post"|"pre-integrated"|"auto"}; every key optional.
 Quality quality_from_json(const nlohmann::json& j, const std::string& field = "quality");

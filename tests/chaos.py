@@ -150,7 +150,7 @@ def invalid_text(rng, i):
     elif k == 8:
         m = {"id": i, "type": "size", "width": 8192, "height": 8192, "device_pixel_ratio": 1}
     elif k == 9:
-        m = {"id": i, "type": "quality", "interactive": {"preset": "reference", "step": 0.01}}
+        m = {"id": i, "type": "quality", "interactive": {"preset": "reference", "step_voxels": 0.01}}
     elif k == 10:
         m = {"id": i, "type": "open_volume", "name": rng.choice(["../../etc/passwd", "/etc/hosts", "phantom:0", "phantom:2048", "nothere.nii", "pacs:1/2"])}
     else:

@@ -37,7 +37,8 @@ def check(ok, what):
         failures.append(what)
 
 
-new, err = scene("--slabs", "z:3", "--progress", "0.75", "--select-part", "1", "--context-opacity", "0.2", "--shading", "true")
+new, err = scene("--slabs", "z:3", "--progress", "0.75", "--select-part", "1", "--context-opacity", "0.2", "--shading", "true",
+                 "--step-voxels", "0.75")
 rest, _ = scene("--slabs", "z:3", "--progress", "0", "--select-part", "1", "--context-opacity", "0.2", "--shading", "true")
 other, _ = scene("--slabs", "z:3", "--progress", "0.75", "--select-part", "0", "--context-opacity", "0.2", "--shading", "true")
 if new and rest and other:
@@ -47,11 +48,12 @@ if new and rest and other:
     check(offsets(other) != offsets(new), "--select-part picks the part the others move away from")
     check(new["context"]["opacity"] == 0.2, "--context-opacity sets context.opacity")
     check(new["quality"]["shading"] is True, "--shading true sets quality.shading")
+    check(new["quality"]["step_voxels"] == 0.75 and "step" not in new["quality"], "--step-voxels sets quality.step_voxels")
     check("deprecated" not in err, "the new names warn of nothing")
-old, err = scene("--slabs", "z:3", "--explode", "0.75", "--select", "1", "--context", "0.2", "--shading", "on")
+old, err = scene("--slabs", "z:3", "--explode", "0.75", "--select", "1", "--context", "0.2", "--shading", "on", "--step", "0.75")
 if new and old:
     check(old == new, "the old spellings give the same scene")
-    for flag in ("--explode", "--context", "--select"):
+    for flag in ("--explode", "--context", "--select", "--step"):
         check(flag + " is deprecated" in err, f"{flag} warns that it is deprecated")
 bad = run("--shading", "maybe")
 check(bad.returncode != 0 and "--shading must be on or off" in bad.stderr, "--shading maybe is an error naming the flag")

@@ -195,7 +195,7 @@ async def case_cost(srv):
     check(all(k in limits for k in ("max_frame_samples", "max_message_bytes", "max_nesting", "max_queued_bytes",
                                     "max_requests_per_s")), f"hello tells the limits ({sorted(limits)})")
     await request(ws, {"id": 8, "type": "open_volume", "name": "phantom:128"})
-    r = await request(ws, {"id": 9, "type": "quality", "still": {"preset": "reference", "step": 0.01}})
+    r = await request(ws, {"id": 9, "type": "quality", "still": {"preset": "reference", "step_voxels": 0.01}})
     r2 = await request(ws, {"id": 10, "type": "size", "width": 2048, "height": 2048})
     check(r.get("type") == "error" or r2.get("type") == "error", "reference at step 0.01 and 2048 x 2048: refused")
     check("limit" in (r.get("message", "") + r2.get("message", "")), "naming the limit")

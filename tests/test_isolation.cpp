@@ -106,7 +106,7 @@ TEST(Isolation, AFrameTooCostlyIsRefusedAtReceiptNamingTheLimit) {
   const double before =
       frame_samples(*f.s.scene().volume, quality_preset("interactive"), 512, 512, 1);
   const json q = f.send(
-      {{"id", 3}, {"type", "quality"}, {"still", {{"preset", "reference"}, {"step", 0.01}}}});
+      {{"id", 3}, {"type", "quality"}, {"still", {{"preset", "reference"}, {"step_voxels", 0.01}}}});
   ASSERT_EQ(q["type"], "error") << q.dump();
   EXPECT_EQ(q["field"], "");  // the request as a whole: its qualities at this size
   EXPECT_NE(q["message"].get<std::string>().find("limit of 4e+09 per frame"), std::string::npos)

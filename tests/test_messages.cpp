@@ -184,7 +184,7 @@ TEST(Messages, BadInputNamesTheFieldAndKeepsTheId) {
       {R"({"id":7,"type":"layout","layout":{"progress":3}})", 7, "layout.progress"},
       {R"({"id":7,"type":"layout","layout":{"factor":3}})", 7, "layout.factor"},  // the old name's path
       {R"({"id":7,"type":"layout","layout":{"explode":1,"distance":1}})", 7, "layout.explode"},
-      {R"({"id":7,"type":"quality","still":{"step":-1}})", 7, "still.step"},
+      {R"({"id":7,"type":"quality","still":{"step_voxels":-1}})", 7, "still.step_voxels"},
       {R"({"id":7,"type":"set_scene","scene":{"size":[0,1]}})", 7, "scene.size[0]"},
       {R"({"id":7,"type":"open_volume","name":""})", 7, "name"},
       {R"({"id":7,"type":"frame_ack","frame":-1})", 7, "frame"},

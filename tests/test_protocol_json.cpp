@@ -78,13 +78,19 @@ TEST(CameraJson, OrbitAndExplicitForms) {
 }
 
 TEST(QualityJson, PresetsAndKnobs) {
-  const Quality q = quality_from_json(json{{"preset", "interactive"}, {"shading", true}, {"step", 0.8}});
+  const Quality q = quality_from_json(json{{"preset", "interactive"}, {"shading", true}, {"step_voxels", 0.8}});
   EXPECT_EQ(q.name, "interactive");
   EXPECT_TRUE(q.shading);
   EXPECT_EQ(q.step_voxels, 0.8);
   EXPECT_EQ(q.resolution_scale, 0.5);
+  EXPECT_EQ(to_json(q).at("step_voxels"), 0.8);
+  EXPECT_FALSE(to_json(q).contains("step"));
+  EXPECT_EQ(field_of([] { quality_from_json(json{{"step_voxels", 0}}); }), "quality.step_voxels");
+  EXPECT_EQ(field_of([] { quality_from_json(json{{"step_voxels", "fast"}}); }), "quality.step_voxels");
+  // The old name: read, its errors under its own path; both at once an error.
+  EXPECT_EQ(quality_from_json(json{{"step", 0.3}}).step_voxels, 0.3);
   EXPECT_EQ(field_of([] { quality_from_json(json{{"step", 0}}); }), "quality.step");
-  EXPECT_EQ(field_of([] { quality_from_json(json{{"step", "fast"}}); }), "quality.step");
+  EXPECT_EQ(field_of([] { quality_from_json(json{{"step", 0.3}, {"step_voxels", 0.3}}); }), "quality.step");
   EXPECT_EQ(field_of([] { quality_from_json(json{{"preset", "ultra"}}); }), "quality.preset");
   EXPECT_EQ(field_of([] { quality_from_json(json{{"interpolation", "cubic"}}); }), "quality.interpolation");
   EXPECT_EQ(q.classification, Classification::Auto);

@@ -42,9 +42,10 @@ struct Fixture {
 TEST(Session, OldFieldNamesStillApplyAndTheAckListsThem) {
   Fixture f;
   f.open();
-  json a = f.send({{"id", 2}, {"type", "quality"}, {"idle", 0.7}});
+  json a = f.send({{"id", 2}, {"type", "quality"}, {"idle", 0.7}, {"still", {{"preset", "high"}, {"step", 0.3}}}});
   ASSERT_EQ(a["type"], "ack") << a;
-  EXPECT_EQ(a["deprecated"], json::array({"idle is deprecated: use idle_s"}));
+  EXPECT_EQ(a["deprecated"], json::array({"still.step is deprecated: use step_voxels", "idle is deprecated: use idle_s"}));
+  EXPECT_EQ(f.send({{"id", 2}, {"type", "get_scene"}})["result"]["scene"]["quality"]["step_voxels"], 0.3);  // the still's
   a = f.send({{"id", 3},
               {"type", "set_scene"},
               {"scene",

@@ -32,7 +32,7 @@ const char* kUsage = R"(cutaway-render: render one frame of a volume to PNG or J
                          CT-Soft-Tissue, MR-Angio, MR-Default, MR-T2-Brain, MIP, MinIP)
   --window W,L           window width and level applied to the preset
   --quality NAME         interactive | standard | high | reference (default standard)
-  --step VOXELS          override the quality's step
+  --step-voxels S        override the quality's step, in units of the smallest voxel spacing
   --shading on|off       override the quality's shading (true|false too)
   --classification C     post | pre-integrated | auto: override the quality's classification
   --size WxH             output size (default 512x512)
@@ -56,6 +56,7 @@ const char* kUsage = R"(cutaway-render: render one frame of a volume to PNG or J
   --print-scene          print the scene document that was rendered
 
 Old names, still read with a warning: --explode (now --progress), --context (--context-opacity),
+--step (--step-voxels),
 --select (a label with --labels, else a part index: now --select-label or --select-part).
 )";
 
@@ -64,10 +65,10 @@ Old names, still read with a warning: --explode (now --progress), --context (--c
 int main(int argc, char** argv) {
   try {
     const cli::Args a(argc, argv, {"help", "print-scene", "list-series"},
-                      {"volume", "series", "phantom", "scene", "preset", "window", "quality", "step", "shading", "classification", "size",
+                      {"volume", "series", "phantom", "scene", "preset", "window", "quality", "step-voxels", "shading", "classification", "size",
                        "backend", "azimuth", "elevation", "projection", "out", "jpeg-quality", "labels", "slabs", "plane",
                        "progress", "select-part", "select-label", "select", "hide", "context-opacity"},
-                      {{"explode", "progress"}, {"context", "context-opacity"}});
+                      {{"explode", "progress"}, {"context", "context-opacity"}, {"step", "step-voxels"}});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;
@@ -93,7 +94,7 @@ int main(int argc, char** argv) {
     if (a.has("phantom")) doc.volume = "phantom:" + a.get("phantom");
     a.size("size", doc.width, doc.height);
     if (a.has("quality")) doc.quality = quality_from_json(nlohmann::json{{"preset", a.get("quality")}});
-    if (a.has("step")) doc.quality.step_voxels = a.number("step", 0.5, 1e-3, 16);
+    if (a.has("step-voxels")) doc.quality.step_voxels = a.number("step-voxels", 0.5, 1e-3, 16);
     if (a.has("shading")) doc.quality.shading = a.boolean("shading", true);
     if (a.has("classification")) doc.quality.classification = classification_from_name(a.get("classification"));
 

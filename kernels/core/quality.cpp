@@ -64,7 +64,7 @@ Classification classification_from_name(const std::string& name) {
 
 void validate(const Quality& q) {
   if (!(q.step_voxels >= 1e-3 && q.step_voxels <= 16))
-    throw InvalidArgument("quality.step: must be in [0.001, 16] voxels");
+    throw InvalidArgument("quality.step_voxels: must be in [0.001, 16]");
   if (!(q.resolution_scale >= 1.0 / 64 && q.resolution_scale <= 1))
     throw InvalidArgument("quality.resolution_scale: must be in [1/64, 1]");
   if (!(q.termination_opacity >= 0.5 && q.termination_opacity <= 1))
