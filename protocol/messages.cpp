@@ -16,8 +16,8 @@ using namespace json_checks;
 
 const std::vector<RequestSpec>& request_specs() {
   static const std::vector<RequestSpec> s = {
-      {"hello", {"version", "client", "scene_events"}, {"version"}},
-      {"list_volumes", {}, {}},
+      {"hello", {"version", "client", "scene_events"}, {"version"}, {}, true},
+      {"list_volumes", {}, {}, {}, true},
       {"open_volume", {"name", "labels"}, {"name"}},
       {"camera", {"camera"}, {"camera"}},
       {"orbit", {"azimuth", "elevation"}, {}},
@@ -30,13 +30,13 @@ const std::vector<RequestSpec>& request_specs() {
       {"layout", {"layout", "animation_s"}, {"layout"}, {{"animation", "animation_s"}}},
       {"quality", {"interactive", "still", "idle_s"}, {}, {{"idle", "idle_s"}}},
       {"size", {"width", "height", "device_pixel_ratio"}, {"width", "height"}},
-      {"still", {"width", "height", "format"}, {}},
-      {"get_scene", {}, {}},
+      {"render_still", {"width", "height", "format"}, {}, {}, true, "still"},
+      {"get_scene", {}, {}, {}, true},
       {"set_scene", {"scene"}, {"scene"}},
-      {"frame_ack", {"frame"}, {"frame"}},
-      {"close", {}, {}},
-      {"pick", {"x", "y"}, {"x", "y"}},
-      {"pacs_search", {"level", "patient_id", "date", "modality", "study"}, {}},
+      {"ack_frame", {"frame"}, {"frame"}, {}, true, "frame_ack"},
+      {"close", {}, {}, {}, true},
+      {"pick", {"x", "y"}, {"x", "y"}, {}, true},
+      {"search_pacs", {"level", "patient_id", "date", "modality", "study"}, {}, {}, true, "pacs_search"},
   };
   return s;
 }
@@ -116,9 +116,9 @@ Body parse_body(const std::string& type, const json& j) {
     if (j.contains("dy")) p.dy = number(j["dy"], "dy", -100, 100);
     return p;
   }
-  if (type == "pacs_search") {
+  if (type == "search_pacs") {
     keys();
-    PacsSearch q;
+    SearchPacs q;
     auto text = [&](const char* k, std::size_t max, const char* allowed) {
       if (!j.contains(k)) return std::string();
       const std::string v = string(j[k], std::string(k));
@@ -208,9 +208,9 @@ Body parse_body(const std::string& type, const json& j) {
       bad("device_pixel_ratio", "width and height times the ratio must be at most " + std::to_string(kMaxViewSide));
     return z;
   }
-  if (type == "still") {
+  if (type == "render_still") {
     keys();
-    RequestStill r;
+    RenderStill r;
     if (j.contains("width") != j.contains("height")) bad(j.contains("width") ? "height" : "width", "required with the other (an export's size)");
     r.exports = j.contains("width") || j.contains("format");
     if (j.contains("width")) {
@@ -235,9 +235,9 @@ Body parse_body(const std::string& type, const json& j) {
     s.document = scene_document_from_json(s.raw);
     return s;
   }
-  if (type == "frame_ack") {
+  if (type == "ack_frame") {
     keys();
-    return FrameAck{std::uint64_t(integer(need("frame"), "frame", 0, 9.007199254740992e15))};
+    return AckFrame{std::uint64_t(integer(need("frame"), "frame", 0, 9.007199254740992e15))};
   }
   if (type == "close") {
     keys();
@@ -284,7 +284,12 @@ Request parse_request(std::string_view text) {
     Request r;
     r.id = id;
     r.type = j["type"].get<std::string>();
-    DeprecationNotes notes;  // old field names the body (a scene document in it too) used
+    DeprecationNotes notes;  // old names the request (a scene document in it too) used
+    for (const RequestSpec& spec : request_specs())
+      if (!spec.old_type.empty() && r.type == spec.old_type) {
+        notes.notes.push_back("type " + r.type + " is deprecated: use " + spec.type);
+        r.type = spec.type;
+      }
     r.body = parse_body(r.type, j);
     r.deprecated = std::move(notes.notes);
     return r;
@@ -316,12 +321,12 @@ json to_json(const Request& r) {
           j["dx"] = b.dx, j["dy"] = b.dy;
         } else if constexpr (std::is_same_v<T, Zoom>) {
           j["factor"] = b.factor;
-        } else if constexpr (std::is_same_v<T, RequestStill>) {
+        } else if constexpr (std::is_same_v<T, RenderStill>) {
           if (b.width) j["width"] = b.width, j["height"] = b.height;
           if (b.exports) j["format"] = b.png ? "png" : "jpeg";
         } else if constexpr (std::is_same_v<T, Pick>) {
           j["x"] = b.x, j["y"] = b.y;
-        } else if constexpr (std::is_same_v<T, PacsSearch>) {
+        } else if constexpr (std::is_same_v<T, SearchPacs>) {
           j["level"] = b.level;
           for (const auto& [k, v] : {std::pair<const char*, const std::string*>{"patient_id", &b.patient_id},
                                      {"date", &b.date}, {"modality", &b.modality}, {"study", &b.study}})
@@ -351,7 +356,7 @@ json to_json(const Request& r) {
           j["width"] = b.width, j["height"] = b.height, j["device_pixel_ratio"] = b.device_pixel_ratio;
         } else if constexpr (std::is_same_v<T, SetScene>) {
           j["scene"] = b.raw;
-        } else if constexpr (std::is_same_v<T, FrameAck>) {
+        } else if constexpr (std::is_same_v<T, AckFrame>) {
           j["frame"] = b.frame;
         }
       },

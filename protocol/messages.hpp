@@ -25,7 +25,7 @@ inline constexpr std::size_t kMaxMessageBytes = 1 << 20;  // a text message larg
 // deepest valid request, a set_scene's per-part transfer function, nests 7 deep).
 inline constexpr int kMaxNesting = 32;
 // The largest side of an image a client may ask for, pixels: a view (`size`, times its device
-// pixel ratio), an export (`still`), a `set_scene` document's size. Scene documents themselves
+// pixel ratio), an export (`render_still`), a `set_scene` document's size. Scene documents themselves
 // allow kMaxImageSide (kernels/core/scene.hpp) for the tools that render them locally.
 inline constexpr int kMaxViewSide = 8192;
 
@@ -83,9 +83,9 @@ struct SetSize {
   int width = 512, height = 512;
   double device_pixel_ratio = 1;
 };
-// `still`: the still frame now; with a size or format "png", an export instead: one frame of the
+// `render_still`: the still frame now; with a size or format "png", an export instead: one frame of the
 // scene as it is, at the still quality, at that size (the view's without one), sent once.
-struct RequestStill {
+struct RenderStill {
   bool exports = false;       // a size or a format was given
   int width = 0, height = 0;  // 0: the view's size (times its device pixel ratio)
   bool png = false;
@@ -95,7 +95,7 @@ struct SetScene {
   SceneDocument document;
   nlohmann::json raw;
 };
-struct FrameAck {
+struct AckFrame {
   std::uint64_t frame = 0;
 };
 struct Close {};
@@ -105,14 +105,14 @@ struct Pick {
 };
 
 // A PACS search: studies (by patient ID, date or range, modality) or the series of a study.
-struct PacsSearch {
+struct SearchPacs {
   std::string level = "studies";  // studies | series
   std::string patient_id, date, modality, study;
 };
 
 using Body = std::variant<Hello, ListVolumes, OpenVolume, SetCamera, Orbit, Pan, Zoom, SetTransferFunction, SetWindow,
-                          SetCut, SetParts, SetLayout, SetQuality, SetSize, RequestStill, GetScene, SetScene, FrameAck,
-                          Close, Pick, PacsSearch>;
+                          SetCut, SetParts, SetLayout, SetQuality, SetSize, RenderStill, GetScene, SetScene, AckFrame,
+                          Close, Pick, SearchPacs>;
 
 struct Request {
   std::int64_t id = 0;
@@ -127,12 +127,22 @@ const std::vector<std::string>& request_types();
 
 // The protocol's request registry: each type's fields (besides `id` and `type`) and which of
 // them are required. The parser takes its allowed fields from here, and a test holds
-// PROTOCOL.md's table and the JSON Schema to it (Messages.TheDocumentAndTheSchemaMatchTheRegistry).
+// PROTOCOL.md's table, the JSON Schema and the Python client's list of read-only types to it
+// (Messages.TheDocumentAndTheSchemaMatchTheRegistry, ClientLists.*).
+//
+// Names (docs/ARCHITECTURE.md, "Names and units"): a request that sets one piece of the scene is
+// named by that piece, as the scene document names it (camera, cut, quality; C++ Set<Piece>);
+// every other request is a verb phrase, verb first (open_volume, get_scene, render_still; C++ the
+// same words), but for the handshake, hello.
 struct RequestSpec {
   std::string type;
   std::vector<std::string> fields, required;
   // Old spellings still accepted, each with the field it is now (the reply's `deprecated` says so).
   std::vector<std::pair<std::string, std::string>> renamed = {};
+  // Changes nothing a restore must bring back (a client moving its session need not resend it).
+  bool read_only = false;
+  // The type's old name, still accepted with a note ("" for none).
+  std::string old_type = {};
 };
 const std::vector<RequestSpec>& request_specs();  // in request_types() order
 
@@ -172,7 +182,7 @@ struct FrameHeader {
   // The flag bits (PROTOCOL.md, byte 6).
   static constexpr std::uint16_t kStill = 1;     // full quality (the still, its refinements, exports)
   static constexpr std::uint16_t kApplied = 2;   // every command up to last_command is applied
-  static constexpr std::uint16_t kExport = 4;    // `still` with a size or format: not the view's frame
+  static constexpr std::uint16_t kExport = 4;    // `render_still` with a size or format: not the view's frame
   static constexpr std::uint16_t kPng = 8;       // its payload is a PNG, not a JPEG
   static constexpr std::uint16_t kPreview = 16;  // a preview of a slow still (the standard preset)
   static constexpr std::uint16_t kRefined = 32;  // a progressive still's refinement (`pass` passes)

@@ -72,7 +72,7 @@ async def run(port, size, target_fps, seconds, still_quality):
                                          "render_ms": (r1 - r0) / 1000, "res": res, "w": fw, "h": fh}))
                     if flags & 1:
                         still_seen.set()
-                    await ws.send(json.dumps({"id": 0, "type": "frame_ack", "frame": frame}))
+                    await ws.send(json.dumps({"id": 0, "type": "ack_frame", "frame": frame}))
                     continue
                 msg = json.loads(m)
                 rid = msg.get("id")

@@ -56,7 +56,7 @@ def valid_request(rng, i):
     r = rng.random
     t = rng.choice(["hello", "list_volumes", "open_volume", "camera", "orbit", "orbit", "orbit", "pan", "zoom",
                     "transfer_function", "window", "cut", "cut", "parts", "layout", "layout", "quality", "size",
-                    "still", "get_scene", "set_scene", "frame_ack", "pick", "pacs_search"])
+                    "render_still", "get_scene", "set_scene", "ack_frame", "pick", "search_pacs"])
     m = {"id": i, "type": t}
     if t == "hello":
         m.update(version=1, client="chaos", scene_events=r() < 0.5)  # the pushed scene too
@@ -112,11 +112,11 @@ def valid_request(rng, i):
                       "transfer_function": {"preset": rng.choice(PRESETS)}}
         if r() < 0.5:
             m["scene"]["cut"] = {"slabs": {"axis": "z", "count": rng.randint(1, 9)}}
-    elif t == "frame_ack":
+    elif t == "ack_frame":
         m["frame"] = rng.randint(0, 50)
     elif t == "pick":
         m.update(x=r(), y=r())
-    elif t == "pacs_search":
+    elif t == "search_pacs":
         m["level"] = "studies"
     return m
 
@@ -220,7 +220,7 @@ async def chaos_session(n, rng, url, stop_at):
     """One chaotic client: connects with a session key, misbehaves, drops, comes back."""
     key = f"chaos{n}-{rng.randrange(10 ** 9)}"
     i = 100  # past the fixed ids below
-    types = {0: "frame_ack"}
+    types = {0: "ack_frame"}
     while time.monotonic() < stop_at:
         TALLY.conns += 1
         try:
@@ -233,7 +233,7 @@ async def chaos_session(n, rng, url, stop_at):
                         if isinstance(m, bytes):
                             TALLY.frames += 1
                             if rng.random() < ack_p:
-                                await ws.send(json.dumps({"id": 0, "type": "frame_ack", "frame": struct.unpack_from("<Q", m, 8)[0]}))
+                                await ws.send(json.dumps({"id": 0, "type": "ack_frame", "frame": struct.unpack_from("<Q", m, 8)[0]}))
                         else:
                             take_text(key, m, types)
 
@@ -272,13 +272,13 @@ async def victim(url, seconds, lat):
         await ws.send(json.dumps({"id": 3, "type": "open_volume", "name": "phantom:64"}))
         sent = {}
         i = 10
-        types = {0: "frame_ack", 1: "hello", 2: "size", 3: "open_volume"}
+        types = {0: "ack_frame", 1: "hello", 2: "size", 3: "open_volume"}
 
         async def reader():
             async for m in ws:
                 if isinstance(m, bytes):
                     last = struct.unpack_from("<q", m, 16)[0]
-                    await ws.send(json.dumps({"id": 0, "type": "frame_ack", "frame": struct.unpack_from("<Q", m, 8)[0]}))
+                    await ws.send(json.dumps({"id": 0, "type": "ack_frame", "frame": struct.unpack_from("<Q", m, 8)[0]}))
                     now = time.monotonic()
                     for k in [k for k in sent if k <= last]:
                         if k == last:

@@ -34,7 +34,9 @@ for e in examples:
         print(f"FAIL {json.dumps(e)[:100]}: {errs[0].message[:200]}")
 requests_section = doc.split("\n## Requests")[1].split("\n## ")[0]  # the request table (not the error codes')
 table = set(re.findall(r"^\| `([a-z_]+)` \|", requests_section, re.M))
-in_schema = {d["properties"]["type"]["const"] for k, d in schema["$defs"].items() if k.startswith("req_")}
+# A type renamed lists its old name second (enum), still valid.
+in_schema = {d["properties"]["type"].get("const") or d["properties"]["type"]["enum"][0]
+             for k, d in schema["$defs"].items() if k.startswith("req_")}
 shown = {e["type"] for e in examples if e["type"] not in ("ack", "error", "event")}
 if in_schema != table:
     failures += 1
@@ -84,8 +86,8 @@ bad = [
     {"id": 1, "type": "zoom", "factor": 0},
     {"id": 1, "type": "zoom", "factor": "2"},
     {"id": 1, "type": "zoom", "factor": 2, "speed": 1},
-    {"id": -1, "type": "still"},
-    {"type": "still"},
+    {"id": -1, "type": "render_still"},
+    {"type": "render_still"},
     {"id": 1, "type": "size", "width": 9000, "height": 10},
     {"id": 1, "type": "cut", "cut": {"slabs": {"axis": "w", "count": 2}}},
     {"id": 1, "type": "layout", "layout": {"progress": 2}},

@@ -92,7 +92,7 @@ class Victim:
                         if isinstance(m, bytes):
                             self.frames += 1
                             frame = struct.unpack_from("<Q", m, 8)[0]
-                            await ws.send(json.dumps({"id": rid * 1000, "type": "frame_ack", "frame": frame}))
+                            await ws.send(json.dumps({"id": rid * 1000, "type": "ack_frame", "frame": frame}))
                             continue
                         j = json.loads(m)
                         if j.get("id") == rid:

@@ -61,7 +61,7 @@ async def request(ws, msg, timeout=30):
         m = await asyncio.wait_for(ws.recv(), timeout)
         if isinstance(m, bytes):
             frame = struct.unpack_from("<Q", m, 8)[0]
-            await ws.send(json.dumps({"id": 0, "type": "frame_ack", "frame": frame}))
+            await ws.send(json.dumps({"id": 0, "type": "ack_frame", "frame": frame}))
             continue
         j = json.loads(m)  # every text must be valid UTF-8 JSON: websockets refuses it otherwise
         if j.get("type") == "event" or (j.get("type") == "ack" and j.get("id") == 0):
@@ -356,7 +356,7 @@ async def main():
                         victim.gaps.append(now - last)
                         last = now
                         victim.frames += 1
-                        await ws.send(json.dumps({"id": 0, "type": "frame_ack", "frame": struct.unpack_from("<Q", m, 8)[0]}))
+                        await ws.send(json.dumps({"id": 0, "type": "ack_frame", "frame": struct.unpack_from("<Q", m, 8)[0]}))
                         break
             except asyncio.TimeoutError:
                 victim.gaps.append(30)

@@ -291,7 +291,7 @@ TEST(Scheduler, NewInputMakesARenderingStillStaleAndStopStopsFrames) {
     std::lock_guard<std::mutex> l(r.slot->mutex);
     sent = r.slot->session.frames();
   }
-  ASSERT_EQ(r.send({{"id", 5}, {"type", "frame_ack"}, {"frame", sent}})["type"],
+  ASSERT_EQ(r.send({{"id", 5}, {"type", "ack_frame"}, {"frame", sent}})["type"],
             "ack");  // room for the next frames
   r.scheduler.wake();
   // And on stop, whatever renders ends at once.

@@ -33,13 +33,13 @@ std::vector<json> examples() {
       {{"id", 12}, {"type", "layout"}, {"layout", {{"distance", 0.5}, {"view", 0.0}, {"spacing", 1.0}, {"return", 1.0}, {"progress", 1.0}, {"select", {{"part", 2}}}}}, {"animation_s", 0.4}},
       {{"id", 13}, {"type", "quality"}, {"interactive", {{"preset", "interactive"}}}, {"idle_s", 0.3}},
       {{"id", 14}, {"type", "size"}, {"width", 1024}, {"height", 768}, {"device_pixel_ratio", 2.0}},
-      {{"id", 15}, {"type", "still"}},
+      {{"id", 15}, {"type", "render_still"}},
       {{"id", 16}, {"type", "get_scene"}},
       {{"id", 17}, {"type", "set_scene"}, {"scene", {{"volume", "phantom:64"}}}},
-      {{"id", 18}, {"type", "frame_ack"}, {"frame", 41}},
+      {{"id", 18}, {"type", "ack_frame"}, {"frame", 41}},
       {{"id", 19}, {"type", "close"}},
       {{"id", 20}, {"type", "pick"}, {"x", 0.25}, {"y", 0.5}},
-      {{"id", 21}, {"type", "pacs_search"}, {"level", "series"}, {"study", "1.2.840.1"}},
+      {{"id", 21}, {"type", "search_pacs"}, {"level", "series"}, {"study", "1.2.840.1"}},
   };
 }
 
@@ -156,6 +156,80 @@ struct Bad {
   std::string field;
 };
 
+// Issue 24's vocabulary for request names (messages.hpp, RequestSpec): a request named by a noun
+// sets that piece of the scene, as the scene document names it; every other one is a verb phrase,
+// verb first; hello is the handshake.
+TEST(Messages, RequestNamesAreScenePiecesOrVerbPhrases) {
+  std::ifstream sin(std::string(CUTAWAY_SOURCE_DIR) + "/protocol/cutaway-protocol.schema.json");
+  ASSERT_TRUE(sin);
+  const json schema = json::parse(sin);
+  // The scene document's pieces, and the transfer function's (its window).
+  const json doc = schema["$defs"]["scene"]["properties"];
+  ASSERT_TRUE(doc.contains("camera") && doc.contains("transfer_function"));
+  const std::set<std::string> verbs = {"list", "open", "orbit", "pan", "zoom", "render", "get", "set",
+                                       "ack",  "close", "pick", "search"};
+  for (const RequestSpec& spec : request_specs()) {
+    SCOPED_TRACE(spec.type);
+    if (spec.type == "hello") continue;
+    const bool piece = doc.contains(spec.type) || schema["$defs"]["transfer_function"]["properties"].contains(spec.type);
+    const std::string first = spec.type.substr(0, spec.type.find('_'));
+    EXPECT_TRUE(piece != bool(verbs.count(first))) << "neither a piece of the scene document nor a verb phrase, or both";
+    // A piece's request changes the scene; what a restore need not resend is a verb's.
+    if (piece) EXPECT_FALSE(spec.read_only);
+  }
+}
+
+// The renamed types (still, frame_ack, pacs_search) parse as the new ones, with a note.
+TEST(Messages, OldTypeNamesStillParseWithANote) {
+  const struct {
+    const char* text;
+    const char* type;
+    const char* note;
+  } cases[] = {
+      {R"({"id":1,"type":"still","format":"png"})", "render_still", "type still is deprecated: use render_still"},
+      {R"({"id":2,"type":"frame_ack","frame":3})", "ack_frame", "type frame_ack is deprecated: use ack_frame"},
+      {R"({"id":3,"type":"pacs_search","level":"series","study":"1.2"})", "search_pacs",
+       "type pacs_search is deprecated: use search_pacs"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.text);
+    const Request r = parse_request(c.text);
+    EXPECT_EQ(r.type, c.type);
+    EXPECT_EQ(request_types()[r.body.index()], c.type);
+    EXPECT_EQ(r.deprecated, std::vector<std::string>{c.note});
+    EXPECT_EQ(to_json(r)["type"], c.type);
+  }
+  EXPECT_TRUE(std::get<RenderStill>(parse_request(cases[0].text).body).png);
+  EXPECT_EQ(std::get<AckFrame>(parse_request(cases[1].text).body).frame, 3u);
+  EXPECT_EQ(std::get<SearchPacs>(parse_request(cases[2].text).body).study, "1.2");
+  EXPECT_TRUE(parse_request(R"({"id":4,"type":"render_still"})").deprecated.empty());
+  // An old name's body is checked as the new one's.
+  try {
+    (void)parse_request(R"({"id":5,"type":"frame_ack"})");
+    ADD_FAILURE() << "a frame_ack without its frame parsed";
+  } catch (const RequestError& e) {
+    EXPECT_EQ(e.field(), "frame");
+    EXPECT_EQ(e.id(), 5);
+  }
+}
+
+// The Python client's list of read-only types (not resent when it restores a moved session) is
+// the registry's.
+TEST(Messages, ThePythonClientsReadOnlyTypesAreTheRegistrys) {
+  std::ifstream in(std::string(CUTAWAY_SOURCE_DIR) + "/protocol/python/cutaway_client/__init__.py");
+  ASSERT_TRUE(in);
+  std::string line, tuple;
+  while (std::getline(in, line))
+    if (line.find("_READ_ONLY = (") != std::string::npos) tuple = line.substr(line.find('(') + 1);
+  ASSERT_FALSE(tuple.empty()) << "no _READ_ONLY in the Python client";
+  std::set<std::string> python, registry;
+  for (std::size_t a = tuple.find('"'); a != std::string::npos; a = tuple.find('"', tuple.find('"', a + 1) + 1))
+    python.insert(tuple.substr(a + 1, tuple.find('"', a + 1) - a - 1));
+  for (const RequestSpec& spec : request_specs())
+    if (spec.read_only) registry.insert(spec.type);
+  EXPECT_EQ(python, registry);
+}
+
 TEST(Messages, BadInputNamesTheFieldAndKeepsTheId) {
   // JSON has no NaN or Inf; "1e400" overflows the parser and is refused as not JSON.
   const std::vector<Bad> cases = {
@@ -163,10 +237,10 @@ TEST(Messages, BadInputNamesTheFieldAndKeepsTheId) {
       {"[1,2]", -1, "message"},
       {"\"text\"", -1, "message"},
       {R"({"type":"hello","version":1})", -1, "id"},
-      {R"({"id":7,"type":"pacs_search","level":"series"})", 7, "study"},
-      {R"({"id":7,"type":"pacs_search","level":"patients"})", 7, "level"},
-      {R"({"id":7,"type":"pacs_search","study":"1.2/../x"})", 7, "study"},
-      {R"({"id":7,"type":"pacs_search","date":"yesterday"})", 7, "date"},
+      {R"({"id":7,"type":"search_pacs","level":"series"})", 7, "study"},
+      {R"({"id":7,"type":"search_pacs","level":"patients"})", 7, "level"},
+      {R"({"id":7,"type":"search_pacs","study":"1.2/../x"})", 7, "study"},
+      {R"({"id":7,"type":"search_pacs","date":"yesterday"})", 7, "date"},
       {R"({"id":-4,"type":"hello","version":1})", -1, "id"},
       {R"({"id":1.5,"type":"hello","version":1})", -1, "id"},
       {R"({"id":"7","type":"hello","version":1})", -1, "id"},
@@ -187,7 +261,7 @@ TEST(Messages, BadInputNamesTheFieldAndKeepsTheId) {
       {R"({"id":7,"type":"quality","still":{"step_voxels":-1}})", 7, "still.step_voxels"},
       {R"({"id":7,"type":"set_scene","scene":{"size":[0,1]}})", 7, "scene.size[0]"},
       {R"({"id":7,"type":"open_volume","name":""})", 7, "name"},
-      {R"({"id":7,"type":"frame_ack","frame":-1})", 7, "frame"},
+      {R"({"id":7,"type":"ack_frame","frame":-1})", 7, "frame"},
   };
   for (const Bad& c : cases) {
     try {

@@ -155,7 +155,7 @@ try:
         m = re.search(r"^cutaway_volume_bytes (\S+)", metrics, re.M)
         check(m and float(m.group(1)) == 16 * 16 * 5 * 2, f"one resident copy ({m and m.group(1)} bytes)")
         try:
-            a.request("pacs_search", level="series", study="1.2.3")
+            a.request("search_pacs", level="series", study="1.2.3")
             check(True, "an unknown study: no series")
         except CutawayError as e:
             check(e.code in ("pacs",), f"an unknown study: {e.code}")

@@ -174,7 +174,7 @@ TEST(Server, HandshakeOpenOrbitAndFramesThatMatchTheCommands) {
   const Image img = jpeg_of(f);
   EXPECT_EQ(img.width, 96);
   EXPECT_EQ(img.height, 64);
-  c.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 1}});
+  c.send({{"id", 4}, {"type", "ack_frame"}, {"frame", 1}});
   c.send({{"id", 5}, {"type", "orbit"}, {"azimuth", 30}});
   c.reply(5);
   // Frames never go backwards, and one soon reflects the orbit.
@@ -183,7 +183,7 @@ TEST(Server, HandshakeOpenOrbitAndFramesThatMatchTheCommands) {
     h = header_of(c.frame());
     EXPECT_GT(h.frame, last);
     last = h.frame;
-    c.send({{"id", 100 + i}, {"type", "frame_ack"}, {"frame", h.frame}});
+    c.send({{"id", 100 + i}, {"type", "ack_frame"}, {"frame", h.frame}});
     if (h.last_command == 5) break;
   }
   EXPECT_EQ(h.last_command, 5);
@@ -207,13 +207,13 @@ TEST(Server, AnExportIsTheViewsSceneAtItsOwnSizeAndFormat) {
   for (int i = 0; i < 20 && view_still.empty(); ++i) {
     const std::string f = c.frame();
     const api::FrameHeader h = header_of(f);
-    c.send({{"id", 10 + i}, {"type", "frame_ack"}, {"frame", h.frame}});
+    c.send({{"id", 10 + i}, {"type", "ack_frame"}, {"frame", h.frame}});
     if ((h.flags & 1) && h.last_command == 4) view_still = f;
   }
   ASSERT_FALSE(view_still.empty());
   const Image still = jpeg_of(view_still);
 
-  c.send({{"id", 40}, {"type", "still"}, {"width", 192}, {"height", 128}, {"format", "png"}});
+  c.send({{"id", 40}, {"type", "render_still"}, {"width", 192}, {"height", 128}, {"format", "png"}});
   ASSERT_EQ(c.reply(40)["type"], "ack");
   const std::string ef = c.frame();
   const api::FrameHeader eh = header_of(ef);
@@ -234,9 +234,9 @@ TEST(Server, AnExportIsTheViewsSceneAtItsOwnSizeAndFormat) {
       }
   diff /= 96.0 * 64 * 3;
   EXPECT_LT(diff, 4.0) << "the export averaged down against the view's still, mean |difference| in levels";
-  c.send({{"id", 41}, {"type", "frame_ack"}, {"frame", eh.frame}});
+  c.send({{"id", 41}, {"type", "ack_frame"}, {"frame", eh.frame}});
 
-  c.send({{"id", 42}, {"type", "still"}, {"format", "jpeg"}});
+  c.send({{"id", 42}, {"type", "render_still"}, {"format", "jpeg"}});
   ASSERT_EQ(c.reply(42)["type"], "ack");
   const std::string jf = c.frame();
   const api::FrameHeader jh = header_of(jf);
@@ -246,14 +246,14 @@ TEST(Server, AnExportIsTheViewsSceneAtItsOwnSizeAndFormat) {
   double same = 0;
   for (std::size_t i = 0; i < jpeg.rgba.size(); ++i) same += std::abs(int(jpeg.rgba[i]) - int(still.rgba[i]));
   EXPECT_LT(same / double(jpeg.rgba.size()), 0.5) << "a JPEG export at the view's size is the view's still";
-  c.send({{"id", 43}, {"type", "frame_ack"}, {"frame", jh.frame}});
+  c.send({{"id", 43}, {"type", "ack_frame"}, {"frame", jh.frame}});
 
-  c.send({{"id", 44}, {"type", "still"}, {"width", 600}, {"height", 600}, {"format", "png"}});
+  c.send({{"id", 44}, {"type", "render_still"}, {"width", 600}, {"height", 600}, {"format", "png"}});
   const json refused = c.reply(44);
   EXPECT_EQ(refused["type"], "error");
   EXPECT_EQ(refused["field"], "width");
   EXPECT_NE(refused["message"].get<std::string>().find("262144"), std::string::npos) << refused.dump();
-  c.send({{"id", 45}, {"type", "still"}, {"width", 512}});
+  c.send({{"id", 45}, {"type", "render_still"}, {"width", 512}});
   EXPECT_EQ(c.reply(45)["field"], "height");
 }
 
@@ -271,7 +271,7 @@ TEST(Server, AStillRefinesInPassesUntilConvergedOrInterrupted) {
     const api::FrameHeader h = header_of(*f);
     seen += " #" + std::to_string(h.frame) + " flags " + std::to_string(h.flags) + " pass " + std::to_string(h.pass) +
             " last " + std::to_string(h.last_command);
-    c.send({{"id", 0}, {"type", "frame_ack"}, {"frame", h.frame}});
+    c.send({{"id", 0}, {"type", "ack_frame"}, {"frame", h.frame}});
     return h;
   };
   {
@@ -353,7 +353,7 @@ TEST(Server, BadInputGetsItsReplyWhileOtherSessionsAreServed) {
       {R"({"id":7,"type":"zoom","factor":1e400})", "message"},
       {R"({"id":8,"type":"zoom","factor":2,"speed":1})", "speed"},
       {R"({"id":9,"type":"orbit","azimuth":[1]})", "azimuth"},
-      {R"({"id":"x","type":"still"})", "id"},
+      {R"({"id":"x","type": "render_still"})", "id"},
       {R"([1,2,3])", "message"},
       {R"({"id":10,"type":"open_volume","name":"/etc/passwd"})", "name"},
       {R"({"id":11,"type":"set_scene","scene":{"volume":"phantom:99999"}})", "scene.volume"},
@@ -397,7 +397,7 @@ TEST(Server, ACommandFloodIsRateLimitedButAcknowledgementsAreNot) {
   flood.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
   flood.reply(2);
   for (int i = 0; i < 300; ++i) flood.send({{"id", 1000 + i}, {"type", "zoom"}, {"factor", 1.001}});
-  for (int i = 0; i < 300; ++i) flood.send({{"id", 2000 + i}, {"type", "frame_ack"}, {"frame", 0}});
+  for (int i = 0; i < 300; ++i) flood.send({{"id", 2000 + i}, {"type", "ack_frame"}, {"frame", 0}});
   int limited = 0, acked = 0, acks_limited = 0;
   for (int n = 0; n < 600;) {
     beast::flat_buffer b;
@@ -416,7 +416,7 @@ TEST(Server, ACommandFloodIsRateLimitedButAcknowledgementsAreNot) {
     }
   }
   // The bucket holds at most 100 (one second's worth) and the 300 arrive within well under a
-  // second: most are refused, and every frame_ack goes through.
+  // second: most are refused, and every ack_frame goes through.
   EXPECT_GT(limited, 100);
   EXPECT_GE(acked, 300);
   EXPECT_EQ(acks_limited, 0);
@@ -765,7 +765,7 @@ TEST(Server, FramesStayInOrderWithSeveralRenderThreads) {
       EXPECT_GE(h.last_command, command);
       frame = h.frame;
       command = h.last_command;
-      c->send({{"id", 1000 + std::int64_t(frame)}, {"type", "frame_ack"}, {"frame", frame}});
+      c->send({{"id", 1000 + std::int64_t(frame)}, {"type", "ack_frame"}, {"frame", frame}});
     } while (h.last_command != 19);
   }
 }
@@ -862,7 +862,7 @@ TEST(ServerGpu, ExhaustedGpuMemoryFailsOnlyTheSessionThatNeedsMore) {
     EXPECT_EQ(c.reply(rid)["type"], "ack");
     for (;;) {
       const api::FrameHeader h = header_of(c.frame());
-      c.send({{"id", ++id}, {"type", "frame_ack"}, {"frame", h.frame}});
+      c.send({{"id", ++id}, {"type", "ack_frame"}, {"frame", h.frame}});
       if (h.last_command >= rid) return h;
     }
   };

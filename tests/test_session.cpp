@@ -90,6 +90,21 @@ TEST(Session, OldFieldNamesStillApplyAndTheAckListsThem) {
   EXPECT_EQ(f.send({{"id", 13}, {"type", "get_scene"}})["result"]["scene"]["context"]["opacity"], 0.15);
   a = f.send({{"id", 14}, {"type", "parts"}, {"context", {{"opacity", 0.15}, {"colour", 1}}}});
   EXPECT_EQ(a["field"], "context.colour") << a;
+  // Renamed request types (still, frame_ack, pacs_search): the old name does what the new one does.
+  // Idle far off, every frame owed so far taken and acknowledged: then only a still request owes one.
+  ASSERT_EQ(f.send({{"id", 15}, {"type", "quality"}, {"still", {{"passes", 1}}}, {"idle_s", 3600}})["type"], "ack");
+  for (int i = 0; i < 4 && f.s.frame_due(f.now); ++i)
+    f.send({{"id", 16 + i}, {"type", "ack_frame"}, {"frame", f.s.take_frame(f.now).header.frame}});
+  ASSERT_FALSE(f.s.frame_due(f.now));
+  a = f.send({{"id", 20}, {"type", "still"}});
+  ASSERT_EQ(a["type"], "ack") << a;
+  EXPECT_EQ(a["deprecated"], json::array({"type still is deprecated: use render_still"}));
+  ASSERT_TRUE(f.s.frame_due(f.now)) << "the old still request owes the still frame as render_still does";
+  const FrameJob still = f.s.take_frame(f.now);
+  EXPECT_EQ(still.header.flags & 1, 1);
+  a = f.send({{"id", 21}, {"type", "frame_ack"}, {"frame", still.header.frame}});
+  EXPECT_EQ(a["deprecated"], json::array({"type frame_ack is deprecated: use ack_frame"})) << a;
+  EXPECT_FALSE(f.s.frame_due(f.now + 1000));
 }
 
 // One limit for every image side a client sends (issue 24): a set_scene document's size took
@@ -127,7 +142,7 @@ TEST(Session, LatestWinsAndFramesCarryTheLastCommand) {
   EXPECT_EQ(j1.header.frame, 1u);
   EXPECT_EQ(j1.header.last_command, 1);
   EXPECT_EQ(j1.scene.quality.name, "interactive");
-  f.send({{"id", 2}, {"type", "frame_ack"}, {"frame", 1}});
+  f.send({{"id", 2}, {"type", "ack_frame"}, {"frame", 1}});
   for (int i = 0; i < 5; ++i) f.send({{"id", 10 + i}, {"type", "orbit"}, {"azimuth", 3}});
   ASSERT_TRUE(f.s.frame_due(f.now));
   const FrameJob j2 = f.s.take_frame(f.now);
@@ -145,8 +160,8 @@ TEST(Session, FlowControlHoldsFramesUntilAcknowledged) {
   f.send({{"id", 3}, {"type", "orbit"}, {"azimuth", 1}});
   EXPECT_EQ(f.s.in_flight(), 2);
   EXPECT_FALSE(f.s.frame_due(f.now));  // two unacknowledged: wait
-  EXPECT_EQ(f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 9}})["field"], "frame");  // never sent
-  f.send({{"id", 5}, {"type", "frame_ack"}, {"frame", 1}});
+  EXPECT_EQ(f.send({{"id", 4}, {"type", "ack_frame"}, {"frame", 9}})["field"], "frame");  // never sent
+  f.send({{"id", 5}, {"type", "ack_frame"}, {"frame", 1}});
   ASSERT_TRUE(f.s.frame_due(f.now));
   EXPECT_EQ(f.s.take_frame(f.now).header.last_command, 3);
 }
@@ -170,7 +185,7 @@ TEST(Session, FailedFramesDoNotHoldTheFlowControlWindow) {
   ASSERT_TRUE(f.s.frame_due(f.now));
   const std::uint64_t c = f.s.take_frame(f.now).header.frame;
   EXPECT_EQ(f.s.in_flight(), 2);  // a and c
-  f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", c}});  // cumulative: a too
+  f.send({{"id", 4}, {"type", "ack_frame"}, {"frame", c}});  // cumulative: a too
   EXPECT_EQ(f.s.in_flight(), 0);
   // Every frame failing: the window never fills.
   for (int i = 0; i < 200; ++i) {
@@ -187,14 +202,14 @@ TEST(Session, AStillFrameFollowsIdleInput) {
   f.open();
   f.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "high"}}}, {"idle_s", 0.25}});
   f.s.take_frame(f.now);
-  f.send({{"id", 3}, {"type", "frame_ack"}, {"frame", 1}});
+  f.send({{"id", 3}, {"type", "ack_frame"}, {"frame", 1}});
   EXPECT_FALSE(f.s.frame_due(f.now + 100'000));  // 0.1 s: not idle yet
   ASSERT_TRUE(f.s.frame_due(f.now + 300'000));
   const FrameJob still = f.s.take_frame(f.now + 300'000);
   EXPECT_EQ(still.header.flags & 1, 1);
   EXPECT_EQ(still.scene.quality.name, "high");
   EXPECT_EQ(still.header.pass, 1);
-  f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 2}});
+  f.send({{"id", 4}, {"type", "ack_frame"}, {"frame", 2}});
   // Then its refinements (high: 8 passes in all), each rendering the passes up to the next
   // count sent (pass 1 to the mean of 2, passes 2-3 to 4, 4-7 to 8), and nothing more: one
   // still, not a stream.
@@ -205,22 +220,22 @@ TEST(Session, AStillFrameFollowsIdleInput) {
     EXPECT_EQ(p.header.pass, k);
     EXPECT_EQ(p.scene.pass, std::uint32_t(first));
     EXPECT_EQ(p.still_frame, still.header.frame);
-    f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", p.header.frame}});
+    f.send({{"id", 4}, {"type", "ack_frame"}, {"frame", p.header.frame}});
   }
   EXPECT_FALSE(f.s.frame_due(f.now + 10'000'000));
-  f.send({{"id", 5}, {"type", "still"}});
+  f.send({{"id", 5}, {"type", "render_still"}});
   EXPECT_TRUE(f.s.frame_due(f.now));
 }
 
 // Progressive stills: a pass that changed nothing ends the still's passes; new input ends them
-// at once (the next frame is the input's, unshifted); a still of one pass has none; a `still`
+// at once (the next frame is the input's, unshifted); a still of one pass has none; a `render_still`
 // request starts them over; a converged report of an older still changes nothing.
 TEST(Session, AStillsPassesStopWhenConvergedOrInterrupted) {
   Fixture f;
   f.open();
   f.send({{"id", 2}, {"type", "quality"}, {"idle_s", 0}});  // the still: standard, 8 passes
   f.s.take_frame(f.now);
-  f.send({{"id", 3}, {"type", "frame_ack"}, {"frame", 1}});
+  f.send({{"id", 3}, {"type", "ack_frame"}, {"frame", 1}});
   const FrameJob still = f.s.take_frame(f.now);
   ASSERT_EQ(still.header.flags & 1, 1);
   EXPECT_TRUE(still.refine_later());
@@ -229,31 +244,31 @@ TEST(Session, AStillsPassesStopWhenConvergedOrInterrupted) {
   EXPECT_EQ(p2.header.pass, 2);
   f.s.still_converged(still.header.frame);
   f.s.frame_failed(p2.header.frame);  // not sent
-  f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", still.header.frame}});
+  f.send({{"id", 4}, {"type", "ack_frame"}, {"frame", still.header.frame}});
   EXPECT_FALSE(f.s.frame_due(f.now)) << "converged: no more passes";
 
-  f.send({{"id", 5}, {"type", "still"}});
+  f.send({{"id", 5}, {"type", "render_still"}});
   const FrameJob again = f.s.take_frame(f.now);
   EXPECT_EQ(again.header.pass, 1);
   f.s.still_converged(still.header.frame);  // the older still's: ignored
   const FrameJob a2 = f.s.take_frame(f.now);
   EXPECT_EQ(a2.header.pass, 2);
   EXPECT_EQ(a2.still_frame, again.header.frame);
-  f.send({{"id", 6}, {"type", "frame_ack"}, {"frame", a2.header.frame}});
+  f.send({{"id", 6}, {"type", "ack_frame"}, {"frame", a2.header.frame}});
   f.send({{"id", 7}, {"type", "orbit"}, {"azimuth", 5}});
   const FrameJob moved = f.s.take_frame(f.now);
   EXPECT_EQ(moved.header.flags & (1 | 32), 0) << "input: the passes end, the next frame is the input's";
   EXPECT_EQ(moved.scene.pass, 0u);
   EXPECT_EQ(moved.header.pass, 0);
-  f.send({{"id", 8}, {"type", "frame_ack"}, {"frame", moved.header.frame}});
+  f.send({{"id", 8}, {"type", "ack_frame"}, {"frame", moved.header.frame}});
 
   f.send({{"id", 9}, {"type", "quality"}, {"still", {{"preset", "standard"}, {"passes", 1}}}});
   const FrameJob one = f.s.take_frame(f.now);
-  f.send({{"id", 10}, {"type", "frame_ack"}, {"frame", one.header.frame}});
+  f.send({{"id", 10}, {"type", "ack_frame"}, {"frame", one.header.frame}});
   const FrameJob only = f.s.take_frame(f.now);
   EXPECT_EQ(only.header.flags & 1, 1);
   EXPECT_FALSE(only.refine_later());
-  f.send({{"id", 11}, {"type", "frame_ack"}, {"frame", only.header.frame}});
+  f.send({{"id", 11}, {"type", "ack_frame"}, {"frame", only.header.frame}});
   EXPECT_FALSE(f.s.frame_due(f.now)) << "one pass: the still alone";
   EXPECT_EQ(f.send({{"id", 12}, {"type", "quality"}, {"still", {{"passes", 65}}}})["field"], "still.passes");
 }
@@ -277,7 +292,7 @@ TEST(Session, TargetFpsChoosesTheScaleThatHoldsTheFrameRate) {
       EXPECT_EQ(j.header.resolution_percent, std::lround(j.scene.quality.resolution_scale * 100));
       scale = j.scene.quality.resolution_scale;
       f.s.frame_rendered(j, frame_time(scale, fixed, full));
-      f.send({{"id", 99}, {"type", "frame_ack"}, {"frame", j.header.frame}});
+      f.send({{"id", 99}, {"type", "ack_frame"}, {"frame", j.header.frame}});
     }
     return scale;
   };
@@ -319,7 +334,7 @@ TEST(Session, ASlowStillIsPrecededByAPreview) {
       if (!f.s.frame_due(f.now)) break;
       FrameJob j = f.s.take_frame(f.now);
       f.s.frame_rendered(j, (j.header.flags & 1) ? still_seconds : 0.01);
-      f.send({{"id", id++}, {"type", "frame_ack"}, {"frame", j.header.frame}});
+      f.send({{"id", id++}, {"type", "ack_frame"}, {"frame", j.header.frame}});
       out.push_back(std::move(j));
     }
     return out;
@@ -353,12 +368,12 @@ TEST(Session, ASlowStillIsPrecededByAPreview) {
   frames_after_input(10.0);  // measures the high still: slow
   f.send({{"id", id++}, {"type", "orbit"}, {"azimuth", 1}});
   const FrameJob draft = f.s.take_frame(f.now);
-  f.send({{"id", id++}, {"type", "frame_ack"}, {"frame", draft.header.frame}});
+  f.send({{"id", id++}, {"type", "ack_frame"}, {"frame", draft.header.frame}});
   f.now += 300'000;
   ASSERT_TRUE(f.s.frame_due(f.now));
   const FrameJob p1 = f.s.take_frame(f.now);
   EXPECT_EQ(p1.header.flags & 16, 16);
-  f.send({{"id", id++}, {"type", "frame_ack"}, {"frame", p1.header.frame}});
+  f.send({{"id", id++}, {"type", "ack_frame"}, {"frame", p1.header.frame}});
   fr = frames_after_input(10.0);
   ASSERT_EQ(fr.size(), 3u);
   EXPECT_EQ(fr[1].header.flags & (1 | 16), 16);
@@ -369,20 +384,20 @@ TEST(Session, ASlowStillIsPrecededByAPreview) {
 // the view is owed is still owed after it, at the view's size.
 TEST(Session, AnExportLeavesTheViewsFramesAsTheyWere) {
   Fixture f;
-  EXPECT_EQ(f.send({{"id", 1}, {"type", "still"}, {"format", "png"}})["type"], "error");  // nothing open
+  EXPECT_EQ(f.send({{"id", 1}, {"type", "render_still"}, {"format", "png"}})["type"], "error");  // nothing open
   f.open();
   f.send({{"id", 2}, {"type", "size"}, {"width", 80}, {"height", 60}, {"device_pixel_ratio", 2}});
   const FrameJob draft = f.s.take_frame(f.now);
   EXPECT_EQ(draft.header.flags & 1, 0);
-  f.send({{"id", 3}, {"type", "frame_ack"}, {"frame", draft.header.frame}});
-  ASSERT_EQ(f.send({{"id", 4}, {"type", "still"}, {"format", "png"}})["type"], "ack");
+  f.send({{"id", 3}, {"type", "ack_frame"}, {"frame", draft.header.frame}});
+  ASSERT_EQ(f.send({{"id", 4}, {"type", "render_still"}, {"format", "png"}})["type"], "ack");
   ASSERT_TRUE(f.s.frame_due(f.now));
   const FrameJob e = f.s.take_frame(f.now);
   EXPECT_EQ(e.header.flags & 15, 1 | 2 | 4 | 8);
   EXPECT_EQ(e.scene.width, 160);  // the view's size times its ratio
   EXPECT_EQ(e.scene.height, 120);
   EXPECT_EQ(e.scene.quality.name, "standard");
-  f.send({{"id", 5}, {"type", "frame_ack"}, {"frame", e.header.frame}});
+  f.send({{"id", 5}, {"type", "ack_frame"}, {"frame", e.header.frame}});
   EXPECT_FALSE(f.s.frame_due(f.now + 1000));  // one export, once
   ASSERT_TRUE(f.s.frame_due(f.now + 400'000));  // and the view's still is still owed
   const FrameJob still = f.s.take_frame(f.now + 400'000);
@@ -394,7 +409,7 @@ TEST(Session, BadRequestsChangeNothing) {
   Fixture f;
   f.open();
   f.s.take_frame(f.now);
-  f.send({{"id", 2}, {"type", "frame_ack"}, {"frame", 1}});
+  f.send({{"id", 2}, {"type", "ack_frame"}, {"frame", 1}});
   const Camera before = f.s.scene().camera;
   const std::vector<json> bad = {
       {{"id", 3}, {"type", "camera"}, {"camera", {{"orbit", {{"azimuth", "left"}}}}}},
@@ -461,7 +476,7 @@ TEST(Session, CutsLayoutAndPartsAnimateAndSaveRestore) {
   const FrameJob a = f.s.take_frame(f.now);
   ASSERT_EQ(a.scene.parts.size(), 4u);
   EXPECT_FALSE(a.scene.parts[0].visible);
-  f.send({{"id", 6}, {"type", "frame_ack"}, {"frame", 1}});
+  f.send({{"id", 6}, {"type", "ack_frame"}, {"frame", 1}});
   EXPECT_TRUE(f.s.frame_due(f.now + 100'000));  // still animating
   const FrameJob b = f.s.take_frame(f.now + 250'000);
   const FrameJob end = f.s.take_frame(f.now + 2'000'000);
@@ -791,17 +806,17 @@ TEST(Session, AFailedFramePausesTheSessionAndItsCauseIsToldOnce) {
   f.send({{"id", 4}, {"type", "orbit"}, {"azimuth", 1}});
   f.s.take_frame(f.now);
   f.s.frame_delivered();  // a good frame in between: the old cause is news again
-  f.send({{"id", 5}, {"type", "frame_ack"}, {"frame", 4}});
+  f.send({{"id", 5}, {"type", "ack_frame"}, {"frame", 4}});
   f.send({{"id", 6}, {"type", "orbit"}, {"azimuth", 1}});
   EXPECT_TRUE(f.s.frame_failed(f.s.take_frame(f.now).header.frame, "device lost"));
   // A cancelled frame (cause empty) is neither told nor a pause.
   f.send({{"id", 7}, {"type", "orbit"}, {"azimuth", 1}});
   EXPECT_FALSE(f.s.frame_failed(f.s.take_frame(f.now).header.frame));
-  f.send({{"id", 8}, {"type", "still"}});
+  f.send({{"id", 8}, {"type", "render_still"}});
   EXPECT_TRUE(f.s.frame_due(f.now));
 }
 
-// `still` is honoured whatever `idle` is (3600 s is the documented top): it used to wait until
+// `render_still` is honoured whatever `idle` is (3600 s is the documented top): it used to wait until
 // the steady clock itself passed `idle`, so 2200 s on a machine up for 36 minutes sent nothing.
 TEST(Session, StillWorksForEveryIdle) {
   for (const double idle : {0.0, 0.3, 2200.0, 3600.0}) {
@@ -809,13 +824,13 @@ TEST(Session, StillWorksForEveryIdle) {
     f.open();
     ASSERT_EQ(f.send({{"id", 2}, {"type", "quality"}, {"still", {{"passes", 1}}}, {"idle_s", idle}})["type"], "ack");
     f.s.take_frame(f.now);
-    f.send({{"id", 3}, {"type", "frame_ack"}, {"frame", 1}});
-    f.send({{"id", 4}, {"type", "still"}});
+    f.send({{"id", 3}, {"type", "ack_frame"}, {"frame", 1}});
+    f.send({{"id", 4}, {"type", "render_still"}});
     ASSERT_TRUE(f.s.frame_due(f.now)) << "idle " << idle;
     const FrameJob still = f.s.take_frame(f.now);
     EXPECT_EQ(still.header.flags & 1, 1) << "idle " << idle;
     EXPECT_EQ(still.scene.quality.name, "standard");
-    f.send({{"id", 5}, {"type", "frame_ack"}, {"frame", 2}});
+    f.send({{"id", 5}, {"type", "ack_frame"}, {"frame", 2}});
     EXPECT_FALSE(f.s.frame_due(f.now + 1000)) << "one still, idle " << idle;
   }
 }
@@ -848,16 +863,16 @@ TEST(Session, ACutAtRestIsOneFrameNotABurst) {
   Fixture f;
   f.open();
   f.s.take_frame(f.now);
-  f.send({{"id", 2}, {"type", "frame_ack"}, {"frame", 1}});
+  f.send({{"id", 2}, {"type", "ack_frame"}, {"frame", 1}});
   ASSERT_EQ(f.send({{"id", 3}, {"type", "cut"}, {"cut", {{"slabs", {{"axis", "z"}, {"count", 4}}}}}})["type"], "ack");
   ASSERT_TRUE(f.s.frame_due(f.now));
   f.s.take_frame(f.now);
-  f.send({{"id", 4}, {"type", "frame_ack"}, {"frame", 2}});
+  f.send({{"id", 4}, {"type", "ack_frame"}, {"frame", 2}});
   EXPECT_FALSE(f.s.frame_due(f.now + 50'000)) << "no burst of identical frames";
   // A layout that moves the parts does animate.
   ASSERT_EQ(f.send({{"id", 5}, {"type", "layout"}, {"layout", {{"progress", 1}}}, {"animation_s", 0.5}})["type"], "ack");
   f.s.take_frame(f.now);
-  f.send({{"id", 6}, {"type", "frame_ack"}, {"frame", 3}});
+  f.send({{"id", 6}, {"type", "ack_frame"}, {"frame", 3}});
   EXPECT_TRUE(f.s.frame_due(f.now + 50'000)) << "moving parts stream frames";
 }
 
@@ -912,7 +927,7 @@ TEST(Session, TheSelectedPartIsTintedInTheFramesOnly) {
   EXPECT_EQ(tinted.opacity.size(), base.opacity.size());  // the same opacity: only the colour
   const json doc = f.send({{"id", 4}, {"type", "get_scene"}})["result"]["scene"];
   EXPECT_EQ(doc.dump().find("(selected)"), std::string::npos) << doc["parts"].dump();
-  f.send({{"id", 5}, {"type", "frame_ack"}, {"frame", j.header.frame}});
+  f.send({{"id", 5}, {"type", "ack_frame"}, {"frame", j.header.frame}});
   ASSERT_EQ(f.send({{"id", 6}, {"type", "layout"}, {"layout", {{"progress", 1}}}, {"animation_s", 0}})["type"], "ack");
   const FrameJob k = f.s.take_frame(f.now);
   for (const ScenePart& p : k.scene.parts) EXPECT_FALSE(p.transfer_function);

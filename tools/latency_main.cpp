@@ -82,7 +82,7 @@ int main(int argc, char** argv) {
       }
       const std::string f = beast::buffers_to_string(b.data());
       const api::FrameHeader fh = api::decode_frame_header(reinterpret_cast<const std::uint8_t*>(f.data()), f.size());
-      send({{"id", 1000000 + std::int64_t(fh.frame)}, {"type", "frame_ack"}, {"frame", fh.frame}});
+      send({{"id", 1000000 + std::int64_t(fh.frame)}, {"type", "ack_frame"}, {"frame", fh.frame}});
       if (fh.last_command != want) continue;
       if (done >= 0) {
         round_trip_ms.push_back(std::chrono::duration<double, std::milli>(clock() - sent).count());

@@ -165,7 +165,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       return;
     }
     const api::FrameHeader h = api::decode_frame_header(reinterpret_cast<const std::uint8_t*>(data.data()), data.size());
-    send({{"id", 100000000 + std::int64_t(h.frame)}, {"type", "frame_ack"}, {"frame", h.frame}});
+    send({{"id", 100000000 + std::int64_t(h.frame)}, {"type", "ack_frame"}, {"frame", h.frame}});
     if (!driving_ || !measuring(now)) return;
     ++stats.frames;
     stats.bytes += data.size();

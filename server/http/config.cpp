@@ -203,7 +203,7 @@ std::string server_usage() {
   --encode-threads N     CPU JPEG threads (default min(4, cores))
   --render-threads N     threads rendering sessions at once (default 4 with cuda, 1 with cpu)
   --io-threads N         threads running the network loop (default 2)
-  --pacs-url URL         a PACS's DICOMweb root (http://HOST:PORT/dicom-web): pacs_search requests
+  --pacs-url URL         a PACS's DICOMweb root (http://HOST:PORT/dicom-web): search_pacs requests
                          and pacs:STUDY/SERIES volumes; credentials from the config file
                          (pacs_user, pacs_password or pacs_token) or the environment
                          (CUTAWAY_PACS_USER, CUTAWAY_PACS_PASSWORD, CUTAWAY_PACS_TOKEN), never flags
@@ -212,7 +212,7 @@ std::string server_usage() {
   --pacs-timeout-s S     the most one HTTP exchange with the PACS may take (default 60)
   --log-format text|json  log lines as text (default) or JSON objects
   --log-level L          trace, debug, info (default), warn, error, off
-  --max-requests-per-s N  commands a session may send per second (default 400; frame_ack is free)
+  --max-requests-per-s N  commands a session may send per second (default 400; ack_frame is free)
   --idle-timeout-s S     close sessions that send nothing for S seconds (default 900)
   --render-timeout-s S   /healthz answers 503 while a frame has made no progress for more than
                          S seconds (default 120; 0: never), so a liveness probe restarts a stuck GPU

@@ -51,7 +51,7 @@ struct ServerConfig {
   // Threads running the network loop (WebSocket reads and writes, requests); 0: 2. Each
   // connection's handlers run one at a time on its strand whatever the count.
   int io_threads = 0;
-  // A PACS over DICOMweb ("pacs:STUDY/SERIES" volume names, pacs_search requests); empty: none.
+  // A PACS over DICOMweb ("pacs:STUDY/SERIES" volume names, search_pacs requests); empty: none.
   // Credentials come from the config file or the environment, never from flags.
   std::string pacs_url, pacs_user, pacs_password, pacs_token;
   std::string pacs_cache_dir;                               // empty: <temp>/cutaway-pacs

@@ -172,7 +172,7 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
       try {
         api::Request r = api::parse_request(text);
         // Frame acknowledgements are flow control, not commands: they cost no token.
-        if (!std::holds_alternative<api::FrameAck>(r.body)) {
+        if (!std::holds_alternative<api::AckFrame>(r.body)) {
           if (limited) {
             answer(rate_limited(r.id));
             return;
@@ -184,7 +184,7 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
           load_then_apply(std::move(r), t);  // reads resume when it is applied: order is kept
           return;
         }
-        if (std::holds_alternative<api::PacsSearch>(r.body)) {
+        if (std::holds_alternative<api::SearchPacs>(r.body)) {
           search_pacs(std::move(r));  // answered when the PACS has; other requests go on
           read();
           return;

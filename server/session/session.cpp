@@ -103,7 +103,7 @@ json volume_info(const Volume& v, const json& hist) {
 
 }  // namespace
 
-json pacs_search(const Catalog& catalog, const api::PacsSearch& q) {
+json search_pacs(const Catalog& catalog, const api::SearchPacs& q) {
   PacsSource* pacs = catalog.pacs();
   if (!pacs)
     throw PacsError("this server has no PACS (start it with --pacs-url URL)");
@@ -292,7 +292,7 @@ VolumePtr Session::volume(const std::string& name) {
 
 json answer_pacs_search(const Catalog& catalog, const api::Request& r) {
   return reply_to(catalog, r,
-                  [&] { return pacs_search(catalog, std::get<api::PacsSearch>(r.body)); });
+                  [&] { return search_pacs(catalog, std::get<api::SearchPacs>(r.body)); });
 }
 
 void Session::open(const std::string& name, const std::string& labels) {
@@ -570,11 +570,11 @@ void Session::on(const api::SetSize& b, Call& /*call*/) {
   dpr_ = b.device_pixel_ratio;
 }
 
-void Session::on(const api::RequestStill& b, Call& call) {
+void Session::on(const api::RenderStill& b, Call& call) {
   call.changes = false;
   if (b.exports) {
     need_volume(call);
-    api::RequestStill e = b;
+    api::RenderStill e = b;
     if (!e.width) e.width = std::max(1, int(std::lround(width_ * dpr_))), e.height = std::max(1, int(std::lround(height_ * dpr_)));
     if (double(e.width) * e.height > limits_.max_export_pixels)
       throw ProtocolError(b.width ? "width" : "", "an export of " + std::to_string(e.width) + "x" + std::to_string(e.height) +
@@ -658,7 +658,7 @@ void Session::on(const api::SetScene& b, Call& call) {
   call.result = shown_volume_info();
 }
 
-void Session::on(const api::FrameAck& b, Call& call) {
+void Session::on(const api::AckFrame& b, Call& call) {
   if (b.frame > sent_)
     throw ProtocolError("frame", "frame " + std::to_string(b.frame) + " was never sent");
   acked_ = std::max<std::uint64_t>(acked_, b.frame);
@@ -671,8 +671,8 @@ void Session::on(const api::Close& /*b*/, Call& call) {
   call.changes = false;
 }
 
-void Session::on(const api::PacsSearch& b, Call& call) {
-  call.result = pacs_search(*catalog_, b);
+void Session::on(const api::SearchPacs& b, Call& call) {
+  call.result = search_pacs(*catalog_, b);
   call.changes = false;
 }
 

@@ -32,7 +32,7 @@ struct SessionLimits {
   // session's interactive or still frames cost more is refused at receipt, naming the limit, so
   // no frame can hold a render thread for long (--max-frame-samples).
   double max_frame_samples = 4e9;
-  // The most pixels an export (`still` with a size or format) may have: its PNG, at worst its
+  // The most pixels an export (`render_still` with a size or format) may have: its PNG, at worst its
   // raw RGB, must fit in three quarters of the replies a connection may leave unread
   // (max_queued_bytes / 4: 2048x2048 at the default 16 MiB).
   double max_export_pixels = double(std::uint64_t(16) << 20) / 4;
@@ -57,11 +57,11 @@ struct FrameJob {
   bool refine_later() const { return header.pass == 1 && scene.quality.passes > 1; }
 };
 
-// A pacs_search request's ack result: {"studies": [...]} or {"series": [...]} from the catalog's
+// A search_pacs request's ack result: {"studies": [...]} or {"series": [...]} from the catalog's
 // PACS (ProtocolError where it has none, Error where the PACS fails). Slow (the network): the
 // server runs it outside every session lock.
-nlohmann::json pacs_search(const Catalog& catalog, const api::PacsSearch& q);
-// The whole reply to a pacs_search request: its ack, or its error ("pacs" where the PACS failed).
+nlohmann::json search_pacs(const Catalog& catalog, const api::SearchPacs& q);
+// The whole reply to a search_pacs request: its ack, or its error ("pacs" where the PACS failed).
 nlohmann::json answer_pacs_search(const Catalog& catalog, const api::Request& r);
 
 class Session {
@@ -160,12 +160,12 @@ class Session {
   void on(const api::SetLayout&, Call& c);
   void on(const api::SetQuality&, Call& c);
   void on(const api::SetSize&, Call& c);
-  void on(const api::RequestStill&, Call& c);
+  void on(const api::RenderStill&, Call& c);
   void on(const api::GetScene&, Call& c);
   void on(const api::SetScene&, Call& c);
-  void on(const api::FrameAck&, Call& c);
+  void on(const api::AckFrame&, Call& c);
   void on(const api::Close&, Call& c);
-  void on(const api::PacsSearch&, Call& c);
+  void on(const api::SearchPacs&, Call& c);
   void on(const api::Pick&, Call& c);
   void open(const std::string& name, const std::string& labels);
   VolumePtr volume(const std::string& name);  // the preloaded one, else the catalog's
@@ -210,10 +210,10 @@ class Session {
   std::uint64_t still_frame_ = 0;
   bool refining(std::uint64_t now_us) const;  // a pass of the still is owed now
   double still_s_per_pixel_ = 0;   // the last still's render time per pixel rendered (0: none yet)
-  bool still_now_ = false;  // a `still` request: the still frame is due without the idle wait
-  // A `still` with a size or format: one export frame owed (the latest request's), rendered
+  bool still_now_ = false;  // a `render_still` request: the still frame is due without the idle wait
+  // A `render_still` with a size or format: one export frame owed (the latest request's), rendered
   // before anything else, that leaves the view's frames as they were.
-  std::optional<api::RequestStill> export_;
+  std::optional<api::RenderStill> export_;
   std::uint64_t paused_version_ = ~std::uint64_t(0);  // a failed frame's version: none until new input
   std::string told_cause_;                            // the last failure the client heard of
   std::int64_t last_command_ = -1;

@@ -15,7 +15,7 @@ export const canvas = $<HTMLCanvasElement>("view");
 const ctx = canvas.getContext("2d")!;
 const stats = new FrameStats();
 
-// An exported frame (PROTOCOL.md `still` with a size or format) goes here, never to the view.
+// An exported frame (PROTOCOL.md `render_still` with a size or format) goes here, never to the view.
 let exported: (h: FrameHeader, bytes: Uint8Array) => void = () => {};
 export function onExported(f: typeof exported): void {
   exported = f;
@@ -35,7 +35,7 @@ export async function onFrame(buf: ArrayBuffer): Promise<void> {
   }
   if (h.exported) {
     exported(h, frameJpeg(buf));
-    api.fire("frame_ack", { frame: h.frame });
+    api.fire("ack_frame", { frame: h.frame });
     return;
   }
   const now = performance.now();
@@ -48,7 +48,7 @@ export async function onFrame(buf: ArrayBuffer): Promise<void> {
     bmp = await createImageBitmap(new Blob([frameJpeg(buf) as BlobPart], { type: "image/jpeg" }));
   } catch (e) {
     toast(`frame ${h.frame}: ${(e as Error).message}`);
-    api.fire("frame_ack", { frame: h.frame });
+    api.fire("ack_frame", { frame: h.frame });
     return;
   }
   if (h.frame > app.lastFrame) {
@@ -60,7 +60,7 @@ export async function onFrame(buf: ArrayBuffer): Promise<void> {
     app.framesDrawn++;
   }
   bmp.close();
-  api.fire("frame_ack", { frame: h.frame });
+  api.fire("ack_frame", { frame: h.frame });
 }
 
 // A frame of another aspect than the canvas (the first, rendered before the server had our

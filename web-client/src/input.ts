@@ -270,7 +270,7 @@ window.addEventListener("keydown", (e) => {
   } else if (k === "p" || k === "P") setTool(tool === "plane" ? null : "plane");
   else if (k === "m" || k === "M") setTool(tool === "measure" ? null : "measure");
   else if (k === "Escape" && tool) setTool(null);
-  else if (k === "s" || k === "S") api.fire("still");
+  else if (k === "s" || k === "S") api.fire("render_still");
   else return;
   e.preventDefault();
 });

@@ -201,13 +201,13 @@ $("pacs-search").addEventListener("click", async () => {
   if (date) q.date = date;
   if (modality) q.modality = modality;
   try {
-    const r = await api.request("pacs_search", q);
+    const r = await api.request("search_pacs", q);
     if (!r.studies.length) studies.textContent = "no studies";
     for (const st of r.studies)
       listButton(studies, `${st.date || "?"} · ${st.modalities || "?"} · ${st.description || "(no description)"} · ${st.series} series`, async () => {
         series.innerHTML = "";
         try {
-          const sr = await api.request("pacs_search", { level: "series", study: st.uid });
+          const sr = await api.request("search_pacs", { level: "series", study: st.uid });
           for (const se of sr.series)
             listButton(series, `${se.modality} · ${se.description || "(no description)"} · ${se.instances} images`, async () => {
               const v = await change("open_volume", { name: se.name });
@@ -312,7 +312,7 @@ for (const id of ["quality", "still-quality", "target-fps"]) $(id).addEventListe
 // ---- export and scene files -------------------------------------------------------------------
 
 // Save image: the server renders the scene at the still quality at the chosen size (an export,
-// PROTOCOL.md `still`), sent as one frame that is saved, never drawn.
+// PROTOCOL.md `render_still`), sent as one frame that is saved, never drawn.
 function fillExportSizes(): void {
   const sel = $<HTMLSelectElement>("export-size");
   const keep = sel.selectedIndex;
@@ -331,7 +331,7 @@ $("export").addEventListener("click", async () => {
   const [width, height] = $<HTMLSelectElement>("export-size").value.split("x").map(Number);
   try {
     $("export").setAttribute("aria-busy", "true");
-    await api.request("still", { width, height, format: $<HTMLSelectElement>("export-format").value });
+    await api.request("render_still", { width, height, format: $<HTMLSelectElement>("export-format").value });
   } catch (e) {
     $("export").removeAttribute("aria-busy");
     say(e, "export");

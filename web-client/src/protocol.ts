@@ -11,7 +11,7 @@ export interface FrameHeader {
   version: number;
   still: boolean; // full quality
   applied: boolean; // every command up to lastCommand is applied
-  exported: boolean; // an export (`still` with a size or format): not the view's frame
+  exported: boolean; // an export (`render_still` with a size or format): not the view's frame
   png: boolean; // its payload is a PNG, not a JPEG
   preview: boolean; // a preview of a slow still (the standard preset): the still follows
   refined: boolean; // a progressive still's refinement: the mean of `pass` passes
@@ -112,7 +112,7 @@ export class Requests {
     });
   }
 
-  // Sends without waiting for the reply (frame_ack, streams of camera moves); errors are logged.
+  // Sends without waiting for the reply (ack_frame, streams of camera moves); errors are logged.
   fire(type: string, fields: Record<string, Json> = {}): number {
     const id = this.nextId;
     this.request(type, fields).catch((e) => console.warn(`${type}: ${e.message}`));

@@ -64,7 +64,7 @@ test("requests are numbered and settled by their replies", async () => {
   assert.deepEqual(await a, { ok: 1 });
   await assert.rejects(b, (e) => e instanceof ServerError && e.reply.field === "pan.dx");
   assert.equal(r.handle(JSON.stringify({ type: "event", event: "loading", body: {} })).event, "loading");
-  const c = r.request("still");
+  const c = r.request("render_still");
   r.failAll("closed");
   await assert.rejects(c, /closed/);
   assert.equal(r.waiting, 0);

@@ -70,7 +70,7 @@ class FrameHeader:
     height: int
     jpeg_quality: int
     resolution_percent: int
-    exported: bool = False  # an export (`still` with a size or format): not the view's frame
+    exported: bool = False  # an export (`render_still` with a size or format): not the view's frame
     png: bool = False       # its payload is a PNG
     preview: bool = False   # a preview of a slow still (the still follows)
     refined: bool = False   # a progressive still's refinement: the mean of `passes` passes
@@ -118,7 +118,7 @@ class Client:
     and `instance` names the server now serving the session."""
 
     # Requests that change nothing a restore must bring back.
-    _READ_ONLY = ("hello", "list_volumes", "get_scene", "frame_ack", "pick", "close", "still", "pacs_search")
+    _READ_ONLY = ("hello", "list_volumes", "get_scene", "ack_frame", "pick", "close", "render_still", "search_pacs")
 
     def __init__(self, url: str, token: Optional[str] = None, timeout: float = 60.0, client: str = "cutaway_client",
                  session_key: Optional[str] = None, reconnect: bool = False):
@@ -314,12 +314,12 @@ class Client:
         """Studies in the server's PACS: [{"uid", "date", "description", "modalities", "series"}].
         date is YYYYMMDD or YYYYMMDD-YYYYMMDD; empty filters match anything."""
         q = {k: v for k, v in (("patient_id", patient_id), ("date", date), ("modality", modality)) if v}
-        return self.request("pacs_search", level="studies", **q)["studies"]
+        return self.request("search_pacs", level="studies", **q)["studies"]
 
     def search_series(self, study: str) -> List[Dict[str, Any]]:
         """A study's series: [{"uid", "modality", "description", "instances", "name"}]; open_volume(name)
         fetches one (cached by the server) and shows it."""
-        return self.request("pacs_search", level="series", study=study)["series"]
+        return self.request("search_pacs", level="series", study=study)["series"]
 
     def camera(self, **camera: Any) -> None:
         """Absolute camera: camera(orbit={"azimuth": 30, "elevation": 10}) or position=, focal_point=, ..."""
@@ -418,7 +418,7 @@ class Client:
             self._move()
             return
         try:
-            self._request("frame_ack", frame=frame)
+            self._request("ack_frame", frame=frame)
         except ConnectionError:
             pass  # its connection went: so did the need
 
@@ -427,7 +427,7 @@ class Client:
         sent so far (interactive frames on the way are acknowledged and dropped). Its refinements
         (a progressive still's passes, `header.refined`) follow as frames; `export()` returns the
         converged image in one frame."""
-        self.request("still")
+        self.request("render_still")
         want = self._last_change
         for f in self.frames():
             if f.header.still and not f.header.exported and f.header.last_command >= want:
@@ -441,7 +441,7 @@ class Client:
         fields: Dict[str, Any] = {"format": format}
         if width is not None or height is not None:
             fields.update(width=width, height=height)
-        self.request("still", **fields)
+        self.request("render_still", **fields)
         for f in self.frames():
             if f.header.exported:
                 return f
