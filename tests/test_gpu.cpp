@@ -179,6 +179,32 @@ TEST(Cuda, OneDeviceCopyPerVolumeHoweverManyRenderers) {
   EXPECT_EQ(a->counters().lut_builds, 2u);
   EXPECT_EQ(a->counters().occupancy_builds, 2u);
 }
+
+// The device holds one arithmetic's tables at a time; the host keeps both (FrameTables per
+// arithmetic). Float and double frames in turn on one renderer bake each table once, and every
+// frame draws with its own arithmetic's tables: the float frames are byte for byte the first.
+TEST(Cuda, FloatAndDoubleFramesInTurnKeepTheirOwnTables) {
+  REQUIRE_GPU();
+  const VolumePtr v = make_phantom(40, 40, 40);
+  Scene f;
+  f.volume = v;
+  f.transfer_function = make_preset("CT-AAA", v->min_value(), v->max_value());
+  f.width = f.height = 48;
+  f.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
+  Scene d = f;
+  d.quality.double_precision = true;
+  d.quality.interpolation = Interpolation::Software;
+  auto r = make_renderer("cuda");
+  const Image first = r->render(f);
+  const Image dbl = r->render(d);
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ(r->render(f).rgba, first.rgba) << "round " << i;
+    EXPECT_EQ(r->render(d).rgba, dbl.rgba) << "round " << i;
+  }
+  EXPECT_EQ(r->counters().lut_builds, 2u);        // one per arithmetic
+  EXPECT_EQ(r->counters().occupancy_builds, 1u);  // float's only
+  EXPECT_GT(compare(first, dbl).psnr_db, 35) << "the two arithmetics draw the same scene (hardware against software filtering)";
+}
 #endif
 
 // Parts on the GPU: the same scenes as the CPU tests and golden images.

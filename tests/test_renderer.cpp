@@ -2,6 +2,7 @@
 // Copyright 2026 The Cutaway Authors
 #include <gtest/gtest.h>
 
+#include "kernels/core/derived_cache.hpp"
 #include "kernels/core/error.hpp"
 #include "kernels/io/volume_io.hpp"
 #include "kernels/render/renderer.hpp"
@@ -61,6 +62,23 @@ TEST(Renderer, StagesRerunOnlyWhenTheirInputsChange) {
   EXPECT_EQ(r->counters().lut_builds, 2u);
   EXPECT_EQ(r->counters().occupancy_builds, 2u);
   EXPECT_EQ(r->counters().frames, 6u);
+}
+
+// The renderers' record of what a kept thing was built for (KeyedSlot): a build per new key, none
+// for the same key, and a build that throws leaves nothing recorded (the next call builds again).
+TEST(Renderer, AKeyedSlotBuildsOncePerKeyAndNotAfterAFailedBuild) {
+  KeyedSlot slot;
+  int builds = 0;
+  EXPECT_FALSE(slot.built());
+  EXPECT_TRUE(slot.refresh(7, [&] { ++builds; }));
+  EXPECT_FALSE(slot.refresh(7, [&] { ++builds; }));
+  EXPECT_EQ(builds, 1);
+  EXPECT_THROW(slot.refresh(8, [&] { throw Error("device lost"); }), Error);
+  EXPECT_FALSE(slot.built());
+  EXPECT_TRUE(slot.refresh(7, [&] { ++builds; })) << "the key of the build before the failed one is gone too";
+  EXPECT_EQ(builds, 2);
+  EXPECT_TRUE(slot.refresh(0, [&] { ++builds; })) << "0 is a key like any other";
+  EXPECT_FALSE(slot.refresh(0, [&] { ++builds; }));
 }
 
 TEST(Renderer, ResolutionScaleRendersFewerRaysAtTheSameOutputSize) {

@@ -7,8 +7,28 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 
 namespace cutaway {
+
+// One renderer's record of what a thing it keeps was built for (its tables, its device copy of
+// the parts, of a volume): refresh() runs the build only when the key differs from the last
+// successful build's. A build that throws leaves the slot unbuilt, so the next call builds again.
+class KeyedSlot {
+ public:
+  template <class Build>
+  bool refresh(std::uint64_t key, Build&& build) {
+    if (key_ && *key_ == key) return false;
+    key_.reset();
+    build();
+    key_ = key;
+    return true;
+  }
+  bool built() const { return key_.has_value(); }
+
+ private:
+  std::optional<std::uint64_t> key_;
+};
 
 // Process-wide cache of state derived from a volume (its brick grid, its device copy): built once
 // for a key and shared by every holder while any holder lives. Holders own; the cache does not.

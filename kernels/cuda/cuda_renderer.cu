@@ -93,36 +93,28 @@ class CudaRenderer final : public Renderer {
   }
 
   void bind_volume(const Volume& v) {
-    if (volume_ && volume_id_ == v.id()) return;
-    bool uploaded = false;
-    volume_ = gpu::shared_device_volume(v, &uploaded);
-    if (uploaded) ++counters_.volume_uploads;
-    volume_id_ = v.id();
+    volume_built_.refresh(v.id(), [&] {
+      bool uploaded = false;
+      volume_ = gpu::shared_device_volume(v, &uploaded);
+      if (uploaded) ++counters_.volume_uploads;
+    });
   }
 
+  // The frame's tables (FrameTables, built as the CPU's are) and their device copy, which holds
+  // one arithmetic's at a time: table_key tells float from double.
   template <class R>
-  void prepare_tf(const Scene& s, std::uint64_t key) {
-    if (tf_valid_ && tf_key_ == key) return;
-    Lut<R>& lut = host_lut<R>();
-    bake_scene_tables<R>(s, lut);
-    ++counters_.lut_builds;
-    const std::size_t lut_bytes = lut.entries.size() * sizeof(LutEntry<R>);
-    CUDA_CHECK(cudaMemcpyAsync(lut_.ensure(lut_bytes), lut.entries.data(), lut_bytes, cudaMemcpyHostToDevice, stream_.get()));
-    occupancy_valid_ = false;
-    if constexpr (sizeof(R) == 4) {
-      grid_ = brick_grid_for(*s.volume);
-      occupancy_host_ = classify_bricks(*grid_, lut);
-      const std::vector<std::uint8_t>& occ = occupancy_host_.bricks;
-      ++counters_.occupancy_builds;
-      CUDA_CHECK(cudaMemcpyAsync(occupancy_.ensure(occ.size()), occ.data(), occ.size(), cudaMemcpyHostToDevice, stream_.get()));
-      // The host table is rebaked in place at the next change: wait for the copies.
+  void prepare_tables(const Scene& s) {
+    FrameTables<R>& t = tables<R>();
+    t.update(s, counters_);
+    device_tables_built_.refresh(table_key(s), [&] {
+      const std::size_t lut_bytes = t.lut.entries.size() * sizeof(LutEntry<R>);
+      CUDA_CHECK(cudaMemcpyAsync(lut_.ensure(lut_bytes), t.lut.entries.data(), lut_bytes, cudaMemcpyHostToDevice, stream_.get()));
+      const std::vector<std::uint8_t>& occ = t.occupancy.bricks;
+      if (!occ.empty())
+        CUDA_CHECK(cudaMemcpyAsync(occupancy_.ensure(occ.size()), occ.data(), occ.size(), cudaMemcpyHostToDevice, stream_.get()));
+      // The host tables are rebaked in place at their next change: wait for the copies.
       CUDA_CHECK(cudaStreamSynchronize(stream_.get()));
-      occupancy_valid_ = true;
-    } else {
-      CUDA_CHECK(cudaStreamSynchronize(stream_.get()));
-    }
-    tf_key_ = key;
-    tf_valid_ = true;
+    });
   }
 
   // The scene's parts on the device: one buffer holding every array, uploaded when it changes;
@@ -130,17 +122,17 @@ class CudaRenderer final : public Renderer {
   template <class R>
   void prepare_parts(const Scene& s, FrameParams<R>& fp) {
     const CompiledParts<R> c = compile_parts<R>(s);
-    if (c.labels_id && (!labels_ || labels_id_ != c.labels_id)) {
-      labels_ = gpu::device_labels().get(c.labels_id, [&] {
-        auto d = std::make_shared<DeviceLabels>();
-        d->voxels = device_alloc<std::uint16_t>(c.label_voxels->size());
-        CUDA_CHECK(cudaMemcpyAsync(d->voxels.get(), c.label_voxels->data(), c.label_voxels->size() * 2,
-                                   cudaMemcpyHostToDevice, stream_.get()));
-        CUDA_CHECK(cudaStreamSynchronize(stream_.get()));  // before another renderer uses it
-        return d;
+    if (c.labels_id)
+      labels_built_.refresh(c.labels_id, [&] {
+        labels_ = gpu::device_labels().get(c.labels_id, [&] {
+          auto d = std::make_shared<DeviceLabels>();
+          d->voxels = device_alloc<std::uint16_t>(c.label_voxels->size());
+          CUDA_CHECK(cudaMemcpyAsync(d->voxels.get(), c.label_voxels->data(), c.label_voxels->size() * 2,
+                                     cudaMemcpyHostToDevice, stream_.get()));
+          CUDA_CHECK(cudaStreamSynchronize(stream_.get()));  // before another renderer uses it
+          return d;
+        });
       });
-      labels_id_ = c.labels_id;
-    }
     auto align = [](std::size_t n) { return (n + 15) & ~std::size_t(15); };
     // Where each array starts in the one buffer (16-byte aligned).
     const std::size_t at_groups = 0;
@@ -150,7 +142,7 @@ class CudaRenderer final : public Renderer {
     const std::size_t at_label_parts = at_label_slots + align(c.label_slot.size() * 2);
     const std::size_t total = at_label_parts + align(c.label_part.size() * sizeof(int));
     unsigned char* d = parts_.ensure(std::max<std::size_t>(total, 16));
-    if (!parts_valid_ || parts_key_ != c.key) {
+    parts_built_.refresh(c.key, [&] {
       std::vector<unsigned char> host(total, 0);
       auto put = [&](std::size_t off, const auto& v) {
         if (!v.empty()) std::memcpy(host.data() + off, v.data(), v.size() * sizeof(v[0]));
@@ -163,9 +155,7 @@ class CudaRenderer final : public Renderer {
       CUDA_CHECK(cudaMemcpyAsync(d, host.data(), total, cudaMemcpyHostToDevice, stream_.get()));
       CUDA_CHECK(cudaStreamSynchronize(stream_.get()));  // `host` goes out of scope
       ++counters_.parts_uploads;
-      parts_key_ = c.key;
-      parts_valid_ = true;
-    }
+    });
     set_parts(fp, c, reinterpret_cast<const RenderGroup<R>*>(d + at_groups),
               reinterpret_cast<const RenderPlane<R>*>(d + at_planes),
               reinterpret_cast<const RenderPart<R>*>(d + at_parts), c.labels_id ? labels_->voxels.get() : nullptr,
@@ -177,9 +167,7 @@ class CudaRenderer final : public Renderer {
   FrameParams<R> params(const Scene& s, int w, int h) {
     FrameParams<R> fp = make_frame_params<R>(s, w, h);
     prepare_parts(s, fp);
-    set_tables(fp, host_lut<R>(), reinterpret_cast<const LutEntry<R>*>(lut_.ptr.get()));
-    if (occupancy_valid_ && s.quality.empty_space_skipping)
-      set_skipping(fp, grid_.get(), &occupancy_host_, occupancy_.ptr.get());
+    tables<R>().apply(fp, s, reinterpret_cast<const LutEntry<R>*>(lut_.ptr.get()), occupancy_.ptr.get());
     return fp;
   }
 
@@ -199,12 +187,11 @@ class CudaRenderer final : public Renderer {
     uchar4* d_img = image_.ensure(npix);
     float* d_f = fimg ? fimage_.ensure(npix * 3) : nullptr;
     const bool dbl = s.quality.double_precision;
-    const std::uint64_t key = table_key(s);
     CUDA_CHECK(cudaMemsetAsync(samples_.ptr.get(), 0, sizeof(unsigned long long), stream_.get()));
     double setup_ms = 0;
     int groups = 0;
     if (dbl) {
-      prepare_tf<double>(s, key);
+      prepare_tables<double>(s);
       const auto c0 = std::chrono::steady_clock::now();
       const FrameParams<double> fp = params<double>(s, w, h);
       setup_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count();
@@ -212,7 +199,7 @@ class CudaRenderer final : public Renderer {
       CUDA_CHECK(cudaEventRecord(start_.get(), stream_.get()));
       gpu::launch_sw(fp, *volume_, d_img, d_f, samples_.ptr.get(), counter_.ptr.get(), stream_.get());
     } else {
-      prepare_tf<float>(s, key);
+      prepare_tables<float>(s);
       const auto c0 = std::chrono::steady_clock::now();
       const FrameParams<float> fp = params<float>(s, w, h);
       setup_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count();
@@ -288,30 +275,25 @@ class CudaRenderer final : public Renderer {
   bool jpeg_tried_ = false;
   DeviceBuffer<unsigned char> rgb_;
   std::shared_ptr<DeviceVolume> volume_;
-  std::uint64_t volume_id_ = 0;
-  std::shared_ptr<const BrickGrid> grid_;
-  Occupancy occupancy_host_;
+  KeyedSlot volume_built_;  // keyed by volume id
   DeviceBuffer<unsigned char> lut_, occupancy_, parts_;
-  std::uint64_t parts_key_ = 0;
-  bool parts_valid_ = false;
+  KeyedSlot device_tables_built_, parts_built_;  // by table_key, by CompiledParts::key
   std::shared_ptr<DeviceLabels> labels_;
-  std::uint64_t labels_id_ = 0;
+  KeyedSlot labels_built_;  // by label volume id
   DeviceBuffer<uchar4> image_;
   DeviceBuffer<float> fimage_;
   DeviceBuffer<unsigned long long> samples_;
   DeviceBuffer<unsigned int> counter_;  // the persistent kernel's next pixel
   UniqueHostPtr<uchar4> host_;
   std::size_t host_capacity_ = 0;
-  // The tables as last baked (their shape for the frame parameters; rebaked into the same storage).
-  Lut<float> host_lut_f_;
-  Lut<double> host_lut_d_;
+  // The tables as last built, for each arithmetic (rebuilt into the same storage).
+  FrameTables<float> tables_f_;
+  FrameTables<double> tables_d_;
   template <class R>
-  Lut<R>& host_lut() {
-    if constexpr (sizeof(R) == 4) return host_lut_f_;
-    else return host_lut_d_;
+  FrameTables<R>& tables() {
+    if constexpr (sizeof(R) == 4) return tables_f_;
+    else return tables_d_;
   }
-  std::uint64_t tf_key_ = 0;
-  bool tf_valid_ = false, occupancy_valid_ = false;
   RenderCounters counters_;
 };
 

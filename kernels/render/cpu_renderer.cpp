@@ -19,33 +19,6 @@ namespace cutaway {
 
 namespace {
 
-// The table (and, for float, the skip structure) for the scene's transfer function, rebuilt only
-// when the transfer function, the volume or the table size changes.
-template <class R>
-struct PreparedTf {
-  std::uint64_t key = 0;
-  bool valid = false;
-  Lut<R> lut;
-  Occupancy occupancy;
-  std::shared_ptr<const BrickGrid> grid;
-};
-
-template <class R>
-void prepare(const Scene& s, PreparedTf<R>& prep, RenderCounters& ctr) {
-  const std::uint64_t key = table_key(s);
-  if (prep.valid && prep.key == key) return;
-  bake_scene_tables<R>(s, prep.lut);
-  ++ctr.lut_builds;
-  prep.occupancy = {};
-  if constexpr (sizeof(R) == 4) {
-    prep.grid = brick_grid_for(*s.volume);
-    prep.occupancy = classify_bricks(*prep.grid, prep.lut);
-    ++ctr.occupancy_builds;
-  }
-  prep.key = key;
-  prep.valid = true;
-}
-
 constexpr int kTile = 16;
 
 // Renders the internal image into `out` (and the unquantised colour into `fout` if given).
@@ -91,10 +64,10 @@ void cast_all(const Scene& s, const FrameParams<R>& fp, ThreadPool& pool, Image&
 }
 
 template <class R>
-Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, RenderCounters& ctr,
+Image render_on_cpu(const Scene& s, ThreadPool& pool, FrameTables<R>& tables, RenderCounters& ctr,
                     FrameStats* stats, ImageF* fout, FrameControl* control = nullptr) {
   validate(s);
-  prepare(s, prep, ctr);
+  tables.update(s, ctr);
   int w, h;
   internal_size(s, w, h);
   FrameParams<R> fp = make_frame_params<R>(s, w, h);
@@ -103,9 +76,7 @@ Image render_on_cpu(const Scene& s, ThreadPool& pool, PreparedTf<R>& prep, Rende
   const double setup_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count();
   set_parts(fp, parts, parts.groups.data(), parts.planes.data(), parts.parts.data(),
             parts.label_voxels ? parts.label_voxels->data() : nullptr, parts.label_slot.data(), parts.label_part.data());
-  set_tables(fp, prep.lut, prep.lut.entries.data());
-  if (s.quality.empty_space_skipping && !prep.occupancy.bricks.empty())
-    set_skipping(fp, prep.grid.get(), &prep.occupancy, prep.occupancy.bricks.data());
+  tables.apply(fp, s, tables.lut.entries.data(), tables.occupancy.bricks.data());
   Image img(w, h);
   if (fout) {
     fout->width = w;
@@ -136,13 +107,13 @@ class CpuRenderer final : public Renderer {
   std::string name() const override { return "cpu"; }
   // Always float arithmetic: double precision is the reference renderer's.
   Image render(const Scene& s, FrameStats* stats) override {
-    return render_on_cpu<float>(s, pool_, prep_, counters_, stats, nullptr, control_);
+    return render_on_cpu<float>(s, pool_, tables_, counters_, stats, nullptr, control_);
   }
   RenderCounters counters() const override { return counters_; }
 
  private:
   ThreadPool pool_;
-  PreparedTf<float> prep_;
+  FrameTables<float> tables_;
   RenderCounters counters_;
 };
 
@@ -150,17 +121,17 @@ class ReferenceRenderer final : public Renderer {
  public:
   std::string name() const override { return "reference"; }
   Image render(const Scene& s, FrameStats* stats) override {
-    return render_on_cpu<double>(reference_scene(s), ThreadPool::shared(), prep_, counters_, stats, nullptr, control_);
+    return render_on_cpu<double>(reference_scene(s), ThreadPool::shared(), tables_, counters_, stats, nullptr, control_);
   }
   ImageF render_float(const Scene& s) {
     ImageF f;
-    render_on_cpu<double>(reference_scene(s), ThreadPool::shared(), prep_, counters_, nullptr, &f);
+    render_on_cpu<double>(reference_scene(s), ThreadPool::shared(), tables_, counters_, nullptr, &f);
     return f;
   }
   RenderCounters counters() const override { return counters_; }
 
  private:
-  PreparedTf<double> prep_;
+  FrameTables<double> tables_;
   RenderCounters counters_;
 };
 

@@ -13,6 +13,7 @@
 #include "kernels/parts/labels.hpp"
 #include "kernels/parts/polyhedron.hpp"
 #include "kernels/render/progressive.hpp"
+#include "kernels/render/renderer.hpp"
 
 namespace cutaway {
 
@@ -271,6 +272,29 @@ void set_skipping(FrameParams<R>& fp, const BrickGrid* g, const Occupancy* occ, 
 
 template void set_skipping<float>(FrameParams<float>&, const BrickGrid*, const Occupancy*, const std::uint8_t*);
 template void set_skipping<double>(FrameParams<double>&, const BrickGrid*, const Occupancy*, const std::uint8_t*);
+
+template <class R>
+bool FrameTables<R>::update(const Scene& s, RenderCounters& ctr) {
+  return built.refresh(table_key(s), [&] {
+    bake_scene_tables<R>(s, lut);
+    ++ctr.lut_builds;
+    occupancy = {};
+    if constexpr (sizeof(R) == 4) {
+      grid = brick_grid_for(*s.volume);
+      occupancy = classify_bricks(*grid, lut);
+      ++ctr.occupancy_builds;
+    }
+  });
+}
+
+template <class R>
+void FrameTables<R>::apply(FrameParams<R>& fp, const Scene& s, const LutEntry<R>* entries, const std::uint8_t* bricks) const {
+  set_tables(fp, lut, entries);
+  if (s.quality.empty_space_skipping && !occupancy.bricks.empty()) set_skipping(fp, grid.get(), &occupancy, bricks);
+}
+
+template struct FrameTables<float>;
+template struct FrameTables<double>;
 
 std::uint64_t table_key(const Scene& s) {
   std::uint64_t h = 1469598103934665603ull;

@@ -9,10 +9,13 @@
 #include <memory>
 #include <vector>
 
+#include "kernels/core/derived_cache.hpp"
 #include "kernels/core/scene.hpp"
 #include "kernels/render/frame_params.hpp"
 
 namespace cutaway {
+
+struct RenderCounters;
 
 // Per-brick value range over every voxel a trilinear sample inside the brick can touch.
 struct BrickGrid {
@@ -122,6 +125,23 @@ std::uint64_t table_key(const Scene& s);
 // The scene as the reference renders it: the reference quality, keeping the scene's shading
 // (a look, not an approximation).
 Scene reference_scene(const Scene& s);
+
+// What every backend builds for a frame's tables, once per table_key: the baked tables and, for
+// float (the reference does not skip), the skip structure classified against them. The CPU draws
+// from them; the CUDA backend copies them to the device when they change.
+template <class R>
+struct FrameTables {
+  Lut<R> lut;
+  std::shared_ptr<const BrickGrid> grid;
+  Occupancy occupancy;  // empty for double
+  KeyedSlot built;
+  // Rebuilds for s unless they were built for its table_key; true when they were rebuilt
+  // (ctr counts the builds).
+  bool update(const Scene& s, RenderCounters& ctr);
+  // Points fp at them: `entries` and `bricks` the host's or a device copy of the same layout
+  // (skipping only where the quality asks for it and there is a skip structure).
+  void apply(FrameParams<R>& fp, const Scene& s, const LutEntry<R>* entries, const std::uint8_t* bricks) const;
+};
 
 // Internal image size for a scene (its size times the quality's resolution scale, at least 1).
 void internal_size(const Scene& s, int& w, int& h);
