@@ -128,7 +128,7 @@ const std::vector<std::string>& request_types();
 // The protocol's request registry: each type's fields (besides `id` and `type`) and which of
 // them are required. The parser takes its allowed fields from here, and a test holds
 // PROTOCOL.md's table, the JSON Schema and the Python client's list of read-only types to it
-// (Messages.TheDocumentAndTheSchemaMatchTheRegistry, ClientLists.*).
+// (Messages.TheDocumentAndTheSchemaMatchTheRegistry, Messages.ThePythonClientsReadOnlyTypesAreTheRegistrys).
 //
 // Names (docs/ARCHITECTURE.md, "Names and units"): a request that sets one piece of the scene is
 // named by that piece, as the scene document names it (camera, cut, quality; C++ Set<Piece>);

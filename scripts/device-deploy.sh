@@ -64,6 +64,14 @@ fi
 port=$((20080 + RANDOM % 1000))
 metrics() { (exec 3<>"/dev/tcp/127.0.0.1/$1"; printf 'GET %s HTTP/1.0\r\n\r\n' "${2:-/metrics}" >&3; cat <&3); }
 
+# The kernels and ab stages' run of one build's cutaway-bench: BIN VOLUME TF OUT (OUT.txt, OUT.json),
+# 1024x1024, BENCH_VIEWS views, KERNEL_QUALITIES, both classifications (AB_CLASSIFICATIONS).
+kernel_bench() {
+  LD_LIBRARY_PATH=$T/lib timeout 120 taskset -c "$gpu_cpus" "$1" --backend cuda --size 1024x1024 --views "${BENCH_VIEWS:-16}" \
+    --volume "$2" --tf "$3" --quality "${KERNEL_QUALITIES:-interactive,standard}" \
+    --classification "${AB_CLASSIFICATIONS:-post,pre-integrated}" --json "$4.json" >"$4.txt" 2>&1
+}
+
 # The GPU stages keep to the cores the fuzzers leave.
 gpu_cpus=${GPU_CPUS:-0-5}
 [[ " $stages " == *" fuzz "* ]] || gpu_cpus=0-$(($(nproc) - 1))
@@ -173,10 +181,7 @@ if [[ " $stages " == *" kernels "* ]]; then
     for vol in "ch2better.nii.gz MR-Default" "phantom:256 CT-AAA"; do
       set -- $vol
       echo "== kernels: CUTAWAY_KERNEL=$kind $1 $2"
-      CUTAWAY_KERNEL=$([ "$kind" = default ] || echo "$kind") LD_LIBRARY_PATH=$T/lib timeout 120 taskset -c "$gpu_cpus" \
-        build-dev/tools/cutaway-bench --backend cuda --size 1024x1024 --views "${BENCH_VIEWS:-16}" --volume "$1" --tf "$2" \
-        --quality "${KERNEL_QUALITIES:-interactive,standard}" --classification post,pre-integrated \
-        --json "$OUT/kernels-$kind-${2}.json" >"$OUT/kernels-$kind-${2}.txt" 2>&1
+      CUTAWAY_KERNEL=$([ "$kind" = default ] || echo "$kind") kernel_bench build-dev/tools/cutaway-bench "$1" "$2" "$OUT/kernels-$kind-$2"
       echo "exit $?"; grep -E "^cuda " "$OUT/kernels-$kind-${2}.txt" | head -8
     done
   done
@@ -196,9 +201,7 @@ if [[ " $stages " == *" ab "* ]]; then
       for vol in "ch2better.nii.gz MR-Default" "phantom:256 CT-AAA"; do
         set -- $vol
         f="$OUT/ab-$side-$2-$round"
-        LD_LIBRARY_PATH=$T/lib timeout 120 taskset -c "$gpu_cpus" build-$side/tools/cutaway-bench --backend cuda --size 1024x1024 \
-          --views "${BENCH_VIEWS:-16}" --volume "$1" --tf "$2" --quality "${KERNEL_QUALITIES:-interactive,standard}" \
-          --classification "${AB_CLASSIFICATIONS:-post,pre-integrated}" --json "$f.json" >"$f.txt" 2>&1
+        kernel_bench build-$side/tools/cutaway-bench "$1" "$2" "$f"
         echo "round $round $side $2 exit $?"; grep -E "^cuda " "$f.txt" | head -8
       done
     done

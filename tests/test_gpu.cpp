@@ -153,14 +153,20 @@ TEST(Cuda, FarEyesRenderTheNearImage) {
 }
 
 #if defined(CUTAWAY_HAVE_CUDA)
+// A small scene of volume v under `preset`, size x size, orbited to (az, el).
+Scene small_scene(const VolumePtr& v, const char* preset, int size, double az, double el) {
+  Scene s;
+  s.volume = v;
+  s.transfer_function = make_preset(preset, v->min_value(), v->max_value());
+  s.width = s.height = size;
+  s.camera = orbit_camera(v->geometry(), az, el, 1.0);
+  return s;
+}
+
 TEST(Cuda, OneDeviceCopyPerVolumeHoweverManyRenderers) {
   REQUIRE_GPU();
   const VolumePtr v = make_phantom(40, 40, 40);
-  Scene s;
-  s.volume = v;
-  s.transfer_function = make_preset("CT-Bone", v->min_value(), v->max_value());
-  s.width = s.height = 32;
-  s.camera = orbit_camera(v->geometry(), 0, 0, 1.0);
+  Scene s = small_scene(v, "CT-Bone", 32, 0, 0);
   const std::uint64_t before = cuda_volume_uploads();
   auto a = make_renderer("cuda");
   auto b = make_renderer("cuda");
@@ -185,12 +191,7 @@ TEST(Cuda, OneDeviceCopyPerVolumeHoweverManyRenderers) {
 // frame draws with its own arithmetic's tables: the float frames are byte for byte the first.
 TEST(Cuda, FloatAndDoubleFramesInTurnKeepTheirOwnTables) {
   REQUIRE_GPU();
-  const VolumePtr v = make_phantom(40, 40, 40);
-  Scene f;
-  f.volume = v;
-  f.transfer_function = make_preset("CT-AAA", v->min_value(), v->max_value());
-  f.width = f.height = 48;
-  f.camera = orbit_camera(v->geometry(), 30, 10, 1.0);
+  const Scene f = small_scene(make_phantom(40, 40, 40), "CT-AAA", 48, 30, 10);
   Scene d = f;
   d.quality.double_precision = true;
   d.quality.interpolation = Interpolation::Software;

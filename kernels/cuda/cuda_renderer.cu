@@ -105,8 +105,9 @@ class CudaRenderer final : public Renderer {
   template <class R>
   void prepare_tables(const Scene& s) {
     FrameTables<R>& t = tables<R>();
-    t.update(s, counters_);
-    device_tables_built_.refresh(table_key(s), [&] {
+    const std::uint64_t key = table_key(s);
+    t.update(s, key, counters_);
+    device_tables_built_.refresh(key, [&] {
       const std::size_t lut_bytes = t.lut.entries.size() * sizeof(LutEntry<R>);
       CUDA_CHECK(cudaMemcpyAsync(lut_.ensure(lut_bytes), t.lut.entries.data(), lut_bytes, cudaMemcpyHostToDevice, stream_.get()));
       const std::vector<std::uint8_t>& occ = t.occupancy.bricks;
@@ -117,22 +118,26 @@ class CudaRenderer final : public Renderer {
     });
   }
 
+  // The process's device copy of the parts' label map (made here, on this renderer's stream, when
+  // no renderer has one).
+  template <class R>
+  std::shared_ptr<DeviceLabels> shared_labels(const CompiledParts<R>& c) {
+    return gpu::device_labels().get(c.labels_id, [&] {
+      auto d = std::make_shared<DeviceLabels>();
+      d->voxels = device_alloc<std::uint16_t>(c.label_voxels->size());
+      CUDA_CHECK(cudaMemcpyAsync(d->voxels.get(), c.label_voxels->data(), c.label_voxels->size() * 2,
+                                 cudaMemcpyHostToDevice, stream_.get()));
+      CUDA_CHECK(cudaStreamSynchronize(stream_.get()));  // before another renderer uses it
+      return d;
+    });
+  }
+
   // The scene's parts on the device: one buffer holding every array, uploaded when it changes;
   // the label map's device copy is shared by every renderer (one per label volume).
   template <class R>
   void prepare_parts(const Scene& s, FrameParams<R>& fp) {
     const CompiledParts<R> c = compile_parts<R>(s);
-    if (c.labels_id)
-      labels_built_.refresh(c.labels_id, [&] {
-        labels_ = gpu::device_labels().get(c.labels_id, [&] {
-          auto d = std::make_shared<DeviceLabels>();
-          d->voxels = device_alloc<std::uint16_t>(c.label_voxels->size());
-          CUDA_CHECK(cudaMemcpyAsync(d->voxels.get(), c.label_voxels->data(), c.label_voxels->size() * 2,
-                                     cudaMemcpyHostToDevice, stream_.get()));
-          CUDA_CHECK(cudaStreamSynchronize(stream_.get()));  // before another renderer uses it
-          return d;
-        });
-      });
+    if (c.labels_id) labels_built_.refresh(c.labels_id, [&] { labels_ = shared_labels(c); });
     auto align = [](std::size_t n) { return (n + 15) & ~std::size_t(15); };
     // Where each array starts in the one buffer (16-byte aligned).
     const std::size_t at_groups = 0;

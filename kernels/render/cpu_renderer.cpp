@@ -67,7 +67,7 @@ template <class R>
 Image render_on_cpu(const Scene& s, ThreadPool& pool, FrameTables<R>& tables, RenderCounters& ctr,
                     FrameStats* stats, ImageF* fout, FrameControl* control = nullptr) {
   validate(s);
-  tables.update(s, ctr);
+  tables.update(s, table_key(s), ctr);
   int w, h;
   internal_size(s, w, h);
   FrameParams<R> fp = make_frame_params<R>(s, w, h);

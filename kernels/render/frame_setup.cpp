@@ -274,8 +274,8 @@ template void set_skipping<float>(FrameParams<float>&, const BrickGrid*, const O
 template void set_skipping<double>(FrameParams<double>&, const BrickGrid*, const Occupancy*, const std::uint8_t*);
 
 template <class R>
-bool FrameTables<R>::update(const Scene& s, RenderCounters& ctr) {
-  return built.refresh(table_key(s), [&] {
+bool FrameTables<R>::update(const Scene& s, std::uint64_t key, RenderCounters& ctr) {
+  return built.refresh(key, [&] {
     bake_scene_tables<R>(s, lut);
     ++ctr.lut_builds;
     occupancy = {};

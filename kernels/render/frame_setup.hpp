@@ -135,9 +135,9 @@ struct FrameTables {
   std::shared_ptr<const BrickGrid> grid;
   Occupancy occupancy;  // empty for double
   KeyedSlot built;
-  // Rebuilds for s unless they were built for its table_key; true when they were rebuilt
-  // (ctr counts the builds).
-  bool update(const Scene& s, RenderCounters& ctr);
+  // Rebuilds for s unless they were built for `key`, its table_key (which the caller also keys
+  // its own copies by); true when they were rebuilt (ctr counts the builds).
+  bool update(const Scene& s, std::uint64_t key, RenderCounters& ctr);
   // Points fp at them: `entries` and `bricks` the host's or a device copy of the same layout
   // (skipping only where the quality asks for it and there is a skip structure).
   void apply(FrameParams<R>& fp, const Scene& s, const LutEntry<R>* entries, const std::uint8_t* bricks) const;
