@@ -310,6 +310,7 @@ json to_json(const Request& r) {
         if constexpr (std::is_same_v<T, Hello>) {
           j["version"] = b.version;
           if (!b.client.empty()) j["client"] = b.client;
+          if (b.scene_events) j["scene_events"] = true;
         } else if constexpr (std::is_same_v<T, OpenVolume>) {
           j["name"] = b.name;
           if (!b.labels.empty()) j["labels"] = b.labels;

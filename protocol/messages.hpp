@@ -3,8 +3,9 @@
 #pragma once
 
 // The WebSocket API's messages (protocol/PROTOCOL.md): requests as typed, range-checked values,
-// replies, and the binary frame header. The server and C++ clients both use this library; it
-// knows nothing of sockets.
+// replies, and the binary frame header. The server and the C++ client (protocol/client/client.hpp,
+// which sends what to_json makes of a typed Request) both use this library; it knows nothing of
+// sockets.
 
 #include <array>
 #include <cstdint>

@@ -1,9 +1,10 @@
 // SPDX-License-Identifier: Apache-2.0
 // Copyright 2026 The Cutaway Authors
-// The tools' shared command-line pieces (tools/cli.hpp): one percentile, one server address.
+// The tools' shared command-line pieces (tools/cli.hpp): one percentile; the client library's one server address (protocol/client/client.hpp).
 #include <gtest/gtest.h>
 
 #include "kernels/core/error.hpp"
+#include "protocol/client/client.hpp"
 #include "tools/cli.hpp"
 
 namespace cutaway {
@@ -23,17 +24,17 @@ TEST(Cli, PercentilesInterpolateBetweenOrderStatistics) {
 
 TEST(Cli, TheServerIsHostPortOrAWebSocketUrl) {
   for (const std::string u : {"127.0.0.1:8080", "ws://127.0.0.1:8080", "ws://127.0.0.1:8080/", "ws://127.0.0.1:8080/ws"}) {
-    const cli::Endpoint e = cli::parse_endpoint(u);
+    const client::Endpoint e = client::parse_endpoint(u);
     EXPECT_EQ(e.host, "127.0.0.1") << u;
     EXPECT_EQ(e.port, "8080") << u;
   }
-  const cli::Endpoint v6 = cli::parse_endpoint("ws://[::1]:9000/ws");
+  const client::Endpoint v6 = client::parse_endpoint("ws://[::1]:9000/ws");
   EXPECT_EQ(v6.host, "::1");
   EXPECT_EQ(v6.port, "9000");
-  EXPECT_EQ(cli::parse_endpoint("cutaway.example:443").host, "cutaway.example");
+  EXPECT_EQ(client::parse_endpoint("cutaway.example:443").host, "cutaway.example");
   const auto refused = [](const std::string& u) {
     try {
-      cli::parse_endpoint(u);
+      client::parse_endpoint(u);
     } catch (const InvalidArgument& e) {
       return std::string(e.what());
     }

@@ -19,7 +19,7 @@ using nlohmann::json;
 // One valid example of every request type (the ones PROTOCOL.md shows).
 std::vector<json> examples() {
   return {
-      {{"id", 1}, {"type", "hello"}, {"version", 1}, {"client", "viewer 1.0"}},
+      {{"id", 1}, {"type", "hello"}, {"version", 1}, {"client", "viewer 1.0"}, {"scene_events", true}},
       {{"id", 2}, {"type", "list_volumes"}},
       {{"id", 3}, {"type", "open_volume"}, {"name", "ch2.nii.gz"}, {"labels", "aal.nii.gz"}},
       {{"id", 4}, {"type", "camera"}, {"camera", {{"orbit", {{"azimuth", 30}, {"elevation", 10}}}}}},
@@ -144,6 +144,9 @@ TEST(Messages, EveryTypeParsesAndRoundTrips) {
     const json back = to_json(r);
     const Request again = parse_request(back.dump());
     EXPECT_EQ(to_json(again), back) << ex[i].dump();
+    // A C++ client sends what it built (to_json): no field the example gives is dropped (the
+    // hello's scene_events once was, so a typed client could not ask for scene events).
+    for (const auto& [key, value] : ex[i].items()) EXPECT_TRUE(back.contains(key)) << key << " dropped from " << ex[i].dump();
   }
   const Request s = parse_request(ex[13].dump());
   EXPECT_EQ(std::get<SetSize>(s.body).width, 1024);

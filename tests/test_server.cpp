@@ -6,14 +6,14 @@
 
 #include <utility>  // before Asio (Boost 1.74)
 
-#include <boost/asio.hpp>
-#include <boost/beast.hpp>
+#include <boost/asio.hpp>  // the raw sockets of ConnectionCapsAndSlowClients; the rest speak through the client
 #include <gtest/gtest.h>
 #include <spdlog/sinks/ringbuffer_sink.h>
 #include <spdlog/spdlog.h>
 #include <sys/socket.h>
 #include <unistd.h>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <condition_variable>
 #include <optional>
@@ -25,7 +25,9 @@
 #include <cuda_runtime.h>
 #endif
 
+#include "kernels/core/quality.hpp"
 #include "kernels/render/renderer.hpp"
+#include "protocol/client/client.hpp"
 #include "protocol/messages.hpp"
 #include "server/encode/encode.hpp"
 #include "server/http/server.hpp"
@@ -34,9 +36,6 @@
 namespace cutaway::server {
 namespace {
 
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace websocket = beast::websocket;
 namespace net = boost::asio;
 using tcp = net::ip::tcp;
 using nlohmann::json;
@@ -58,111 +57,60 @@ struct Running {
   int port() const { return server.port(); }
 };
 
-struct Client {
-  net::io_context ioc;
-  websocket::stream<tcp::socket> ws{ioc};
-  Client(int port, const std::string& target = "/ws") {
-    tcp::resolver r(ioc);
-    net::connect(ws.next_layer(), r.resolve("127.0.0.1", std::to_string(port)));
-    ws.handshake("127.0.0.1", target);
-  }
-  void send(const json& j) {
-    ws.text(true);
-    ws.write(net::buffer(j.dump()));
-  }
-  // Reads messages until a text reply to `id` (frames met on the way are kept).
-  json reply(std::int64_t id) {
-    for (;;) {
-      beast::flat_buffer b;
-      ws.read(b);
-      if (ws.got_binary()) {
-        frames.push_back(beast::buffers_to_string(b.data()));
-        continue;
-      }
-      json j = json::parse(beast::buffers_to_string(b.data()));
-      if (j["type"] == "event") continue;
-      if (j["id"] == id || (id < 0 && j["id"].is_null())) return j;
-    }
-  }
-  // The next frame (binary message).
-  std::string frame() {
-    if (!frames.empty()) {
-      std::string f = frames.front();
-      frames.erase(frames.begin());
-      return f;
-    }
-    for (;;) {
-      beast::flat_buffer b;
-      ws.read(b);
-      if (ws.got_binary()) return beast::buffers_to_string(b.data());
-    }
-  }
-  // The next frame, or nothing after `seconds` without one (the connection is then done with).
-  std::optional<std::string> frame_within(double seconds) {
-    if (!frames.empty()) return frame();
-    for (;;) {
-      beast::flat_buffer b;
-      beast::error_code ec;
-      bool done = false;
-      ws.async_read(b, [&](beast::error_code e, std::size_t) { ec = e, done = true; });
-      ioc.restart();
-      ioc.run_for(std::chrono::milliseconds(long(seconds * 1000)));
-      if (!done) {
-        ws.next_layer().cancel();
-        ioc.restart();
-        ioc.run();
-        return std::nullopt;
-      }
-      if (ec) return std::nullopt;
-      if (ws.got_binary()) return beast::buffers_to_string(b.data());
-    }
-  }
-  std::vector<std::string> frames;
+client::Endpoint local(int port) { return {"127.0.0.1", std::to_string(port)}; }
+
+// A connection to the test's server (client::Connection: typed requests out, messages in).
+struct Client : client::Connection {
+  explicit Client(int port, const std::string& target = "/ws") : client::Connection(local(port), target) {}
 };
 
-// One plain HTTP GET on its own connection.
-http::response<http::string_body> http_get(int port, const std::string& target) {
-  net::io_context ioc;
-  beast::tcp_stream s(ioc);
-  tcp::resolver r(ioc);
-  s.connect(r.resolve("127.0.0.1", std::to_string(port)));
-  http::request<http::empty_body> req{http::verb::get, target, 11};
-  req.set(http::field::host, "127.0.0.1");
-  http::write(s, req);
-  beast::flat_buffer b;
-  http::response<http::string_body> res;
-  http::read(s, b, res);
-  return res;
+// The HTTP status with which the server refuses a WebSocket upgrade at `target`, or 101 when it
+// accepts it.
+int upgrade_status(int port, const std::string& target) {
+  try {
+    Client c(port, target);
+    return 101;
+  } catch (const client::ConnectError& e) {
+    return e.http_status();
+  }
 }
 
-int http_status(int port, const std::string& target) { return http_get(port, target).result_int(); }
+client::HttpResponse http_get(int port, const std::string& target) { return client::http_get(local(port), target); }
+int http_status(int port, const std::string& target) { return http_get(port, target).status; }
 
-api::FrameHeader header_of(const std::string& f) {
-  return api::decode_frame_header(reinterpret_cast<const std::uint8_t*>(f.data()), f.size());
+// A quality request: the still at `preset` with up to `passes` passes, at once when input stops.
+api::SetQuality still_quality(const std::string& preset, int passes) {
+  api::SetQuality q;
+  q.still = quality_preset(preset);
+  q.still->passes = passes;
+  q.idle_s = 0;
+  return q;
 }
 
-Image jpeg_of(const std::string& f) {
-  return decode_jpeg(std::vector<std::uint8_t>(f.begin() + api::FrameHeader::kBytes, f.end()));
+api::FrameHeader header_of(const client::Message& f) { return f.header(); }
+
+std::vector<std::uint8_t> payload_of(const client::Message& f) {
+  const std::string_view p = f.payload();
+  return std::vector<std::uint8_t>(p.begin(), p.end());
 }
+
+Image jpeg_of(const client::Message& f) { return decode_jpeg(payload_of(f)); }
 
 TEST(Server, HandshakeOpenOrbitAndFramesThatMatchTheCommands) {
   Running srv({});
   Client c(srv.port());
-  c.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
+  c.send(1, api::Hello{});
   EXPECT_EQ(c.reply(1)["result"]["version"], 1);
-  c.send({{"id", 2}, {"type", "size"}, {"width", 96}, {"height", 64}});
-  c.send({{"id", 3}, {"type", "open_volume"}, {"name", "phantom:32"}});
+  c.send(2, api::SetSize{96, 64});
+  c.send(3, api::OpenVolume{"phantom:32"});
   // A load announces itself ("loading", then "loaded") before its ack.
   json ev;
-  do {  // past the size request's ack
-    beast::flat_buffer eb;
-    c.ws.read(eb);
-    ev = json::parse(beast::buffers_to_string(eb.data()));
-  } while (ev["type"] != "event");
+  do ev = c.read().json();  // past the size request's ack
+  while (ev["type"] != "event");
   EXPECT_EQ(ev["event"], "loading");
   EXPECT_EQ(ev["body"]["id"], 3);
   EXPECT_EQ(c.reply(3)["type"], "ack");
-  std::string f = c.frame();
+  client::Message f = c.frame();
   api::FrameHeader h = header_of(f);
   EXPECT_EQ(h.frame, 1u);
   EXPECT_EQ(h.last_command, 3);
@@ -174,8 +122,8 @@ TEST(Server, HandshakeOpenOrbitAndFramesThatMatchTheCommands) {
   const Image img = jpeg_of(f);
   EXPECT_EQ(img.width, 96);
   EXPECT_EQ(img.height, 64);
-  c.send({{"id", 4}, {"type", "ack_frame"}, {"frame", 1}});
-  c.send({{"id", 5}, {"type", "orbit"}, {"azimuth", 30}});
+  c.send(4, api::AckFrame{1});
+  c.send(5, api::Orbit{30});
   c.reply(5);
   // Frames never go backwards, and one soon reflects the orbit.
   std::uint64_t last = 1;
@@ -183,7 +131,7 @@ TEST(Server, HandshakeOpenOrbitAndFramesThatMatchTheCommands) {
     h = header_of(c.frame());
     EXPECT_GT(h.frame, last);
     last = h.frame;
-    c.send({{"id", 100 + i}, {"type", "ack_frame"}, {"frame", h.frame}});
+    c.send(100 + i, api::AckFrame{h.frame});
     if (h.last_command == 5) break;
   }
   EXPECT_EQ(h.last_command, 5);
@@ -197,30 +145,30 @@ TEST(Server, AnExportIsTheViewsSceneAtItsOwnSizeAndFormat) {
   cfg.max_queued_bytes = std::uint64_t(1) << 20;  // max_export_pixels 262144
   Running srv(cfg);
   Client c(srv.port());
-  c.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
+  c.send(1, api::Hello{});
   EXPECT_EQ(c.reply(1)["result"]["limits"]["max_export_pixels"], 262144);
-  c.send({{"id", 2}, {"type", "size"}, {"width", 96}, {"height", 64}});
-  c.send({{"id", 3}, {"type", "quality"}, {"still", {{"preset", "standard"}, {"passes", 1}}}, {"idle_s", 0}});
-  c.send({{"id", 4}, {"type", "open_volume"}, {"name", "phantom:32"}});
+  c.send(2, api::SetSize{96, 64});
+  c.send(3, still_quality("standard", 1));
+  c.send(4, api::OpenVolume{"phantom:32"});
   ASSERT_EQ(c.reply(4)["type"], "ack");
-  std::string view_still;
-  for (int i = 0; i < 20 && view_still.empty(); ++i) {
-    const std::string f = c.frame();
+  std::optional<client::Message> view_still;
+  for (int i = 0; i < 20 && !view_still; ++i) {
+    client::Message f = c.frame();
     const api::FrameHeader h = header_of(f);
-    c.send({{"id", 10 + i}, {"type", "ack_frame"}, {"frame", h.frame}});
-    if ((h.flags & 1) && h.last_command == 4) view_still = f;
+    c.send(10 + i, api::AckFrame{h.frame});
+    if ((h.flags & api::FrameHeader::kStill) && h.last_command == 4) view_still = std::move(f);
   }
-  ASSERT_FALSE(view_still.empty());
-  const Image still = jpeg_of(view_still);
+  ASSERT_TRUE(view_still);
+  const Image still = jpeg_of(*view_still);
 
-  c.send({{"id", 40}, {"type", "render_still"}, {"width", 192}, {"height", 128}, {"format", "png"}});
+  c.send(40, api::RenderStill{true, 192, 128, true});
   ASSERT_EQ(c.reply(40)["type"], "ack");
-  const std::string ef = c.frame();
+  const client::Message ef = c.frame();
   const api::FrameHeader eh = header_of(ef);
   EXPECT_EQ(eh.flags & 15, 1 | 2 | 4 | 8);
   EXPECT_EQ(eh.width, 192);
   EXPECT_EQ(eh.height, 128);
-  const Image png = decode_png(std::vector<std::uint8_t>(ef.begin() + api::FrameHeader::kBytes, ef.end()));
+  const Image png = decode_png(payload_of(ef));
   ASSERT_EQ(png.width, 192);
   ASSERT_EQ(png.height, 128);
   double diff = 0;
@@ -234,11 +182,11 @@ TEST(Server, AnExportIsTheViewsSceneAtItsOwnSizeAndFormat) {
       }
   diff /= 96.0 * 64 * 3;
   EXPECT_LT(diff, 4.0) << "the export averaged down against the view's still, mean |difference| in levels";
-  c.send({{"id", 41}, {"type", "ack_frame"}, {"frame", eh.frame}});
+  c.send(41, api::AckFrame{eh.frame});
 
-  c.send({{"id", 42}, {"type", "render_still"}, {"format", "jpeg"}});
+  c.send(42, api::RenderStill{true, 0, 0, false});
   ASSERT_EQ(c.reply(42)["type"], "ack");
-  const std::string jf = c.frame();
+  const client::Message jf = c.frame();
   const api::FrameHeader jh = header_of(jf);
   EXPECT_EQ(jh.flags & 15, 1 | 2 | 4);
   const Image jpeg = jpeg_of(jf);
@@ -246,14 +194,14 @@ TEST(Server, AnExportIsTheViewsSceneAtItsOwnSizeAndFormat) {
   double same = 0;
   for (std::size_t i = 0; i < jpeg.rgba.size(); ++i) same += std::abs(int(jpeg.rgba[i]) - int(still.rgba[i]));
   EXPECT_LT(same / double(jpeg.rgba.size()), 0.5) << "a JPEG export at the view's size is the view's still";
-  c.send({{"id", 43}, {"type", "ack_frame"}, {"frame", jh.frame}});
+  c.send(43, api::AckFrame{jh.frame});
 
-  c.send({{"id", 44}, {"type", "render_still"}, {"width", 600}, {"height", 600}, {"format", "png"}});
+  c.send(44, api::RenderStill{true, 600, 600, true});
   const json refused = c.reply(44);
   EXPECT_EQ(refused["type"], "error");
   EXPECT_EQ(refused["field"], "width");
   EXPECT_NE(refused["message"].get<std::string>().find("262144"), std::string::npos) << refused.dump();
-  c.send({{"id", 45}, {"type", "render_still"}, {"width", 512}});
+  c.send_text(R"({"id": 45, "type": "render_still", "width": 512})");  // an export's size needs both sides
   EXPECT_EQ(c.reply(45)["field"], "height");
 }
 
@@ -271,14 +219,14 @@ TEST(Server, AStillRefinesInPassesUntilConvergedOrInterrupted) {
     const api::FrameHeader h = header_of(*f);
     seen += " #" + std::to_string(h.frame) + " flags " + std::to_string(h.flags) + " pass " + std::to_string(h.pass) +
             " last " + std::to_string(h.last_command);
-    c.send({{"id", 0}, {"type", "ack_frame"}, {"frame", h.frame}});
+    c.send(0, api::AckFrame{h.frame});
     return h;
   };
   {
     Client c(srv.port());
-    c.send({{"id", 1}, {"type", "size"}, {"width", 96}, {"height", 64}});
-    c.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "standard"}, {"passes", 8}}}, {"idle_s", 0}});
-    c.send({{"id", 3}, {"type", "open_volume"}, {"name", "phantom:48"}});
+    c.send(1, api::SetSize{96, 64});
+    c.send(2, still_quality("standard", 8));
+    c.send(3, api::OpenVolume{"phantom:48"});
     std::vector<api::FrameHeader> passes;
     std::string seen;  // every frame, for the failure messages
     while (const auto h = header_within(c, passes.empty() ? 60.0 : 5.0, seen))
@@ -298,16 +246,16 @@ TEST(Server, AStillRefinesInPassesUntilConvergedOrInterrupted) {
   // Input while the passes run: those already taken (at most max_in_flight) arrive, no more, and
   // the input's own frame follows, interactive.
   Client c(srv.port());
-  c.send({{"id", 1}, {"type", "size"}, {"width", 128}, {"height", 128}});
-  c.send({{"id", 2}, {"type", "quality"}, {"still", {{"preset", "high"}, {"passes", 64}}}, {"idle_s", 0}});
-  c.send({{"id", 3}, {"type", "open_volume"}, {"name", "phantom:64"}});
+  c.send(1, api::SetSize{128, 128});
+  c.send(2, still_quality("high", 64));
+  c.send(3, api::OpenVolume{"phantom:64"});
   std::string seen;
   for (bool still = false; !still;) {
     const auto h = header_within(c, 60.0, seen);
     ASSERT_TRUE(h) << "no still; frames:" << seen;
     still = (h->flags & 1) && h->last_command == 3;
   }
-  c.send({{"id", 4}, {"type", "orbit"}, {"azimuth", 30}});
+  c.send(4, api::Orbit{30});
   int passes_after = 0;
   for (;;) {
     const auto h = header_within(c, 60.0, seen);
@@ -323,13 +271,13 @@ TEST(Server, FlowControlSendsNoMoreThanTheWindow) {
   cfg.max_in_flight = 2;
   Running srv(cfg);
   Client c(srv.port());
-  c.send({{"id", 1}, {"type", "size"}, {"width", 32}, {"height", 32}});
-  c.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
-  for (int i = 0; i < 30; ++i) c.send({{"id", 10 + i}, {"type", "orbit"}, {"azimuth", 1}});
+  c.send(1, api::SetSize{32, 32});
+  c.send(2, api::OpenVolume{"phantom:16"});
+  for (int i = 0; i < 30; ++i) c.send(10 + i, api::Orbit{1});
   c.reply(39);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   // Without acknowledgements at most two frames arrive, however many commands.
-  c.send({{"id", 50}, {"type", "hello"}, {"version", 1}});
+  c.send(50, api::Hello{});
   c.reply(50);
   EXPECT_LE(c.frames.size(), 2u);
   ASSERT_GE(c.frames.size(), 1u);
@@ -339,8 +287,8 @@ TEST(Server, FlowControlSendsNoMoreThanTheWindow) {
 TEST(Server, BadInputGetsItsReplyWhileOtherSessionsAreServed) {
   Running srv({});
   Client good(srv.port()), bad(srv.port());
-  good.send({{"id", 1}, {"type", "size"}, {"width", 32}, {"height", 32}});
-  good.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
+  good.send(1, api::SetSize{32, 32});
+  good.send(2, api::OpenVolume{"phantom:16"});
   good.reply(2);
   const std::vector<std::pair<std::string, std::string>> cases = {
       {"{nope", "message"},
@@ -359,30 +307,23 @@ TEST(Server, BadInputGetsItsReplyWhileOtherSessionsAreServed) {
       {R"({"id":11,"type":"set_scene","scene":{"volume":"phantom:99999"}})", "scene.volume"},
   };
   for (const auto& [text, field] : cases) {
-    bad.ws.text(true);
-    bad.ws.write(net::buffer(text));
+    bad.send_text(text);
     json r;
-    do {  // skip events (a load announces itself)
-      beast::flat_buffer b;
-      bad.ws.read(b);
-      r = json::parse(beast::buffers_to_string(b.data()));
-    } while (r["type"] == "event");
+    do r = bad.read().json();  // skip events (a load announces itself)
+    while (r["type"] == "event");
     EXPECT_EQ(r["type"], "error") << text;
     EXPECT_EQ(r["field"].get<std::string>().rfind(field, 0), 0u) << text << " -> " << r.dump();
   }
-  bad.ws.binary(true);
-  bad.ws.write(net::buffer(std::string("\x01\x02", 2)));
+  bad.send_binary(std::string("\x01\x02", 2));
   EXPECT_EQ(bad.reply(-1)["type"], "error");
   // A message over the 1 MiB cap closes that session with 1009 (too big).
-  bad.ws.text(true);
-  beast::error_code ec;
-  bad.ws.write(net::buffer(std::string(api::kMaxMessageBytes + 10, ' ')), ec);
-  beast::flat_buffer b;
-  for (int i = 0; i < 20 && !ec; ++i) bad.ws.read(b, ec), b.consume(b.size());
-  EXPECT_EQ(bad.ws.reason().code, websocket::close_code::too_big);
+  bad.send_text(std::string(api::kMaxMessageBytes + 10, ' '));
+  const client::Ended end = bad.wait_end();
+  EXPECT_TRUE(end.closed) << end.error;
+  EXPECT_EQ(end.close_code, 1009);
   // The good session still gets its frames.
   EXPECT_EQ(header_of(good.frame()).last_command, 2);
-  good.send({{"id", 3}, {"type", "zoom"}, {"factor", 1.5}});
+  good.send(3, api::Zoom{1.5});
   EXPECT_EQ(good.reply(3)["type"], "ack");
 }
 
@@ -391,19 +332,18 @@ TEST(Server, ACommandFloodIsRateLimitedButAcknowledgementsAreNot) {
   cfg.max_requests_per_s = 100;
   Running srv(cfg);
   Client flood(srv.port()), other(srv.port());
-  other.send({{"id", 1}, {"type", "size"}, {"width", 24}, {"height", 24}});
-  other.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
-  flood.send({{"id", 1}, {"type", "size"}, {"width", 16}, {"height", 16}});
-  flood.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
+  other.send(1, api::SetSize{24, 24});
+  other.send(2, api::OpenVolume{"phantom:16"});
+  flood.send(1, api::SetSize{16, 16});
+  flood.send(2, api::OpenVolume{"phantom:16"});
   flood.reply(2);
-  for (int i = 0; i < 300; ++i) flood.send({{"id", 1000 + i}, {"type", "zoom"}, {"factor", 1.001}});
-  for (int i = 0; i < 300; ++i) flood.send({{"id", 2000 + i}, {"type", "ack_frame"}, {"frame", 0}});
+  for (int i = 0; i < 300; ++i) flood.send(1000 + i, api::Zoom{1.001});
+  for (int i = 0; i < 300; ++i) flood.send(2000 + i, api::AckFrame{0});
   int limited = 0, acked = 0, acks_limited = 0;
   for (int n = 0; n < 600;) {
-    beast::flat_buffer b;
-    flood.ws.read(b);
-    if (flood.ws.got_binary()) continue;
-    const json r = json::parse(beast::buffers_to_string(b.data()));
+    const client::Message m = flood.read();
+    if (m.binary) continue;
+    const json r = m.json();
     if (r["type"] == "event") continue;
     ++n;
     const bool is_ack_request = r["id"].is_number() && r["id"].get<int>() >= 2000;
@@ -431,14 +371,13 @@ TEST(Server, LoadingAVolumeReportsProgress) {
   cfg.data_dir = test::kMricron;
   Running srv(cfg);
   Client c(srv.port());
-  c.send({{"id", 1}, {"type", "open_volume"}, {"name", "ch2better.nii.gz"}});
+  c.send(1, api::OpenVolume{"ch2better.nii.gz"});
   std::vector<json> events;
   json ack;
   for (;;) {
-    beast::flat_buffer b;
-    c.ws.read(b);
-    if (c.ws.got_binary()) continue;
-    const json j = json::parse(beast::buffers_to_string(b.data()));
+    const client::Message m = c.read();
+    if (m.binary) continue;
+    const json j = m.json();
     if (j["type"] == "event") events.push_back(j);
     else if (j["id"] == 1) {
       ack = j;
@@ -466,23 +405,23 @@ TEST(Server, TokenOriginAndHttpEndpoints) {
   ServerConfig cfg;
   cfg.token = "s3cret";
   Running srv(cfg);
-  EXPECT_THROW(Client(srv.port()), beast::system_error);  // no token: 401
-  EXPECT_THROW(Client(srv.port(), "/ws?token=wrong"), beast::system_error);
+  EXPECT_EQ(upgrade_status(srv.port(), "/ws"), 401);  // no token
+  EXPECT_EQ(upgrade_status(srv.port(), "/ws?token=wrong"), 401);
   Client ok(srv.port(), "/ws?token=s3cret");
-  ok.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
+  ok.send(1, api::Hello{});
   EXPECT_EQ(ok.reply(1)["type"], "ack");
   // With a token set, /metrics wants it too (probes do not).
   EXPECT_EQ(http_status(srv.port(), "/metrics"), 401);
   for (const auto& [target, status] : std::vector<std::pair<std::string, int>>{
            {"/healthz", 200}, {"/readyz", 200}, {"/metrics?token=s3cret", 200}, {"/nope", 404}}) {
     const auto res = http_get(srv.port(), target);
-    EXPECT_EQ(res.result_int(), status) << target;
+    EXPECT_EQ(res.status, status) << target;
     if (target.rfind("/metrics", 0) == 0) {
-      EXPECT_NE(res.body().find("cutaway_sessions "), std::string::npos);
-      EXPECT_NE(res.body().find("cutaway_render_seconds_bucket{le=\"+Inf\"}"), std::string::npos);
+      EXPECT_NE(res.body.find("cutaway_sessions "), std::string::npos);
+      EXPECT_NE(res.body.find("cutaway_render_seconds_bucket{le=\"+Inf\"}"), std::string::npos);
       for (const char* name : {"cutaway_frames_stale_total ", "cutaway_jpeg_cpu_total ", "cutaway_volume_bytes ",
                                "cutaway_volume_budget_bytes ", "cutaway_resident_memory_bytes ", "cutaway_heap_trims_total "})
-        EXPECT_NE(res.body().find(name), std::string::npos) << name;
+        EXPECT_NE(res.body.find(name), std::string::npos) << name;
     }
   }
 }
@@ -499,16 +438,16 @@ TEST(Server, ClosedSessionsRenderersAreRetiredOnTheRenderThreads) {
   Running srv({});
   for (int i = 0; i < 3; ++i) {
     Client c(srv.port());
-    c.send({{"id", 1}, {"type", "size"}, {"width", 32}, {"height", 32}});
-    c.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
+    c.send(1, api::SetSize{32, 32});
+    c.send(2, api::OpenVolume{"phantom:16"});
     ASSERT_EQ(c.reply(2)["type"], "ack");
     c.frame();  // the session has a renderer
-    c.ws.close(websocket::close_code::normal);
+    c.close(1000);
   }
   double retired = -1;
   for (int k = 0; k < 200 && retired < 3; ++k) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    retired = metric_of(http_get(srv.port(), "/metrics").body(), "cutaway_renderers_retired_total");
+    retired = metric_of(http_get(srv.port(), "/metrics").body, "cutaway_renderers_retired_total");
   }
   EXPECT_EQ(retired, 3);
 }
@@ -543,8 +482,8 @@ TEST(Server, HealthStaysOkWhileALongFrameMakesProgress) {
   cfg.max_frame_samples = 1e11;
   Running srv(cfg);
   Client c(srv.port());
-  c.send({{"id", 1}, {"type", "size"}, {"width", 32}, {"height", 32}});
-  c.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:128"}});
+  c.send(1, api::SetSize{32, 32});
+  c.send(2, api::OpenVolume{"phantom:128"});
   ASSERT_EQ(c.reply(2)["type"], "ack");
   c.frame();
   // A frame of a few seconds (high quality, 1536 x 1536 on two cores; the CPU renderer uses
@@ -552,8 +491,10 @@ TEST(Server, HealthStaysOkWhileALongFrameMakesProgress) {
   // took less than the second).
   const double cores = std::max(2u, std::thread::hardware_concurrency());
   const int side = int(std::min(4096.0, 1536 * std::sqrt(cores / 2)));
-  c.send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", "high"}}}, {"still", {{"preset", "high"}}}});
-  c.send({{"id", 4}, {"type", "size"}, {"width", side}, {"height", side}});
+  api::SetQuality high;
+  high.interactive = high.still = quality_preset("high");
+  c.send(3, high);
+  c.send(4, api::SetSize{side, side});
   int failures = 0, probes = 0;
   const auto t0 = std::chrono::steady_clock::now();
   while (log.count("a frame took") == 0 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(180)) {
@@ -571,13 +512,11 @@ TEST(Server, IdleSessionsAreClosed) {
   cfg.idle_timeout_s = 0.3;
   Running srv(cfg);
   Client c(srv.port());
-  c.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
+  c.send(1, api::Hello{});
   c.reply(1);
-  beast::flat_buffer b;
-  beast::error_code ec;
   const auto t0 = std::chrono::steady_clock::now();
-  c.ws.read(b, ec);  // nothing more is sent: the server closes after the idle time
-  EXPECT_EQ(ec, websocket::error::closed);
+  const client::Ended end = c.wait_end();  // nothing more is sent: the server closes after the idle time
+  EXPECT_TRUE(end.closed) << end.error;
   EXPECT_GE(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(200));
 }
 
@@ -588,8 +527,8 @@ TEST(Server, EightSessionsAtOnceAndAGracefulShutdown) {
   std::vector<std::unique_ptr<Client>> clients;
   for (int i = 0; i < 8; ++i) {
     clients.push_back(std::make_unique<Client>(srv->port()));
-    clients.back()->send({{"id", 1}, {"type", "size"}, {"width", 24}, {"height", 24}});
-    clients.back()->send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
+    clients.back()->send(1, api::SetSize{24, 24});
+    clients.back()->send(2, api::OpenVolume{"phantom:16"});
   }
   for (auto& c : clients) EXPECT_EQ(header_of(c->frame()).last_command, 2);
   // A ninth is refused with a reason.
@@ -597,15 +536,9 @@ TEST(Server, EightSessionsAtOnceAndAGracefulShutdown) {
   EXPECT_EQ(ninth.reply(-1)["code"], "unavailable");
   // Shutdown closes every session with 1001 (going away).
   srv->server.stop();
-  beast::flat_buffer b;
-  beast::error_code ec;
-  for (;;) {
-    clients[0]->ws.read(b, ec);
-    if (ec) break;
-    b.consume(b.size());
-  }
-  EXPECT_EQ(ec, websocket::error::closed);
-  EXPECT_EQ(clients[0]->ws.reason().code, websocket::close_code::going_away);
+  const client::Ended end = clients[0]->wait_end();
+  EXPECT_TRUE(end.closed) << end.error;
+  EXPECT_EQ(end.close_code, 1001);  // going away
   srv.reset();
 }
 
@@ -619,18 +552,17 @@ TEST(Server, DrainTellsSessionsToMoveAndServesThemUntilTheyGo) {
   auto srv = std::make_unique<Running>(cfg);
   const int port = srv->port();
   Client a(port, "/ws?session=key-a_1.~");
-  a.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
+  a.send(1, api::Hello{});
   EXPECT_EQ(a.reply(1)["result"]["instance"], "test-a");
-  EXPECT_THROW(Client(port, "/ws?session=bad%20key"), beast::system_error);  // 400
-  EXPECT_THROW(Client(port, "/ws?session="), beast::system_error);
+  EXPECT_EQ(upgrade_status(port, "/ws?session=bad%20key"), 400);
+  EXPECT_EQ(upgrade_status(port, "/ws?session="), 400);
   EXPECT_EQ(http_status(port, "/readyz"), 200);
   const auto t0 = std::chrono::steady_clock::now();
   srv->server.drain();
   json ev;
   do {
-    beast::flat_buffer b;
-    a.ws.read(b);
-    if (a.ws.got_text()) ev = json::parse(beast::buffers_to_string(b.data()));
+    const client::Message m = a.read();
+    if (!m.binary) ev = m.json();
   } while (ev.value("event", "") != "draining");
   EXPECT_EQ(ev["body"]["seconds"], 30);
   EXPECT_EQ(ev["body"]["instance"], "test-a");
@@ -639,11 +571,11 @@ TEST(Server, DrainTellsSessionsToMoveAndServesThemUntilTheyGo) {
   Client late(port);
   EXPECT_EQ(late.reply(-1)["code"], "unavailable");
   // Still served while draining.
-  a.send({{"id", 2}, {"type", "size"}, {"width", 16}, {"height", 16}});
-  a.send({{"id", 3}, {"type", "open_volume"}, {"name", "phantom:16"}});
+  a.send(2, api::SetSize{16, 16});
+  a.send(3, api::OpenVolume{"phantom:16"});
   EXPECT_EQ(a.reply(3)["type"], "ack");
   EXPECT_EQ(header_of(a.frame()).last_command, 3);
-  a.ws.close(websocket::close_code::normal);
+  a.close(1000);
   srv->thread.join();  // run() returns: no session is left
   EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(5));
   srv->thread = std::thread([] {});
@@ -658,14 +590,12 @@ TEST(Server, AClosedSessionFreesItsPlace) {
   Running srv(cfg);
   for (int i = 0; i < 3; ++i) {
     Client c(srv.port());
-    c.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
+    c.send(1, api::Hello{});
     ASSERT_EQ(c.reply(1)["type"], "ack") << "session " << i;
-    c.send({{"id", 2}, {"type", "close"}});
+    c.send(2, api::Close{});
     EXPECT_EQ(c.reply(2)["type"], "ack");
-    beast::flat_buffer b;
-    beast::error_code ec;
-    c.ws.read(b, ec);  // the server's close
-    EXPECT_EQ(ec, websocket::error::closed);
+    const client::Ended end = c.wait_end();  // the server's close
+    EXPECT_TRUE(end.closed) << end.error;
     for (int k = 0; k < 100 && http_status(srv.port(), "/readyz") != 200; ++k)
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     EXPECT_EQ(http_status(srv.port(), "/readyz"), 200) << "session " << i;
@@ -696,24 +626,24 @@ TEST(Server, ConnectionCapsAndSlowClients) {
     extra.connect(tcp::endpoint(net::ip::make_address("127.0.0.1"), std::uint16_t(srv.port())));
     net::write(extra, net::buffer(request));
     std::string got(256, '\0');
-    beast::error_code ec;
+    boost::system::error_code ec;
     const std::size_t n = net::read(extra, net::buffer(got), ec);
     EXPECT_NE(got.substr(0, n).find(expect), std::string::npos) << request << got.substr(0, n);
   }
   // The slow ones are cut off after the timeout: each sees its connection end.
   for (auto& sock : idle) {
     char c;
-    beast::error_code ec;
+    boost::system::error_code ec;
     const auto t0 = std::chrono::steady_clock::now();
     sock->read_some(net::buffer(&c, 1), ec);
     EXPECT_TRUE(ec) << "a slow connection was kept";
     EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(3));
   }
   EXPECT_EQ(http_status(srv.port(), "/healthz"), 200);  // room again
-  EXPECT_THROW(Client(srv.port(), "/ws?token=s3cre"), beast::system_error);   // a prefix is not the token
-  EXPECT_THROW(Client(srv.port(), "/ws?token=s3cretX"), beast::system_error);  // nor a longer one
+  EXPECT_EQ(upgrade_status(srv.port(), "/ws?token=s3cre"), 401);   // a prefix is not the token
+  EXPECT_EQ(upgrade_status(srv.port(), "/ws?token=s3cretX"), 401);  // nor a longer one
   Client ok(srv.port(), "/ws?token=s3cret");
-  ok.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
+  ok.send(1, api::Hello{});
   EXPECT_EQ(ok.reply(1)["type"], "ack");
 }
 
@@ -723,19 +653,13 @@ TEST(Server, DrainClosesSessionsThatStayWithGoingAway) {
   cfg.drain_s = 0.5;
   auto srv = std::make_unique<Running>(cfg);
   Client a(srv->port());
-  a.send({{"id", 1}, {"type", "hello"}, {"version", 1}});
+  a.send(1, api::Hello{});
   a.reply(1);
   const auto t0 = std::chrono::steady_clock::now();
   srv->server.drain();
-  beast::flat_buffer b;
-  beast::error_code ec;
-  for (;;) {
-    a.ws.read(b, ec);
-    if (ec) break;
-    b.consume(b.size());
-  }
-  EXPECT_EQ(ec, websocket::error::closed);
-  EXPECT_EQ(a.ws.reason().code, websocket::close_code::going_away);
+  const client::Ended end = a.wait_end();
+  EXPECT_TRUE(end.closed) << end.error;
+  EXPECT_EQ(end.close_code, 1001);  // going away
   EXPECT_GE(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(400));
   srv.reset();
 }
@@ -750,11 +674,11 @@ TEST(Server, FramesStayInOrderWithSeveralRenderThreads) {
   std::vector<std::unique_ptr<Client>> clients;
   for (int i = 0; i < 4; ++i) {
     clients.push_back(std::make_unique<Client>(srv.port()));
-    clients.back()->send({{"id", 1}, {"type", "size"}, {"width", 32}, {"height", 32}});
-    clients.back()->send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:16"}});
+    clients.back()->send(1, api::SetSize{32, 32});
+    clients.back()->send(2, api::OpenVolume{"phantom:16"});
   }
   for (int step = 0; step < 10; ++step)
-    for (auto& c : clients) c->send({{"id", 10 + step}, {"type", "orbit"}, {"azimuth", 5}});
+    for (auto& c : clients) c->send(10 + step, api::Orbit{5});
   for (auto& c : clients) {
     std::uint64_t frame = 0;
     std::int64_t command = -1;
@@ -765,11 +689,71 @@ TEST(Server, FramesStayInOrderWithSeveralRenderThreads) {
       EXPECT_GE(h.last_command, command);
       frame = h.frame;
       command = h.last_command;
-      c->send({{"id", 1000 + std::int64_t(frame)}, {"type", "ack_frame"}, {"frame", frame}});
+      c->send(1000 + std::int64_t(frame), api::AckFrame{frame});
     } while (h.last_command != 19);
   }
 }
 
+
+// The client library's asynchronous side (what cutaway-load runs on): sessions on one Loop of
+// two threads, each driven from its own handlers and timers (AsyncConnection::at), get their
+// frames in order, and each ends once when it closes; a connection to a port nobody listens
+// on ends with the reason. Under TSan (the Server filter) this is the strand's test too.
+TEST(Server, AsyncClientsOnOneLoopEachGetTheirFramesInOrder) {
+  Running srv({});
+  struct Drive {
+    std::shared_ptr<client::AsyncConnection> conn;
+    std::vector<std::uint64_t> frames;
+    std::int64_t next = 10;
+    int ended = 0;
+    std::string why;
+  };
+  constexpr int kSessions = 4, kFrames = 5;
+  client::Loop loop;
+  std::vector<std::unique_ptr<Drive>> drives;
+  std::atomic<int> running{kSessions + 1};
+  auto finished = [&] {
+    if (--running == 0) loop.stop();
+  };
+  for (int i = 0; i <= kSessions; ++i) {
+    drives.push_back(std::make_unique<Drive>());
+    Drive* d = drives.back().get();
+    const bool refused = i == kSessions;  // the last one has no server
+    client::AsyncConnection::Handlers h;
+    h.opened = [d, i] {
+      d->conn->send(1, api::SetSize{16 + 8 * i, 16});
+      d->conn->send(2, api::OpenVolume{"phantom:16"});
+    };
+    h.message = [d](client::Message&& m) {
+      if (!m.binary) return;
+      const api::FrameHeader fh = m.header();
+      d->frames.push_back(fh.frame);
+      d->conn->send(d->next++, api::AckFrame{fh.frame});
+      if (d->frames.size() == std::size_t(kFrames)) d->conn->send(3, api::Close{});
+      else d->conn->at(std::chrono::steady_clock::now() + std::chrono::milliseconds(2), [d] { d->conn->send(d->next++, api::Orbit{5}); });
+    };
+    h.ended = [d, &finished](const std::string& why) {
+      d->why = why;
+      if (++d->ended == 1) finished();
+    };
+    d->conn = client::AsyncConnection::create(loop, refused ? client::Endpoint{"127.0.0.1", "1"} : local(srv.port()), "/ws", std::move(h));
+    loop.after(std::chrono::milliseconds(5 * i), [d] { d->conn->start(); });
+  }
+  loop.after(std::chrono::seconds(60), [&] {
+    ADD_FAILURE() << "the sessions did not end within 60 s";
+    loop.stop();
+  });
+  loop.run(2);
+  for (int i = 0; i < kSessions; ++i) {
+    const Drive& d = *drives[std::size_t(i)];
+    ASSERT_EQ(d.frames.size(), std::size_t(kFrames)) << "session " << i << ": " << d.why;
+    for (std::size_t k = 1; k < d.frames.size(); ++k) EXPECT_GT(d.frames[k], d.frames[k - 1]) << "session " << i;
+    EXPECT_EQ(d.ended, 1) << "session " << i;
+  }
+  EXPECT_EQ(drives.back()->ended, 1);
+  EXPECT_NE(drives.back()->why.find("connect"), std::string::npos) << drives.back()->why;
+  for (auto& d : drives) d->conn.reset();  // before the loop: it outlives its connections
+}
 
 // The GPU's memory really exhausted (as by another process on a shared card, not the server's
 // budget): a session whose volume does not fit gets a clear error for its frames, the session
@@ -854,22 +838,22 @@ TEST(ServerGpu, ExhaustedGpuMemoryFailsOnlyTheSessionThatNeedsMore) {
   cfg.render_threads = 1;  // both sessions' frames on one thread: one's failure must not be the other's
   Running srv(cfg, "cuda");
   ReadWatchdog watchdog(std::chrono::seconds(60));
-  const auto with_timeout = [&](Client& c) { watchdog.watch(c.ws.next_layer().native_handle()); };
+  const auto with_timeout = [&](Client& c) { watchdog.watch(c.native_handle()); };
   std::int64_t id = 100;
   const auto orbit_frame = [&](Client& c) {  // an orbit, its ack and a frame that shows it
     const std::int64_t rid = ++id;
-    c.send({{"id", rid}, {"type", "orbit"}, {"azimuth", 3}});
+    c.send(rid, api::Orbit{3});
     EXPECT_EQ(c.reply(rid)["type"], "ack");
     for (;;) {
       const api::FrameHeader h = header_of(c.frame());
-      c.send({{"id", ++id}, {"type", "ack_frame"}, {"frame", h.frame}});
+      c.send(++id, api::AckFrame{h.frame});
       if (h.last_command >= rid) return h;
     }
   };
   Client a(srv.port());
   with_timeout(a);
-  a.send({{"id", 1}, {"type", "size"}, {"width", 64}, {"height", 64}});
-  a.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:32"}});
+  a.send(1, api::SetSize{64, 64});
+  a.send(2, api::OpenVolume{"phantom:32"});
   ASSERT_EQ(a.reply(2)["type"], "ack");
   orbit_frame(a);
 
@@ -881,8 +865,8 @@ TEST(ServerGpu, ExhaustedGpuMemoryFailsOnlyTheSessionThatNeedsMore) {
 
   Client b(srv.port());
   with_timeout(b);
-  b.send({{"id", 1}, {"type", "size"}, {"width", 64}, {"height", 64}});
-  b.send({{"id", 2}, {"type", "open_volume"}, {"name", "phantom:320"}});  // 62.5 MiB of i16 on the card
+  b.send(1, api::SetSize{64, 64});
+  b.send(2, api::OpenVolume{"phantom:320"});  // 62.5 MiB of i16 on the card
   EXPECT_EQ(b.reply(2)["type"], "ack");  // read on the CPU side
   const json e = b.reply(-1);  // its first frame's error
   EXPECT_EQ(e["type"], "error");

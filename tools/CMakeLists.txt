@@ -16,10 +16,10 @@ add_executable(cutaway-server server_main.cpp)
 target_link_libraries(cutaway-server PRIVATE cutaway_tool_common cutaway::http)
 
 add_executable(cutaway-latency latency_main.cpp)
-target_link_libraries(cutaway-latency PRIVATE cutaway_tool_common cutaway::protocol Boost::headers Threads::Threads)
+target_link_libraries(cutaway-latency PRIVATE cutaway_tool_common cutaway::client)
 
 add_executable(cutaway-load load_main.cpp)
-target_link_libraries(cutaway-load PRIVATE cutaway_tool_common cutaway::protocol Boost::headers Threads::Threads)
+target_link_libraries(cutaway-load PRIVATE cutaway_tool_common cutaway::client Threads::Threads)
 
 # GDCM's process (kernels/io/dicom_child.hpp): every program that reads volumes starts it.
 if(CUTAWAY_DICOM_READER)

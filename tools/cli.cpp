@@ -119,37 +119,5 @@ double percentile(std::vector<double> v, double q) {
   return i + 1 < v.size() ? v[i] * (1 - f) + v[i + 1] * f : v[i];
 }
 
-Endpoint parse_endpoint(const std::string& url) {
-  const std::string accepted = "the server is HOST:PORT or ws://HOST:PORT[/ws]";
-  std::string rest = url;
-  if (rest.rfind("wss://", 0) == 0)
-    throw InvalidArgument("--url " + url + ": wss:// is not spoken by this tool (plain WebSocket; put it beside the server or behind a TLS tunnel); " + accepted);
-  if (rest.rfind("ws://", 0) == 0) rest = rest.substr(5);
-  else if (rest.find("://") != std::string::npos) throw InvalidArgument("--url " + url + ": " + accepted);
-  if (const auto slash = rest.find('/'); slash != std::string::npos) {
-    const std::string path = rest.substr(slash);
-    if (path != "/" && path != "/ws" && path != "/ws/") throw InvalidArgument("--url " + url + ": the path is /ws; " + accepted);
-    rest = rest.substr(0, slash);
-  }
-  Endpoint e;
-  std::size_t colon;
-  if (!rest.empty() && rest[0] == '[') {
-    const auto close = rest.find(']');
-    if (close == std::string::npos || close + 1 >= rest.size() || rest[close + 1] != ':')
-      throw InvalidArgument("--url " + url + ": " + accepted);
-    e.host = rest.substr(1, close - 1);
-    colon = close + 1;
-  } else {
-    colon = rest.rfind(':');
-    if (colon == std::string::npos || rest.find(':') != colon) throw InvalidArgument("--url " + url + ": " + accepted);
-    e.host = rest.substr(0, colon);
-  }
-  e.port = rest.substr(colon + 1);
-  const bool digits = !e.port.empty() && e.port.size() <= 5 &&
-                      std::all_of(e.port.begin(), e.port.end(), [](char c) { return c >= '0' && c <= '9'; });
-  if (e.host.empty() || !digits || std::stoi(e.port) < 1 || std::stoi(e.port) > 65535)
-    throw InvalidArgument("--url " + url + ": " + accepted + " (a port in [1, 65535])");
-  return e;
-}
 
 }  // namespace cutaway::cli

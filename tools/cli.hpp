@@ -37,14 +37,6 @@ std::vector<std::string> split(const std::string& s, char sep);
 // percentiles are this one.
 double percentile(std::vector<double> v, double q);
 
-// A server address as the WebSocket tools take it: HOST:PORT, or ws://HOST:PORT with an optional
-// path of / or /ws (the Python client's and the browser's form); [IPv6]:PORT. wss:// and other
-// paths are refused with a message saying what is accepted.
-struct Endpoint {
-  std::string host, port;
-};
-Endpoint parse_endpoint(const std::string& url);
-
 // The whole of a text file; throws Error naming the file when it cannot be read.
 std::string read_text(const std::string& path);
 

@@ -5,23 +5,16 @@
 // and p99 of the client-side round trip and of the server's receipt-to-send time (from the
 // frame headers), and writes them as JSON with --json.
 
-#include <utility>  // before Asio (Boost 1.74)
-
 #include <algorithm>
-#include <boost/asio.hpp>
-#include <boost/beast.hpp>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
 
-#include "protocol/messages.hpp"
+#include "kernels/core/quality.hpp"
+#include "protocol/client/client.hpp"
 #include "tools/cli.hpp"
 
-namespace beast = boost::beast;
-namespace websocket = beast::websocket;
-namespace net = boost::asio;
-using tcp = net::ip::tcp;
 using nlohmann::json;
 using namespace cutaway;
 
@@ -47,42 +40,32 @@ int main(int argc, char** argv) {
       std::cout << kUsage;
       return 0;
     }
-    const cli::Endpoint server = cli::parse_endpoint(a.get("url", "127.0.0.1:8080"));
+    const client::Endpoint server = client::parse_endpoint(a.get("url", "127.0.0.1:8080"));
     int w = 1024, h = 1024;
     a.size("size", w, h);
     const int n = int(a.number("commands", 200, 1, 1e6));
-    net::io_context ioc;
-    websocket::stream<tcp::socket> ws{ioc};
-    tcp::resolver r(ioc);
-    net::connect(ws.next_layer(), r.resolve(server.host, server.port));
-    ws.next_layer().set_option(tcp::no_delay(true));
-    ws.handshake(server.host, a.has("token") ? "/ws?token=" + a.get("token") : "/ws");
-    ws.text(true);
-    auto send = [&](const json& j) {
-      ws.text(true);
-      ws.write(net::buffer(j.dump()));
-    };
     const std::string q = a.get("quality", "standard");
-    send({{"id", 1}, {"type", "hello"}, {"version", 1}, {"client", "cutaway-latency"}});
-    send({{"id", 2}, {"type", "size"}, {"width", w}, {"height", h}});
-    send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", q}}}, {"still", {{"preset", q}}}, {"idle_s", 3600}});
-    send({{"id", 4}, {"type", "open_volume"}, {"name", a.get("volume", "phantom:256")}});
+    api::SetQuality quality;
+    quality.interactive = quality.still = quality_preset(q);  // both: every frame timed is this quality
+    quality.idle_s = 3600;
+    client::Connection c(server, client::ws_target(a.get("token")));
+    c.send(1, api::Hello{api::kProtocolVersion, "cutaway-latency"});
+    c.send(2, api::SetSize{w, h});
+    c.send(3, quality);
+    c.send(4, api::OpenVolume{a.get("volume", "phantom:256")});
     std::vector<double> round_trip_ms, server_ms, render_ms, encode_ms;
     std::int64_t want = 4;
     auto clock = [] { return std::chrono::steady_clock::now(); };
     auto sent = clock();
     int done = -1;  // the first frame (the open) is not timed
     while (done < n) {
-      beast::flat_buffer b;
-      ws.read(b);
-      if (!ws.got_binary()) {
-        const json j = json::parse(beast::buffers_to_string(b.data()));
-        if (j["type"] == "error") throw std::runtime_error("server: " + j.dump());
+      const client::Message m = c.read();
+      if (!m.binary) {
+        if (m.type() == "error") throw std::runtime_error("server: " + m.data);
         continue;
       }
-      const std::string f = beast::buffers_to_string(b.data());
-      const api::FrameHeader fh = api::decode_frame_header(reinterpret_cast<const std::uint8_t*>(f.data()), f.size());
-      send({{"id", 1000000 + std::int64_t(fh.frame)}, {"type", "ack_frame"}, {"frame", fh.frame}});
+      const api::FrameHeader fh = m.header();
+      c.send(1000000 + std::int64_t(fh.frame), api::AckFrame{fh.frame});
       if (fh.last_command != want) continue;
       if (done >= 0) {
         round_trip_ms.push_back(std::chrono::duration<double, std::milli>(clock() - sent).count());
@@ -93,9 +76,9 @@ int main(int argc, char** argv) {
       ++done;
       want = 10 + done;
       sent = clock();
-      send({{"id", want}, {"type", "orbit"}, {"azimuth", 360.0 / 97}});
+      c.send(want, api::Orbit{360.0 / 97, 0});
     }
-    send({{"id", 5}, {"type", "close"}});
+    c.send(5, api::Close{});
     std::printf("%-28s %9s %9s\n", "ms (one session)", "p50", "p99");
     std::printf("%-28s %9.3f %9.3f\n", "command to frame (client)", cli::percentile(round_trip_ms, 0.5), cli::percentile(round_trip_ms, 0.99));
     std::printf("%-28s %9.3f %9.3f\n", "receipt to send (server)", cli::percentile(server_ms, 0.5), cli::percentile(server_ms, 0.99));

@@ -7,11 +7,7 @@
 // A command's latency runs from its send to the first frame that reflects it (a frame shows
 // every command up to its last_command), so a command coalesced with later ones counts too.
 
-#include <utility>  // before Asio (Boost 1.74)
-
 #include <algorithm>
-#include <boost/asio.hpp>
-#include <boost/beast.hpp>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -25,13 +21,11 @@
 #include <set>
 #include <thread>
 
-#include "protocol/messages.hpp"
+#include "kernels/core/quality.hpp"
+#include "kernels/parts/exploded.hpp"
+#include "protocol/client/client.hpp"
 #include "tools/cli.hpp"
 
-namespace beast = boost::beast;
-namespace websocket = beast::websocket;
-namespace net = boost::asio;
-using tcp = net::ip::tcp;
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 using namespace cutaway;
@@ -77,28 +71,22 @@ struct SessionStats {
   std::string first_error;
 };
 
-// One session: an async state machine on its own strand.
-class LoadSession : public std::enable_shared_from_this<LoadSession> {
+// One session: a state machine on its connection's strand (every handler and timer of it runs
+// there, one at a time).
+class LoadSession {
  public:
-  LoadSession(net::io_context& ioc, const Options& o, int index)
-      : ws_(net::make_strand(ioc)), timer_(ws_.get_executor()), o_(o), index_(index) {}
-
-  void start() {
-    auto self = shared_from_this();
-    auto r = std::make_shared<tcp::resolver>(ws_.get_executor());
-    r->async_resolve(o_.host, o_.port, [self, r](beast::error_code ec, tcp::resolver::results_type res) {
-      if (ec) return self->fail("resolve: " + ec.message());
-      beast::get_lowest_layer(self->ws_).async_connect(res, [self](beast::error_code ec, const tcp::endpoint&) {
-        if (ec) return self->fail("connect: " + ec.message());
-        beast::get_lowest_layer(self->ws_).socket().set_option(tcp::no_delay(true));
-        self->ws_.async_handshake(self->o_.host, self->o_.token.empty() ? "/ws" : "/ws?token=" + self->o_.token,
-                                  [self](beast::error_code ec) {
-                                    if (ec) return self->fail("handshake: " + ec.message());
-                                    self->on_open();
-                                  });
-      });
-    });
+  LoadSession(client::Loop& loop, const Options& o, int index) : o_(o), index_(index) {
+    client::AsyncConnection::Handlers h;
+    h.opened = [this] { on_open(); };
+    h.message = [this](client::Message&& m) { on_message(std::move(m)); };
+    h.ended = [this](const std::string& what) {
+      if (!closing_) fail(what);
+      end();
+    };
+    conn_ = client::AsyncConnection::create(loop, {o.host, o.port}, client::ws_target(o.token), std::move(h));
   }
+
+  void start() { conn_->start(); }
 
   SessionStats stats;
   std::function<void()> finished;  // called once, when the session's connection has ended
@@ -111,11 +99,14 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   }
 
   void on_open() {
-    send({{"id", 1}, {"type", "hello"}, {"version", 1}, {"client", "cutaway-load"}});
-    send({{"id", 2}, {"type", "size"}, {"width", o_.width}, {"height", o_.height}});
-    send({{"id", 3}, {"type", "quality"}, {"interactive", {{"preset", o_.quality}}}, {"still", {{"preset", "standard"}}}, {"idle_s", 0.5}});
-    send({{"id", 4}, {"type", "open_volume"}, {"name", o_.volume}});
-    read();
+    conn_->send(1, api::Hello{api::kProtocolVersion, "cutaway-load"});
+    conn_->send(2, api::SetSize{o_.width, o_.height});
+    api::SetQuality q;
+    q.interactive = quality_preset(o_.quality);
+    q.still = quality_preset("standard");
+    q.idle_s = 0.5;
+    conn_->send(3, q);
+    conn_->send(4, api::OpenVolume{o_.volume});
   }
 
   void fail(const std::string& what) {
@@ -125,50 +116,23 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
     end();
   }
 
-  void send(const json& j) {
-    queue_.push_back(j.dump());
-    if (queue_.size() == 1) write_next();
-  }
-  void write_next() {
-    ws_.text(true);
-    ws_.async_write(net::buffer(queue_.front()), [self = shared_from_this()](beast::error_code ec, std::size_t) {
-      if (ec) return self->fail("write: " + ec.message());
-      self->queue_.pop_front();
-      if (!self->queue_.empty()) self->write_next();
-    });
-  }
-
-  void read() {
-    ws_.async_read(buffer_, [self = shared_from_this()](beast::error_code ec, std::size_t) {
-      if (ec) {
-        if (!self->closing_) self->fail("read: " + ec.message());
-        self->end();
-        return;
-      }
-      self->on_message();
-      self->read();  // until the server closes (after our close request)
-    });
-  }
-
-  void on_message() {
+  void on_message(client::Message&& m) {
     const auto now = Clock::now();
-    const std::string data = beast::buffers_to_string(buffer_.data());
-    buffer_.consume(buffer_.size());
-    if (!ws_.got_binary()) {
-      const json j = json::parse(data, nullptr, false);
+    if (!m.binary) {
+      const json j = json::parse(m.data, nullptr, false);
       if (j.is_discarded() || j.value("type", "") == "error") {
         ++stats.errors;
-        if (stats.first_error.empty()) stats.first_error = data.substr(0, 300);
+        if (stats.first_error.empty()) stats.first_error = m.data.substr(0, 300);
       } else if (j.value("type", "") == "ack" && j.value("id", -1) == 4 && !driving_) {
         begin_driving();
       }
       return;
     }
-    const api::FrameHeader h = api::decode_frame_header(reinterpret_cast<const std::uint8_t*>(data.data()), data.size());
-    send({{"id", 100000000 + std::int64_t(h.frame)}, {"type", "ack_frame"}, {"frame", h.frame}});
+    const api::FrameHeader h = m.header();
+    conn_->send(100000000 + std::int64_t(h.frame), api::AckFrame{h.frame});
     if (!driving_ || !measuring(now)) return;
     ++stats.frames;
-    stats.bytes += data.size();
+    stats.bytes += m.data.size();
     if (have_last_frame_) stats.gaps.push_back(ms_between(last_frame_, now));
     last_frame_ = now;
     have_last_frame_ = true;
@@ -200,27 +164,32 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
   bool measuring(Clock::time_point t) const { return t >= measure_from_; }
 
   // The scripted interaction: orbit steps; with `mixed`, every 10th a zoom (in, then out),
-  // every 40th a cut change (slabs, then none), every 20th an explode factor step.
-  json next_command(std::int64_t id, std::uint64_t k) {
-    json j = {{"id", id}};
+  // every 40th a cut change (slabs, then none), every 20th a step of the explosion's progress.
+  api::Request next_command(std::int64_t id, std::uint64_t k) {
+    api::Request r;
+    r.id = id;
     if (o_.script == "mixed" && k % 40 == 39) {
       cut_ = !cut_;
-      j["type"] = "cut";
-      j["cut"] = cut_ ? json{{"slabs", {{"axis", "z"}, {"count", 4}}}} : json(nullptr);
+      api::SetCut c;
+      if (cut_) {
+        CutSpec slabs;
+        slabs.slab_axis = 2;  // patient z
+        slabs.slabs = 4;
+        c.cut = slabs;
+      }
+      r.body = c;
     } else if (o_.script == "mixed" && k % 20 == 19 && cut_) {
-      j["type"] = "layout";
       explode_ = explode_ > 0.5 ? 0.0 : 1.0;
-      j["layout"] = {{"progress", explode_}};
-      j["animation_s"] = 0.3;
+      api::SetLayout l;
+      l.layout.k.progress = explode_;
+      l.animation_s = 0.3;
+      r.body = l;
     } else if (o_.script == "mixed" && k % 10 == 9) {
-      j["type"] = "zoom";
-      j["factor"] = (k / 10) % 2 ? 1.1 : 1 / 1.1;
+      r.body = api::Zoom{(k / 10) % 2 ? 1.1 : 1 / 1.1};
     } else {
-      j["type"] = "orbit";
-      j["azimuth"] = 2.0;
-      j["elevation"] = ((k / 45) % 2 ? -0.5 : 0.5);
+      r.body = api::Orbit{2.0, (k / 45) % 2 ? -0.5 : 0.5};
     }
-    return j;
+    return r;
   }
 
   void tick() {
@@ -230,7 +199,7 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       stats.unanswered = sent_.size();
       closing_ = true;
       done_ = true;
-      send({{"id", 5}, {"type", "close"}});
+      conn_->send(5, api::Close{});
       return;
     }
     const std::int64_t id = next_++;
@@ -238,20 +207,16 @@ class LoadSession : public std::enable_shared_from_this<LoadSession> {
       sent_[id] = now;
       ++stats.commands;
     }
-    send(next_command(id, std::uint64_t(id - 10)));
+    conn_->send(next_command(id, std::uint64_t(id - 10)));
     const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / o_.rate));
-    timer_.expires_at(start_ + period * (id - 9));
-    timer_.async_wait([self = shared_from_this()](beast::error_code ec) {
-      if (!ec && !self->done_) self->tick();
+    conn_->at(start_ + period * (id - 9), [this] {
+      if (!done_) tick();
     });
   }
 
-  websocket::stream<beast::tcp_stream> ws_;
-  net::steady_timer timer_;
+  std::shared_ptr<client::AsyncConnection> conn_;
   const Options& o_;
   int index_;
-  beast::flat_buffer buffer_;
-  std::deque<std::string> queue_;
   std::map<std::int64_t, Clock::time_point> sent_;
   Clock::time_point start_, measure_from_, last_frame_;
   bool have_last_frame_ = false, driving_ = false, done_ = false, closing_ = false, cut_ = false, ended_ = false;
@@ -283,32 +248,20 @@ json summary(const SessionStats& s) {
 
 // Runs n sessions to the end; returns {"overall", "sessions"}.
 json run(const Options& o, int n, double ramp_s) {
-  net::io_context ioc;
-  std::vector<std::shared_ptr<LoadSession>> sessions;
-  std::vector<std::unique_ptr<net::steady_timer>> starts;
-  for (int i = 0; i < n; ++i) {
-    sessions.push_back(std::make_shared<LoadSession>(ioc, o, i));
-    starts.push_back(std::make_unique<net::steady_timer>(ioc));
-    starts.back()->expires_after(std::chrono::milliseconds(std::int64_t(ramp_s * 1000 * i / std::max(1, n))));
-    starts.back()->async_wait([s = sessions.back()](beast::error_code ec) {
-      if (!ec) s->start();
-    });
-  }
-  const unsigned threads = std::max(1u, std::min(4u, std::thread::hardware_concurrency()));
-  // Sessions that hang (a server that stops answering) end with the deadline.
-  net::steady_timer deadline(ioc, std::chrono::milliseconds(std::int64_t((o.duration_s + ramp_s + 30) * 1000)));
-  deadline.async_wait([&](beast::error_code ec) {
-    if (!ec) ioc.stop();
-  });
+  client::Loop loop;  // before the sessions: it outlives their connections
+  std::vector<std::unique_ptr<LoadSession>> sessions;
   std::atomic<int> running{n};
-  for (auto& s : sessions)
-    s->finished = [&] {
-      if (--running == 0) net::post(ioc, [&] { deadline.cancel(); });
+  for (int i = 0; i < n; ++i) {
+    sessions.push_back(std::make_unique<LoadSession>(loop, o, i));
+    sessions.back()->finished = [&] {
+      if (--running == 0) loop.stop();
     };
-  std::vector<std::thread> pool;
-  for (unsigned i = 1; i < threads; ++i) pool.emplace_back([&] { ioc.run(); });
-  ioc.run();
-  for (auto& t : pool) t.join();
+  }
+  for (int i = 0; i < n; ++i)
+    loop.after(std::chrono::milliseconds(std::int64_t(ramp_s * 1000 * i / std::max(1, n))), [s = sessions[std::size_t(i)].get()] { s->start(); });
+  // Sessions that hang (a server that stops answering) end with the deadline.
+  loop.after(std::chrono::milliseconds(std::int64_t((o.duration_s + ramp_s + 30) * 1000)), [&] { loop.stop(); });
+  loop.run(std::max(1u, std::min(4u, std::thread::hardware_concurrency())));
   SessionStats all;
   json per = json::array();
   double fps_min = 1e300;
@@ -362,7 +315,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     Options o;
-    const cli::Endpoint server = cli::parse_endpoint(a.get("url", "127.0.0.1:8080"));
+    const client::Endpoint server = client::parse_endpoint(a.get("url", "127.0.0.1:8080"));
     o.host = server.host;
     o.port = server.port;
     o.token = a.get("token");
