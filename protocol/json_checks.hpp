@@ -124,6 +124,14 @@ inline Vec3d vec3(const json& j, const std::string& field, double lo = -1e9, dou
 
 inline json vec3_json(const Vec3d& v) { return json::array({v.x, v.y, v.z}); }
 
+// A non-empty array of labels, each in [1, 65535].
+inline std::vector<int> label_list(const json& j, const std::string& field) {
+  if (!j.is_array() || j.empty()) bad(field, "must be a non-empty array of labels");
+  std::vector<int> out;
+  for (std::size_t i = 0; i < j.size(); ++i) out.push_back(int(integer(j[i], field + "[" + std::to_string(i) + "]", 1, 65535)));
+  return out;
+}
+
 template <class F>
 auto rethrow_as(const std::string& field, F&& f) {
   try {

@@ -6,7 +6,7 @@ target_link_libraries(cutaway_encode PUBLIC cutaway::core PRIVATE ZLIB::ZLIB JPE
 target_compile_options(cutaway_encode PRIVATE -Wall -Wextra)
 
 # A session apart from any socket: requests in, replies and frame jobs out.
-add_library(cutaway_session STATIC session/catalog.cpp session/session.cpp)
+add_library(cutaway_session STATIC session/catalog.cpp session/session.cpp session/session_requests.cpp session/session_frames.cpp)
 add_library(cutaway::session ALIAS cutaway_session)
 target_link_libraries(cutaway_session PUBLIC cutaway::protocol cutaway::parts cutaway::io cutaway::frame)
 target_compile_options(cutaway_session PRIVATE -Wall -Wextra)

@@ -1,7 +1,8 @@
 // SPDX-License-Identifier: Apache-2.0
 // Copyright 2026 The Cutaway Authors
 // read_dicom and list_dicom_series through the child process cutaway-dicom-reader
-// (dicom_child.hpp), and the child's side. The child writes messages to its standard output: a
+// (dicom_child.hpp): the parent's side (the child's is dicom_reader_child.cpp, the messages
+// dicom_pipe.hpp). The child writes messages to its standard output: a
 // type byte, a 64-bit length (host order: parent and child are one build on one machine), the
 // payload. 'F' names the file GDCM is about to read, 'P' a progress fraction, then one answer:
 // 'S' the series of a listing, 'V' a volume's header followed by 'D' its voxels, or 'E' the
@@ -26,6 +27,7 @@
 #include <new>
 
 #include "kernels/io/dicom_child.hpp"
+#include "kernels/io/dicom_pipe.hpp"
 #include "kernels/io/io_util.hpp"
 
 extern char** environ;
@@ -33,118 +35,13 @@ extern char** environ;
 namespace cutaway {
 namespace {
 
+using namespace dicom_pipe;
 using Kind = VolumeError::Kind;
 
 std::atomic<bool> g_isolation{true};
 
-enum : char { kFile = 'F', kProgress = 'P', kSeries = 'S', kVolume = 'V', kData = 'D', kError = 'E' };
-
 // No answer for this long while GDCM reads one file: the child is stopped.
 constexpr int kStallSeconds = 300;
-// Any message but the voxels is small; a larger length is a broken child.
-constexpr std::uint64_t kMaxMessage = std::uint64_t(64) << 20;
-
-class Out {  // a payload being written
- public:
-  void u64(std::uint64_t v) { bytes_.append(reinterpret_cast<const char*>(&v), 8); }
-  void f64(double v) { bytes_.append(reinterpret_cast<const char*>(&v), 8); }
-  void str(const std::string& s) {
-    u64(s.size());
-    bytes_ += s;
-  }
-  const std::string& bytes() const { return bytes_; }
-
- private:
-  std::string bytes_;
-};
-
-class In {  // a payload being read
- public:
-  explicit In(const std::string& b) : b_(b) {}
-  std::uint64_t u64() {
-    std::uint64_t v;
-    take(&v, 8);
-    return v;
-  }
-  double f64() {
-    double v;
-    take(&v, 8);
-    return v;
-  }
-  std::string str() {
-    const std::uint64_t n = u64();
-    if (n > b_.size() - at_) throw std::length_error("a message shorter than its contents");
-    std::string s = b_.substr(at_, std::size_t(n));
-    at_ += std::size_t(n);
-    return s;
-  }
-
- private:
-  void take(void* p, std::size_t n) {
-    if (n > b_.size() - at_) throw std::length_error("a message shorter than its contents");
-    std::memcpy(p, b_.data() + at_, n);
-    at_ += n;
-  }
-  const std::string& b_;
-  std::size_t at_ = 0;
-};
-
-// ---- the child's side ----
-
-void write_all(const void* data, std::size_t n) {
-  const char* p = static_cast<const char*>(data);
-  while (n > 0) {
-    const ssize_t w = ::write(STDOUT_FILENO, p, n);
-    if (w < 0 && errno == EINTR) continue;
-    if (w <= 0) std::_Exit(3);  // the parent went: nobody to answer
-    p += w;
-    n -= std::size_t(w);
-  }
-}
-
-void send(char type, const void* data, std::size_t n) {
-  char head[9];
-  head[0] = type;
-  const std::uint64_t len = n;
-  std::memcpy(head + 1, &len, 8);
-  write_all(head, 9);
-  write_all(data, n);
-}
-
-void send(char type, const Out& o) { send(type, o.bytes().data(), o.bytes().size()); }
-
-void send_error(Kind kind, const std::string& path, const std::string& message) {
-  Out o;
-  o.u64(std::uint64_t(kind));
-  o.str(path);
-  o.str(message);
-  send(kError, o);
-}
-
-// The memory the child may take: what a volume of opts.max_bytes needs while it is assembled (its
-// stored values, 4 bytes a voxel, and the result), and room for GDCM. Sanitizers reserve far more
-// address space than they use: no limit under them.
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-#define CUTAWAY_SANITIZED 1
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(memory_sanitizer)
-#define CUTAWAY_SANITIZED 1
-#endif
-#endif
-
-void limit_memory(std::uint64_t max_bytes) {
-#ifndef CUTAWAY_SANITIZED
-  const std::uint64_t limit = std::min<std::uint64_t>(max_bytes, std::uint64_t(1) << 40) * 3 + (std::uint64_t(1) << 30);
-  rlimit r{rlim_t(limit), rlim_t(limit)};
-  ::setrlimit(RLIMIT_AS, &r);
-#else
-  (void)max_bytes;
-#endif
-}
-
-std::string g_reading;  // the file GDCM reads now (the child is single-threaded)
-
-// ---- the parent's side ----
 
 std::string find_reader() {
   if (const char* e = std::getenv("CUTAWAY_DICOM_READER")) {
@@ -445,84 +342,6 @@ VolumePtr read_dicom(const std::string& path, const ReadOptions& opts) {
              });
   for (auto& s : stamps) ReadSources::opened(std::move(s));
   return volume;
-}
-
-int dicom_child::reader_main(int argc, char** argv) {
-  rlimit no_core{0, 0};  // GDCM's aborts leave no core files
-  ::setrlimit(RLIMIT_CORE, &no_core);
-  const std::string mode = argc > 1 ? argv[1] : "";
-  if (!((mode == "list" && argc == 3) || (mode == "read" && argc == 6))) {
-    std::fprintf(stderr,
-                 "cutaway-dicom-reader: reads DICOM for cutaway-server, which starts it\n"
-                 "  cutaway-dicom-reader list PATH\n"
-                 "  cutaway-dicom-reader read PATH SERIES TOLERANCE MAX_BYTES\n");
-    return 2;
-  }
-  const std::string path = argv[2];
-  g_reading = path;
-  g_gdcm_reads = [](const std::string& file) {
-    g_reading = file;
-    send(kFile, file.data(), file.size());
-  };
-  try {
-    if (mode == "list") {
-      const std::vector<DicomSeriesInfo> series = list_here(path);
-      Out o;
-      o.u64(series.size());
-      for (const auto& s : series) {
-        o.str(s.uid);
-        o.str(s.modality);
-        o.str(s.description);
-        o.str(s.study_uid);
-        o.str(s.study_date);
-        o.str(s.study_description);
-        o.u64(std::uint64_t(s.slices));
-        o.u64(std::uint64_t(s.files));
-        o.u64(std::uint64_t(s.columns));
-        o.u64(std::uint64_t(s.rows));
-      }
-      send(kSeries, o);
-      return 0;
-    }
-    ReadOptions opts;
-    opts.dicom_series = argv[3];
-    opts.dicom_spacing_tolerance = std::strtod(argv[4], nullptr);
-    opts.max_bytes = std::strtoull(argv[5], nullptr, 10);
-    limit_memory(opts.max_bytes);
-    ReadSources sources;
-    ReadProgress progress([](double f) { send(kProgress, &f, 8); }, false);
-    const VolumePtr v = read_here(path, opts);
-    Out o;
-    const VolumeGeometry& g = v->geometry();
-    for (auto d : g.dims) o.u64(std::uint64_t(d));
-    for (int i = 0; i < 3; ++i) o.f64(g.spacing[i]);
-    for (int i = 0; i < 3; ++i) o.f64(g.origin[i]);
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) o.f64(g.direction.m[r][c]);
-    o.u64(std::uint64_t(v->type()));
-    o.str(v->name());
-    o.str(v->units());
-    o.u64(sources.files().size());
-    for (const auto& s : sources.files()) {
-      o.str(s.path);
-      o.u64(s.device);
-      o.u64(s.inode);
-      o.u64(s.size);
-      o.u64(std::uint64_t(s.mtime_ns));
-    }
-    send(kVolume, o);
-    send(kData, v->data(), v->bytes());
-    return 0;
-  } catch (const VolumeError& e) {
-    // what() is "PATH: MESSAGE"; the message alone travels.
-    const std::string w = e.what(), prefix = e.path() + ": ";
-    send_error(e.kind(), e.path(), w.compare(0, prefix.size(), prefix) == 0 ? w.substr(prefix.size()) : w);
-  } catch (const std::bad_alloc&) {
-    send_error(Kind::TooLarge, g_reading, "reading it takes more memory than the DICOM reader may use (is it corrupt?)");
-  } catch (const std::exception& e) {
-    send_error(Kind::BadData, g_reading, e.what());
-  }
-  return 0;
 }
 
 }  // namespace cutaway

@@ -39,6 +39,15 @@ Endpoint parse_endpoint(const std::string& url);
 // as it stands: no percent-decoding).
 std::string ws_target(const std::string& token = "");
 
+// A request of `id` with `body` (an api:: request type: Hello, SetSize, Orbit, ...).
+template <class Body>
+api::Request request(std::int64_t id, Body body) {
+  api::Request r;
+  r.id = id;
+  r.body = std::move(body);
+  return r;
+}
+
 // One message from the server: a text reply or event, or a binary frame.
 struct Message {
   bool binary = false;
@@ -94,10 +103,7 @@ class Connection {
   void send(const api::Request& r);
   template <class Body>
   void send(std::int64_t id, Body body) {
-    api::Request r;
-    r.id = id;
-    r.body = std::move(body);
-    send(r);
+    send(request(id, std::move(body)));
   }
   // Any text or bytes, as they are (what a test of bad input sends). False when the write
   // failed (the connection then ends).
@@ -167,10 +173,7 @@ class AsyncConnection : public std::enable_shared_from_this<AsyncConnection> {
   void send(const api::Request& r);
   template <class Body>
   void send(std::int64_t id, Body body) {
-    api::Request r;
-    r.id = id;
-    r.body = std::move(body);
-    send(r);
+    send(request(id, std::move(body)));
   }
   void send_text(std::string text);
   // `fn` on this connection's strand at time `t` (every call runs; the connection stays alive
