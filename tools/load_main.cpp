@@ -2,7 +2,8 @@
 // Copyright 2026 The Cutaway Authors
 // cutaway-load: many sessions of scripted interaction against a running cutaway-server, with
 // command-to-frame latency (from the frame headers: client round trip, the server's share, the
-// network's rest; no clock sync needed), render and encode time, fps, frame-gap jitter, bytes,
+// network's rest; no clock sync needed), the server's share in parts (waiting for a render, render,
+// encode, delivery to the socket), fps, frame-gap jitter, bytes,
 // errors and coalesced commands, per session and overall. Exits 3 when an SLO is missed.
 // A command's latency runs from its send to the first frame that reflects it (a frame shows
 // every command up to its last_command), so a command coalesced with later ones counts too.
@@ -64,6 +65,10 @@ struct Options {
 
 struct SessionStats {
   std::vector<double> latency, network, server, render, encode, gaps;
+  // The server's share split further: the command's receipt to its frame's render start (waiting
+  // for a render thread, or for the session's window of frames), and encode end to the frame's
+  // hand-off to its connection (the header's send time; the socket's write is the network's).
+  std::vector<double> wait, deliver;
   std::uint64_t frames = 0, bytes = 0, errors = 0, commands = 0, acked_commands = 0;
   std::uint64_t unanswered = 0;  // commands no frame had reflected when the session ended
   std::set<std::int64_t> shown;  // commands a frame reflected
@@ -140,6 +145,8 @@ class LoadSession {
     stats.server.push_back(server);
     stats.render.push_back(double(h.render_end_us - h.render_start_us) * 1e-3);
     stats.encode.push_back(double(h.encode_end_us - h.render_end_us) * 1e-3);
+    stats.wait.push_back(double(h.render_start_us - h.received_us) * 1e-3);
+    stats.deliver.push_back(double(h.send_us - h.encode_end_us) * 1e-3);
     // Every command up to the frame's last is answered by this frame: one that was coalesced with
     // later ones waited until now too. Network time is known only for the last (its receipt is
     // in the header).
@@ -242,6 +249,8 @@ json summary(const SessionStats& s) {
           {"latency_ms", {{"p50", cli::percentile(s.latency, 0.5)}, {"p95", cli::percentile(s.latency, 0.95)}, {"p99", cli::percentile(s.latency, 0.99)}}},
           {"network_ms_p50", cli::percentile(s.network, 0.5)}, {"server_ms_p50", cli::percentile(s.server, 0.5)},
           {"render_ms_p50", cli::percentile(s.render, 0.5)}, {"encode_ms_p50", cli::percentile(s.encode, 0.5)},
+          {"wait_ms_p50", cli::percentile(s.wait, 0.5)}, {"wait_ms_p99", cli::percentile(s.wait, 0.99)},
+          {"deliver_ms_p50", cli::percentile(s.deliver, 0.5)}, {"deliver_ms_p99", cli::percentile(s.deliver, 0.99)},
           {"frame_gap_ms", {{"mean", s.gaps.empty() ? 0.0 : t * 1000 / double(s.gaps.size() + 1)}, {"stddev", stddev(s.gaps)}}},
           {"first_error", s.first_error}};
 }
@@ -270,7 +279,8 @@ json run(const Options& o, int n, double ramp_s) {
     per.push_back(summary(st));
     fps_min = std::min(fps_min, double(st.frames) / std::max(1e-9, st.active_s));
     for (std::vector<double> SessionStats::*v : {&SessionStats::latency, &SessionStats::network, &SessionStats::server,
-                                                  &SessionStats::render, &SessionStats::encode, &SessionStats::gaps})
+                                                  &SessionStats::render, &SessionStats::encode, &SessionStats::gaps,
+                                                  &SessionStats::wait, &SessionStats::deliver})
       (all.*v).insert((all.*v).end(), (st.*v).begin(), (st.*v).end());
     all.frames += st.frames, all.bytes += st.bytes, all.errors += st.errors, all.commands += st.commands;
     all.unanswered += st.unanswered;
@@ -288,13 +298,14 @@ json run(const Options& o, int n, double ramp_s) {
 }
 
 void print(const json& r) {
-  std::printf("%8s %7s %7s %9s %9s %9s %9s %9s %9s %8s %7s %9s\n", "session", "frames", "fps", "p50 ms", "p95 ms", "p99 ms",
-              "net p50", "render", "encode", "jitter", "errors", "coalesced");
+  std::printf("%8s %7s %7s %9s %9s %9s %9s %9s %9s %9s %9s %8s %7s %9s\n", "session", "frames", "fps", "p50 ms", "p95 ms", "p99 ms",
+              "net p50", "wait", "render", "encode", "deliver", "jitter", "errors", "coalesced");
   auto row = [](const std::string& name, const json& s) {
-    std::printf("%8s %7llu %7.1f %9.2f %9.2f %9.2f %9.2f %9.2f %9.2f %8.2f %7llu %9llu\n", name.c_str(),
+    std::printf("%8s %7llu %7.1f %9.2f %9.2f %9.2f %9.2f %9.2f %9.2f %9.2f %9.2f %8.2f %7llu %9llu\n", name.c_str(),
                 (unsigned long long)s["frames"].get<std::uint64_t>(), s["fps"].get<double>(), s["latency_ms"]["p50"].get<double>(),
                 s["latency_ms"]["p95"].get<double>(), s["latency_ms"]["p99"].get<double>(), s["network_ms_p50"].get<double>(),
-                s["render_ms_p50"].get<double>(), s["encode_ms_p50"].get<double>(), s["frame_gap_ms"]["stddev"].get<double>(),
+                s["wait_ms_p50"].get<double>(), s["render_ms_p50"].get<double>(), s["encode_ms_p50"].get<double>(),
+                s["deliver_ms_p50"].get<double>(), s["frame_gap_ms"]["stddev"].get<double>(),
                 (unsigned long long)s["errors"].get<std::uint64_t>(), (unsigned long long)s["coalesced"].get<std::uint64_t>());
   };
   for (std::size_t i = 0; i < r["sessions"].size(); ++i) row(std::to_string(i), r["sessions"][i]);
