@@ -114,7 +114,7 @@ if [[ " $stages " == *" capacity "* ]]; then
     timeout "${LOAD_TIMEOUT:-170}" "$T/bin/cutaway-load" --url "127.0.0.1:$port" --capacity --from "$from" --sessions "${SESSIONS:-256}" \
       --ramp 2 --warmup 1 --duration "${DURATION:-4}" --rate 30 --size "$size" --quality "$quality" --volume ch2better.nii.gz \
       --script orbit --slo-p99-ms 16 --min-fps 27 --json "$OUT/capacity-$size-$quality${TAG:-}.json" 2>&1 | grep -E "^==|all|capacity"
-    metrics $port | grep -E "^cutaway_(gpu_memory_used|jpeg_gpu)"
+    metrics $port | grep -E "^cutaway_(gpu_memory_used|jpeg_gpu|render_polled_picks|render_(pick|take)_seconds_(sum|count))"
     kill -TERM "$pid"; kill -TERM "$pid"; wait "$pid"
     port=$((port + 1))
   done

@@ -42,6 +42,12 @@ struct Histogram {
 
 struct Metrics {
   Histogram render, encode, latency;  // per frame: render, JPEG, last command's receipt to send
+  // Per interactive frame: its last command's receipt to a render thread's taking the frame
+  // (pick), and the taking to the render's start (take: the frame's scene, the renderer).
+  Histogram pick, take;
+  // Frames a render thread found after its wait had timed out (the 5 ms poll), not after a
+  // wake-up: an idle still or an animation's next frame fall due so; a command's frame should not.
+  std::atomic<std::uint64_t> render_polled_picks{0};
   std::atomic<std::uint64_t> sessions_opened{0}, sessions_refused{0}, frames{0}, requests{0},
       request_errors{0};
   // Frames encoded after a newer one of the same session had gone out (never sent: latest wins).

@@ -103,9 +103,18 @@ bool Scheduler::add(const std::shared_ptr<SessionSlot>& slot, bool refuse) {
     if (refuse || stop_ || int(list_.size()) >= cfg_.max_sessions) return false;
     list_.push_back(slot);
     slot->listed = true;
+    ++epoch_;
   }
   wake_.notify_one();
   return true;
+}
+
+void Scheduler::wake() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++epoch_;
+  }
+  wake_.notify_one();
 }
 
 void Scheduler::remove(const std::shared_ptr<SessionSlot>& slot) {
@@ -119,6 +128,7 @@ void Scheduler::remove(const std::shared_ptr<SessionSlot>& slot) {
 void Scheduler::changed(const std::shared_ptr<SessionSlot>& slot) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
+    ++epoch_;
     if (slot->rendering && slot->rendering_still) {
       // Only a still taken before the change is stale. One taken since already shows it: the
       // change's reply can follow the render thread's take (a volume's load is applied, then
@@ -155,6 +165,7 @@ std::pair<std::uint64_t, double> Scheduler::stalled() const {
 
 void Scheduler::loop(int index) {
   std::size_t next = 0;
+  bool polled = false;  // the last wait ended by its timeout
   std::unique_lock<std::mutex> lock(mutex_);
   while (!stop_) {
     // Every thread body catches: a frame's failure is that session's error, never the process's.
@@ -170,6 +181,7 @@ void Scheduler::loop(int index) {
       // Round-robin: the next session with a frame due that no other thread renders.
       std::shared_ptr<SessionSlot> slot;
       const std::uint64_t t = steady_us();
+      const std::uint64_t seen = epoch_;  // a change after this look moves it (under mutex_)
       for (std::size_t k = 0; k < list_.size() && !slot; ++k) {
         auto& s = list_[(next + k) % list_.size()];
         if (s->rendering) continue;
@@ -181,9 +193,11 @@ void Scheduler::loop(int index) {
       }
       if (!slot) {
         // Wake on a request, or soon for idle stills and animations.
-        wake_.wait_for(lock, std::chrono::milliseconds(5));
+        polled = !wake_.wait_for(lock, std::chrono::milliseconds(5), [&] { return stop_ || epoch_ != seen; });
         continue;
       }
+      if (polled) ++metrics_.render_polled_picks;
+      polled = false;
       slot->rendering = true;
       slot->control.cancelled = false;  // under the lock: remove() and stop() cancel after this
       slot->control.progress_us = t;
@@ -231,6 +245,11 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
       ~Unset() { r.set_control(nullptr); }
     } unset{renderer};
     job.header.render_start_us = steady_us();
+    // An interactive frame (not a still, which waits its idle time by design, nor an export).
+    if (job.header.received_us && job.header.received_us <= t && !(job.header.flags & (H::kStill | H::kPreview | H::kExport))) {
+      metrics_.pick.add(double(t - job.header.received_us) * 1e-3);
+      metrics_.take.add(double(job.header.render_start_us - t) * 1e-3);
+    }
     FrameStats st;
     std::vector<std::uint8_t> jpeg;
     // A progressive still's passes are averaged here, on the host, whatever the backend: the

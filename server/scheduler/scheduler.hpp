@@ -106,7 +106,9 @@ class Scheduler {
   // is given up (the next frame shows the change).
   void changed(const std::shared_ptr<SessionSlot>& slot);
   // A request arrived that may make a frame due (an acknowledgement): render threads look again.
-  void wake() { wake_.notify_one(); }
+  // A request that changes no frame (an acknowledgement may open the session's window):
+  // a render thread looks again.
+  void wake();
   std::size_t count();
   std::vector<std::shared_ptr<SessionSlot>> sessions();  // a snapshot
 
@@ -134,6 +136,11 @@ class Scheduler {
   Metrics& metrics_;
   std::mutex mutex_;  // the list, `stop_`, and each slot's `rendering` and `listed`
   std::condition_variable wake_;
+  // Bumped under mutex_ by every call that may make a frame due (add, changed, wake): a render
+  // thread that found nothing waits until it moves, so that a wake-up given while it was looking
+  // is not lost (notify alone, between its look and its wait, reached nobody and left the frame
+  // to the 5 ms poll).
+  std::uint64_t epoch_ = 0;
   std::vector<std::shared_ptr<SessionSlot>> list_;
   bool stop_ = false, started_ = false;
   std::vector<std::thread> threads_;
