@@ -5,6 +5,8 @@
 #include <spdlog/spdlog.h>
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
+#include <cinttypes>
 
 #include "kernels/core/thread_name.hpp"
 #include "protocol/messages.hpp"
@@ -74,6 +76,11 @@ void Scheduler::start() {
                                                             : 1;
   busy_ = std::make_unique<Busy[]>(std::size_t(n));
   busy_count_ = n;
+  if (const char* path = std::getenv("CUTAWAY_FRAME_TRACE"); path && *path) {
+    trace_.reset(std::fopen(path, "w"));
+    if (trace_) spdlog::info("frame trace: one line per frame in {} (CUTAWAY_FRAME_TRACE)", path);
+    else spdlog::warn("frame trace: cannot write {} (CUTAWAY_FRAME_TRACE): none kept", path);
+  }
   for (int i = 0; i < n; ++i)
     threads_.emplace_back([this, i] {
       set_thread_name("cw-render" + std::to_string(i));
@@ -204,7 +211,7 @@ void Scheduler::loop(int index) {
       lock.unlock();
       busy_[index].control = &slot->control;
       busy_[index].since = std::max<std::uint64_t>(t, 1);
-      render_one(slot, t);
+      render_one(slot, t, index);
       busy_[index].since = 0;
       busy_[index].control = nullptr;
       const std::uint64_t took = steady_us() - t;
@@ -225,7 +232,7 @@ void Scheduler::loop(int index) {
   }
 }
 
-void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64_t t) {
+void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64_t t, int thread) {
   FrameJob job;  // frame 0 until taken: a failure before that fails no frame
   try {
     {
@@ -264,6 +271,15 @@ void Scheduler::render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64
                    job.header.encode_end_us - std::uint64_t(st.encode_ms * 1000));
       ++metrics_.gpu_encodes;
       deliver(slot, job.header, jpeg);
+      if (trace_) {
+        // Steady-clock microseconds: the command's receipt, the pick, render start, render end,
+        // encode end, and the hand-off done; the session as its slot's address (no name of it).
+        const std::uint64_t done = steady_us();
+        std::lock_guard<std::mutex> tl(trace_mutex_);
+        std::fprintf(trace_.get(), "%d %" PRIxPTR " %" PRIu64 " %u %" PRIu64 " %" PRIu64 " %" PRIu64 " %" PRIu64 " %" PRIu64 " %" PRIu64 "\n",
+                     thread, reinterpret_cast<std::uintptr_t>(slot.get()), job.header.frame, unsigned(job.header.flags),
+                     job.header.received_us, t, job.header.render_start_us, job.header.render_end_us, job.header.encode_end_us, done);
+      }
     } else {
       auto img = std::make_shared<Image>(renderer.render(job.scene, &st));
       job.header.render_end_us = steady_us();

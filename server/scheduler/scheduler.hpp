@@ -7,6 +7,7 @@
 // frames to each session's FrameSink (its WebSocket, or a test's recorder). No Beast here.
 
 #include <atomic>
+#include <cstdio>
 #include <condition_variable>
 #include <cstdint>
 #include <memory>
@@ -123,7 +124,7 @@ class Scheduler {
 
  private:
   void loop(int index);
-  void render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64_t t);
+  void render_one(const std::shared_ptr<SessionSlot>& slot, std::uint64_t t, int thread);
   void failed(const std::shared_ptr<SessionSlot>& slot, std::uint64_t frame,
               const std::string& what, const char* code);
   void deliver(const std::shared_ptr<SessionSlot>& slot, api::FrameHeader h,
@@ -154,6 +155,15 @@ class Scheduler {
   std::atomic<int> busy_count_{0};  // its entries in use (0 once stopped)
   std::shared_ptr<RetiredRenderers> retired_ = std::make_shared<RetiredRenderers>();
   std::unique_ptr<WorkQueue> encoders_;  // CPU JPEG: frame N encodes while N+1 renders
+  // A diagnostic: with CUTAWAY_FRAME_TRACE=FILE in the environment, one line per frame rendered
+  // and encoded on the device (render thread, session slot, frame, flags, then the steady-clock
+  // microseconds of the command's receipt, the pick, render start and end, encode end and the
+  // hand-off; scripts/frame-trace.py reads them). Off otherwise.
+  struct TraceFile {
+    void operator()(std::FILE* f) const { std::fclose(f); }
+  };
+  std::unique_ptr<std::FILE, TraceFile> trace_;
+  std::mutex trace_mutex_;
   int encode_threads_ = 0;
 };
 
