@@ -57,7 +57,8 @@ const char* kUsage = R"(cutaway-load: scripted sessions against a running cutawa
 double ms_between(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
 
 struct Options {
-  std::string host, port, token, volume = "phantom:256", quality = "interactive", script = "mixed";
+  client::Endpoint server;
+  std::string token, volume = "phantom:256", quality = "interactive", script = "mixed";
   int width = 512, height = 512;
   double duration_s = 10, rate = 30;
   double warmup_s = 1;  // driven but not measured: the first frames build caches and upload the volume
@@ -65,8 +66,9 @@ struct Options {
 
 struct SessionStats {
   std::vector<double> latency, network, server, render, encode, gaps;
-  // The server's share split further: the command's receipt to its frame's render start (waiting
-  // for a render thread, or for the session's window of frames), and encode end to the frame's
+  // The server's share split further: a command's receipt to the render start of the first frame
+  // that shows it (waiting for a render thread, or for the session's window of frames), and, per
+  // frame, encode end to the frame's
   // hand-off to its connection (the header's send time; the socket's write is the network's).
   std::vector<double> wait, deliver;
   std::uint64_t frames = 0, bytes = 0, errors = 0, commands = 0, acked_commands = 0;
@@ -88,7 +90,7 @@ class LoadSession {
       if (!closing_) fail(what);
       end();
     };
-    conn_ = client::AsyncConnection::create(loop, {o.host, o.port}, client::ws_target(o.token), std::move(h));
+    conn_ = client::AsyncConnection::create(loop, o.server, client::ws_target(o.token), std::move(h));
   }
 
   void start() { conn_->start(); }
@@ -145,7 +147,6 @@ class LoadSession {
     stats.server.push_back(server);
     stats.render.push_back(double(h.render_end_us - h.render_start_us) * 1e-3);
     stats.encode.push_back(double(h.encode_end_us - h.render_end_us) * 1e-3);
-    stats.wait.push_back(double(h.render_start_us - h.received_us) * 1e-3);
     stats.deliver.push_back(double(h.send_us - h.encode_end_us) * 1e-3);
     // Every command up to the frame's last is answered by this frame: one that was coalesced with
     // later ones waited until now too. Network time is known only for the last (its receipt is
@@ -157,6 +158,9 @@ class LoadSession {
       if (it->first == h.last_command) {
         stats.shown.insert(h.last_command);
         stats.network.push_back(std::max(0.0, l - server));
+        // The first frame of its command only: a still or an animation's later frames show the
+        // same command and wait for their time, not for a render thread.
+        stats.wait.push_back(double(h.render_start_us - h.received_us) * 1e-3);
       }
     }
     sent_.erase(sent_.begin(), end);
@@ -326,9 +330,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     Options o;
-    const client::Endpoint server = client::parse_endpoint(a.get("url", "127.0.0.1:8080"));
-    o.host = server.host;
-    o.port = server.port;
+    o.server = client::parse_endpoint(a.get("url", "127.0.0.1:8080"));
     o.token = a.get("token");
     o.volume = a.get("volume", o.volume);
     o.quality = a.get("quality", o.quality);

@@ -93,28 +93,33 @@ Ended ended_by(const beast::error_code& ec, const Stream& ws) {
   return e;
 }
 
-// The status with which the server declines the upgrade at `target`, asked again in plain HTTP:
-// Beast 1.74 leaves the handshake's response empty when the server declines (1.83 fills it), so
-// the same upgrade request goes once more on a connection of its own and its answer is read
-// (0 when there is none).
-int declined_status(const Endpoint& server, const std::string& target) {
+// One HTTP request on a connection of its own (10 s to answer), and the server's response.
+http::response<http::string_body> fetch(const Endpoint& server, http::request<http::empty_body> req) {
+  net::io_context ioc;
+  beast::tcp_stream s(ioc);
+  tcp::resolver r(ioc);
+  s.connect(r.resolve(server.host, server.port));
+  s.expires_after(std::chrono::seconds(10));
+  req.set(http::field::host, server.host);
+  http::write(s, req);
+  beast::flat_buffer b;
+  http::response<http::string_body> res;
+  http::read(s, b, res);
+  return res;
+}
+
+// The status with which the server declined the upgrade at `target`: the handshake's response
+// where Beast filled it in, else (Boost 1.74 leaves it empty) the same upgrade request asked once
+// more on a connection of its own; 0 when neither answers.
+int declined_status(const Endpoint& server, const std::string& target, const websocket::response_type& res) {
+  if (res.begin() != res.end()) return int(res.result_int());
   try {
-    net::io_context ioc;
-    beast::tcp_stream s(ioc);
-    tcp::resolver r(ioc);
-    s.connect(r.resolve(server.host, server.port));
-    s.expires_after(std::chrono::seconds(10));
     http::request<http::empty_body> req{http::verb::get, target, 11};
-    req.set(http::field::host, server.host);
     req.set(http::field::upgrade, "websocket");
     req.set(http::field::connection, "Upgrade");
     req.set(http::field::sec_websocket_key, "dGhlIHNhbXBsZSBub25jZQ==");
     req.set(http::field::sec_websocket_version, "13");
-    http::write(s, req);
-    beast::flat_buffer b;
-    http::response<http::string_body> res;
-    http::read(s, b, res);
-    return int(res.result_int());
+    return int(fetch(server, std::move(req)).result_int());
   } catch (const std::exception&) {
     return 0;
   }
@@ -156,7 +161,7 @@ Connection::Connection(const Endpoint& server, const std::string& target) : impl
   websocket::response_type res;
   impl_->ws.handshake(res, server.host, target, ec);
   if (ec) {
-    const int status = ec == websocket::error::upgrade_declined ? declined_status(server, target) : 0;
+    const int status = ec == websocket::error::upgrade_declined ? declined_status(server, target, res) : 0;
     throw ConnectError("WebSocket upgrade at " + target + " refused" + (status ? ": HTTP " + std::to_string(status) : "") + " (" +
                            ec.message() + ")",
                        status);
@@ -251,8 +256,6 @@ Ended Connection::wait_end() {
     return e.ended;
   }
 }
-
-const std::optional<Ended>& Connection::ended() const { return impl_->ended; }
 
 int Connection::native_handle() { return impl_->ws.next_layer().native_handle(); }
 
@@ -388,17 +391,8 @@ void AsyncConnection::at(std::chrono::steady_clock::time_point t, std::function<
 // ---------------------------------------------------------------------------------------------
 
 HttpResponse http_get(const Endpoint& server, const std::string& target) {
-  net::io_context ioc;
-  beast::tcp_stream s(ioc);
-  tcp::resolver r(ioc);
-  s.connect(r.resolve(server.host, server.port));
-  http::request<http::empty_body> req{http::verb::get, target, 11};
-  req.set(http::field::host, server.host);
-  http::write(s, req);
-  beast::flat_buffer b;
-  http::response<http::string_body> res;
-  http::read(s, b, res);
-  return HttpResponse{int(res.result_int()), res.body()};
+  http::response<http::string_body> res = fetch(server, http::request<http::empty_body>{http::verb::get, target, 11});
+  return HttpResponse{int(res.result_int()), std::move(res.body())};
 }
 
 }  // namespace cutaway::client

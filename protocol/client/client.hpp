@@ -127,8 +127,6 @@ class Connection {
   void close(int code = 1000);
   // Reads (and drops) every message until the connection ends; how it ended.
   Ended wait_end();
-  // How the connection ended, if it has.
-  const std::optional<Ended>& ended() const;
   // The socket's descriptor (a test's watchdog shuts it down to end a blocked read).
   int native_handle();
 
@@ -186,7 +184,8 @@ class AsyncConnection : public std::enable_shared_from_this<AsyncConnection> {
   std::unique_ptr<Impl> impl_;
 };
 
-// One HTTP GET on its own connection: the status and the body (for /healthz, /metrics, ...).
+// One HTTP GET on its own connection (10 s to answer): the status and the body (for /healthz,
+// /metrics, ...).
 struct HttpResponse {
   int status = 0;
   std::string body;

@@ -99,7 +99,7 @@ std::string Server::Impl::metrics_text() {
   m += metrics.latency.text("cutaway_command_to_send_seconds",
                             "from receipt of the last command a frame shows to its send");
   m += metrics.pick.text("cutaway_render_pick_seconds",
-                         "interactive frames: from receipt of the last command a frame shows to a render thread's taking it");
+                         "interactive frames (an animation's count from its command): from receipt of the last command a frame shows to a render thread's taking it");
   m += metrics.take.text("cutaway_render_take_seconds", "interactive frames: from a render thread's taking a frame to its render's start");
   line("cutaway_render_polled_picks_total",
        "frames a render thread found by its 5 ms poll rather than a wake-up (idle stills, animations)",

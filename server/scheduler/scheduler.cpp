@@ -5,8 +5,8 @@
 #include <spdlog/spdlog.h>
 #include <algorithm>
 #include <chrono>
-#include <cstdlib>
 #include <cinttypes>
+#include <cstdlib>
 
 #include "kernels/core/thread_name.hpp"
 #include "protocol/messages.hpp"

@@ -106,8 +106,7 @@ class Scheduler {
   // The session's state changed: render threads look again; a still it renders now is stale and
   // is given up (the next frame shows the change).
   void changed(const std::shared_ptr<SessionSlot>& slot);
-  // A request arrived that may make a frame due (an acknowledgement): render threads look again.
-  // A request that changes no frame (an acknowledgement may open the session's window):
+  // A request that changes no frame arrived (an acknowledgement may open the session's window):
   // a render thread looks again.
   void wake();
   std::size_t count();
