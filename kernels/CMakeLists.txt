@@ -74,7 +74,8 @@ if(CUTAWAY_HAVE_CUDA)
   target_compile_definitions(cutaway_render PUBLIC CUTAWAY_HAVE_CUDA=1)
 endif()
 
-add_library(cutaway_parts STATIC parts/polyhedron.cpp parts/cuts.cpp parts/part_tree.cpp parts/layout.cpp parts/labels.cpp parts/exploded.cpp)
+add_library(cutaway_parts STATIC parts/polyhedron.cpp parts/cuts.cpp parts/part_tree.cpp parts/layout.cpp parts/labels.cpp parts/exploded.cpp
+  parts/scene_document.cpp)
 add_library(cutaway::parts ALIAS cutaway_parts)
 target_link_libraries(cutaway_parts PUBLIC cutaway::core)
 target_compile_options(cutaway_parts PRIVATE -Wall -Wextra)

@@ -132,16 +132,5 @@ inline std::vector<int> label_list(const json& j, const std::string& field) {
   return out;
 }
 
-template <class F>
-auto rethrow_as(const std::string& field, F&& f) {
-  try {
-    return f();
-  } catch (const ProtocolError&) {
-    throw;
-  } catch (const InvalidArgument& e) {
-    bad(field, e.what());
-  }
-}
-
 
 }  // namespace cutaway::json_checks

@@ -98,9 +98,7 @@ Body parse_body(const std::string& type, const json& j) {
   }
   if (type == "camera") {
     keys();
-    const json& c = need("camera");
-    if (!c.is_object()) bad("camera", "must be an object");
-    return SetCamera{c};
+    return SetCamera{camera_spec_from_json(need("camera"), "camera")};
   }
   if (type == "orbit") {
     keys();
@@ -145,9 +143,7 @@ Body parse_body(const std::string& type, const json& j) {
   }
   if (type == "transfer_function") {
     keys();
-    const json& t = need("transfer_function");
-    if (!t.is_object()) bad("transfer_function", "must be an object");
-    return SetTransferFunction{t};
+    return SetTransferFunction{transfer_function_spec_from_json(need("transfer_function"), "transfer_function")};
   }
   if (type == "window") {
     keys();
@@ -163,10 +159,7 @@ Body parse_body(const std::string& type, const json& j) {
   if (type == "parts") {
     keys();
     SetParts p;
-    if (j.contains("parts")) {
-      if (!j["parts"].is_array() || j["parts"].size() > std::size_t(kMaxParts)) bad("parts", "must be an array of at most 256 entries");
-      p.parts = j["parts"];
-    }
+    if (j.contains("parts")) p.parts = part_looks_from_json(j["parts"], "parts");
     // The context's look as a scene document gives it ({"opacity": x}); context_opacity, the old
     // spelling, is the opacity alone.
     if (const Named c = renamed_field("context", "as in a scene document: {\"opacity\": x}")) {
@@ -230,10 +223,7 @@ Body parse_body(const std::string& type, const json& j) {
   }
   if (type == "set_scene") {
     keys();
-    SetScene s;
-    s.raw = need("scene");
-    s.document = scene_document_from_json(s.raw);
-    return s;
+    return SetScene{scene_document_from_json(need("scene"))};
   }
   if (type == "ack_frame") {
     keys();
@@ -315,7 +305,7 @@ json to_json(const Request& r) {
           j["name"] = b.name;
           if (!b.labels.empty()) j["labels"] = b.labels;
         } else if constexpr (std::is_same_v<T, SetCamera>) {
-          j["camera"] = b.camera;
+          j["camera"] = cutaway::to_json(b.camera);
         } else if constexpr (std::is_same_v<T, Orbit>) {
           j["azimuth"] = b.azimuth, j["elevation"] = b.elevation;
         } else if constexpr (std::is_same_v<T, Pan>) {
@@ -333,7 +323,7 @@ json to_json(const Request& r) {
                                      {"date", &b.date}, {"modality", &b.modality}, {"study", &b.study}})
             if (!v->empty()) j[k] = *v;
         } else if constexpr (std::is_same_v<T, SetTransferFunction>) {
-          j["transfer_function"] = b.transfer_function;
+          j["transfer_function"] = cutaway::to_json(b.transfer_function);
         } else if constexpr (std::is_same_v<T, SetWindow>) {
           j["width"] = b.width, j["level"] = b.level;
         } else if constexpr (std::is_same_v<T, SetCut>) {
@@ -343,7 +333,7 @@ json to_json(const Request& r) {
             j["cut"] = cutaway::to_json(*b.cut);
           }
         } else if constexpr (std::is_same_v<T, SetParts>) {
-          if (!b.parts.is_null()) j["parts"] = b.parts;
+          if (b.parts) j["parts"] = cutaway::to_json(*b.parts);
           if (b.context_opacity) j["context"] = {{"opacity", *b.context_opacity}};
           if (b.colors) j["colors"] = *b.colors;
         } else if constexpr (std::is_same_v<T, SetLayout>) {
@@ -356,7 +346,7 @@ json to_json(const Request& r) {
         } else if constexpr (std::is_same_v<T, SetSize>) {
           j["width"] = b.width, j["height"] = b.height, j["device_pixel_ratio"] = b.device_pixel_ratio;
         } else if constexpr (std::is_same_v<T, SetScene>) {
-          j["scene"] = b.raw;
+          j["scene"] = cutaway::to_json(b.document);
         } else if constexpr (std::is_same_v<T, AckFrame>) {
           j["frame"] = b.frame;
         }

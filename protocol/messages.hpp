@@ -42,7 +42,7 @@ struct OpenVolume {
 };
 // Absolute camera, as in a scene document (orbit or position/focal point).
 struct SetCamera {
-  nlohmann::json camera;
+  CameraSpec camera;
 };
 // Relative moves of the current camera: degrees, fractions of the view, a factor.
 struct Orbit {
@@ -55,7 +55,7 @@ struct Zoom {
   double factor = 1;  // > 1 moves closer (perspective) or magnifies (orthographic)
 };
 struct SetTransferFunction {
-  nlohmann::json transfer_function;  // a preset with overrides, or a full definition
+  TransferFunctionSpec transfer_function;  // a preset with overrides, or a full definition
 };
 struct SetWindow {
   double width = 400, level = 40;
@@ -64,7 +64,7 @@ struct SetCut {
   std::optional<CutSpec> cut;  // none: back to the whole volume
 };
 struct SetParts {
-  nlohmann::json parts;  // the look of parts: [{"part" | "label", "visible", "opacity", "transfer_function", "color"}]
+  std::optional<std::vector<PartLookEdit>> parts;  // looks of the cut's parts, by index or label
   std::optional<double> context_opacity;
   // "table": every part takes its labels' colour from the label table (a palette colour where
   // the table gives none, or for parts without labels); "none": every part its table's colours.
@@ -94,7 +94,6 @@ struct RenderStill {
 struct GetScene {};
 struct SetScene {
   SceneDocument document;
-  nlohmann::json raw;
 };
 struct AckFrame {
   std::uint64_t frame = 0;
@@ -159,7 +158,9 @@ class RequestError : public ProtocolError {
   std::int64_t id_;
 };
 
-// Parses one text message. Throws RequestError (never anything else) for malformed JSON, a
+// Parses one text message into typed values, once: nothing of a request is read from JSON
+// again (what needs the volume, a preset's range or an orbit's framing, is resolved when the
+// session applies it, kernels/parts/scene_document.hpp). Throws RequestError (never anything else) for malformed JSON, a
 // message over kMaxMessageBytes, an unknown type or field, a wrong type or a value out of range.
 Request parse_request(std::string_view text);
 nlohmann::json to_json(const Request& r);

@@ -16,12 +16,13 @@ namespace cutaway {
 using nlohmann::json;
 using namespace json_checks;
 
-TransferFunction transfer_function_from_json(const json& j, double vmin, double vmax, const std::string& field) {
+TransferFunctionSpec transfer_function_spec_from_json(const json& j, const std::string& field) {
   only_keys(j, field, {"preset", "name", "mode", "unit_distance_mm", "unit_distance", "opacity", "color", "material", "window"});
-  TransferFunction tf;
+  TransferFunctionSpec tf;
   if (j.contains("preset")) {
-    const std::string name = string(j["preset"], field + ".preset");
-    tf = rethrow_as(field + ".preset", [&] { return make_preset(name, vmin, vmax); });
+    tf.preset = string(j["preset"], field + ".preset");
+    // Named here, made once the volume's range is known (resolve): an unknown name fails now.
+    rethrow_as(field + ".preset", [&] { return make_preset(*tf.preset, 0, 1).opacity.size(); });
   } else if (!j.contains("opacity") || !j.contains("color")) {
     bad(field, "needs \"preset\" or both \"opacity\" and \"color\"");
   }
@@ -39,40 +40,40 @@ TransferFunction transfer_function_from_json(const json& j, double vmin, double 
     const json& o = j["opacity"];
     const std::string f = field + ".opacity";
     if (!o.is_array() || o.empty() || o.size() > 4096) bad(f, "must be an array of 1 to 4096 [value, alpha] pairs");
-    tf.opacity.clear();
+    std::vector<OpacityPoint>& points = tf.opacity.emplace();
     for (std::size_t i = 0; i < o.size(); ++i) {
       const std::string fi = f + "[" + std::to_string(i) + "]";
       if (!o[i].is_array() || o[i].size() != 2) bad(fi, "must be [value, alpha]");
-      tf.opacity.push_back({number(o[i][0], fi + "[0]", -1e12, 1e12), number(o[i][1], fi + "[1]", 0, 1)});
-      if (i && tf.opacity[i].value < tf.opacity[i - 1].value) bad(fi, "values must ascend");
+      points.push_back({number(o[i][0], fi + "[0]", -1e12, 1e12), number(o[i][1], fi + "[1]", 0, 1)});
+      if (i && points[i].value < points[i - 1].value) bad(fi, "values must ascend");
     }
   }
   if (j.contains("color")) {
     const json& c = j["color"];
     const std::string f = field + ".color";
     if (!c.is_array() || c.empty() || c.size() > 4096) bad(f, "must be an array of 1 to 4096 [value, r, g, b] entries");
-    tf.color.clear();
+    std::vector<ColorPoint>& points = tf.color.emplace();
     for (std::size_t i = 0; i < c.size(); ++i) {
       const std::string fi = f + "[" + std::to_string(i) + "]";
       if (!c[i].is_array() || c[i].size() != 4) bad(fi, "must be [value, r, g, b]");
-      tf.color.push_back({number(c[i][0], fi + "[0]", -1e12, 1e12),
-                          {number(c[i][1], fi + "[1]", 0, 1), number(c[i][2], fi + "[2]", 0, 1), number(c[i][3], fi + "[3]", 0, 1)}});
-      if (i && tf.color[i].value < tf.color[i - 1].value) bad(fi, "values must ascend");
+      points.push_back({number(c[i][0], fi + "[0]", -1e12, 1e12),
+                        {number(c[i][1], fi + "[1]", 0, 1), number(c[i][2], fi + "[2]", 0, 1), number(c[i][3], fi + "[3]", 0, 1)}});
+      if (i && points[i].value < points[i - 1].value) bad(fi, "values must ascend");
     }
   }
   if (j.contains("material")) {
     const json& m = j["material"];
     const std::string f = field + ".material";
     only_keys(m, f, {"ambient", "diffuse", "specular", "shininess"});
-    if (m.contains("ambient")) tf.material.ambient = number(m["ambient"], f + ".ambient", 0, 10);
-    if (m.contains("diffuse")) tf.material.diffuse = number(m["diffuse"], f + ".diffuse", 0, 10);
-    if (m.contains("specular")) tf.material.specular = number(m["specular"], f + ".specular", 0, 10);
-    if (m.contains("shininess")) tf.material.shininess = number(m["shininess"], f + ".shininess", 0, 1024);
+    if (m.contains("ambient")) tf.ambient = number(m["ambient"], f + ".ambient", 0, 10);
+    if (m.contains("diffuse")) tf.diffuse = number(m["diffuse"], f + ".diffuse", 0, 10);
+    if (m.contains("specular")) tf.specular = number(m["specular"], f + ".specular", 0, 10);
+    if (m.contains("shininess")) tf.shininess = number(m["shininess"], f + ".shininess", 0, 1024);
   }
   if (j.contains("window")) {
     const json& w = j["window"];
     if (w.is_null()) {
-      tf.window.reset();
+      tf.window.emplace();  // given as none
     } else {
       const std::string f = field + ".window";
       only_keys(w, f, {"width", "level"});
@@ -80,74 +81,86 @@ TransferFunction transfer_function_from_json(const json& j, double vmin, double 
       tf.window = WindowLevel{number(w["width"], f + ".width", 1e-9, 1e12), number(w["level"], f + ".level", -1e12, 1e12)};
     }
   }
-  rethrow_as(field, [&] {
-    validate(tf);
-    return 0;
-  });
   return tf;
 }
 
-json to_json(const TransferFunction& tf) {
-  json j;
-  j["name"] = tf.name;
-  j["mode"] = to_string(tf.mode);
-  j["unit_distance_mm"] = tf.unit_distance_mm;
-  j["opacity"] = json::array();
-  for (const auto& p : tf.opacity) j["opacity"].push_back({p.value, p.alpha});
-  j["color"] = json::array();
-  for (const auto& p : tf.color) j["color"].push_back({p.value, p.rgb.x, p.rgb.y, p.rgb.z});
-  j["material"] = {{"ambient", tf.material.ambient}, {"diffuse", tf.material.diffuse},
-                   {"specular", tf.material.specular}, {"shininess", tf.material.shininess}};
-  j["window"] = tf.window ? json{{"width", tf.window->width}, {"level", tf.window->level}} : json(nullptr);
+TransferFunction transfer_function_from_json(const json& j, double vmin, double vmax, const std::string& field) {
+  return resolve(transfer_function_spec_from_json(j, field), vmin, vmax, field);
+}
+
+json to_json(const TransferFunctionSpec& tf) {
+  json j = json::object();
+  if (tf.preset) j["preset"] = *tf.preset;
+  if (tf.name) j["name"] = *tf.name;
+  if (tf.mode) j["mode"] = to_string(*tf.mode);
+  if (tf.unit_distance_mm) j["unit_distance_mm"] = *tf.unit_distance_mm;
+  if (tf.opacity) {
+    j["opacity"] = json::array();
+    for (const auto& p : *tf.opacity) j["opacity"].push_back({p.value, p.alpha});
+  }
+  if (tf.color) {
+    j["color"] = json::array();
+    for (const auto& p : *tf.color) j["color"].push_back({p.value, p.rgb.x, p.rgb.y, p.rgb.z});
+  }
+  json m = json::object();
+  for (const auto& [key, v] : {std::pair<const char*, const std::optional<double>*>{"ambient", &tf.ambient},
+                               {"diffuse", &tf.diffuse}, {"specular", &tf.specular}, {"shininess", &tf.shininess}})
+    if (*v) m[key] = **v;
+  if (!m.empty()) j["material"] = m;
+  if (tf.window) j["window"] = *tf.window ? json{{"width", (*tf.window)->width}, {"level", (*tf.window)->level}} : json(nullptr);
   return j;
 }
 
-Camera camera_from_json(const json& j, const VolumeGeometry& g, double aspect, const std::string& field) {
+json to_json(const TransferFunction& tf) { return to_json(spec_of(tf)); }
+
+CameraSpec camera_spec_from_json(const json& j, const std::string& field) {
   only_keys(j, field,
             {"orbit", "projection", "position", "focal_point", "view_up", "fov_y_deg", "fov_y", "parallel_scale", "near_clip"});
-  Projection proj = Projection::Perspective;
+  CameraSpec c;
   if (j.contains("projection")) {
     const std::string p = string(j["projection"], field + ".projection");
-    if (p == "perspective") proj = Projection::Perspective;
-    else if (p == "orthographic") proj = Projection::Orthographic;
+    if (p == "perspective") c.projection = Projection::Perspective;
+    else if (p == "orthographic") c.projection = Projection::Orthographic;
     else bad(field + ".projection", "must be perspective or orthographic");
   }
-  const Named fov_j = renamed(j, field, "fov_y_deg", "fov_y");
-  const double fov = fov_j ? number(*fov_j, field + "." + fov_j.key, 1e-3, 170) : 30.0;
-  Camera c;
+  if (const Named fov = renamed(j, field, "fov_y_deg", "fov_y")) c.fov_y_deg = number(*fov, field + "." + fov.key, 1e-3, 170);
   if (j.contains("orbit")) {
     if (j.contains("position") || j.contains("focal_point")) bad(field, "give either orbit or position/focal_point, not both");
     const json& o = j["orbit"];
     only_keys(o, field + ".orbit", {"azimuth", "elevation"});
-    const double az = o.contains("azimuth") ? number(o["azimuth"], field + ".orbit.azimuth", -1e6, 1e6) : 0.0;
-    const double el = o.contains("elevation") ? number(o["elevation"], field + ".orbit.elevation", -90, 90) : 0.0;
-    c = orbit_camera(g, az, el, aspect, proj, fov);
+    CameraSpec::Orbit& orbit = c.orbit.emplace();
+    if (o.contains("azimuth")) orbit.azimuth = number(o["azimuth"], field + ".orbit.azimuth", -1e6, 1e6);
+    if (o.contains("elevation")) orbit.elevation = number(o["elevation"], field + ".orbit.elevation", -90, 90);
   } else {
-    c.projection = proj;
-    c.fov_y_deg = fov;
     if (!j.contains("position") || !j.contains("focal_point")) bad(field, "needs orbit, or position and focal_point");
     c.position = vec3(j["position"], field + ".position");
     c.focal_point = vec3(j["focal_point"], field + ".focal_point");
-    c.view_up = j.contains("view_up") ? vec3(j["view_up"], field + ".view_up") : Vec3d{0, 0, 1};
+    if (j.contains("view_up")) c.view_up = vec3(j["view_up"], field + ".view_up");
   }
   if (j.contains("parallel_scale")) c.parallel_scale = number(j["parallel_scale"], field + ".parallel_scale", 1e-9, 1e9);
   if (j.contains("near_clip")) c.near_clip = number(j["near_clip"], field + ".near_clip", 0, 1e9);
-  rethrow_as(field, [&] {
-    validate(c);
-    return 0;
-  });
   return c;
 }
 
-json to_json(const Camera& c) {
-  return {{"projection", c.projection == Projection::Perspective ? "perspective" : "orthographic"},
-          {"position", vec3_json(c.position)},
-          {"focal_point", vec3_json(c.focal_point)},
-          {"view_up", vec3_json(c.view_up)},
-          {"fov_y_deg", c.fov_y_deg},
-          {"parallel_scale", c.parallel_scale},
-          {"near_clip", c.near_clip}};
+Camera camera_from_json(const json& j, const VolumeGeometry& g, double aspect, const std::string& field) {
+  return resolve(camera_spec_from_json(j, field), g, aspect, field);
 }
+
+json to_json(const CameraSpec& c) {
+  json j = {{"projection", c.projection == Projection::Perspective ? "perspective" : "orthographic"}, {"fov_y_deg", c.fov_y_deg}};
+  if (c.orbit) {
+    j["orbit"] = {{"azimuth", c.orbit->azimuth}, {"elevation", c.orbit->elevation}};
+  } else {
+    j["position"] = vec3_json(c.position);
+    j["focal_point"] = vec3_json(c.focal_point);
+    j["view_up"] = vec3_json(c.view_up);
+  }
+  if (c.parallel_scale) j["parallel_scale"] = *c.parallel_scale;
+  if (c.near_clip) j["near_clip"] = *c.near_clip;
+  return j;
+}
+
+json to_json(const Camera& c) { return to_json(spec_of(c)); }
 
 Quality quality_from_json(const json& j, const std::string& field) {
   only_keys(j, field, {"preset", "step_voxels", "step", "resolution_scale", "shading", "jitter", "interpolation", "termination",

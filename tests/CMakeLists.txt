@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: Apache-2.0
 add_executable(cutaway_tests
   test_volume.cpp test_readers.cpp test_transfer_function.cpp test_camera.cpp test_raycast_analytic.cpp
-  test_renderer.cpp test_protocol_json.cpp test_encode.cpp test_gpu.cpp test_parts.cpp test_layout.cpp test_parts_render.cpp test_messages.cpp test_session.cpp test_server.cpp test_server_config.cpp test_pick.cpp test_multipart.cpp test_isolation.cpp test_routes.cpp
+  test_renderer.cpp test_protocol_json.cpp test_encode.cpp test_gpu.cpp test_parts.cpp test_scene_document.cpp test_layout.cpp test_parts_render.cpp test_messages.cpp test_session.cpp test_server.cpp test_server_config.cpp test_pick.cpp test_multipart.cpp test_isolation.cpp test_routes.cpp
   test_process_memory.cpp test_progressive.cpp test_cli.cpp)
 target_link_libraries(cutaway_tests PRIVATE cutaway_tool_common cutaway::client cutaway::io cutaway::parts cutaway::render cutaway::protocol cutaway::session cutaway::scheduler cutaway::http cutaway::encode GTest::gtest GTest::gtest_main)
 target_compile_definitions(cutaway_tests PRIVATE CUTAWAY_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

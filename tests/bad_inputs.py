@@ -95,7 +95,7 @@ CASES = [
     ("window width 0", REQ(id=1, type="window", width=0, level=0), ("error", "invalid", "width")),
     ("quality idle_s 1e6", REQ(id=1, type="quality", idle_s=1e6), ("error", "invalid", "idle_s")),
     ("quality with an unknown preset", REQ(id=1, type="quality", interactive={"preset": "ultra"}), ("error", "invalid", "interactive")),
-    ("transfer function preset unknown", REQ(id=1, type="transfer_function", transfer_function={"preset": "CT-Banana"}), ("error", "invalid", "<request>")),
+    ("transfer function preset unknown", REQ(id=1, type="transfer_function", transfer_function={"preset": "CT-Banana"}), ("error", "invalid", "transfer_function.preset")),  # parsed before any volume is needed
     ("layout animation_s 1e9", REQ(id=1, type="layout", layout={}, animation_s=1e9), ("error", "invalid", "animation_s")),
     ("pick outside the view", REQ(id=1, type="pick", x=2, y=0.5), ("error", "invalid", "x")),
     ("ack_frame of a frame never sent", REQ(id=1, type="ack_frame", frame=123456), ("error", "invalid", "frame")),

@@ -153,6 +153,58 @@ TEST(Messages, EveryTypeParsesAndRoundTrips) {
   EXPECT_DOUBLE_EQ(std::get<SetLayout>(parse_request(ex[11].dump()).body).layout.k.progress, 1.0);
 }
 
+// Bodies that need the volume to resolve (a preset's range, an orbit's framing, a part's label)
+// arrive typed, and go out as what they were.
+TEST(Messages, SceneBodiesArriveTyped) {
+  const Request c = parse_request(R"({"id":1,"type":"camera","camera":{"orbit":{"azimuth":30},"fov_y":20}})");
+  const SetCamera& cam = std::get<SetCamera>(c.body);
+  ASSERT_TRUE(cam.camera.orbit);
+  EXPECT_EQ(cam.camera.orbit->azimuth, 30);
+  EXPECT_EQ(cam.camera.orbit->elevation, 0);
+  EXPECT_EQ(cam.camera.fov_y_deg, 20);
+  EXPECT_EQ(c.deprecated, std::vector<std::string>{"camera.fov_y is deprecated: use fov_y_deg"});
+  EXPECT_EQ(to_json(c)["camera"]["fov_y_deg"], 20);
+
+  const Request t = parse_request(
+      R"({"id":2,"type":"transfer_function","transfer_function":{"preset":"CT-Bone","window":null,"material":{"specular":0.5}}})");
+  const TransferFunctionSpec& tf = std::get<SetTransferFunction>(t.body).transfer_function;
+  EXPECT_EQ(tf.preset, "CT-Bone");
+  ASSERT_TRUE(tf.window);
+  EXPECT_FALSE(*tf.window);  // given as none: the preset's window is cleared
+  EXPECT_EQ(tf.specular, 0.5);
+  EXPECT_FALSE(tf.ambient);
+  EXPECT_FALSE(tf.opacity);
+  EXPECT_EQ(to_json(t)["transfer_function"],
+            json::parse(R"({"preset":"CT-Bone","window":null,"material":{"specular":0.5}})"));
+
+  const Request p = parse_request(R"({"id":3,"type":"parts","parts":[{"label":5,"color":null},{"part":2,"opacity":0.5}]})");
+  const auto& looks = *std::get<SetParts>(p.body).parts;
+  ASSERT_EQ(looks.size(), 2u);
+  EXPECT_EQ(looks[0].label, 5);
+  EXPECT_EQ(looks[0].part, -1);
+  ASSERT_TRUE(looks[0].look.color);
+  EXPECT_FALSE(*looks[0].look.color);  // null: back to the table's colour
+  EXPECT_EQ(looks[1].part, 2);
+  EXPECT_EQ(looks[1].look.opacity, 0.5);
+  EXPECT_FALSE(looks[1].look.visible);
+  EXPECT_EQ(to_json(p)["parts"], json::parse(R"([{"label":5,"color":null},{"part":2,"opacity":0.5}])"));
+  EXPECT_FALSE(std::get<SetParts>(parse_request(R"({"id":4,"type":"parts","colors":"table"})").body).parts);
+
+  // A scene document's parts are the looks of its cut's parts, or explicit parts without one.
+  const Request cut = parse_request(R"({"id":5,"type":"set_scene","scene":{"cut":{"labels":true},"parts":[{"label":3,"visible":false}]}})");
+  const SceneDocument& d = std::get<SetScene>(cut.body).document;
+  EXPECT_TRUE(d.parts.empty());
+  ASSERT_EQ(d.looks.size(), 1u);
+  EXPECT_EQ(d.looks[0].label, 3);
+  EXPECT_EQ(d.transfer_function.preset, "CT-Bone");  // the document's default
+  const Request own = parse_request(R"({"id":6,"type":"set_scene","scene":{"parts":[{"name":"a","offset":[1,2,3]}]}})");
+  const SceneDocument& e = std::get<SetScene>(own.body).document;
+  ASSERT_EQ(e.parts.size(), 1u);
+  EXPECT_EQ(e.parts[0].geometry.name, "a");
+  EXPECT_EQ(e.parts[0].geometry.offset.z, 3);
+  EXPECT_TRUE(e.looks.empty());
+}
+
 struct Bad {
   std::string text;
   std::int64_t id;
@@ -265,6 +317,20 @@ TEST(Messages, BadInputNamesTheFieldAndKeepsTheId) {
       {R"({"id":7,"type":"set_scene","scene":{"size":[0,1]}})", 7, "scene.size[0]"},
       {R"({"id":7,"type":"open_volume","name":""})", 7, "name"},
       {R"({"id":7,"type":"ack_frame","frame":-1})", 7, "frame"},
+      // Camera, transfer-function and part-look bodies are parsed whole here, not when applied.
+      {R"({"id":7,"type":"camera","camera":{"orbit":{"elevation":120}}})", 7, "camera.orbit.elevation"},
+      {R"({"id":7,"type":"camera","camera":{"position":[0,0,1]}})", 7, "camera"},
+      {R"({"id":7,"type":"camera","camera":[1,2]})", 7, "camera"},
+      {R"({"id":7,"type":"transfer_function","transfer_function":{"preset":"CT-Nothing"}})", 7, "transfer_function.preset"},
+      {R"({"id":7,"type":"transfer_function","transfer_function":{"opacity":[[1,0.5],[0,1]],"color":[[0,1,1,1]]}})", 7,
+       "transfer_function.opacity[1]"},
+      {R"({"id":7,"type":"parts","parts":[{"part":0,"opacity":11}]})", 7, "parts[0].opacity"},
+      {R"({"id":7,"type":"parts","parts":[{"label":0,"visible":false}]})", 7, "parts[0].label"},
+      {R"({"id":7,"type":"parts","parts":[{"visible":false}]})", 7, "parts[0]"},
+      {R"({"id":7,"type":"parts","parts":[{"part":1,"transfer_function":{"mode":"xray","preset":"CT-Bone"}}]})", 7,
+       "parts[0].transfer_function.mode"},
+      {R"({"id":7,"type":"set_scene","scene":{"camera":{"orbit":{"azimuth":"east"}}}})", 7, "scene.camera.orbit.azimuth"},
+      {R"({"id":7,"type":"set_scene","scene":{"cut":{"labels":true},"parts":[{"name":"a"}]}})", 7, "scene.parts[0].name"},
   };
   for (const Bad& c : cases) {
     try {

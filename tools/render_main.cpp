@@ -81,7 +81,9 @@ int main(int argc, char** argv) {
       } catch (const nlohmann::json::parse_error& e) {
         throw Error(a.get("scene") + ": not valid JSON: " + e.what());
       }
+      json_checks::DeprecationNotes old_names;  // the file's renamed fields (fov_y, unit_distance)
       doc = scene_document_from_json(j);
+      for (const std::string& n : old_names.notes) std::fprintf(stderr, "cutaway-render: %s: %s\n", a.get("scene").c_str(), n.c_str());
     }
     if (a.has("volume")) doc.volume = a.get("volume");
     if (a.has("list-series")) {
@@ -135,30 +137,28 @@ int main(int argc, char** argv) {
     if (a.has("context-opacity")) doc.context_opacity = a.number("context-opacity", 0, 0, 10);
     if (a.has("hide")) {
       if (!doc.cut) throw InvalidArgument("--hide needs a cut (--labels, --slabs or --plane)");
-      if (!doc.parts.is_array()) doc.parts = nlohmann::json::array();
-      for (const std::string& h : cli::split(a.get("hide"), ','))
-        doc.parts.push_back({{doc.cut->by_label ? "label" : "part", std::stoi(h)}, {"visible", false}});
+      for (const std::string& h : cli::split(a.get("hide"), ',')) {
+        PartLookEdit e;
+        (doc.cut->by_label ? e.label : e.part) = std::stoi(h);
+        e.look.visible = false;
+        doc.looks.push_back(e);
+      }
     }
     if (a.has("preset") || !a.has("scene")) {
       const std::string preset = a.get("preset", volume->units() == "HU" ? "CT-AAA" : "MR-Default");
-      doc.transfer_function = nlohmann::json{{"preset", preset}};
+      doc.transfer_function = transfer_function_spec_from_json(nlohmann::json{{"preset", preset}}, "scene.transfer_function");
     }
     if (a.has("window")) {
       const auto parts = cli::split(a.get("window"), ',');
       if (parts.size() != 2) throw InvalidArgument("--window must be W,L");
-      doc.transfer_function["window"] = {{"width", std::stod(parts[0])}, {"level", std::stod(parts[1])}};
+      doc.transfer_function.window = WindowLevel{std::stod(parts[0]), std::stod(parts[1])};
     }
     if (a.has("azimuth") || a.has("elevation") || a.has("projection") || !a.has("scene")) {
       nlohmann::json cam = {{"orbit", {{"azimuth", a.number("azimuth", 0, -1e6, 1e6)}, {"elevation", a.number("elevation", 0, -90, 90)}}}};
       if (a.has("projection")) cam["projection"] = a.get("projection");
-      doc.camera = cam;
+      doc.camera = camera_spec_from_json(cam);
     }
-    Scene scene;
-    {
-      json_checks::DeprecationNotes old_names;  // a scene file's renamed fields (fov_y, unit_distance)
-      scene = make_scene(doc, volume, labels);
-      for (const std::string& n : old_names.notes) std::fprintf(stderr, "cutaway-render: %s: %s\n", a.get("scene").c_str(), n.c_str());
-    }
+    const Scene scene = make_scene(doc, volume, labels);
     auto renderer = make_renderer(a.get("backend", "auto"));
     FrameStats st;
     const Image img = renderer->render(scene, &st);

@@ -19,6 +19,33 @@ class InvalidArgument : public Error {
   using Error::Error;
 };
 
+// A parameter outside its range that names its field, rooted at what the caller parsed
+// ("transfer_function.opacity[2]", "scene.layout.select.label"): the protocol's errors
+// (protocol/scene_json.hpp calls it ProtocolError) and the scene building's (kernels/parts).
+class FieldError : public InvalidArgument {
+ public:
+  FieldError(const std::string& field, const std::string& what)
+      : InvalidArgument(field + ": " + what), field_(field), message_(what) {}
+  const std::string& field() const { return field_; }
+  const std::string& message() const { return message_; }  // what() without the field
+
+ private:
+  std::string field_, message_;
+};
+
+// f(), with an InvalidArgument that names no field turned into a FieldError naming `field`
+// (a FieldError passes as it is).
+template <class F>
+auto rethrow_as(const std::string& field, F&& f) {
+  try {
+    return f();
+  } catch (const FieldError&) {
+    throw;
+  } catch (const InvalidArgument& e) {
+    throw FieldError(field, e.what());
+  }
+}
+
 // A volume file that cannot be read: names the file and what is wrong with it.
 class VolumeError : public Error {
  public:

@@ -14,7 +14,6 @@
 #include "kernels/core/derived_cache.hpp"
 #include "kernels/core/error.hpp"
 #include "kernels/render/frame_setup.hpp"
-#include "protocol/json_checks.hpp"
 
 namespace cutaway::server {
 
@@ -218,13 +217,9 @@ template <class F>
 json reply_to(const Catalog& catalog, const api::Request& r, F&& result) {
   const auto text = [&](const char* what) { return catalog.for_client(what); };
   try {
-    // Old field names the request used: those its parse met, and those of the documents it
-    // carried that are read while it applies (a scene's camera and transfer function).
-    json_checks::DeprecationNotes applying;
+    // Old field names the request used (its parse met them all, a scene document's included).
     json reply = api::ack(r.id, result());
-    std::vector<std::string> old_names = r.deprecated;
-    old_names.insert(old_names.end(), applying.notes.begin(), applying.notes.end());
-    if (!old_names.empty()) reply["deprecated"] = old_names;
+    if (!r.deprecated.empty()) reply["deprecated"] = r.deprecated;
     return reply;
   } catch (const ProtocolError& e) {
     return api::error_reply(r.id, e.field(), catalog.for_client(e.message()));

@@ -12,7 +12,6 @@
 #include "kernels/core/error.hpp"
 #include "kernels/render/frame_setup.hpp"
 #include "kernels/render/progressive.hpp"
-#include "protocol/json_checks.hpp"
 
 namespace cutaway::server {
 
@@ -27,18 +26,12 @@ json Session::scene_document(std::uint64_t now_us) {
   if (!view_) return cutaway::to_json(s, volume_name_, labels_name_);
   const std::vector<ScenePart> parts = std::move(s.parts);
   s.parts.clear();
-  json doc = cutaway::to_json(s, volume_name_, labels_name_);
-  doc["cut"] = cutaway::to_json(view_->cut());
-  doc["layout"] = layout_to_json(layout_);
-  json looks = json::array();
-  for (std::size_t i = 0; i < parts.size(); ++i) {
-    json look = {{"part", i}, {"visible", parts[i].visible}, {"opacity", parts[i].opacity}};
-    if (parts[i].transfer_function)
-      look["transfer_function"] = cutaway::to_json(*parts[i].transfer_function);
-    if (parts[i].color) look["color"] = json_checks::vec3_json(*parts[i].color);
-    looks.push_back(look);
-  }
-  doc["parts"] = looks;
+  SceneDocument d = document_of(s, volume_name_, labels_name_);
+  d.cut = view_->cut();
+  d.layout = layout_;
+  for (std::size_t i = 0; i < parts.size(); ++i) d.looks.push_back({int(i), 0, look_of(parts[i])});
+  json doc = cutaway::to_json(d);
+  if (d.looks.empty()) doc["parts"] = json::array();
   // Names and labels for clients' part lists (not read back: the cut makes them again).
   json names = json::array();
   for (const ScenePart& p : parts) names.push_back({{"name", p.name}, {"labels", p.labels}});

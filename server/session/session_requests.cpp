@@ -11,7 +11,6 @@
 #include "kernels/core/error.hpp"
 #include "kernels/render/frame_setup.hpp"
 #include "kernels/render/pick.hpp"
-#include "protocol/json_checks.hpp"
 
 namespace cutaway::server {
 
@@ -71,7 +70,7 @@ void Session::on(const api::OpenVolume& b, Call& call) {
 
 void Session::on(const api::SetCamera& b, Call& call) {
   need_volume(call);
-  scene_.camera = camera_from_json(b.camera, scene_.volume->geometry(), aspect(), "camera");
+  scene_.camera = resolve(b.camera, scene_.volume->geometry(), aspect(), "camera");
   // With a cut, an orbit frames the parts where the layout puts them (as in a scene document).
   if (view_)
     scene_.camera = frame_parts(b.camera, scene_.camera, *scene_.volume, scene_.labels.get(),
@@ -115,9 +114,8 @@ void Session::on(const api::Zoom& b, Call& call) {
 
 void Session::on(const api::SetTransferFunction& b, Call& call) {
   need_volume(call);
-  scene_.transfer_function = transfer_function_from_json(
-      b.transfer_function, scene_.volume->min_value(), scene_.volume->max_value(),
-      "transfer_function");
+  scene_.transfer_function =
+      resolve(b.transfer_function, scene_.volume->min_value(), scene_.volume->max_value(), "transfer_function");
 }
 
 void Session::on(const api::SetWindow& b, Call& call) {
@@ -170,9 +168,9 @@ void Session::on(const api::SetParts& b, Call& call) {
     for (std::size_t i = 0; i < parts.size(); ++i)
       parts[i].color = *b.colors == "table" ? std::optional<Vec3d>(table_color(parts[i], int(i))) : std::nullopt;
   }
-  if (!b.parts.is_null()) {
+  if (b.parts) {
     if (!view_) throw ProtocolError("parts", "no cut (send cut first)");
-    apply_part_looks(b.parts, "parts", view_->parts(), *scene_.volume);
+    apply_part_looks(*b.parts, "parts", view_->parts(), *scene_.volume);
   }
   if (b.context_opacity) scene_.context_opacity = *b.context_opacity;
 }
@@ -255,7 +253,7 @@ void Session::on(const api::SetScene& b, Call& call) {
   // session's view cuts and lays out, make_scene does the rest, so nothing runs twice.
   SceneDocument rest = d;
   rest.cut.reset();
-  if (d.cut) rest.parts = nullptr;  // looks of cut parts, applied below
+  rest.looks.clear();  // looks of cut parts, applied below
   Scene s = make_scene(rest, v, l);
   std::unique_ptr<ExplodedView> view;
   ExplodeSpec ex;
@@ -264,7 +262,7 @@ void Session::on(const api::SetScene& b, Call& call) {
     view = std::make_unique<ExplodedView>(v, l, *d.cut, label_names(table.get()));
     ex = d.layout;
     resolve_selection(ex, d.select_label, view->parts(), "scene.layout");
-    if (!d.parts.is_null()) apply_part_looks(d.parts, "scene.parts", view->parts(), *v);
+    apply_part_looks(d.looks, "scene.parts", view->parts(), *v);
     view->set_animation(0);  // restored where it was, not animated there
     view->set_layout(ex, s.camera.position, double(call.now_us) * 1e-6);
     s.camera = frame_parts(d.camera, s.camera, *v, l.get(), view->parts_at(1e300),
