@@ -106,14 +106,15 @@ if [[ " $stages " == *" capacity "* ]]; then
     size=${cfg%%:*}; quality=${cfg##*:}
     from=${FROM:-8}
     echo "== capacity at $size $quality (default server: nvJPEG, 4 render threads) ${SERVER_ARGS:-}"
-    # SERVER_ARGS: more flags (--render-threads 8); TAG names the outputs of such a run.
+    # SERVER_ARGS: more flags (--render-threads 8), LOAD_ARGS cutaway-load's (--phase together);
+    # TAG names the outputs of such a run.
     "$T/bin/cutaway-server" --port "$port" --backend cuda --max-sessions 512 --max-connections-per-ip 0 --data /usr/share/mricron/templates \
       ${SERVER_ARGS:-} >"$OUT/server-$size-$quality${TAG:-}.log" 2>&1 &
     pid=$!
     for _ in $(seq 100); do (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null && break; sleep 0.1; done
     timeout "${LOAD_TIMEOUT:-170}" "$T/bin/cutaway-load" --url "127.0.0.1:$port" --capacity --from "$from" --sessions "${SESSIONS:-256}" \
       --ramp 2 --warmup 1 --duration "${DURATION:-4}" --rate 30 --size "$size" --quality "$quality" --volume ch2better.nii.gz \
-      --script orbit --slo-p99-ms 16 --min-fps 27 --json "$OUT/capacity-$size-$quality${TAG:-}.json" 2>&1 | grep -E "^==|all|capacity"
+      --script orbit --slo-p99-ms 16 --min-fps 27 ${LOAD_ARGS:-} --json "$OUT/capacity-$size-$quality${TAG:-}.json" 2>&1 | grep -E "^==|all|capacity"
     metrics $port | grep -E "^cutaway_(gpu_memory_used|jpeg_gpu|render_polled_picks|render_(pick|take)_seconds_(sum|count))"
     kill -TERM "$pid"; kill -TERM "$pid"; wait "$pid"
     port=$((port + 1))

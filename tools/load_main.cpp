@@ -46,6 +46,10 @@ const char* kUsage = R"(cutaway-load: scripted sessions against a running cutawa
   --size WxH             view size (default 512x512)
   --quality NAME         quality while interacting (default interactive)
   --script orbit|mixed   orbit only, or orbit with zooms, cut changes and explode animations (default mixed)
+  --phase random|even|together
+                         where in the command period each session sends: a phase drawn per
+                         session (default: independent clients), spread evenly (the best case),
+                         or all at once (the worst: every session's frame due together)
   --json FILE            write {"overall": {...}, "sessions": [...]} (with --capacity: every step)
   --slo-p99-ms MS        exit 3 when the overall p99 command-to-frame latency is above MS
   --min-fps F            exit 3 when a session's delivered fps is below F
@@ -58,7 +62,7 @@ double ms_between(Clock::time_point a, Clock::time_point b) { return std::chrono
 
 struct Options {
   client::Endpoint server;
-  std::string token, volume = "phantom:256", quality = "interactive", script = "mixed";
+  std::string token, volume = "phantom:256", quality = "interactive", script = "mixed", phase = "random";
   int width = 512, height = 512;
   double duration_s = 10, rate = 30;
   double warmup_s = 1;  // driven but not measured: the first frames build caches and upload the volume
@@ -82,7 +86,9 @@ struct SessionStats {
 // there, one at a time).
 class LoadSession {
  public:
-  LoadSession(client::Loop& loop, const Options& o, int index) : o_(o), index_(index) {
+  // epoch: the run's start, from which every session's phase is counted; of n sessions.
+  LoadSession(client::Loop& loop, const Options& o, int index, int n, Clock::time_point epoch)
+      : o_(o), index_(index), epoch_(epoch), phase_(phase_of(o.phase, index, n)) {
     client::AsyncConnection::Handlers h;
     h.opened = [this] { on_open(); };
     h.message = [this](client::Message&& m) { on_message(std::move(m)); };
@@ -166,11 +172,33 @@ class LoadSession {
     sent_.erase(sent_.begin(), end);
   }
 
+  // The session drives at its phase of the command period, counted from the run's epoch, not
+  // from when its volume opened: sessions whose opens were answered together (a load's replies
+  // come out at once) sent in step for the whole run before, and a step of a capacity search
+  // measured whichever clumping its opens happened to make.
   void begin_driving() {
     driving_ = true;
-    start_ = Clock::now();
+    const auto period = this->period();
+    const auto now = Clock::now();
+    start_ = epoch_ + std::chrono::duration_cast<Clock::duration>(period * phase_);
+    if (start_ < now) start_ += period * ((now - start_) / period + 1);
     measure_from_ = start_ + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(o_.warmup_s));
-    tick();
+    conn_->at(start_, [this] {
+      if (!done_) tick();
+    });
+  }
+  Clock::duration period() const {
+    return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / o_.rate));
+  }
+  // Session `index`'s phase in [0, 1) of the period: drawn (a hash of the index, so that runs
+  // repeat), index / n, or 0.
+  static double phase_of(const std::string& how, int index, int n) {
+    if (how == "together") return 0;
+    if (how == "even") return double(index) / std::max(1, n);
+    std::uint64_t z = std::uint64_t(index) + 0x9E3779B97F4A7C15ull;  // splitmix64
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return double((z ^ (z >> 31)) >> 11) * 0x1.0p-53;
   }
   bool measuring(Clock::time_point t) const { return t >= measure_from_; }
 
@@ -219,8 +247,7 @@ class LoadSession {
       ++stats.commands;
     }
     conn_->send(next_command(id, std::uint64_t(id - 10)));
-    const auto period = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / o_.rate));
-    conn_->at(start_ + period * (id - 9), [this] {
+    conn_->at(start_ + period() * (id - 9), [this] {
       if (!done_) tick();
     });
   }
@@ -228,6 +255,8 @@ class LoadSession {
   std::shared_ptr<client::AsyncConnection> conn_;
   const Options& o_;
   int index_;
+  Clock::time_point epoch_;
+  double phase_;
   std::map<std::int64_t, Clock::time_point> sent_;
   Clock::time_point start_, measure_from_, last_frame_;
   bool have_last_frame_ = false, driving_ = false, done_ = false, closing_ = false, cut_ = false, ended_ = false;
@@ -264,8 +293,9 @@ json run(const Options& o, int n, double ramp_s) {
   client::Loop loop;  // before the sessions: it outlives their connections
   std::vector<std::unique_ptr<LoadSession>> sessions;
   std::atomic<int> running{n};
+  const Clock::time_point epoch = Clock::now();
   for (int i = 0; i < n; ++i) {
-    sessions.push_back(std::make_unique<LoadSession>(loop, o, i));
+    sessions.push_back(std::make_unique<LoadSession>(loop, o, i, n, epoch));
     sessions.back()->finished = [&] {
       if (--running == 0) loop.stop();
     };
@@ -324,7 +354,7 @@ int main(int argc, char** argv) {
   try {
     const cli::Args a(argc, argv, {"help", "capacity"},
                       {"url", "token", "sessions", "ramp", "duration", "rate", "volume", "size", "quality", "script", "json",
-                       "slo-p99-ms", "min-fps", "warmup", "from"});
+                       "slo-p99-ms", "min-fps", "warmup", "from", "phase"});
     if (a.has("help")) {
       std::cout << kUsage;
       return 0;
@@ -336,6 +366,9 @@ int main(int argc, char** argv) {
     o.quality = a.get("quality", o.quality);
     o.script = a.get("script", o.script);
     if (o.script != "orbit" && o.script != "mixed") throw std::runtime_error("--script must be orbit or mixed");
+    o.phase = a.get("phase", o.phase);
+    if (o.phase != "random" && o.phase != "even" && o.phase != "together")
+      throw std::runtime_error("--phase must be random, even or together");
     a.size("size", o.width, o.height);
     o.duration_s = a.number("duration", 10, 0.5, 86400);
     o.rate = a.number("rate", 30, 0.1, 1000);
@@ -395,7 +428,7 @@ int main(int argc, char** argv) {
       if (!ok) std::printf("SLO missed\n");
     }
     out["options"] = {{"url", a.get("url", "127.0.0.1:8080")}, {"volume", o.volume}, {"width", o.width}, {"height", o.height},
-                      {"quality", o.quality}, {"rate", o.rate}, {"duration_s", o.duration_s}, {"warmup_s", o.warmup_s}, {"script", o.script},
+                      {"quality", o.quality}, {"rate", o.rate}, {"duration_s", o.duration_s}, {"warmup_s", o.warmup_s}, {"script", o.script}, {"phase", o.phase},
                       {"slo_p99_ms", slo}, {"min_fps", min_fps}};
     if (a.has("json")) std::ofstream(a.get("json")) << out.dump(2) << "\n";
     return ok ? 0 : 3;
