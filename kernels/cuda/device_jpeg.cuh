@@ -5,9 +5,14 @@
 // Frames encoded on the device: the resize-to-RGB kernel and nvJPEG's library and encoder (a
 // stub that is never ok() where the toolkit has no nvJPEG). Included by cuda_renderer.cu only.
 
+#include <atomic>
 #include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <map>
 #include <memory>
 #include <mutex>
+#include <unordered_map>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -56,11 +61,123 @@ __global__ void to_rgb_kernel(const uchar4* src, int sw, int sh, unsigned char* 
       throw ::cutaway::Error(std::string(#expr) + " failed: nvJPEG status " + std::to_string(int(cutaway_st_))); \
   } while (0)
 
+// Pinned host memory for nvJPEG, kept once allocated. cudaFreeHost waits for the whole device
+// (every other renderer's render and encode) and cudaHostAlloc pins pages anew, so a library that
+// allocates per frame would serialise the renderers' streams. A block nvJPEG frees goes back to
+// the pool after the work queued before the free on its stream (a host function on that stream:
+// the V2 allocators are stream-ordered), and is handed out again for a request it fits without
+// wasting more than half of it. At most kMaxCachedBytes wait in the pool; beyond that a freed
+// block is released. CUTAWAY_NVJPEG_PINNED=direct turns the pool off (each call straight to
+// CUDA, as before), for comparison.
+class PinnedPool {
+ public:
+  static constexpr std::size_t kMaxCachedBytes = std::size_t(256) << 20;
+  static PinnedPool& get() {
+    static PinnedPool p;
+    return p;
+  }
+  PinnedPool(const PinnedPool&) = delete;
+  PinnedPool& operator=(const PinnedPool&) = delete;
+  ~PinnedPool() {
+    for (const auto& [n, p] : free_) cudaFreeHost(p);  // at exit: errors ignored (the context may be gone)
+  }
+  int take(void** ptr, std::size_t n) {
+    ++takes_;
+    if (direct_) return pin(ptr, n);
+    std::vector<void*> drop;  // blocks the pool had no room for, freed here (a host function cannot)
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      drop.swap(overflow_);
+    }
+    for (void* p : drop) release(p);
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      const auto it = free_.lower_bound(n);
+      if (it != free_.end() && it->first / 2 <= n) {
+        *ptr = it->second;
+        cached_ -= it->first;
+        free_.erase(it);
+        return 0;
+      }
+    }
+    return pin(ptr, n);
+  }
+  int give(void* ptr, cudaStream_t s) {
+    ++gives_;
+    if (direct_) return release(ptr);
+    struct Back {
+      PinnedPool* pool;
+      void* ptr;
+    };
+    auto* b = new Back{this, ptr};
+    const cudaError_t e = cudaLaunchHostFunc(
+        s,
+        [](void* a) {
+          const std::unique_ptr<Back> back(static_cast<Back*>(a));
+          back->pool->keep(back->ptr);  // no CUDA call here (a host function may make none)
+        },
+        b);
+    if (e == cudaSuccess) return 0;
+    cudaGetLastError();
+    delete b;
+    return release(ptr);  // the stream is gone: nothing queued on it can use the block
+  }
+  bool pooled() const { return !direct_; }
+  // Calls nvJPEG made and calls that reached CUDA, for the stats line.
+  std::string stats() const {
+    char t[200];
+    std::snprintf(t, sizeof t, "pinned: %llu takes, %llu gives, %llu cudaHostAlloc, %llu cudaFreeHost, pool %s",
+                  (unsigned long long)takes_, (unsigned long long)gives_, (unsigned long long)pins_,
+                  (unsigned long long)releases_, direct_ ? "off" : "on");
+    return t;
+  }
+
+ private:
+  PinnedPool() {
+    const char* v = std::getenv("CUTAWAY_NVJPEG_PINNED");
+    direct_ = v && std::string(v) == "direct";
+  }
+  int pin(void** ptr, std::size_t n) {
+    ++pins_;
+    if (cudaHostAlloc(ptr, n, cudaHostAllocDefault) != cudaSuccess) return 1;
+    std::lock_guard<std::mutex> lock(mutex_);
+    size_of_[*ptr] = n;
+    return 0;
+  }
+  int release(void* ptr) {
+    ++releases_;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      size_of_.erase(ptr);
+    }
+    return cudaFreeHost(ptr) == cudaSuccess ? 0 : 1;
+  }
+  void keep(void* ptr) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const auto it = size_of_.find(ptr);
+    if (it == size_of_.end()) return;  // not ours: cannot happen, and nothing is lost by dropping it
+    if (cached_ + it->second > kMaxCachedBytes) {
+      overflow_.push_back(ptr);  // released by the next allocation on a thread that may call CUDA
+      return;
+    }
+    free_.emplace(it->second, ptr);
+    cached_ += it->second;
+  }
+  std::mutex mutex_;
+  std::multimap<std::size_t, void*> free_;
+  std::unordered_map<void*, std::size_t> size_of_;
+  std::vector<void*> overflow_;
+  std::size_t cached_ = 0;
+  bool direct_ = false;
+  std::atomic<std::uint64_t> takes_{0}, gives_{0}, pins_{0}, releases_{0};
+};
+
 // nvJPEG's library handle, one per process and shared by every encoder (the library allows
-// that; encoder states are per thread). Its memory comes stream-ordered where the library takes
-// such allocators: device memory from CUDA's pool (cudaMallocAsync / cudaFreeAsync on the
-// encoder's stream), since the default allocator's cudaFree waits for the whole device, and one
-// session's encode would stall every other's frame. Else the default allocators.
+// that; encoder states are per thread). Its memory comes stream-ordered where the library takes such allocators: device
+// memory from CUDA's pool (cudaMallocAsync / cudaFreeAsync on the encoder's stream), since the
+// default allocator's cudaFree waits for the whole device, and one session's encode would stall
+// every other's frame; pinned memory from PinnedPool, for the same reason. Else the default
+// allocators.
 class JpegLibrary {
  public:
   // The process's library, made on first use; null where nvJPEG cannot start.
@@ -74,6 +191,10 @@ class JpegLibrary {
   }
   ~JpegLibrary() {
     if (handle_) nvjpegDestroy(handle_);
+    // CUTAWAY_NVJPEG_STATS=1: what the allocators were asked for, on stderr (a diagnostic).
+    if (std::getenv("CUTAWAY_NVJPEG_STATS"))
+      std::fprintf(stderr, "nvJPEG library closed: %s; device: %llu mallocs\n", PinnedPool::get().stats().c_str(),
+                   (unsigned long long)device_mallocs());
   }
   JpegLibrary(const JpegLibrary&) = delete;
   JpegLibrary& operator=(const JpegLibrary&) = delete;
@@ -85,22 +206,27 @@ class JpegLibrary {
   }
 
  private:
+  static std::atomic<std::uint64_t>& device_mallocs_counter() {
+    static std::atomic<std::uint64_t> n{0};
+    return n;
+  }
+  static std::uint64_t device_mallocs() { return device_mallocs_counter(); }
   JpegLibrary() {
     nvjpegDevAllocatorV2_t dev{};
     dev.dev_malloc = [](void*, void** ptr, std::size_t size, cudaStream_t s) {
+      ++device_mallocs_counter();
       return cudaMallocAsync(ptr, size, s) == cudaSuccess ? 0 : 1;
     };
     dev.dev_free = [](void*, void* ptr, std::size_t, cudaStream_t s) { return cudaFreeAsync(ptr, s) == cudaSuccess ? 0 : 1; };
     nvjpegPinnedAllocatorV2_t pinned{};
-    pinned.pinned_malloc = [](void*, void** ptr, std::size_t size, cudaStream_t) {
-      return cudaHostAlloc(ptr, size, cudaHostAllocDefault) == cudaSuccess ? 0 : 1;
-    };
-    pinned.pinned_free = [](void*, void* ptr, std::size_t, cudaStream_t) { return cudaFreeHost(ptr) == cudaSuccess ? 0 : 1; };
-    nvjpegHandle_t h = nullptr;
+    pinned.pinned_malloc = [](void*, void** ptr, std::size_t size, cudaStream_t) { return PinnedPool::get().take(ptr, size); };
+    pinned.pinned_free = [](void*, void* ptr, std::size_t, cudaStream_t s) { return PinnedPool::get().give(ptr, s); };
+  nvjpegHandle_t h = nullptr;
     const nvjpegStatus_t v2 = nvjpegCreateExV2(NVJPEG_BACKEND_DEFAULT, &dev, &pinned, 0, &h);
     if (v2 == NVJPEG_STATUS_SUCCESS) {
       handle_ = h;
-      how_text() = "nvJPEG, stream-ordered device memory";
+      how_text() = std::string("nvJPEG, stream-ordered device memory") +
+                   (PinnedPool::get().pooled() ? ", pooled pinned memory" : ", pinned memory straight from CUDA");
       return;
     }
     const nvjpegStatus_t simple = nvjpegCreateSimple(&h);
@@ -136,6 +262,11 @@ class DeviceJpeg {
  public:
   explicit DeviceJpeg(cudaStream_t s) : library_(JpegLibrary::get()) {
     if (!library_) return;
+    try {
+      keep_device_pool();
+    } catch (const std::exception&) {
+      // The pool keeps CUDA's default: encodes map memory again, slower but not wrong.
+    }
     nvjpegHandle_t h = library_->handle();
     nvjpegEncoderState_t st = nullptr;
     if (nvjpegEncoderStateCreate(h, &st, s) != NVJPEG_STATUS_SUCCESS) return;
@@ -148,6 +279,21 @@ class DeviceJpeg {
     ok_ = true;
   }
   bool ok() const { return ok_; }
+  // The device's default memory pool (where nvJPEG's stream-ordered allocations come from) keeps
+  // up to kKeptDeviceBytes it got back instead of returning them to the driver at every
+  // synchronisation (its default threshold is 0): an encode then maps no memory, which would wait
+  // on other streams. CUTAWAY_NVJPEG_DEVICE_POOL=release keeps CUDA's default, for comparison.
+  static constexpr std::uint64_t kKeptDeviceBytes = std::uint64_t(256) << 20;
+  static void keep_device_pool() {
+    const char* v = std::getenv("CUTAWAY_NVJPEG_DEVICE_POOL");
+    if (v && std::string(v) == "release") return;
+    int device = 0;
+    cudaMemPool_t pool = nullptr;
+    CUDA_CHECK(cudaGetDevice(&device));
+    CUDA_CHECK(cudaDeviceGetDefaultMemPool(&pool, device));
+    std::uint64_t keep = kKeptDeviceBytes;
+    CUDA_CHECK(cudaMemPoolSetAttribute(pool, cudaMemPoolAttrReleaseThreshold, &keep));
+  }
   // Queues the encode of interleaved RGB (device memory) on the stream.
   void encode(const unsigned char* rgb, int w, int h, int quality, cudaStream_t s) {
     if (quality != quality_) {
