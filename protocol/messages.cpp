@@ -242,6 +242,12 @@ Body parse_body(const std::string& type, const json& j) {
 
 Request parse_request(std::string_view text) {
   std::int64_t id = -1;
+  DeprecationNotes notes;  // old names the request (a scene document in it too) used
+  const auto error = [&](const std::string& field, const std::string& message) {
+    RequestError e(id, field, message);
+    e.deprecated = notes.notes;
+    return e;
+  };
   try {
     if (text.size() > kMaxMessageBytes)
       throw ProtocolError("message", "larger than " + std::to_string(kMaxMessageBytes) + " bytes");
@@ -274,7 +280,6 @@ Request parse_request(std::string_view text) {
     Request r;
     r.id = id;
     r.type = j["type"].get<std::string>();
-    DeprecationNotes notes;  // old names the request (a scene document in it too) used
     for (const RequestSpec& spec : request_specs())
       if (!spec.old_type.empty() && r.type == spec.old_type) {
         notes.notes.push_back("type " + r.type + " is deprecated: use " + spec.type);
@@ -286,9 +291,9 @@ Request parse_request(std::string_view text) {
   } catch (const RequestError&) {
     throw;
   } catch (const ProtocolError& e) {
-    throw RequestError(id, e.field(), e.message());
+    throw error(e.field(), e.message());
   } catch (const std::exception& e) {
-    throw RequestError(id, "message", e.what());
+    throw error("message", e.what());
   }
 }
 
@@ -380,6 +385,12 @@ json ack(std::int64_t id, json result) { return {{"type", "ack"}, {"id", id}, {"
 json error_reply(std::int64_t id, const std::string& field, const std::string& message, const std::string& code) {
   json j = {{"type", "error"}, {"code", code}, {"field", field}, {"message", message}};
   j["id"] = id >= 0 ? json(id) : json(nullptr);
+  return j;
+}
+
+json error_reply(const RequestError& e) {
+  json j = error_reply(e.id(), e.field(), e.message());
+  if (!e.deprecated.empty()) j["deprecated"] = e.deprecated;
   return j;
 }
 

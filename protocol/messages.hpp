@@ -153,6 +153,8 @@ class RequestError : public ProtocolError {
   RequestError(std::int64_t id, const std::string& field, const std::string& what)
       : ProtocolError(field, what), id_(id) {}
   std::int64_t id() const { return id_; }
+  // Old names the request used before the error (a type's, a field's): its reply says them too.
+  std::vector<std::string> deprecated;
 
  private:
   std::int64_t id_;
@@ -175,6 +177,8 @@ int json_nesting(std::string_view text, int stop = kMaxNesting);
 nlohmann::json ack(std::int64_t id, nlohmann::json result = nlohmann::json::object());
 nlohmann::json error_reply(std::int64_t id, const std::string& field, const std::string& message,
                            const std::string& code = "invalid");
+// The reply to a request that did not parse, with the old names it used (`deprecated`).
+nlohmann::json error_reply(const RequestError& e);
 nlohmann::json event(const std::string& name, nlohmann::json body);
 
 // The binary frame message: this header (little-endian, 64 bytes), then the JPEG.

@@ -37,6 +37,29 @@ struct Fixture {
   void open() { ASSERT_EQ(send({{"id", 1}, {"type", "open_volume"}, {"name", "phantom:32"}})["type"], "ack"); }
 };
 
+// A request that fails still says which old names it used: a script learns the new ones from
+// its first error, whether the parse refused it or the session could not apply it.
+TEST(Session, ErrorRepliesListTheOldNamesTooLikeAcks) {
+  Fixture f;
+  // Applied and refused (no volume yet): the camera's fov_y was read first.
+  json e = f.send({{"id", 2}, {"type", "camera"}, {"camera", {{"orbit", {{"azimuth", 5}}}, {"fov_y", 20}}}});
+  ASSERT_EQ(e["type"], "error") << e;
+  EXPECT_EQ(e["field"], "");
+  EXPECT_EQ(e["deprecated"], json::array({"camera.fov_y is deprecated: use fov_y_deg"})) << e;
+  // Refused by the parse: the old type's note, and the old field's met before the bad one.
+  e = f.send({{"id", 3}, {"type", "still"}, {"format", "gif"}});
+  ASSERT_EQ(e["type"], "error");
+  EXPECT_EQ(e["field"], "format");
+  EXPECT_EQ(e["deprecated"], json::array({"type still is deprecated: use render_still"})) << e;
+  e = f.send({{"id", 4}, {"type", "quality"}, {"idle", 0.5}, {"still", {{"step", -1}}}});
+  ASSERT_EQ(e["type"], "error");
+  EXPECT_EQ(e["field"], "still.step");
+  EXPECT_EQ(e["deprecated"], json::array({"still.step is deprecated: use step_voxels"})) << e;  // idle is read after still
+  // No old names: no list.
+  e = f.send({{"id", 5}, {"type", "render_still"}, {"format", "gif"}});
+  EXPECT_FALSE(e.contains("deprecated")) << e;
+}
+
 // Fields renamed to carry their units still work under their old names, and the ack says which
 // it met; the scene as the server tells it uses the new names only; both spellings are an error.
 TEST(Session, OldFieldNamesStillApplyAndTheAckListsThem) {

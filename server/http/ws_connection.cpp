@@ -207,7 +207,7 @@ class WsConnection : public FrameSink, public std::enable_shared_from_this<WsCon
         }
       } catch (const api::RequestError& e) {
         tokens_ = std::max(0.0, tokens_ - 1);
-        reply = limited ? rate_limited(e.id()) : api::error_reply(e.id(), e.field(), e.message());
+        reply = limited ? rate_limited(e.id()) : api::error_reply(e);
       }
     }
     answer(reply);

@@ -166,7 +166,7 @@ json Session::handle_text(std::string_view text, std::uint64_t now_us) {
   try {
     return handle(api::parse_request(text), now_us);
   } catch (const api::RequestError& e) {
-    return api::error_reply(e.id(), e.field(), e.message());
+    return api::error_reply(e);
   }
 }
 
@@ -214,13 +214,10 @@ std::pair<std::string, std::string> field_of(const std::string& field, const std
 }
 
 template <class F>
-json reply_to(const Catalog& catalog, const api::Request& r, F&& result) {
+json answer(const Catalog& catalog, const api::Request& r, F&& result) {
   const auto text = [&](const char* what) { return catalog.for_client(what); };
   try {
-    // Old field names the request used (its parse met them all, a scene document's included).
-    json reply = api::ack(r.id, result());
-    if (!r.deprecated.empty()) reply["deprecated"] = r.deprecated;
-    return reply;
+    return api::ack(r.id, result());
   } catch (const ProtocolError& e) {
     return api::error_reply(r.id, e.field(), catalog.for_client(e.message()));
   } catch (const InvalidArgument& e) {
@@ -233,6 +230,15 @@ json reply_to(const Catalog& catalog, const api::Request& r, F&& result) {
   } catch (const std::exception& e) {
     return api::error_reply(r.id, subject_field(r), text(e.what()), "internal");
   }
+}
+
+template <class F>
+json reply_to(const Catalog& catalog, const api::Request& r, F&& result) {
+  json reply = answer(catalog, r, std::forward<F>(result));
+  // Old names the request used (its parse met them all, a scene document's included), on an ack
+  // or an error alike: a script that fails learns the new names too.
+  if (!r.deprecated.empty()) reply["deprecated"] = r.deprecated;
+  return reply;
 }
 
 }  // namespace

@@ -241,9 +241,9 @@ class Client:
                     if r.get("type") == "error":
                         self.events.append(r)  # an error of no request of ours (the start scene's)
                     continue
+                if r.get("deprecated"):  # old names the request used, on an ack or an error (PROTOCOL.md)
+                    warnings.warn("cutaway: " + "; ".join(map(str, r["deprecated"])), FutureWarning)
                 if r.get("type") == "ack":
-                    if r.get("deprecated"):  # old field names the request used (PROTOCOL.md)
-                        warnings.warn("cutaway: " + "; ".join(map(str, r["deprecated"])), FutureWarning)
                     fut.set_result(r.get("result", {}))
                 else:
                     fut.set_exception(CutawayError(r))
