@@ -39,12 +39,16 @@ TransferFunction resolve(const TransferFunctionSpec& spec, double vmin, double v
 // A full definition that resolves to tf again, whatever the volume.
 TransferFunctionSpec spec_of(const TransferFunction& tf);
 
+// An orbit's angles, degrees. (At namespace scope: a class nested in CameraSpec with default
+// member initialisers is not yet constructible inside it for clang's std::optional.)
+struct CameraOrbit {
+  double azimuth = 0, elevation = 0;
+};
+
 // Either an orbit (degrees about the volume's centre, framed for the view's aspect) or an
 // explicit camera.
 struct CameraSpec {
-  struct Orbit {
-    double azimuth = 0, elevation = 0;
-  };
+  using Orbit = CameraOrbit;
   std::optional<Orbit> orbit;
   Projection projection = Projection::Perspective;
   double fov_y_deg = 30;
