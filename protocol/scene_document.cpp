@@ -179,7 +179,7 @@ json to_json(const SceneDocument& d) {
   if (d.cut) {
     j["cut"] = to_json(*d.cut);
     j["layout"] = layout_to_json(d.layout, d.select_label);
-    if (!d.looks.empty()) j["parts"] = to_json(d.looks);
+    j["parts"] = to_json(d.looks);  // the looks of the cut's parts, [] for none
   } else if (!d.parts.empty()) {
     json parts = json::array();
     for (const PartSpec& p : d.parts) parts.push_back(to_json(p));

@@ -124,6 +124,8 @@ TEST(SceneDocument, MakeSceneCutsLaysOutAndAppliesLooksByIndex) {
   EXPECT_EQ(field_of([&] { apply_part_looks({first, past}, "parts", parts, *v); }),
             "parts[1].part | must be an integer in [0, 3]");
   EXPECT_TRUE(parts[0].visible);  // the first entry was not applied either
+  EXPECT_EQ(field_of([&] { apply_part_looks({PartLookEdit{}}, "parts", parts, *v); }),
+            "parts[0] | a part entry names its part (index) or label");  // neither named
   PartLookEdit label;
   label.label = 7;
   d.looks = {label};

@@ -139,14 +139,17 @@ int main(int argc, char** argv) {
       if (!doc.cut) throw InvalidArgument("--hide needs a cut (--labels, --slabs or --plane)");
       for (const std::string& h : cli::split(a.get("hide"), ',')) {
         PartLookEdit e;
-        (doc.cut->by_label ? e.label : e.part) = std::stoi(h);
+        const int n = std::stoi(h);
+        if (n < (doc.cut->by_label ? 1 : 0))
+          throw InvalidArgument("--hide takes part indices from 0 (labels from 1 with --labels), not " + h);
+        (doc.cut->by_label ? e.label : e.part) = n;
         e.look.visible = false;
         doc.looks.push_back(e);
       }
     }
     if (a.has("preset") || !a.has("scene")) {
       const std::string preset = a.get("preset", volume->units() == "HU" ? "CT-AAA" : "MR-Default");
-      doc.transfer_function = transfer_function_spec_from_json(nlohmann::json{{"preset", preset}}, "scene.transfer_function");
+      doc.transfer_function = TransferFunctionSpec{preset};  // an unknown name fails in make_scene, naming it
     }
     if (a.has("window")) {
       const auto parts = cli::split(a.get("window"), ',');

@@ -85,22 +85,20 @@ class PinnedPool {
     ++takes_;
     if (direct_) return pin(ptr, n);
     std::vector<void*> drop;  // blocks the pool had no room for, freed here (a host function cannot)
+    bool found = false;
     {
       std::lock_guard<std::mutex> lock(mutex_);
       drop.swap(overflow_);
-    }
-    for (void* p : drop) release(p);
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
       const auto it = free_.lower_bound(n);
       if (it != free_.end() && it->first / 2 <= n) {
         *ptr = it->second;
         cached_ -= it->first;
         free_.erase(it);
-        return 0;
+        found = true;
       }
     }
-    return pin(ptr, n);
+    for (void* p : drop) release(p);
+    return found ? 0 : pin(ptr, n);
   }
   int give(void* ptr, cudaStream_t s) {
     ++gives_;
@@ -173,11 +171,11 @@ class PinnedPool {
 };
 
 // nvJPEG's library handle, one per process and shared by every encoder (the library allows
-// that; encoder states are per thread). Its memory comes stream-ordered where the library takes such allocators: device
-// memory from CUDA's pool (cudaMallocAsync / cudaFreeAsync on the encoder's stream), since the
-// default allocator's cudaFree waits for the whole device, and one session's encode would stall
-// every other's frame; pinned memory from PinnedPool, for the same reason. Else the default
-// allocators.
+// that; encoder states are per thread). Its memory comes stream-ordered where the library takes
+// such allocators: device memory from CUDA's pool (cudaMallocAsync / cudaFreeAsync on the
+// encoder's stream), since the default allocator's cudaFree waits for the whole device, and one
+// session's encode would stall every other's frame; pinned memory from PinnedPool, for the same
+// reason. Else the default allocators.
 class JpegLibrary {
  public:
   // The process's library, made on first use; null where nvJPEG cannot start.
@@ -221,7 +219,7 @@ class JpegLibrary {
     nvjpegPinnedAllocatorV2_t pinned{};
     pinned.pinned_malloc = [](void*, void** ptr, std::size_t size, cudaStream_t) { return PinnedPool::get().take(ptr, size); };
     pinned.pinned_free = [](void*, void* ptr, std::size_t, cudaStream_t s) { return PinnedPool::get().give(ptr, s); };
-  nvjpegHandle_t h = nullptr;
+    nvjpegHandle_t h = nullptr;
     const nvjpegStatus_t v2 = nvjpegCreateExV2(NVJPEG_BACKEND_DEFAULT, &dev, &pinned, 0, &h);
     if (v2 == NVJPEG_STATUS_SUCCESS) {
       handle_ = h;

@@ -107,9 +107,11 @@ void apply_part_looks(const std::vector<PartLookEdit>& looks, const std::string&
       if (std::size_t(e.part) >= out.size())
         throw FieldError(f + ".part", "must be an integer in [0, " + std::to_string(std::int64_t(out.size()) - 1) + "]");
       at = e.part;
-    } else {
+    } else if (e.label >= 1) {
       at = part_with_label(out, e.label);
       if (at < 0) throw FieldError(f + ".label", "no part holds that label");
+    } else {
+      throw FieldError(f, "a part entry names its part (index) or label");
     }
     apply(e.look, out[std::size_t(at)], v, f);
   }

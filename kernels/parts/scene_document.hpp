@@ -71,7 +71,7 @@ struct PartLook {
 };
 void apply(const PartLook& look, ScenePart& part, const Volume& v, const std::string& field);
 
-// A look for one of a cut's parts, named by index or by label (exactly one of them >= 0 / > 0).
+// A look for one of a cut's parts, named by index (part >= 0) or else by label (label >= 1).
 struct PartLookEdit {
   int part = -1;
   int label = 0;
@@ -92,16 +92,8 @@ struct PartSpec {
 // or "phantom:N" (N^3, 8 <= N <= 1024).
 struct SceneDocument {
   std::string volume = "phantom:256";
-  TransferFunctionSpec transfer_function = [] {
-    TransferFunctionSpec t;
-    t.preset = "CT-Bone";
-    return t;
-  }();
-  CameraSpec camera = [] {
-    CameraSpec c;
-    c.orbit = CameraSpec::Orbit{};
-    return c;
-  }();
+  TransferFunctionSpec transfer_function{"CT-Bone"};  // the preset
+  CameraSpec camera{CameraOrbit{}};                  // an orbit from the front
   Quality quality;
   int width = 512, height = 512;
   bool has_size = false, has_quality = false;  // given by the document (a session keeps its own otherwise)

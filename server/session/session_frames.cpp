@@ -31,7 +31,6 @@ json Session::scene_document(std::uint64_t now_us) {
   d.layout = layout_;
   for (std::size_t i = 0; i < parts.size(); ++i) d.looks.push_back({int(i), 0, look_of(parts[i])});
   json doc = cutaway::to_json(d);
-  if (d.looks.empty()) doc["parts"] = json::array();
   // Names and labels for clients' part lists (not read back: the cut makes them again).
   json names = json::array();
   for (const ScenePart& p : parts) names.push_back({{"name", p.name}, {"labels", p.labels}});
