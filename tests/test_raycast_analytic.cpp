@@ -475,6 +475,7 @@ TEST(PreIntegration, SkippingLeavesOutOnlyEmptySpace) {
   s.quality.classification = Classification::PreIntegrated;
   s.quality.termination_opacity = 1;
   auto r = make_renderer("cpu");
+  const ImageF ref = render_reference(s);
   for (const double step : {0.3, 1.0, 3.0, 8.0}) {
     SCOPED_TRACE(step);
     s.quality.step_voxels = step;
@@ -483,11 +484,17 @@ TEST(PreIntegration, SkippingLeavesOutOnlyEmptySpace) {
     const Image a = r->render(s, &full);
     s.quality.empty_space_skipping = true;
     const Image b = r->render(s, &skip);
-    // What a skip leaves out is empty; at a brick's face it splits a segment, and the part after
-    // the face is integrated on its own: over long segments (8 voxels: half a brick) that is a
-    // (better) model of the field, not the same one, and an opaque segment's front colour moves.
-    EXPECT_LE(compare(b, a).max_abs_err, step <= 1 ? 1 : step <= 3 ? 3 : 6);
     EXPECT_LT(skip.samples, full.samples * 3 / 4);
+    // What a skip leaves out is empty; where the ray leaves an empty brick mid-segment the rest
+    // of that segment is integrated on its own. Up to steps of a fifth of a brick that changes no
+    // pixel by more than rounding; over longer segments (8 voxels: half a brick) it is a finer
+    // model of the field than the unsplit segment, not the same one (an opaque segment's front
+    // colour moves): there the image must be as close to the reference as the unskipped one.
+    if (step <= 3) {
+      EXPECT_LE(compare(b, a).max_abs_err, 1);
+    } else {
+      EXPECT_GE(compare(b, ref).psnr_db, compare(a, ref).psnr_db - 0.1);
+    }
   }
 }
 

@@ -23,14 +23,14 @@ namespace cutaway {
 // {"preset": NAME, ...overrides} or a full definition (protocol/TRANSFER_FUNCTION.md). Each field
 // given replaces the preset's (or, without a preset, a default TransferFunction's).
 struct TransferFunctionSpec {
-  std::optional<std::string> preset;
-  std::optional<std::string> name;
-  std::optional<RenderMode> mode;
-  std::optional<double> unit_distance_mm;
-  std::optional<std::vector<OpacityPoint>> opacity;
-  std::optional<std::vector<ColorPoint>> color;
-  std::optional<double> ambient, diffuse, specular, shininess;  // the material's
-  std::optional<std::optional<WindowLevel>> window;  // given: this window, or none (null)
+  std::optional<std::string> preset{};
+  std::optional<std::string> name{};
+  std::optional<RenderMode> mode{};
+  std::optional<double> unit_distance_mm{};
+  std::optional<std::vector<OpacityPoint>> opacity{};
+  std::optional<std::vector<ColorPoint>> color{};
+  std::optional<double> ambient{}, diffuse{}, specular{}, shininess{};  // the material's
+  std::optional<std::optional<WindowLevel>> window{};  // given: this window, or none (null)
 };
 // The transfer function of `spec` over a volume whose values span [vmin, vmax] (the MIP and
 // MinIP presets' ramps span it). Throws FieldError naming `field` (`field`.preset for an
@@ -53,7 +53,7 @@ struct CameraSpec {
   Projection projection = Projection::Perspective;
   double fov_y_deg = 30;
   Vec3d position{0, 0, 0}, focal_point{0, 0, 0}, view_up{0, 0, 1};  // without an orbit
-  std::optional<double> parallel_scale, near_clip;
+  std::optional<double> parallel_scale{}, near_clip{};
 };
 Camera resolve(const CameraSpec& spec, const VolumeGeometry& g, double aspect, const std::string& field);
 CameraSpec spec_of(const Camera& c);  // explicit

@@ -133,15 +133,6 @@ CUTAWAY_HD_HOT R brick_exit(R o, R inv_d, R d, int b, int shift, int count) {
   return big<R>();
 }
 
-// Distance along the ray at which it enters brick b of an axis (-big: the brick reaches to
-// infinity behind the ray, or the ray runs parallel to the axis' faces).
-template <class R>
-CUTAWAY_HD_HOT R brick_entry(R o, R inv_d, R d, int b, int shift, int count) {
-  if (d > R(0)) return b == 0 ? -big<R>() : (R(b << shift) - o) * inv_d;
-  if (d < R(0)) return b == count - 1 ? -big<R>() : (R((b + 1) << shift) - o) * inv_d;
-  return -big<R>();
-}
-
 template <class R, class Sampler>
 CUTAWAY_HD Vec3<R> shade(const FrameParams<R>& fp, const Sampler& s, const Mat3<R>& to_index, Vec3<R> p, Vec3<R> c,
                          Vec3<R> dir) {

@@ -192,7 +192,7 @@ CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, RayState<R>& s, Vec3<R> p, 
   }
   e.sigma = e.sigma * opacity;
   // A part's own colour replaces the table's (uniform per frame: no cost where no part has one).
-  if (fp.part_colors && part >= 0) {
+  if (CUTAWAY_RARELY(fp.part_colors && part >= 0)) {
     const RenderPart<R>& rp = fp.parts[part];
     e.r = e.r + (rp.color.x - e.r) * rp.color_mix;
     e.g = e.g + (rp.color.y - e.g) * rp.color_mix;

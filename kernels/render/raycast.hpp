@@ -49,9 +49,13 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
       continue;
     }
     R tm = R(0.5) * (s.sa + sb);
-    bool straddle = false;  // pre: the segment runs from an occupied brick into an empty one
-    while (tm >= s.brick_end) {  // never without a skip structure (begin_span)
-      const Vec3<R> p = s.o + s.d * tm;
+    // The point whose brick is looked up: post the segment's midpoint (the segment belongs to the
+    // brick its sample lies in); pre-integration the segment's start, since it reads the whole
+    // segment: where that brick is empty the ray skips from there to its exit, mid-segment if
+    // need be, and looks up the brick it enters (no brick entries, no segment straddling two).
+    R at = kPre ? s.sa : tm;
+    while (at >= s.brick_end) {  // never without a skip structure (begin_span)
+      const Vec3<R> p = s.o + s.d * at;
       const int bx = brick_of(p.x, fp.index_max.x, fp.brick_shift, fp.bricks_x);
       const int by = brick_of(p.y, fp.index_max.y, fp.brick_shift, fp.bricks_y);
       const int bz = brick_of(p.z, fp.index_max.z, fp.brick_shift, fp.bricks_z);
@@ -60,34 +64,29 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
       const R ez = brick_exit(s.o.z, s.inv_d.z, s.d.z, bz, fp.brick_shift, fp.bricks_z);
       ex = ey < ex ? ey : ex;
       ex = ez < ex ? ez : ex;
-      // The segment whose midpoint found the brick belongs to it, even where rounding puts the
-      // exit at or before that midpoint.
-      s.brick_end = ex > tm ? ex : tm + R(0.5) * dt;
-      if (load_ro(fp.occupancy + (bx + fp.bricks_x * (by + fp.bricks_y * bz))) & s.mask) break;
+      const bool occupied = load_ro(fp.occupancy + (bx + fp.bricks_x * (by + fp.bricks_y * bz))) & s.mask;
       if constexpr (kPre) {
-        // Pre-integration reads a segment's ends, and every point of the ray inside an empty
-        // brick has a value its range holds, so the values between the ends of any piece of the
-        // ray that stays in empty bricks all classify to zero extinction (the field is
-        // continuous): the ray skips from here to the brick's exit, mid-segment if need be (the
-        // rest of that segment is then sampled from the exit on; the grid is unchanged). A
-        // segment that starts in the brick before is sampled, and this brick looked up again
-        // after it.
-        R en = brick_entry(s.o.x, s.inv_d.x, s.d.x, bx, fp.brick_shift, fp.bricks_x);
-        const R ey0 = brick_entry(s.o.y, s.inv_d.y, s.d.y, by, fp.brick_shift, fp.bricks_y);
-        const R ez0 = brick_entry(s.o.z, s.inv_d.z, s.d.z, bz, fp.brick_shift, fp.bricks_z);
-        en = ey0 > en ? ey0 : en;
-        en = ez0 > en ? ez0 : en;
-        if (s.sa < en) {
-          s.brick_end = tm;
-          straddle = true;
+        // Rounding can put the point in the brick it is leaving (its exit at or before it): the
+        // segment is sampled, which is right whatever the bricks hold.
+        if (occupied || !(ex > at)) {
+          s.brick_end = ex > at ? ex : sb;
           break;
         }
-        if (s.brick_end >= s.u1) return true;
-        int jn = int(floor((s.brick_end - s.base) * s.inv_dt));  // the segment the exit falls in
+        // Every point of the ray inside an empty brick has a value its range holds, so the
+        // values between the ends of any piece of the ray that stays in empty bricks all classify
+        // to zero extinction (the field is continuous): the ray skips to the brick's exit (the
+        // rest of that segment is then sampled from the exit on; the grid is unchanged).
+        s.brick_end = ex;
+        if (ex >= s.u1) return true;
+        int jn = int(floor((ex - s.base) * s.inv_dt));  // the segment the exit falls in
         s.j = jn > s.j ? jn : s.j;
-        s.sa = s.brick_end;
+        s.sa = ex;
         while (!(s.base + R(s.j + 1) * dt > s.sa)) ++s.j;  // rounding: the segment must end past it
       } else {
+        // The segment whose midpoint found the brick belongs to it, even where rounding puts the
+        // exit at or before that midpoint.
+        s.brick_end = ex > tm ? ex : tm + R(0.5) * dt;
+        if (occupied) break;
         // Every segment whose midpoint lies before the exit samples this empty brick: skip them
         // all. The first segment at or past the exit has j >= (exit - base)/dt - 1/2; it starts
         // after the span's start (j >= 1) and before its end, so it is not empty.
@@ -103,6 +102,9 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
       if (s.sa >= s.u1) return true;
       sb = segment_end(s, dt, 1);
       tm = R(0.5) * (s.sa + sb);
+      // Pre: the brick the ray enters at the exit, looked up a hair past it (the exit's point
+      // rounds to either side of the face; the hair lies in the empty brick or the next one).
+      at = kPre ? s.sa + dt * R(1.0 / 1024) : tm;
     }
     if (kPre && !s.have_front) {
       s.vf = sampler(s.o + s.d * s.sa);
@@ -121,7 +123,7 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
         b = segment_end(s, dt, i + 1);  // as the next iteration's start: no gap, no overlap
       }
       mid[i] = R(0.5) * (a + b);
-      ok[i] = i == 0 || (ok[i - 1] && !straddle && a < s.u1 && b > a);  // after a straddle, only it
+      ok[i] = i == 0 || (ok[i - 1] && a < s.u1 && b > a);
       len[i] = b - a;
       v[i] = ok[i] ? sampler(s.o + s.d * (kPre ? b : mid[i])) : R(0);
     }
