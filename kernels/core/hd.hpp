@@ -19,12 +19,3 @@
 #else
 #define CUTAWAY_HD_HOT inline
 #endif
-
-// A condition that is almost always false and the same for a whole frame (a part colour, say):
-// the compiler lays the rarely taken code out of line and branches over it, rather than running
-// it predicated off on every sample (docs/PERFORMANCE.md).
-#if defined(__GNUC__) || defined(__CUDACC__)
-#define CUTAWAY_RARELY(x) __builtin_expect(!!(x), 0)
-#else
-#define CUTAWAY_RARELY(x) (x)
-#endif

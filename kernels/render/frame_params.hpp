@@ -95,6 +95,11 @@ struct FrameParams {
   // followed by its integrals (of colour times extinction, and of extinction, from entry 0 to it),
   // table t's pairs at pre_offset + 2 t lut_size. 0: post classification.
   int pre_offset;
+  // Values at or below empty_below, and at or above empty_above, have zero extinction in every
+  // table of the frame (half an entry inside the tables' zero ends; -big and big: none): a
+  // sample there, or a pre-integrated segment whose ends both lie on one such side (the value
+  // runs between them), is empty without a table lookup.
+  R empty_below, empty_above;
   // Parts: at least one group. Every pointer is an array the backend owns for the frame.
   const RenderGroup<R>* groups;
   int group_count;

@@ -98,6 +98,14 @@ inline constexpr double kOpaqueDepth = 2.0;
 template <bool kDeferOpaque = false, class R>
 CUTAWAY_HD_HOT LutEntry<R> classify_segment(const FrameParams<R>& fp, RayState<R>& s, const LutEntry<R>* lut, R vb,
                                             R depth_per_unit, bool* deferred = nullptr) {
+  // Both ends on one side of the tables' non-zero range: so is every value between them, and the
+  // segment is empty (what the lookups would give: no extinction, so it adds nothing). The next
+  // segment looks its front up again.
+  if ((vb <= fp.empty_below && s.vf <= fp.empty_below) || (vb >= fp.empty_above && s.vf >= fp.empty_above)) {
+    s.vf = vb;
+    s.front_lut = nullptr;
+    return LutEntry<R>{R(0), R(0), R(0), R(0)};
+  }
   const LutEntry<R>* pairs = fp.lut + fp.pre_offset + 2 * (lut - fp.lut);
   if (s.front_lut != lut) {
     s.front_u = table_index(fp, s.vf);
@@ -187,12 +195,14 @@ CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, RayState<R>& s, Vec3<R> p, 
   if constexpr (kPre) {
     e = classify_segment<kDeferOpaque>(fp, s, lut, v, len * opacity, deferred);
     if (kDeferOpaque && *deferred) return true;
+  } else if (v <= fp.empty_below || v >= fp.empty_above) {  // no extinction: no lookup
+    e = LutEntry<R>{R(0), R(0), R(0), R(0)};
   } else {
     e = classify(fp, lut, v);
   }
   e.sigma = e.sigma * opacity;
   // A part's own colour replaces the table's (uniform per frame: no cost where no part has one).
-  if (CUTAWAY_RARELY(fp.part_colors && part >= 0)) {
+  if (fp.part_colors && part >= 0) {
     const RenderPart<R>& rp = fp.parts[part];
     e.r = e.r + (rp.color.x - e.r) * rp.color_mix;
     e.g = e.g + (rp.color.y - e.g) * rp.color_mix;
