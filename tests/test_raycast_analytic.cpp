@@ -21,8 +21,10 @@ namespace {
 
 // Traces one pixel of a scene's internal image with the shared per-ray code (the general variant
 // unless kVariant names another: advance_ray).
+// empty_values false: without the tables' empty values (FrameParams::empty_below, empty_above),
+// every sample and segment classified by its lookups.
 template <class R, int kVariant = kEitherClass>
-RayResult<R> trace(const Scene& s, int px, int py) {
+RayResult<R> trace(const Scene& s, int px, int py, bool empty_values = true) {
   int w, h;
   internal_size(s, w, h);
   FrameParams<R> fp = make_frame_params<R>(s, w, h);
@@ -32,6 +34,10 @@ RayResult<R> trace(const Scene& s, int px, int py) {
   set_parts(fp, parts, parts.groups.data(), parts.planes.data(), parts.parts.data(),
             parts.label_voxels ? parts.label_voxels->data() : nullptr, parts.label_slot.data(), parts.label_part.data());
   set_tables(fp, lut, lut.entries.data());
+  if (!empty_values) {
+    fp.empty_below = -big<R>();
+    fp.empty_above = big<R>();
+  }
   Occupancy occ;
   std::shared_ptr<const BrickGrid> grid;
   if (s.quality.empty_space_skipping) {
@@ -495,6 +501,48 @@ TEST(PreIntegration, SkippingLeavesOutOnlyEmptySpace) {
     } else {
       EXPECT_GE(compare(b, ref).psnr_db, compare(a, ref).psnr_db - 0.1);
     }
+  }
+}
+
+// The tables' empty values only spare lookups: every ray the same bit for bit with and without
+// them, post and pre-integrated, on a table with zero ends (CT-AAA over the phantom: nothing
+// below its contrast, so the phantom's air and soft tissue take the shortcut).
+TEST(Classification, EmptyValuesChangeNoRay) {
+  Scene s = phantom_view("CT-AAA", 24);
+  {
+    int w, h;
+    internal_size(s, w, h);
+    FrameParams<float> fp = make_frame_params<float>(s, w, h);
+    const Lut<float> lut = bake_scene_tables<float>(s);
+    set_tables(fp, lut, lut.entries.data());
+    ASSERT_GT(fp.empty_below, float(s.volume->min_value()));  // the shortcut is taken
+    EXPECT_GT(lut.zero_to, 0);
+    EXPECT_GT(lut.entries[std::size_t(lut.zero_to) + 1].sigma, 0.f);  // the end is the last zero entry
+    EXPECT_EQ(lut.entries[std::size_t(lut.zero_to)].sigma, 0.f);
+    // Several tables: zero only where every table is.
+    const TransferFunction bone = make_preset("CT-Bone", s.volume->min_value(), s.volume->max_value());
+    const Lut<float> one = bake_lut<float>(bone, s.volume->min_value(), s.volume->max_value(), lut.size);
+    const Lut<float> both = bake_tables<float>({&s.transfer_function, &bone}, s.volume->min_value(), s.volume->max_value(), lut.size);
+    EXPECT_EQ(both.zero_to, std::min(lut.zero_to, one.zero_to));
+    EXPECT_EQ(both.zero_from, std::max(lut.zero_from, one.zero_from));
+    EXPECT_NE(lut.zero_to, one.zero_to);  // the two differ: the merge is tested
+  }
+  for (const Classification c : {Classification::Post, Classification::PreIntegrated}) {
+    SCOPED_TRACE(classification_name(c));
+    s.quality.classification = c;
+    int w, h;
+    internal_size(s, w, h);
+    int lit = 0;
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const RayResult<float> a = trace<float>(s, x, y), b = trace<float>(s, x, y, false);
+        ASSERT_EQ(a.color.x, b.color.x) << x << "," << y;
+        ASSERT_EQ(a.color.y, b.color.y) << x << "," << y;
+        ASSERT_EQ(a.color.z, b.color.z) << x << "," << y;
+        ASSERT_EQ(a.alpha, b.alpha) << x << "," << y;
+        lit += a.alpha > 0.01f;
+      }
+    EXPECT_GT(lit, w * h / 10);  // the view shows the body, not only air
   }
 }
 

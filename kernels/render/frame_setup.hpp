@@ -37,8 +37,8 @@ struct Lut {
   int size = 0, tables = 0;
   // > 0: the tables with their integrals follow (FrameParams::pre_offset), in the same order.
   int pre_offset = 0;
-  // Entries [0, zero_to] and [zero_from, size) have zero extinction in every table (find_zero_ends;
-  // -1 and size: none known), so values whose index lies there classify to nothing
+  // Entries [0, zero_to] and [zero_from, size) have zero extinction in every table (found when
+  // baked; the defaults: none known), so values whose index lies there classify to nothing
   // (FrameParams::empty_below, empty_above).
   int zero_to = -1, zero_from = 0x7fffffff;
 };

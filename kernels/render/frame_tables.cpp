@@ -14,6 +14,7 @@
 #include "kernels/core/thread_pool.hpp"
 #include "kernels/core/derived_cache.hpp"
 #include "kernels/core/error.hpp"
+#include "kernels/render/ray_basics.hpp"
 #include "kernels/render/renderer.hpp"
 
 namespace cutaway {
@@ -69,26 +70,6 @@ std::shared_ptr<const BrickGrid> brick_grid_for(const Volume& v) {
   });
 }
 
-namespace {
-
-// Lut::zero_to and zero_from from the tables' extinctions.
-template <class R>
-void find_zero_ends(Lut<R>& lut) {
-  const int n = lut.size, tables = std::max(1, lut.tables);
-  lut.zero_to = n - 1;
-  lut.zero_from = 0;
-  for (int t = 0; t < tables; ++t) {
-    const LutEntry<R>* e = lut.entries.data() + std::size_t(t) * std::size_t(n);
-    int first = 0, last = n - 1;
-    while (first < n && !(e[first].sigma > R(0))) ++first;
-    while (last >= 0 && !(e[last].sigma > R(0))) --last;
-    lut.zero_to = std::min(lut.zero_to, first - 1);
-    lut.zero_from = std::max(lut.zero_from, last + 1);
-  }
-}
-
-}  // namespace
-
 template <class R>
 Lut<R> bake_lut(const TransferFunction& tf, double lo, double hi, int size) {
   if (!(hi > lo)) hi = lo + 1;
@@ -105,7 +86,12 @@ Lut<R> bake_lut(const TransferFunction& tf, double lo, double hi, int size) {
     lut.entries[std::size_t(i)] = {R(c.x), R(c.y), R(c.z),
                                    R(extinction_from_alpha(tf.alpha_at(v), tf.unit_distance_mm))};
   }
-  find_zero_ends(lut);
+  // The zero-extinction ends (Lut::zero_to, zero_from).
+  int first = 0, last = size - 1;
+  while (first < size && !(lut.entries[std::size_t(first)].sigma > R(0))) ++first;
+  while (last >= 0 && !(lut.entries[std::size_t(last)].sigma > R(0))) --last;
+  lut.zero_to = first - 1;
+  lut.zero_from = last + 1;
   return lut;
 }
 
@@ -150,15 +136,19 @@ void bake_tables_into(const std::vector<const TransferFunction*>& tables, double
   out.entries.clear();
   out.tables = 0;
   out.pre_offset = 0;
+  out.zero_to = -1;
+  out.zero_from = 0x7fffffff;
   for (const TransferFunction* tf : tables) {
     Lut<R> one = bake_lut<R>(*tf, lo, hi, size);
     out.lo = one.lo;
     out.scale = one.scale;
     out.size = one.size;
+    // Zero in every table: the narrowest of the tables' zero ends.
+    out.zero_to = out.tables == 0 ? one.zero_to : std::min(out.zero_to, one.zero_to);
+    out.zero_from = out.tables == 0 ? one.zero_from : std::max(out.zero_from, one.zero_from);
     ++out.tables;
     out.entries.insert(out.entries.end(), one.entries.begin(), one.entries.end());
   }
-  find_zero_ends(out);
 }
 
 }  // namespace
@@ -227,10 +217,10 @@ void set_tables(FrameParams<R>& fp, const Lut<R>& lut, const LutEntry<R>* entrie
   fp.lut_scale = R(lut.scale);
   fp.pre_offset = lut.pre_offset;
   // Half an entry inside the zero ends: the float index of a value at the bound stays within them.
-  // Without a zero end, +-1e30 (ray_basics.hpp's big()): no value.
+  // Without a zero end, -big and big: no value.
   const bool below = lut.zero_to >= 0 && lut.zero_to < lut.size, above = lut.zero_from >= 0 && lut.zero_from < lut.size;
-  fp.empty_below = below ? R(lut.lo + (double(lut.zero_to) - 0.5) / lut.scale) : R(-1e30);
-  fp.empty_above = above ? R(lut.lo + (double(lut.zero_from) + 0.5) / lut.scale) : R(1e30);
+  fp.empty_below = below ? R(lut.lo + (double(lut.zero_to) - 0.5) / lut.scale) : -big<R>();
+  fp.empty_above = above ? R(lut.lo + (double(lut.zero_from) + 0.5) / lut.scale) : big<R>();
 }
 
 template void set_tables<float>(FrameParams<float>&, const Lut<float>&, const LutEntry<float>*);

@@ -84,6 +84,8 @@ CUTAWAY_HD_HOT bool keeps_digits(R d, R top) {
 // the first entry of one of the frame's tables.
 template <class R>
 CUTAWAY_HD_HOT LutEntry<R> classify(const FrameParams<R>& fp, const LutEntry<R>* lut, R v) {
+  // Beyond the tables' zero ends (FrameParams::empty_below, empty_above): no extinction, no lookup.
+  if (v <= fp.empty_below || v >= fp.empty_above) return LutEntry<R>{R(0), R(0), R(0), R(0)};
   return table_at(fp, lut, table_index(fp, v));
 }
 

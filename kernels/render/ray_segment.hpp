@@ -195,8 +195,6 @@ CUTAWAY_HD_HOT bool medium(const FrameParams<R>& fp, RayState<R>& s, Vec3<R> p, 
   if constexpr (kPre) {
     e = classify_segment<kDeferOpaque>(fp, s, lut, v, len * opacity, deferred);
     if (kDeferOpaque && *deferred) return true;
-  } else if (v <= fp.empty_below || v >= fp.empty_above) {  // no extinction: no lookup
-    e = LutEntry<R>{R(0), R(0), R(0), R(0)};
   } else {
     e = classify(fp, lut, v);
   }

@@ -48,12 +48,11 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
       ++s.j;
       continue;
     }
-    R tm = R(0.5) * (s.sa + sb);
     // The point whose brick is looked up: post the segment's midpoint (the segment belongs to the
     // brick its sample lies in); pre-integration the segment's start, since it reads the whole
     // segment: where that brick is empty the ray skips from there to its exit, mid-segment if
     // need be, and looks up the brick it enters (no brick entries, no segment straddling two).
-    R at = kPre ? s.sa : tm;
+    R at = kPre ? s.sa : R(0.5) * (s.sa + sb);
     while (at >= s.brick_end) {  // never without a skip structure (begin_span)
       const Vec3<R> p = s.o + s.d * at;
       const int bx = brick_of(p.x, fp.index_max.x, fp.brick_shift, fp.bricks_x);
@@ -85,7 +84,7 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
       } else {
         // The segment whose midpoint found the brick belongs to it, even where rounding puts the
         // exit at or before that midpoint.
-        s.brick_end = ex > tm ? ex : tm + R(0.5) * dt;
+        s.brick_end = ex > at ? ex : at + R(0.5) * dt;
         if (occupied) break;
         // Every segment whose midpoint lies before the exit samples this empty brick: skip them
         // all. The first segment at or past the exit has j >= (exit - base)/dt - 1/2; it starts
@@ -101,10 +100,9 @@ CUTAWAY_HD bool advance_ray_as(const FrameParams<R>& fp, const Sampler& sampler,
       s.front_lut = nullptr;
       if (s.sa >= s.u1) return true;
       sb = segment_end(s, dt, 1);
-      tm = R(0.5) * (s.sa + sb);
       // Pre: the brick the ray enters at the exit, looked up a hair past it (the exit's point
       // rounds to either side of the face; the hair lies in the empty brick or the next one).
-      at = kPre ? s.sa + dt * R(1.0 / 1024) : tm;
+      at = kPre ? s.sa + dt * R(1.0 / 1024) : R(0.5) * (s.sa + sb);
     }
     if (kPre && !s.have_front) {
       s.vf = sampler(s.o + s.d * s.sa);
